@@ -1,0 +1,135 @@
+"""Generic linear blocks: gain, sum, integrator, first-order lag.
+
+Their ports take the unit of what they are wired to (``?``) unless a ``unit`` is given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rastflow.block import Block, Params, Port, State, param
+from rastflow.registry import register
+
+
+@register
+class Gain(Block):
+    """Multiply by a constant: ``y = k * u``.
+
+    Ports: input ``u``; output ``y`` (``unit`` if given).
+    """
+
+    type_name = "gain"
+    inputs = (Port("u", "?", doc="input"),)
+    feedthrough = ("u",)
+
+    @dataclass(frozen=True)
+    class Params(Params):
+        k: float = param("1", "gain (a plain number)", 1.0)
+        unit: str = param("1", "SI unit of the output", "?", kind="str")
+
+    def __init__(self, params=None):
+        super().__init__(params)
+        self.outputs = (Port("y", self.params.unit, doc="k * u"),)
+
+    @staticmethod
+    def output(u, k):
+        return k * u
+
+
+@register
+class Sum(Block):
+    """Signed sum of N inputs: ``y = sum(sign_i * in_i)``; ``signs: "+-+"`` gives N = 3.
+
+    Ports: inputs ``in1`` .. ``inN`` and output ``y``, all in ``unit``.
+    """
+
+    type_name = "sum"
+
+    @dataclass(frozen=True)
+    class Params(Params):
+        signs: str = param("1", "one `+` or `-` per input, e.g. `+-`", "++", kind="str")
+        unit: str = param("1", "SI unit of inputs and output", "?", kind="str")
+
+        def validate(self):
+            if not self.signs or set(self.signs) - {"+", "-"}:
+                raise ValueError(f"`signs` must be a string of + and -, not {self.signs!r}")
+
+    def __init__(self, params=None):
+        super().__init__(params)
+        n = len(self.params.signs)
+        self.inputs = tuple(Port(f"in{i + 1}", self.params.unit, doc=f"input {i + 1}")
+                            for i in range(n))
+        self.outputs = (Port("y", self.params.unit, doc="signed sum"),)
+        self.feedthrough = tuple(p.name for p in self.inputs)
+
+    def derived(self):
+        return {"gains": np.array([1.0 if s == "+" else -1.0 for s in self.params.signs])}
+
+    @staticmethod
+    def output(gains, *u):
+        total = 0.0
+        for i in range(len(u)):
+            total += gains[i] * u[i]
+        return total
+
+
+@register
+class Integrator(Block):
+    """Continuous integrator: ``dx/dt = u``, ``y = x``.
+
+    Ports: input ``u``; output ``y``. State ``x`` (``initial: {x: ...}``).
+    """
+
+    type_name = "integrator"
+    inputs = (Port("u", "?", doc="rate"),)
+
+    @dataclass(frozen=True)
+    class Params(Params):
+        unit: str = param("1", "SI unit of the output (and state)", "?", kind="str")
+        atol: float = param("@unit", "absolute tolerance scale of the state", 1e-9,
+                            positive=True)
+
+    def __init__(self, params=None):
+        super().__init__(params)
+        self.outputs = (Port("y", self.params.unit, doc="the integral"),)
+        self.states = (State("x", self.params.unit, atol=self.params.atol, doc="integral"),)
+
+    @staticmethod
+    def output(x):
+        return x
+
+    @staticmethod
+    def derivative(u):
+        return u
+
+
+@register
+class FirstOrderLag(Block):
+    """First-order lag ``tau * dy/dt = u - y`` (a measurement filter, an actuator lag).
+
+    Ports: input ``u``; output ``y``. State ``y``.
+    """
+
+    type_name = "first_order_lag"
+    inputs = (Port("u", "?", doc="input"),)
+
+    @dataclass(frozen=True)
+    class Params(Params):
+        tau: float = param("s", "time constant", 1e-3, positive=True)
+        unit: str = param("1", "SI unit of input and output", "?", kind="str")
+
+    def __init__(self, params=None):
+        super().__init__(params)
+        self.inputs = (Port("u", self.params.unit, doc="input"),)
+        self.outputs = (Port("y", self.params.unit, doc="lagged input"),)
+        self.states = (State("y", self.params.unit, doc="lagged input"),)
+
+    @staticmethod
+    def output(y):
+        return y
+
+    @staticmethod
+    def derivative(y, u, tau):
+        return (u - y) / tau

@@ -1,0 +1,67 @@
+"""The Python API: ``load`` a diagram, ``simulate`` it, get a :class:`Result`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+from rastflow.compile import CompiledModel, compile_model
+from rastflow.diagram import load_diagram
+from rastflow.engine import RunOptions, run
+from rastflow.recording.base import MemoryRecorder, Recorder, RunInfo, RunStatus
+from rastflow.result import Result
+
+
+def load(path: str, overrides: Sequence[str] = (), scenario: str | None = None
+         ) -> CompiledModel:
+    """Load and compile a diagram; ``overrides`` are ``--set`` strings (``"k=120 N/m"``)."""
+    return compile_model(load_diagram(path, tuple(overrides), scenario))
+
+
+class _Tee:
+    """Sends everything to several recorders (e.g. an MCAP file and memory)."""
+
+    def __init__(self, *recorders: Recorder):
+        self.recorders = recorders
+
+    def open(self, info: RunInfo) -> None:
+        for r in self.recorders:
+            r.open(info)
+
+    def write_signals(self, t_ns, values) -> None:
+        for r in self.recorders:
+            r.write_signals(t_ns, values)
+
+    def write_aux(self, topic, t_ns, record) -> None:
+        for r in self.recorders:
+            r.write_aux(topic, t_ns, record)
+
+    def close(self, status: RunStatus) -> None:
+        for r in self.recorders:
+            r.close(status)
+
+
+def simulate(model: CompiledModel, *, t_end: float | None = None, solver: str | None = None,
+             dt: float | None = None, seed: int | None = None, log_rate: float | None = None,
+             log_signals: Sequence[str] | None = None, rtol: float | None = None,
+             atol: float | None = None, out: str | None = None,
+             recorder: Recorder | None = None,
+             progress: Callable[[float], None] | None = None) -> Result:
+    """Run ``model``; settings default to the diagram's ``simulation:`` section.
+
+    With ``out``, every signal also goes to that MCAP file; with ``recorder``, to that
+    recorder. The returned :class:`Result` holds the logged signals as numpy arrays.
+    """
+    options = RunOptions.from_model(
+        model, t_end=t_end, solver=solver, dt=dt, seed=seed, log_rate=log_rate,
+        log_signals=tuple(log_signals) if log_signals is not None else None, rtol=rtol,
+        atol=atol)
+    memory = MemoryRecorder()
+    sinks: list[Recorder] = [memory]
+    if out is not None:
+        from rastflow.recording import McapRecorder
+
+        sinks.append(McapRecorder(out))
+    if recorder is not None:
+        sinks.append(recorder)
+    run(model, _Tee(*sinks), options, progress=progress)
+    return Result.from_recorder(memory, path=out)

@@ -1,0 +1,328 @@
+"""The block protocol.
+
+A block is a class that *declares* what it has and *computes* through pure kernels:
+
+* ``inputs`` / ``outputs``: :class:`Port` (name, SI unit, shape);
+* ``states``: continuous :class:`State` (name, unit, absolute-tolerance scale);
+* ``discrete_states`` and :meth:`Block.sample_time` for a block updated at sample hits;
+* ``feedthrough``: the inputs that reach an output in the same instant;
+* ``Params``: a frozen dataclass of :func:`param` fields, each declaring its unit;
+* ``noise``: names of standard-normal draws the update kernel receives (from a random stream
+  the engine derives from the run seed and the block's path).
+
+Kernels are plain functions (staticmethods) named ``output``, ``derivative`` and ``update``.
+Their arguments are bound **by name** once, at compile time: ``t``, state names, discrete
+state names, input names, numeric parameter names, ``noise`` names (update only) and a final
+``*args`` meaning "every remaining input, in port order". They return the outputs (resp.
+state derivatives, new discrete states) in declaration order: a tuple, or a bare value when
+there is exactly one. Kernels hold no objects, dicts or mutation, so generated flat code can
+call them and numba can compile them unchanged. The engine owns every state.
+
+The output kernel may read only feedthrough inputs: its signature *is* the check
+(``compile_model`` rejects an output kernel that names an input not declared feedthrough).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from rastflow.errors import RegistryError
+
+#: parameter kinds. ``float`` and ``array`` are numeric and reach kernels; the others are
+#: structural (they shape ports or pick kernels) and never reach a kernel.
+NUMERIC_KINDS = ("float", "array")
+STRUCTURAL_KINDS = ("choice", "int", "bool", "str", "path")
+
+
+@dataclass(frozen=True)
+class Port:
+    """A block input or output. ``unit`` is an SI unit string (``"N"``, ``"m^3/s"``, ``"1"``)."""
+
+    name: str
+    unit: str = "1"
+    shape: tuple[int, ...] = ()
+    doc: str = ""
+
+    @property
+    def size(self) -> int:
+        return math.prod(self.shape)
+
+
+@dataclass(frozen=True)
+class State:
+    """A continuous or discrete state; ``atol`` is its absolute-tolerance scale (same unit)."""
+
+    name: str
+    unit: str = "1"
+    shape: tuple[int, ...] = ()
+    atol: float | None = None
+    doc: str = ""
+
+    @property
+    def size(self) -> int:
+        return math.prod(self.shape)
+
+
+@dataclass(frozen=True)
+class SampleTime:
+    """Period and offset (s) of a discrete block's sample hits ``offset + k * period``."""
+
+    period: float
+    offset: float = 0.0
+
+
+def param(unit: str = "1", doc: str = "", default: Any = dataclasses.MISSING, *,
+          kind: str = "float", choices: tuple[str, ...] | None = None,
+          min: float | None = None, max: float | None = None,  # noqa: A002 - domain words
+          positive: bool = False, nonnegative: bool = False, shape: tuple[int, ...] | None = None):
+    """Declare a parameter field: its SI unit, meaning, default and validity.
+
+    ``kind`` is ``float`` (default), ``array`` (1-D float array, e.g. table data), or a
+    structural kind: ``choice`` (one of ``choices``), ``int``, ``bool``, ``str``, ``path``
+    (a file, resolved relative to the diagram that names it).
+    """
+    if kind not in NUMERIC_KINDS + STRUCTURAL_KINDS:
+        raise ValueError(f"unknown parameter kind {kind!r}")
+    if kind == "choice" and not choices:
+        raise ValueError("a choice parameter needs `choices`")
+    meta = {"unit": unit, "doc": doc, "kind": kind, "choices": choices, "min": min, "max": max,
+            "positive": positive, "nonnegative": nonnegative, "shape": shape}
+    if isinstance(default, (list, np.ndarray)):
+        value = tuple(default)
+        return dataclasses.field(default_factory=lambda: value, metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def param_meta(field: dataclasses.Field) -> dict[str, Any]:
+    meta = dict(field.metadata)
+    meta.setdefault("unit", "1")
+    meta.setdefault("doc", "")
+    meta.setdefault("kind", "float")
+    return meta
+
+
+@dataclass(frozen=True)
+class Params:
+    """Base of every block's parameter dataclass; validates declared constraints.
+
+    Subclasses add :func:`param` fields and may extend :meth:`validate` (raise ValueError
+    with a message naming the field).
+    """
+
+    def __post_init__(self) -> None:
+        for fld in dataclasses.fields(self):
+            meta = param_meta(fld)
+            value = getattr(self, fld.name)
+            kind = meta["kind"]
+            if kind == "float":
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ValueError(f"`{fld.name}` must be a number, not {value!r}")
+                value = float(value)
+                object.__setattr__(self, fld.name, value)
+                if not math.isfinite(value):
+                    raise ValueError(f"`{fld.name}` must be finite, not {value}")
+                _check_bounds(fld.name, value, meta)
+            elif kind == "array":
+                arr = np.asarray(value, dtype=float)
+                if arr.ndim != 1 or (meta.get("shape") and arr.shape != tuple(meta["shape"])):
+                    raise ValueError(f"`{fld.name}` must be a 1-D list of numbers")
+                if not np.all(np.isfinite(arr)):
+                    raise ValueError(f"`{fld.name}` must hold finite numbers")
+                for item in arr:
+                    _check_bounds(fld.name, float(item), meta)
+                arr.setflags(write=False)
+                object.__setattr__(self, fld.name, arr)
+            elif kind == "choice" and value not in meta["choices"]:
+                raise ValueError(f"`{fld.name}` must be one of {', '.join(meta['choices'])}, "
+                                 f"not {value!r}")
+            elif kind == "int" and (isinstance(value, bool) or not isinstance(value, int)):
+                raise ValueError(f"`{fld.name}` must be an integer, not {value!r}")
+            elif kind == "bool" and not isinstance(value, bool):
+                raise ValueError(f"`{fld.name}` must be true or false, not {value!r}")
+            elif kind in ("str", "path") and not isinstance(value, str):
+                raise ValueError(f"`{fld.name}` must be a string, not {value!r}")
+            if kind == "int":
+                _check_bounds(fld.name, value, meta)
+        self.validate()
+
+    def validate(self) -> None:
+        """Cross-field checks; override in subclasses."""
+
+    def __reduce__(self):
+        return (_rebuild_params, (type(self), {f.name: getattr(self, f.name)
+                                               for f in dataclasses.fields(self)}))
+
+
+def _rebuild_params(cls, values):
+    return cls(**values)
+
+
+def _check_bounds(name: str, value: float, meta: dict[str, Any]) -> None:
+    if meta.get("positive") and not value > 0:
+        raise ValueError(f"`{name}` must be positive, not {value:g}")
+    if meta.get("nonnegative") and not value >= 0:
+        raise ValueError(f"`{name}` must not be negative, not {value:g}")
+    if meta.get("min") is not None and value < meta["min"]:
+        raise ValueError(f"`{name}` must be at least {meta['min']:g}, not {value:g}")
+    if meta.get("max") is not None and value > meta["max"]:
+        raise ValueError(f"`{name}` must be at most {meta['max']:g}, not {value:g}")
+
+
+@dataclass(frozen=True)
+class NoParams(Params):
+    """For blocks without parameters."""
+
+
+class Block:
+    """Base class of every block. See the module docstring for the protocol.
+
+    Subclasses set the class attributes below; a block whose ports depend on its structural
+    parameters sets ``self.inputs`` etc. in ``__init__`` (after calling ``super().__init__``).
+    """
+
+    type_name: ClassVar[str] = ""
+    Params: ClassVar[type[Params]] = NoParams
+    inputs: tuple[Port, ...] = ()
+    outputs: tuple[Port, ...] = ()
+    states: tuple[State, ...] = ()
+    discrete_states: tuple[State, ...] = ()
+    feedthrough: tuple[str, ...] = ()
+    noise: tuple[str, ...] = ()
+
+    def __init__(self, params: Params | None = None):
+        self.params = params if params is not None else self.Params()
+
+    # -- declarations that may depend on parameters ------------------------------------
+    def sample_time(self) -> SampleTime | None:
+        """The sample time of a discrete block (default: ``period``/``offset`` parameters)."""
+        if not self.discrete_states and not hasattr(self.params, "period"):
+            return None
+        period = getattr(self.params, "period", None)
+        if period is None:
+            raise RegistryError(f"block type `{self.type_name}` has discrete states but no "
+                                f"`period` parameter; override sample_time()")
+        return SampleTime(float(period), float(getattr(self.params, "offset", 0.0)))
+
+    def initial(self) -> dict[str, Any]:
+        """Initial continuous and discrete state values (default zero); YAML ``initial:``
+        overrides them per state."""
+        return {}
+
+    def derived(self) -> dict[str, Any]:
+        """Extra numeric kernel arguments computed once from the parameters (e.g. a table
+        read from a file). Keys must not clash with other argument names."""
+        return {}
+
+    def breakpoints(self, t_end: float) -> list[float]:
+        """Times in [0, t_end] where this block's outputs are discontinuous in t (a step,
+        a table breakpoint); variable-step solvers stop on them."""
+        return []
+
+    def kernel(self, name: str) -> Callable | None:
+        """The kernel function ``name`` (``output``, ``derivative``, ``update``) or None."""
+        fn = getattr(type(self), name, None)
+        return fn if callable(fn) else None
+
+    def numeric_params(self) -> dict[str, Any]:
+        """Numeric parameters (floats and arrays) by name, plus :meth:`derived` values."""
+        out: dict[str, Any] = {}
+        for fld in dataclasses.fields(self.params):
+            if param_meta(fld)["kind"] in NUMERIC_KINDS:
+                out[fld.name] = getattr(self.params, fld.name)
+        out.update(self.derived())
+        return out
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.params!r})"
+
+
+@dataclass(frozen=True)
+class KernelSpec:
+    """A kernel with its arguments resolved to sources.
+
+    ``args`` is a tuple of ``(source, name)`` with source one of ``t``, ``state``,
+    ``dstate``, ``input``, ``param``, ``noise``; ``varargs`` lists the inputs passed through
+    a trailing ``*args``.
+    """
+
+    name: str
+    fn: Callable
+    args: tuple[tuple[str, str], ...]
+    varargs: tuple[str, ...] = ()
+
+
+def bind_kernel(block: Block, kernel_name: str) -> KernelSpec | None:
+    """Resolve a kernel's argument names against the block's declarations."""
+    fn = block.kernel(kernel_name)
+    if fn is None:
+        return None
+    sources: dict[str, str] = {"t": "t"}
+
+    def add(names, source):
+        for name in names:
+            if name in sources:
+                raise RegistryError(f"block type `{block.type_name}`: name `{name}` is used "
+                                    f"twice (as {sources[name]} and {source})")
+            sources[name] = source
+
+    add([s.name for s in block.states], "state")
+    add([s.name for s in block.discrete_states], "dstate")
+    add([p.name for p in block.inputs], "input")
+    add(block.numeric_params(), "param")
+    if kernel_name == "update":
+        add(block.noise, "noise")
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError) as exc:  # pragma: no cover - builtins
+        raise RegistryError(f"cannot inspect kernel `{kernel_name}` of `{block.type_name}`: "
+                            f"{exc}") from None
+    args: list[tuple[str, str]] = []
+    varargs: tuple[str, ...] = ()
+    for p in sig.parameters.values():
+        if p.kind is inspect.Parameter.VAR_POSITIONAL:
+            named = {a for _, a in args}
+            varargs = tuple(port.name for port in block.inputs if port.name not in named)
+            continue
+        if p.kind not in (inspect.Parameter.POSITIONAL_ONLY,
+                          inspect.Parameter.POSITIONAL_OR_KEYWORD):
+            raise RegistryError(f"kernel `{kernel_name}` of block type `{block.type_name}` "
+                                f"takes `{p.name}` by keyword; kernels take positional "
+                                f"arguments only")
+        if p.name not in sources:
+            import difflib
+
+            near = difflib.get_close_matches(p.name, sources, n=1)
+            hint = f"; did you mean `{near[0]}`?" if near else ""
+            raise RegistryError(f"kernel `{kernel_name}` of block type `{block.type_name}` "
+                                f"takes `{p.name}`, which is not a state, input or numeric "
+                                f"parameter of the block{hint}")
+        args.append((sources[p.name], p.name))
+    if kernel_name == "output":
+        reads = [a for s, a in args if s == "input"] + list(varargs)
+        for name in reads:
+            if name not in block.feedthrough:
+                raise RegistryError(f"output kernel of block type `{block.type_name}` reads "
+                                    f"input `{name}`, which is not declared in `feedthrough`")
+    return KernelSpec(kernel_name, fn, tuple(args), varargs)
+
+
+def check_block_class(cls: type[Block]) -> None:
+    """Static checks on a block class, run when it registers."""
+    if not cls.type_name:
+        raise RegistryError(f"block class {cls.__qualname__} has no `type_name`")
+    if not (isinstance(cls.Params, type) and issubclass(cls.Params, Params)
+            and dataclasses.is_dataclass(cls.Params)):
+        raise RegistryError(f"block type `{cls.type_name}`: `Params` must be a frozen "
+                            f"dataclass subclassing rastflow.Params")
+    for fld in dataclasses.fields(cls.Params):
+        meta = fld.metadata
+        if "unit" not in meta or not meta.get("doc"):
+            raise RegistryError(f"block type `{cls.type_name}`: parameter `{fld.name}` must be "
+                                f"declared with param(unit, doc)")

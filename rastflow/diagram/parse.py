@@ -1,0 +1,625 @@
+"""YAML diagram files -> :class:`DiagramSpec`.
+
+The format is documented in ``docs/diagram-format.md``. This module reads the main file,
+its params files and subsystem files, substitutes ``$parameter`` references, applies
+overrides (subsystem entries, scenario ``set:``, ``--set``) and flattens subsystems into
+block paths (``primary/pump``). It converts only simulation settings to SI; block
+parameters stay as written until compile time, where each field's unit is known.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import os
+import re
+from dataclasses import dataclass
+from typing import Any
+
+from rastflow.diagram.spec import BlockSpec, Connection, DiagramSpec, ParameterSpec, Value
+from rastflow.diagram.yamlio import LocDict, LocList, load_yaml_file, load_yaml_text
+from rastflow.errors import DiagramError, Location, UnitError
+
+_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_REF = re.compile(r"^\$([A-Za-z_][A-Za-z0-9_]*)$")
+
+TOP_KEYS = {"version", "name", "description", "params", "parameters", "blocks", "subsystems",
+            "connections", "ports", "aliases", "simulation"}
+BLOCK_KEYS = {"id", "type", "params", "initial", "doc"}
+SUBSYSTEM_KEYS = {"id", "file", "parameters", "params", "doc"}
+CONNECTION_KEYS = {"from", "to"}
+PARAMS_FILE_KEYS = {"version", "description", "parameters", "blocks"}
+PARAMETER_KEYS = {"value", "source", "chosen", "calibrated", "doc", "unit"}
+SCENARIO_KEYS = {"version", "name", "description", "set", "simulation", "metric"}
+
+#: simulation keys -> (kind, SI unit). Kinds: time, float, int, str, rate, list.
+SIMULATION_KEYS: dict[str, tuple[str, str]] = {
+    "t_end": ("time", "s"),
+    "dt": ("time", "s"),
+    "solver": ("str", ""),
+    "rtol": ("float", "1"),
+    "atol": ("float", "1"),
+    "max_step": ("time", "s"),
+    "min_step": ("time", "s"),
+    "seed": ("int", ""),
+    "backend": ("str", ""),
+    "log": ("log", ""),
+}
+LOG_KEYS = {"rate": ("rate", "Hz"), "signals": ("list", "")}
+SIMULATION_DEFAULTS: dict[str, Any] = {
+    "t_end": 10.0, "solver": "rk4", "dt": 1e-3, "rtol": 1e-6, "atol": 1e-9, "seed": 0,
+    "backend": "auto", "log_rate": None, "log_signals": None,
+}
+
+COMMAND_LINE = "command line"
+
+
+@dataclass(frozen=True)
+class Override:
+    """A ``target = value`` override; ``target`` split on dots (and ``/``)."""
+
+    target: tuple[str, ...]
+    value: Value
+    text: str
+
+
+def parse_override(text: str, source: str = COMMAND_LINE) -> Override:
+    """Parse ``NAME=value`` as given to ``--set`` (the value is read as a YAML scalar)."""
+    loc = Location(f"{source} (--set {text})")
+    if "=" not in text:
+        raise DiagramError(f"override `{text}` must look like NAME=value", loc)
+    target, _, raw = text.partition("=")
+    target = target.strip()
+    parts = tuple(p for p in re.split(r"[./]", target) if p)
+    if not parts or not all(_ID.match(p) for p in parts):
+        raise DiagramError(f"override target `{target}` must be NAME, block.param, "
+                           f"sub.block.param or simulation.key", loc)
+    value = load_yaml_text(raw, loc.file) if raw.strip() else ""
+    return Override(parts, Value(value, loc), text)
+
+
+def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
+                 scenario: str | None = None) -> DiagramSpec:
+    """Read ``path`` (and what it includes), apply ``scenario`` and ``--set`` ``overrides``."""
+    path = os.fspath(path)
+    files: dict[str, bytes] = {}
+    root_dir = os.path.dirname(os.path.abspath(path))
+    ctx = _Context(files=files, root_dir=root_dir)
+    doc = ctx.read(path, kind="diagram")
+    ovs: list[Override] = []
+    metric: dict[str, Any] = {}
+    if scenario is not None:
+        scen = ctx.read(scenario, kind="scenario")
+        _check_keys(scen, SCENARIO_KEYS, "scenario")
+        for key, raw in (scen.get("set") or {}).items():
+            loc = scen["set"].loc_of(key)
+            parts = tuple(p for p in re.split(r"[./]", str(key)) if p)
+            ovs.append(Override(parts, Value(raw, loc), f"{key}={raw}"))
+        sim = scen.get("simulation") or {}
+        if not isinstance(sim, dict):
+            raise DiagramError("`simulation` must be a mapping", scen.loc_of("simulation"))
+        for key, raw in _flatten_mapping(sim):
+            ovs.append(Override(("simulation",) + key, Value(raw, _deep_loc(sim, key)),
+                                f"simulation.{'.'.join(key)}={raw}"))
+        metric = dict(scen.get("metric") or {})
+    cli = [parse_override(text) for text in overrides]
+    ovs.extend(cli)
+    sim_overrides = [o for o in ovs if o.target[0] == "simulation"]
+    other = [o for o in ovs if o.target[0] != "simulation"]
+    flat = _Flattener(ctx).flatten(doc, path, prefix="", overrides=other, stack=(path,))
+    simulation, sim_locs = _simulation(doc, sim_overrides)
+    top_params = tuple(ParameterSpec(name, value, value.note)
+                       for name, value in flat.parameters.items())
+    return DiagramSpec(
+        path=path,
+        name=str(doc.get("name") or os.path.splitext(os.path.basename(path))[0]),
+        blocks=tuple(flat.blocks),
+        connections=tuple(flat.connections),
+        simulation=simulation,
+        simulation_locs=sim_locs,
+        parameters=top_params,
+        aliases=flat.aliases,
+        files=files,
+        overrides=tuple(overrides),
+        scenario=scenario,
+        metric=metric,
+        description=str(doc.get("description") or ""),
+    )
+
+
+def diagram_hash(spec: DiagramSpec) -> str:
+    """SHA-256 over every input file and override: same hash, same run."""
+    h = hashlib.sha256()
+    for name in sorted(spec.files):
+        h.update(name.encode())
+        h.update(b"\0")
+        h.update(spec.files[name])
+        h.update(b"\0")
+    for text in spec.overrides:
+        h.update(text.encode())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+# -- internals --------------------------------------------------------------------------
+
+
+@dataclass
+class _Context:
+    files: dict[str, bytes]
+    root_dir: str
+
+    def key(self, path: str) -> str:
+        full = os.path.abspath(path)
+        try:
+            rel = os.path.relpath(full, self.root_dir)
+        except ValueError:  # pragma: no cover - other drive on Windows
+            return full
+        return rel if not rel.startswith("..") else full
+
+    def read(self, path: str, kind: str) -> LocDict:
+        doc, text = load_yaml_file(path)
+        self.files[self.key(path)] = text.encode("utf-8")
+        if not isinstance(doc, LocDict):
+            raise DiagramError(f"a {kind} file must be a YAML mapping", Location(path, 1, 1))
+        version = doc.get("version", None)
+        if version is None:
+            raise DiagramError(f"the {kind} file has no `version: 1` key", Location(path, 1, 1))
+        if version != 1:
+            raise DiagramError(f"unsupported version {version!r}; this rastflow reads version 1",
+                               doc.loc_of("version"), key="version")
+        return doc
+
+
+@dataclass
+class _Flat:
+    blocks: list[BlockSpec]
+    connections: list[Connection]
+    parameters: dict[str, Value]
+    inputs: dict[str, list[str]]
+    outputs: dict[str, str]
+    aliases: dict[str, str]
+
+
+def _check_keys(mapping: LocDict, allowed: set[str], what: str) -> None:
+    for key in mapping:
+        if key not in allowed:
+            near = difflib.get_close_matches(str(key), allowed, n=1)
+            hint = f"; did you mean `{near[0]}`?" if near else \
+                f"; allowed: {', '.join(sorted(allowed))}"
+            raise DiagramError(f"unknown key `{key}` in {what}{hint}",
+                               mapping.key_locs.get(key, mapping.loc), key=str(key))
+
+
+def _need_mapping(value: Any, loc: Location, what: str) -> LocDict:
+    if value is None:
+        empty = LocDict()
+        empty.loc, empty.key_locs, empty.value_locs = loc, {}, {}
+        return empty
+    if not isinstance(value, LocDict):
+        raise DiagramError(f"{what} must be a mapping", loc)
+    return value
+
+
+def _need_list(value: Any, loc: Location, what: str) -> LocList:
+    if value is None:
+        empty = LocList()
+        empty.loc, empty.item_locs = loc, []
+        return empty
+    if not isinstance(value, LocList):
+        raise DiagramError(f"{what} must be a list", loc)
+    return value
+
+
+def _parameter_value(raw: Any, loc: Location, name: str) -> Value:
+    """A parameter entry: a plain value or ``{value:, source:|chosen:|calibrated:, doc:}``."""
+    if isinstance(raw, LocDict):
+        _check_keys(raw, PARAMETER_KEYS, f"parameter `{name}`")
+        if "value" not in raw:
+            raise DiagramError(f"parameter `{name}` has no `value`", raw.loc, key=name)
+        notes = [f"{k}: {raw[k]}" for k in ("source", "chosen", "calibrated") if k in raw]
+        if "doc" in raw:
+            notes.append(str(raw["doc"]))
+        return Value(raw["value"], raw.loc_of("value"), note="; ".join(notes))
+    return Value(raw, loc)
+
+
+class _Flattener:
+    def __init__(self, ctx: _Context):
+        self.ctx = ctx
+
+    def flatten(self, doc: LocDict, path: str, prefix: str, overrides: list[Override],
+                stack: tuple[str, ...]) -> _Flat:
+        _check_keys(doc, TOP_KEYS, "diagram")
+        base_dir = os.path.dirname(path)
+        parameters, file_block_params = self._parameters(doc, base_dir)
+        blocks_raw = _need_list(doc.get("blocks"), doc.loc_of("blocks"), "`blocks`")
+        subs_raw = _need_list(doc.get("subsystems"), doc.loc_of("subsystems"), "`subsystems`")
+
+        block_entries: dict[str, LocDict] = {}
+        sub_entries: dict[str, LocDict] = {}
+        for i, entry in enumerate(blocks_raw):
+            entry = _need_mapping(entry, blocks_raw.loc_of(i), "a block entry")
+            _check_keys(entry, BLOCK_KEYS, "block entry")
+            bid = self._id(entry, "block")
+            if bid in block_entries:
+                raise DiagramError(f"block id `{bid}` is used twice (first at line "
+                                   f"{block_entries[bid].loc.line})", entry.loc_of("id"),
+                                   key=bid)
+            block_entries[bid] = entry
+        for i, entry in enumerate(subs_raw):
+            entry = _need_mapping(entry, subs_raw.loc_of(i), "a subsystem entry")
+            _check_keys(entry, SUBSYSTEM_KEYS, "subsystem entry")
+            sid = self._id(entry, "subsystem")
+            if sid in block_entries or sid in sub_entries:
+                raise DiagramError(f"id `{sid}` is used twice", entry.loc_of("id"), key=sid)
+            sub_entries[sid] = entry
+
+        # Sort overrides: this scope's parameters, block params, subsystem pass-downs.
+        param_over: dict[str, Value] = {}
+        block_over: dict[str, dict[str, Value]] = {}
+        sub_over: dict[str, list[Override]] = {sid: [] for sid in sub_entries}
+        for ov in overrides:
+            head = ov.target[0]
+            if len(ov.target) == 1:
+                if head not in parameters:
+                    near = difflib.get_close_matches(head, parameters, n=1)
+                    hint = f"; did you mean `{near[0]}`?" if near else ""
+                    scope = f" of subsystem `{prefix.rstrip('/')}`" if prefix else ""
+                    raise DiagramError(f"unknown diagram parameter `{head}`{scope} in override "
+                                       f"`{ov.text}`{hint}", ov.value.loc, key=head)
+                param_over[head] = ov.value
+            elif head in block_entries and len(ov.target) == 2:
+                block_over.setdefault(head, {})[ov.target[1]] = ov.value
+            elif head in sub_entries:
+                sub_over[head].append(Override(ov.target[1:], ov.value, ov.text))
+            else:
+                known = list(block_entries) + list(sub_entries) + list(parameters)
+                near = difflib.get_close_matches(head, known, n=1)
+                hint = f"; did you mean `{near[0]}`?" if near else ""
+                raise DiagramError(f"override `{ov.text}` names no parameter, block or "
+                                   f"subsystem `{head}`{hint}", ov.value.loc, key=head)
+
+        for name, value in param_over.items():
+            parameters[name] = Value(value.raw, value.loc, note=parameters[name].note)
+        parameters = self._resolve_parameters(parameters)
+
+        flat = _Flat([], [], parameters, {}, {}, {})
+        for bid, entry in block_entries.items():
+            flat.blocks.append(self._block(entry, bid, prefix, parameters,
+                                           file_block_params.get(bid, {}),
+                                           block_over.get(bid, {})))
+        sub_ports: dict[str, _Flat] = {}
+        for sid, entry in sub_entries.items():
+            sub_flat = self._subsystem(entry, sid, base_dir, prefix, parameters,
+                                       sub_over[sid], stack)
+            sub_ports[sid] = sub_flat
+            flat.blocks.extend(sub_flat.blocks)
+            flat.connections.extend(sub_flat.connections)
+
+        endpoints = _Endpoints(prefix, block_entries, sub_ports)
+        conns = _need_list(doc.get("connections"), doc.loc_of("connections"), "`connections`")
+        for i, entry in enumerate(conns):
+            entry = _need_mapping(entry, conns.loc_of(i), "a connection")
+            _check_keys(entry, CONNECTION_KEYS, "connection")
+            for key in ("from", "to"):
+                if key not in entry:
+                    raise DiagramError(f"connection has no `{key}`", entry.loc, key=key)
+            srcs = endpoints.output(entry["from"], entry.loc_of("from"))
+            targets = entry["to"]
+            targets = targets if isinstance(targets, LocList) else [targets]
+            for j, target in enumerate(targets):
+                tloc = targets.loc_of(j) if isinstance(targets, LocList) else entry.loc_of("to")
+                for dst in endpoints.inputs(target, tloc):
+                    flat.connections.append(Connection(srcs, dst, tloc))
+
+        ports = _need_mapping(doc.get("ports"), doc.loc_of("ports"), "`ports`")
+        _check_keys(ports, {"inputs", "outputs"}, "`ports`")
+        ins = _need_mapping(ports.get("inputs"), ports.loc_of("inputs"), "`ports.inputs`")
+        for name, target in ins.items():
+            self._port_name(name, ins.key_locs[name])
+            targets = target if isinstance(target, LocList) else [target]
+            flat.inputs[name] = []
+            for j, tgt in enumerate(targets):
+                tloc = targets.loc_of(j) if isinstance(targets, LocList) else ins.loc_of(name)
+                flat.inputs[name].extend(endpoints.inputs(tgt, tloc))
+        outs = _need_mapping(ports.get("outputs"), ports.loc_of("outputs"), "`ports.outputs`")
+        for name, src in outs.items():
+            self._port_name(name, outs.key_locs[name])
+            flat.outputs[name] = endpoints.output(src, outs.loc_of(name))
+        aliases = _need_mapping(doc.get("aliases"), doc.loc_of("aliases"), "`aliases`")
+        for name, src in aliases.items():
+            self._port_name(name, aliases.key_locs[name])
+            flat.aliases[name] = endpoints.output(src, aliases.loc_of(name))
+        return flat
+
+    # -- pieces ------------------------------------------------------------------------
+    def _id(self, entry: LocDict, what: str) -> str:
+        if "id" not in entry:
+            raise DiagramError(f"{what} entry has no `id`", entry.loc, key="id")
+        bid = entry["id"]
+        if not isinstance(bid, str) or not _ID.match(bid):
+            raise DiagramError(f"{what} id {bid!r} must be a name of letters, digits and `_`",
+                               entry.loc_of("id"), key="id")
+        return bid
+
+    def _port_name(self, name: Any, loc: Location) -> None:
+        if not isinstance(name, str) or not _ID.match(name):
+            raise DiagramError(f"port name {name!r} must be a name of letters, digits and `_`",
+                               loc)
+
+    def _parameters(self, doc: LocDict, base_dir: str
+                    ) -> tuple[dict[str, Value], dict[str, dict[str, Value]]]:
+        """Diagram parameters (params files, then inline) and params-file block values."""
+        parameters: dict[str, Value] = {}
+        block_params: dict[str, dict[str, Value]] = {}
+        files = doc.get("params")
+        if files is not None:
+            files = files if isinstance(files, LocList) else [files]
+            for j, fname in enumerate(files):
+                floc = files.loc_of(j) if isinstance(files, LocList) else doc.loc_of("params")
+                if not isinstance(fname, str):
+                    raise DiagramError("`params` lists file names", floc, key="params")
+                fpath = os.path.join(base_dir, fname)
+                if not os.path.exists(fpath):
+                    raise DiagramError(f"params file `{fname}` not found", floc, key="params")
+                pdoc = self.ctx.read(fpath, kind="params")
+                _check_keys(pdoc, PARAMS_FILE_KEYS, "params file")
+                pmap = _need_mapping(pdoc.get("parameters"), pdoc.loc_of("parameters"),
+                                     "`parameters`")
+                for name, raw in pmap.items():
+                    if name in parameters:
+                        raise DiagramError(f"parameter `{name}` is defined twice (also at "
+                                           f"{parameters[name].loc})", pmap.key_locs[name],
+                                           key=name)
+                    parameters[name] = _parameter_value(raw, pmap.loc_of(name), name)
+                bmap = _need_mapping(pdoc.get("blocks"), pdoc.loc_of("blocks"), "`blocks`")
+                for bid, values in bmap.items():
+                    values = _need_mapping(values, bmap.loc_of(bid), f"`blocks.{bid}`")
+                    for pname, raw in values.items():
+                        block_params.setdefault(bid, {})[pname] = \
+                            _parameter_value(raw, values.loc_of(pname), f"{bid}.{pname}")
+        inline = _need_mapping(doc.get("parameters"), doc.loc_of("parameters"), "`parameters`")
+        for name, raw in inline.items():
+            if not isinstance(name, str) or not _ID.match(name):
+                raise DiagramError(f"parameter name {name!r} must be a name of letters, "
+                                   f"digits and `_`", inline.key_locs[name])
+            if name in parameters:
+                raise DiagramError(f"parameter `{name}` is defined twice (also at "
+                                   f"{parameters[name].loc})", inline.key_locs[name], key=name)
+            parameters[name] = _parameter_value(raw, inline.loc_of(name), name)
+        return parameters, block_params
+
+    def _resolve_parameters(self, parameters: dict[str, Value]) -> dict[str, Value]:
+        resolved: dict[str, Value] = {}
+
+        def resolve(name: str, chain: tuple[str, ...]) -> Value:
+            if name in resolved:
+                return resolved[name]
+            value = parameters[name]
+            ref = _REF.match(value.raw) if isinstance(value.raw, str) else None
+            if ref:
+                target = ref.group(1)
+                if target in chain or target == name:
+                    raise DiagramError(f"parameter `{name}` refers to itself through "
+                                       f"{' -> '.join(chain + (target,))}", value.loc, key=name)
+                if target not in parameters:
+                    raise self._unknown_ref(target, parameters, value.loc)
+                inner = resolve(target, chain + (name,))
+                value = Value(inner.raw, inner.loc, used_at=value.loc, note=value.note or
+                              inner.note, via=f"${target}")
+            resolved[name] = value
+            return value
+
+        for name in parameters:
+            resolve(name, (name,))
+        return resolved
+
+    def _unknown_ref(self, name: str, parameters: dict[str, Value], loc: Location):
+        near = difflib.get_close_matches(name, parameters, n=1)
+        hint = f"; did you mean `${near[0]}`?" if near else ""
+        return DiagramError(f"unknown parameter `${name}`{hint}", loc, key=name)
+
+    def _value(self, raw: Any, loc: Location, parameters: dict[str, Value]) -> Value:
+        if isinstance(raw, str):
+            ref = _REF.match(raw)
+            if ref:
+                name = ref.group(1)
+                if name not in parameters:
+                    raise self._unknown_ref(name, parameters, loc)
+                target = parameters[name]
+                return Value(target.raw, target.loc, used_at=loc, note=target.note,
+                             via=f"${name}")
+            if "$" in raw:
+                raise DiagramError(f"{raw!r}: a parameter reference must be the whole value, "
+                                   f"like `$tension_set`", loc)
+        if isinstance(raw, (LocDict, dict)):
+            raise DiagramError("a parameter value must be a number, string or list", loc)
+        if isinstance(raw, LocList):
+            return Value([self._value(item, raw.loc_of(i), parameters).raw
+                          for i, item in enumerate(raw)], loc)
+        return Value(raw, loc)
+
+    def _block(self, entry: LocDict, bid: str, prefix: str, parameters: dict[str, Value],
+               file_params: dict[str, Value], overrides: dict[str, Value]) -> BlockSpec:
+        if "type" not in entry:
+            raise DiagramError(f"block `{bid}` has no `type`", entry.loc, key="type")
+        btype = entry["type"]
+        if not isinstance(btype, str):
+            raise DiagramError(f"block `{bid}`: `type` must be a string", entry.loc_of("type"))
+        params: dict[str, Value] = {}
+        for name, value in file_params.items():
+            params[name] = self._value(value.raw, value.loc, parameters)
+            if value.note:
+                params[name] = Value(params[name].raw, params[name].loc, params[name].used_at,
+                                     value.note, params[name].via)
+        raw_params = _need_mapping(entry.get("params"), entry.loc_of("params"),
+                                   f"`params` of block `{bid}`")
+        for name, raw in raw_params.items():
+            params[str(name)] = self._value(raw, raw_params.loc_of(name), parameters)
+        for name, value in overrides.items():
+            params[name] = self._value(value.raw, value.loc, parameters)
+        initial: dict[str, Value] = {}
+        raw_init = _need_mapping(entry.get("initial"), entry.loc_of("initial"),
+                                 f"`initial` of block `{bid}`")
+        for name, raw in raw_init.items():
+            initial[str(name)] = self._value(raw, raw_init.loc_of(name), parameters)
+        return BlockSpec(path=prefix + bid, type=btype, params=params, initial=initial,
+                         loc=entry.loc, type_loc=entry.loc_of("type"))
+
+    def _subsystem(self, entry: LocDict, sid: str, base_dir: str, prefix: str,
+                   parameters: dict[str, Value], overrides: list[Override],
+                   stack: tuple[str, ...]) -> _Flat:
+        if "file" not in entry or not isinstance(entry["file"], str):
+            raise DiagramError(f"subsystem `{sid}` needs `file: path.yaml`", entry.loc,
+                               key="file")
+        fpath = os.path.normpath(os.path.join(base_dir, entry["file"]))
+        if not os.path.exists(fpath):
+            raise DiagramError(f"subsystem file `{entry['file']}` not found",
+                               entry.loc_of("file"), key="file")
+        if os.path.abspath(fpath) in map(os.path.abspath, stack):
+            raise DiagramError(f"subsystem `{sid}` includes itself ({' -> '.join(stack)})",
+                               entry.loc_of("file"), key="file")
+        sub_doc = self.ctx.read(fpath, kind="subsystem")
+        entry_overrides: list[Override] = []
+        pmap = _need_mapping(entry.get("parameters"), entry.loc_of("parameters"),
+                             f"`parameters` of subsystem `{sid}`")
+        for name, raw in pmap.items():
+            value = self._value(raw, pmap.loc_of(name), parameters)
+            entry_overrides.append(Override((str(name),), value, f"{sid}.{name}"))
+        bmap = _need_mapping(entry.get("params"), entry.loc_of("params"),
+                             f"`params` of subsystem `{sid}`")
+        for name, raw in bmap.items():
+            parts = tuple(p for p in re.split(r"[./]", str(name)) if p)
+            if len(parts) < 2:
+                raise DiagramError(f"subsystem `{sid}`: `params` keys are block.param "
+                                   f"(use `parameters` for diagram parameters)",
+                                   bmap.key_locs[name], key=str(name))
+            value = self._value(raw, bmap.loc_of(name), parameters)
+            entry_overrides.append(Override(parts, value, f"{sid}.{name}"))
+        return self.flatten(sub_doc, fpath, prefix + sid + "/", entry_overrides + overrides,
+                            stack + (fpath,))
+
+
+class _Endpoints:
+    """Resolves ``block.port`` / ``sub.port`` text in one scope to flat ``path.port``."""
+
+    def __init__(self, prefix: str, blocks: dict[str, Any], subs: dict[str, _Flat]):
+        self.prefix = prefix
+        self.blocks = blocks
+        self.subs = subs
+
+    def _split(self, text: Any, loc: Location) -> tuple[str, str]:
+        if not isinstance(text, str) or text.count(".") != 1:
+            raise DiagramError(f"endpoint {text!r} must look like block.port", loc)
+        owner, port = text.split(".")
+        if owner not in self.blocks and owner not in self.subs:
+            near = difflib.get_close_matches(owner, list(self.blocks) + list(self.subs), n=1)
+            hint = f"; did you mean `{near[0]}`?" if near else ""
+            raise DiagramError(f"no block or subsystem `{owner}` (in `{text}`){hint}", loc,
+                               key=owner)
+        return owner, port
+
+    def output(self, text: Any, loc: Location) -> str:
+        owner, port = self._split(text, loc)
+        if owner in self.subs:
+            outs = self.subs[owner].outputs
+            if port not in outs:
+                raise _sub_port_error(owner, port, outs, "output", loc)
+            return outs[port]
+        return f"{self.prefix}{owner}.{port}"
+
+    def inputs(self, text: Any, loc: Location) -> list[str]:
+        owner, port = self._split(text, loc)
+        if owner in self.subs:
+            ins = self.subs[owner].inputs
+            if port not in ins:
+                raise _sub_port_error(owner, port, ins, "input", loc)
+            return list(ins[port])
+        return [f"{self.prefix}{owner}.{port}"]
+
+
+def _sub_port_error(owner: str, port: str, known, kind: str, loc: Location) -> DiagramError:
+    near = difflib.get_close_matches(port, known, n=1)
+    hint = f"; did you mean `{near[0]}`?" if near else \
+        (f"; it exposes {', '.join(known)}" if known else "; it exposes none")
+    return DiagramError(f"subsystem `{owner}` exposes no {kind} `{port}`{hint}", loc, key=port)
+
+
+def _flatten_mapping(mapping: dict, prefix: tuple[str, ...] = ()):
+    for key, value in mapping.items():
+        if isinstance(value, dict) and key == "log":
+            yield from _flatten_mapping(value, prefix + (str(key),))
+        else:
+            yield prefix + (str(key),), value
+
+
+def _deep_loc(mapping: LocDict, key: tuple[str, ...]) -> Location:
+    node = mapping
+    for part in key[:-1]:
+        node = node[part]
+    return node.loc_of(key[-1]) if isinstance(node, LocDict) else mapping.loc
+
+
+def _simulation(doc: LocDict, overrides: list[Override]) -> tuple[dict[str, Any],
+                                                                   dict[str, Location]]:
+    from rastflow.units import to_si
+
+    sim = _need_mapping(doc.get("simulation"), doc.loc_of("simulation"), "`simulation`")
+    _check_keys(sim, set(SIMULATION_KEYS), "`simulation`")
+    entries: list[tuple[tuple[str, ...], Any, Location]] = []
+    for key, raw in sim.items():
+        if key == "log":
+            log = _need_mapping(raw, sim.loc_of("log"), "`simulation.log`")
+            _check_keys(log, set(LOG_KEYS), "`simulation.log`")
+            for lkey, lraw in log.items():
+                entries.append((("log", lkey), lraw, log.loc_of(lkey)))
+        else:
+            entries.append(((key,), raw, sim.loc_of(key)))
+    for ov in overrides:
+        key = ov.target[1:]
+        if not key or (key[0] not in SIMULATION_KEYS) or (key[0] == "log" and (
+                len(key) != 2 or key[1] not in LOG_KEYS)) or (key[0] != "log" and len(key) != 1):
+            allowed = sorted(set(SIMULATION_KEYS) - {"log"}) + [f"log.{k}" for k in LOG_KEYS]
+            raise DiagramError(f"unknown simulation setting `{'.'.join(key)}` in override "
+                               f"`{ov.text}`; known: {', '.join(allowed)}", ov.value.loc)
+        entries.append((key, ov.value.raw, ov.value.loc))
+
+    out = dict(SIMULATION_DEFAULTS)
+    locs: dict[str, Location] = {}
+    for key, raw, loc in entries:
+        if key[0] == "log":
+            kind, unit = LOG_KEYS[key[1]]
+            name = f"log_{key[1]}"
+        else:
+            kind, unit = SIMULATION_KEYS[key[0]]
+            name = key[0]
+        what = f"simulation.{'.'.join(key)}"
+        try:
+            if kind in ("time", "float", "rate"):
+                value: Any = to_si(raw, unit, what=what)
+                if not value > 0:
+                    raise DiagramError(f"{what} must be positive, not {raw!r}", loc, key=name)
+            elif kind == "int":
+                if isinstance(raw, bool) or not isinstance(raw, int) or raw < 0:
+                    raise DiagramError(f"{what} must be a non-negative integer, not {raw!r}",
+                                       loc, key=name)
+                value = raw
+            elif kind == "str":
+                if not isinstance(raw, str):
+                    raise DiagramError(f"{what} must be a name, not {raw!r}", loc, key=name)
+                value = raw
+            else:  # list of signals
+                if isinstance(raw, str):
+                    raw = [s.strip() for s in raw.split(",") if s.strip()]
+                if not isinstance(raw, list) or not all(isinstance(s, str) for s in raw):
+                    raise DiagramError(f"{what} must be a list of block.port names", loc,
+                                       key=name)
+                value = tuple(raw)
+        except UnitError as exc:
+            raise DiagramError(exc.message, loc, key=name) from None
+        out[name] = value
+        locs[name] = loc
+    if out["t_end"] < 0:
+        raise DiagramError("simulation.t_end must not be negative", locs.get("t_end"))
+    return out, locs

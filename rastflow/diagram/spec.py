@@ -1,0 +1,81 @@
+"""Plain frozen data describing a flattened diagram, with source locations kept.
+
+This is the output of :func:`rastflow.diagram.load_diagram` and the input of
+:func:`rastflow.compile.compile_model`. Subsystems are already flattened (block paths like
+``primary/pump``), ``$parameter`` references already substituted, overrides applied. Values
+are still *as written* (``"850 lbf"``): units are converted at compile time, against the
+unit each block field declares.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from rastflow.errors import Location
+
+
+@dataclass(frozen=True)
+class Value:
+    """A raw value, where it was written, and where it was used (for ``$name`` references)."""
+
+    raw: Any
+    loc: Location
+    used_at: Location | None = None
+    note: str = ""
+    via: str = ""
+
+    @property
+    def where(self) -> Location:
+        """The location to blame: the use site for direct values, the definition otherwise."""
+        return self.loc
+
+
+@dataclass(frozen=True)
+class BlockSpec:
+    path: str
+    type: str
+    params: dict[str, Value]
+    initial: dict[str, Value]
+    loc: Location
+    type_loc: Location
+
+
+@dataclass(frozen=True)
+class Connection:
+    src: str          # "block/path.port"
+    dst: str
+    loc: Location
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """A named diagram parameter (top level), for reports and ``rastflow check``."""
+
+    name: str
+    value: Value
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class DiagramSpec:
+    """A whole diagram, flattened.
+
+    ``files`` holds the bytes of every file read (diagram, subsystems, params files,
+    scenario), keyed by path relative to the main diagram's folder when possible;
+    ``overrides`` the ``--set`` strings as given.
+    """
+
+    path: str
+    name: str
+    blocks: tuple[BlockSpec, ...]
+    connections: tuple[Connection, ...]
+    simulation: dict[str, Any]
+    simulation_locs: dict[str, Location]
+    parameters: tuple[ParameterSpec, ...] = ()
+    aliases: dict[str, str] = field(default_factory=dict)
+    files: dict[str, bytes] = field(default_factory=dict)
+    overrides: tuple[str, ...] = ()
+    scenario: str | None = None
+    metric: dict[str, Any] = field(default_factory=dict)
+    description: str = ""

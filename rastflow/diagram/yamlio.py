@@ -1,0 +1,147 @@
+"""Reading YAML with source locations and without YAML 1.1's traps.
+
+* Scalars resolve by the YAML 1.2 core schema: ``1e-3`` is a float (PyYAML's 1.1 rules make
+  it a string), only ``true``/``false`` are booleans (``on``, ``no``, ``y`` stay strings),
+  ``010`` is ten, dates stay strings, ``1:30`` is a string.
+* Duplicate keys in a mapping are an error naming both lines.
+* Mappings come back as :class:`LocDict` and sequences as :class:`LocList`, which remember
+  the file, line and column of themselves and of every key/item, so later stages can point
+  at the offending text.
+"""
+
+from __future__ import annotations
+
+import re
+
+import yaml
+
+from rastflow.errors import DiagramError, Location
+
+
+class LocDict(dict):
+    """A dict that remembers where it and each of its keys were written."""
+
+    loc: Location
+    key_locs: dict
+    value_locs: dict
+
+    def loc_of(self, key) -> Location:
+        """Location of ``key``'s value (falls back to the key, then the mapping)."""
+        return self.value_locs.get(key) or self.key_locs.get(key) or self.loc
+
+
+class LocList(list):
+    """A list that remembers where it and each item were written."""
+
+    loc: Location
+    item_locs: list
+
+    def loc_of(self, index: int) -> Location:
+        return self.item_locs[index] if index < len(self.item_locs) else self.loc
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader with YAML 1.2 core scalar resolution, locations and duplicate-key checks."""
+
+
+_Loader.yaml_implicit_resolvers = {}
+_RESOLVERS = [
+    ("tag:yaml.org,2002:bool", r"^(?:true|True|TRUE|false|False|FALSE)$", "tTfF"),
+    ("tag:yaml.org,2002:int", r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$",
+     "-+0123456789"),
+    ("tag:yaml.org,2002:float",
+     r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+     r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$",
+     "-+.0123456789"),
+    ("tag:yaml.org,2002:null", r"^(?:~|null|Null|NULL|)$", ["~", "n", "N", ""]),
+]
+for _tag, _pattern, _first in _RESOLVERS:
+    _Loader.add_implicit_resolver(_tag, re.compile(_pattern), list(_first))
+
+
+def _construct_int(loader, node):
+    text = loader.construct_scalar(node)
+    if text.startswith("0x"):
+        return int(text, 16)
+    if text.startswith("0o"):
+        return int(text[2:], 8)
+    return int(text, 10)
+
+
+def _construct_float(loader, node):
+    text = loader.construct_scalar(node).lower()
+    if text.endswith(".inf"):
+        return float("-inf") if text.startswith("-") else float("inf")
+    if text == ".nan":
+        return float("nan")
+    return float(text)
+
+
+def _loc(loader, node) -> Location:
+    mark = node.start_mark
+    return Location(loader.filename, mark.line + 1, mark.column + 1)
+
+
+def _construct_mapping(loader, node):
+    loader.flatten_mapping(node)
+    out = LocDict()
+    out.loc = _loc(loader, node)
+    out.key_locs = {}
+    out.value_locs = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            hash(key)
+        except TypeError:
+            raise DiagramError("a mapping key must be a plain value",
+                               _loc(loader, key_node)) from None
+        if key in out:
+            first = out.key_locs[key]
+            raise DiagramError(f"duplicate key `{key}` (first given at line {first.line})",
+                               _loc(loader, key_node), key=str(key))
+        out[key] = loader.construct_object(value_node, deep=True)
+        out.key_locs[key] = _loc(loader, key_node)
+        out.value_locs[key] = _loc(loader, value_node)
+    return out
+
+
+def _construct_sequence(loader, node):
+    out = LocList(loader.construct_object(child, deep=True) for child in node.value)
+    out.loc = _loc(loader, node)
+    out.item_locs = [_loc(loader, child) for child in node.value]
+    return out
+
+
+_Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+_Loader.add_constructor("tag:yaml.org,2002:float", _construct_float)
+_Loader.add_constructor("tag:yaml.org,2002:map", _construct_mapping)
+_Loader.add_constructor("tag:yaml.org,2002:seq", _construct_sequence)
+
+
+def load_yaml_text(text: str, filename: str):
+    """Parse YAML ``text`` (from ``filename``, used in error locations)."""
+    loader = _Loader(text)
+    loader.filename = filename
+    try:
+        return loader.get_single_data()
+    except DiagramError:
+        raise
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        loc = Location(filename, mark.line + 1, mark.column + 1) if mark else Location(filename)
+        problem = exc.problem or exc.context or "invalid YAML"
+        raise DiagramError(f"invalid YAML: {problem}", loc) from None
+    except yaml.YAMLError as exc:
+        raise DiagramError(f"invalid YAML: {exc}", Location(filename)) from None
+    finally:
+        loader.dispose()
+
+
+def load_yaml_file(path: str):
+    """Read and parse a YAML file; a missing or unreadable file is a :class:`DiagramError`."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise DiagramError(f"cannot read file: {exc.strerror}", Location(path)) from None
+    return load_yaml_text(text, path), text

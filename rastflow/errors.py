@@ -1,0 +1,106 @@
+"""The rastflow error hierarchy.
+
+Every error is one sentence naming the object and, where there is one, the fix. Errors that
+come from a place in a file carry a :class:`Location`; the CLI prints them as
+``file:line:col: error: message`` and never shows a traceback unless asked (``--debug``).
+
+::
+
+    RastflowError
+    ├── DiagramError            (file, line, key)
+    ├── CompileError
+    │   ├── PortError
+    │   ├── UnitError
+    │   └── AlgebraicLoopError  (lists the cycle)
+    ├── BlockError              (block, kernel, t, x, u; raised ``from`` the cause)
+    └── SolverError             (t, step, status)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Location:
+    """Where a value came from: file path, 1-based line and column (0 when unknown)."""
+
+    file: str
+    line: int = 0
+    col: int = 0
+
+    def __str__(self) -> str:
+        if self.line:
+            return f"{self.file}:{self.line}:{self.col}"
+        return self.file
+
+
+class RastflowError(Exception):
+    """Base of every error rastflow raises on purpose."""
+
+    exit_code = 1
+
+    def __init__(self, message: str, loc: Location | None = None):
+        super().__init__(message)
+        self.message = message
+        self.loc = loc
+
+    def __str__(self) -> str:
+        return f"{self.loc}: {self.message}" if self.loc else self.message
+
+
+class DiagramError(RastflowError):
+    """The diagram (or a params, scenario or table file) is invalid."""
+
+    exit_code = 3
+
+    def __init__(self, message: str, loc: Location | None = None, key: str | None = None):
+        super().__init__(message, loc)
+        self.key = key
+
+
+class CompileError(DiagramError):
+    """The diagram parsed, but its blocks cannot be wired into a model."""
+
+
+class PortError(CompileError):
+    """Unknown, unconnected or doubly driven port."""
+
+
+class UnitError(CompileError):
+    """A quantity has the wrong physical dimension, or two wired ports disagree."""
+
+
+class AlgebraicLoopError(CompileError):
+    """A cycle of direct-feedthrough connections; ``cycle`` lists ``block.port`` names."""
+
+    def __init__(self, message: str, loc: Location | None = None, cycle: tuple[str, ...] = ()):
+        super().__init__(message, loc)
+        self.cycle = cycle
+
+
+class BlockError(RastflowError):
+    """A block kernel raised; carries the block path, kernel name, time, state and inputs."""
+
+    def __init__(self, message: str, block: str = "", kernel: str = "", t: float = float("nan"),
+                 x=None, u=None):
+        super().__init__(message)
+        self.block = block
+        self.kernel = kernel
+        self.t = t
+        self.x = x
+        self.u = u
+
+
+class SolverError(RastflowError):
+    """The integration could not continue (step too small, non-finite state, ...)."""
+
+    def __init__(self, message: str, t: float = float("nan"), step: int = -1, status=None):
+        super().__init__(message)
+        self.t = t
+        self.step = step
+        self.status = status
+
+
+class RegistryError(RastflowError):
+    """A block class is malformed (declared ports, states and kernels disagree)."""

@@ -1,0 +1,42 @@
+"""``export_csv``: a time-indexed CSV of logged signals, read back from an MCAP file."""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Iterable
+
+import numpy as np
+
+from rastflow.recording.mcap_reader import read_mcap
+
+
+def export_csv(mcap_path: str | os.PathLike[str], csv_path: str | os.PathLike[str],
+               signals: Iterable[str] | None = None) -> None:
+    """Write the signals of ``mcap_path`` as CSV to ``csv_path``.
+
+    The first column is ``t`` (simulated time in s), then one column per signal, headed
+    ``block.port [unit]`` (``cable.tension [N]``; no bracket when the unit is empty).
+    ``signals`` selects and orders the columns (``cable.tension``, ``/primary/pump.q``, ...);
+    ``None`` means all, in channel order. Values are written with ``repr``, the shortest string
+    that reads back as the same float64, so the CSV loses no precision.
+
+    Raises ``KeyError`` (with a did-you-mean) for an unknown signal, before ``csv_path`` is
+    created.
+    """
+    from rastflow.result import normalize_signal_name
+
+    result = read_mcap(mcap_path)
+    names = list(result.names) if signals is None else [str(s) for s in signals]
+    columns = [result[name] for name in names]  # KeyError with did-you-mean
+    header = ["t"]
+    for name in names:
+        unit = result.unit(name)
+        key = normalize_signal_name(name)
+        header.append(f"{key} [{unit}]" if unit else key)
+    table = np.column_stack([result.t, *columns]) if len(result.t_ns) else np.zeros((0, 1))
+    with open(os.fspath(csv_path), "w", newline="", encoding="utf-8") as out:
+        writer = csv.writer(out, lineterminator="\n")
+        writer.writerow(header)
+        # csv formats a float with repr(): shortest round-trip representation.
+        writer.writerows(table.tolist())

@@ -1,0 +1,264 @@
+"""``McapRecorder``: the :class:`~rastflow.recording.base.Recorder` that writes an MCAP file.
+
+File layout (what Foxglove and :func:`~rastflow.recording.read_mcap` see):
+
+- one channel per block, topic ``/<block path>``, schema ``ros1msg`` (see
+  :mod:`rastflow.recording.schemas`), message encoding ``ros1``; one message per log tick with
+  all the block's logged outputs; ``log_time == publish_time ==`` simulated time in integer ns.
+  Channel metadata: ``fields`` (JSON list of the exact field names), ``units`` (JSON object
+  field -> unit) and ``block_type``. Foxglove plots ``/cable.tension``.
+- auxiliary channels (``/_solver``, ``/_log``): message encoding ``json``, schema encoding
+  ``jsonschema`` with the schema the engine gives.
+- ``RunInfo.attachments`` as MCAP attachments (``log_time = create_time = 0``);
+  ``RunInfo.metadata`` as the metadata record ``rastflow.run``; on :meth:`McapRecorder.close`
+  the metadata record ``rastflow.status`` (``RunStatus.as_metadata()``), then the summary.
+
+Never a half-file: everything is written to ``<path>.partial``; :meth:`McapRecorder.close`
+finishes the MCAP (summary, indexes, footer), fsyncs it and renames it to ``path`` with
+:func:`os.replace`, which is atomic on one filesystem. ``path`` therefore either does not exist
+(or still holds the previous run) or is a complete, readable MCAP. A process killed without
+running ``close`` (SIGKILL, power loss) leaves only the ``.partial`` file. The engine calls
+``close`` in a ``finally``, so a failed or interrupted run still produces ``path`` holding every
+tick written before the failure plus its ``rastflow.status`` record. ``close`` is idempotent.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+import os
+from typing import Any
+
+import numpy as np
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from rastflow.recording.base import RunInfo, RunStatus
+from rastflow.recording.schemas import (
+    RUN_METADATA_NAME,
+    STATUS_METADATA_NAME,
+    ros1msg_definition,
+)
+
+COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}
+
+DEFAULT_COMPRESSION = "zstd"
+"""Chosen with ``benchmarks/bench_logging.py``: zstd costs about as much write time as no
+compression (the per-message Python work in the ``mcap`` writer dominates) and gives the
+smallest files; Foxglove reads zstd and lz4 chunks alike."""
+
+DEFAULT_CHUNK_SIZE = 1 << 20
+"""Uncompressed chunk size in bytes (the ``mcap`` default; see the benchmark)."""
+
+
+class McapRecorder:
+    """Records a run into the MCAP file ``path`` (written as ``path + ".partial"`` until
+    :meth:`close`).
+
+    Parameters
+    ----------
+    path
+        Destination ``.mcap`` file. An existing file is replaced only when the run closes.
+    compression
+        Chunk compression: ``"zstd"`` (default), ``"lz4"`` or ``"none"``.
+    chunk_size
+        Uncompressed chunk size in bytes.
+
+    All per-run encoding work (schemas, column byte ranges of each channel) is done in
+    :meth:`open`; :meth:`write_signals` then only slices the block's bytes, one slice per
+    message.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, compression: str = DEFAULT_COMPRESSION,
+                 chunk_size: int = DEFAULT_CHUNK_SIZE) -> None:
+        if compression not in COMPRESSIONS:
+            near = difflib.get_close_matches(compression, COMPRESSIONS, n=1)
+            hint = f"; did you mean `{near[0]}`?" if near else ""
+            raise ValueError(f"unknown MCAP compression `{compression}`{hint} "
+                             f"(choose one of {', '.join(COMPRESSIONS)})")
+        if chunk_size <= 0:
+            raise ValueError(f"MCAP chunk_size must be positive, got {chunk_size}")
+        self.path = os.fspath(path)
+        self.partial_path = self.path + ".partial"
+        self.compression = compression
+        self.chunk_size = int(chunk_size)
+        self.info: RunInfo | None = None
+        self.status: RunStatus | None = None
+        self._file: Any = None
+        self._writer: Writer | None = None
+        self._closed = False
+        # (channel id, first byte, end byte) of each signal channel within one row of values
+        self._plan: tuple[tuple[int, int, int], ...] = ()
+        self._row_bytes = 0
+        self._n_fields = 0
+        self._aux_ids: dict[str, int] = {}
+
+    # -- Recorder protocol -------------------------------------------------------------------
+
+    def open(self, info: RunInfo) -> None:
+        """Create ``<path>.partial`` and write channels, attachments and run metadata."""
+        if self._writer is not None or self._closed:
+            raise RuntimeError(f"McapRecorder for `{self.path}` was already opened")
+        _check_info(info)
+        self.info = info
+        self._file = open(self.partial_path, "wb")  # closed in close()
+        writer = Writer(self._file, chunk_size=self.chunk_size,
+                        compression=COMPRESSIONS[self.compression])
+        writer.start(profile="", library=f"rastflow; {LIBRARY_IDENTIFIER}")
+        self._writer = writer  # from here on, close() finishes the file
+
+        writer.add_metadata(RUN_METADATA_NAME, dict(info.metadata))
+        for att in info.attachments:
+            writer.add_attachment(create_time=0, log_time=0, name=att.name,
+                                  media_type=att.media_type, data=bytes(att.data))
+
+        schema_ids: dict[tuple[str, str], int] = {}
+        plan: list[tuple[int, int, int]] = []
+        col = 0
+        for ch in info.channels:
+            name = _schema_name(ch.block_type)
+            text = ros1msg_definition(ch.fields)
+            sid = schema_ids.get((name, text))
+            if sid is None:
+                sid = writer.register_schema(name=name, encoding="ros1msg",
+                                             data=text.encode())
+                schema_ids[(name, text)] = sid
+            metadata = {"fields": json.dumps(list(ch.fields)),
+                        "units": json.dumps(dict(zip(ch.fields, ch.units, strict=True))),
+                        "block_type": ch.block_type}
+            cid = writer.register_channel(topic=ch.topic, message_encoding="ros1",
+                                          schema_id=sid, metadata=metadata)
+            plan.append((cid, 8 * col, 8 * (col + len(ch.fields))))
+            col += len(ch.fields)
+        self._plan = tuple(plan)
+        self._n_fields = col
+        self._row_bytes = 8 * col
+
+        for aux in info.aux_channels:
+            sid = writer.register_schema(name=aux.schema_name, encoding="jsonschema",
+                                         data=json.dumps(aux.schema).encode())
+            self._aux_ids[aux.topic] = writer.register_channel(
+                topic=aux.topic, message_encoding="json", schema_id=sid)
+
+    def write_signals(self, t_ns: np.ndarray, values: np.ndarray) -> None:
+        """Write a block of ticks: ``t_ns`` int64 (n,), ``values`` float64 (n, n_fields)."""
+        writer = self._require_open()
+        rows = np.ascontiguousarray(values, dtype="<f8")
+        ticks = np.asarray(t_ns, dtype=np.int64)
+        if rows.ndim != 2 or rows.shape[1] != self._n_fields or ticks.shape != rows.shape[:1]:
+            raise ValueError(f"write_signals expects t_ns (n,) and values (n, {self._n_fields}); "
+                             f"got {ticks.shape} and {rows.shape}")
+        if ticks.size == 0:
+            return
+        if ticks.min() < 0:
+            raise ValueError("MCAP log times are unsigned; simulated time must be >= 0, "
+                             f"got t_ns = {int(ticks.min())}")
+        raw = rows.tobytes()
+        add = writer.add_message
+        plan = self._plan
+        row_bytes = self._row_bytes
+        start = 0
+        for t in ticks.tolist():
+            for cid, first, end in plan:
+                add(cid, t, raw[start + first:start + end], t)
+            start += row_bytes
+
+    def write_aux(self, topic: str, t_ns: int, record: dict[str, Any]) -> None:
+        """Write one JSON record on an auxiliary channel declared in ``RunInfo.aux_channels``.
+
+        Non-finite floats are written as ``null`` (JSON has no NaN); numpy scalars and arrays
+        are written as numbers and lists.
+        """
+        writer = self._require_open()
+        cid = self._aux_ids.get(topic)
+        if cid is None:
+            near = difflib.get_close_matches(topic, self._aux_ids, n=1)
+            hint = f"; did you mean `{near[0]}`?" if near else ""
+            raise KeyError(f"no auxiliary channel `{topic}` was declared in RunInfo{hint}")
+        t = int(t_ns)
+        writer.add_message(cid, t, _json_bytes(record), t)
+
+    def close(self, status: RunStatus) -> None:
+        """Write the ``rastflow.status`` record, finish the MCAP and rename it to ``path``.
+
+        Idempotent; a recorder that was never opened writes nothing.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        self.status = status
+        writer, stream = self._writer, self._file
+        if writer is None:
+            return
+        self._writer = self._file = None
+        try:
+            writer.add_metadata(STATUS_METADATA_NAME, status.as_metadata())
+            writer.finish()
+            stream.flush()
+            os.fsync(stream.fileno())
+        finally:
+            stream.close()
+        os.replace(self.partial_path, self.path)
+
+    # -- helpers -----------------------------------------------------------------------------
+
+    def _require_open(self) -> Writer:
+        if self._writer is None:
+            state = "closed" if self._closed else "not opened"
+            raise RuntimeError(f"McapRecorder for `{self.path}` is {state}")
+        return self._writer
+
+    def __repr__(self) -> str:
+        return f"McapRecorder({self.path!r}, compression={self.compression!r})"
+
+
+def _check_info(info: RunInfo) -> None:
+    topics: set[str] = set()
+    for ch in info.channels:
+        if len(ch.units) != len(ch.fields):
+            raise ValueError(f"channel `{ch.topic}` has {len(ch.fields)} fields but "
+                             f"{len(ch.units)} units")
+        if len(set(ch.fields)) != len(ch.fields):
+            raise ValueError(f"channel `{ch.topic}` has duplicate field names {ch.fields}")
+    for topic in [c.topic for c in info.channels] + [a.topic for a in info.aux_channels]:
+        if not topic.startswith("/"):
+            raise ValueError(f"topic `{topic}` must start with `/` (e.g. `/{topic}`)")
+        if topic in topics:
+            raise ValueError(f"topic `{topic}` is declared twice")
+        topics.add(topic)
+    for key, value in info.metadata.items():
+        if not isinstance(key, str) or not isinstance(value, str):
+            raise TypeError(f"RunInfo.metadata must map str to str; `{key}` maps to "
+                            f"{type(value).__name__}")
+
+
+def _schema_name(block_type: str) -> str:
+    name = "".join(c if c.isalnum() or c == "_" else "_" for c in block_type.rsplit(".", 1)[-1])
+    return f"rastflow/{name or 'Signals'}"
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray | np.generic):
+        return obj.tolist()
+    raise TypeError(f"auxiliary record value of type {type(obj).__name__} is not JSON-able")
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, np.ndarray | np.generic):
+        return _finite(obj.tolist())
+    return obj
+
+
+def _json_bytes(record: dict[str, Any]) -> bytes:
+    try:
+        text = json.dumps(record, allow_nan=False, default=_json_default)
+    except ValueError:  # a NaN or inf somewhere: the slow path, only for such records
+        text = json.dumps(_finite(record), allow_nan=False, default=_json_default)
+    return text.encode()

@@ -1,0 +1,78 @@
+"""The block registry: stable type names -> block classes.
+
+Blocks register with the :func:`register` decorator when their module is imported. The
+registry imports, on first lookup, every module advertised in the ``rastflow.blocks``
+entry-point group (rastflow's own ``rastflow.blocks`` and ``rastflow.controllers`` use the
+same door as third-party packages). A YAML ``type: "package.module:Class"`` imports that
+class directly. The engine never imports the block library by name.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import threading
+from importlib.metadata import entry_points
+
+from rastflow.block import Block, check_block_class
+from rastflow.errors import RegistryError
+
+_TYPES: dict[str, type[Block]] = {}
+_LOADED = False
+_LOCK = threading.Lock()
+
+
+def register(cls: type[Block]) -> type[Block]:
+    """Class decorator: register ``cls`` under ``cls.type_name``."""
+    check_block_class(cls)
+    existing = _TYPES.get(cls.type_name)
+    if existing is not None and existing is not cls and (
+            existing.__module__, existing.__qualname__) != (cls.__module__, cls.__qualname__):
+        raise RegistryError(f"block type `{cls.type_name}` is registered twice: by "
+                            f"{existing.__module__}.{existing.__qualname__} and "
+                            f"{cls.__module__}.{cls.__qualname__}")
+    _TYPES[cls.type_name] = cls
+    return cls
+
+
+def _load_entry_points() -> None:
+    global _LOADED
+    with _LOCK:
+        if _LOADED:
+            return
+        _LOADED = True
+        for ep in entry_points(group="rastflow.blocks"):
+            try:
+                ep.load()
+            except Exception as exc:
+                raise RegistryError(f"block plugin `{ep.name}` ({ep.value}) failed to "
+                                    f"import: {exc}") from exc
+
+
+def lookup(type_name: str) -> type[Block]:
+    """The block class for a YAML ``type``: a registered name or ``module:Class``."""
+    if ":" in type_name:
+        module_name, _, attr = type_name.partition(":")
+        try:
+            module = importlib.import_module(module_name)
+        except ImportError as exc:
+            raise RegistryError(f"cannot import module `{module_name}` for block type "
+                                f"`{type_name}`: {exc}") from None
+        cls = getattr(module, attr, None)
+        if not (isinstance(cls, type) and issubclass(cls, Block)):
+            raise RegistryError(f"`{type_name}` is not a rastflow Block class")
+        check_block_class(cls)
+        return cls
+    _load_entry_points()
+    try:
+        return _TYPES[type_name]
+    except KeyError:
+        near = difflib.get_close_matches(type_name, _TYPES, n=1)
+        hint = f"; did you mean `{near[0]}`?" if near else ""
+        raise RegistryError(f"unknown block type `{type_name}`{hint}") from None
+
+
+def block_types() -> dict[str, type[Block]]:
+    """Every registered block type (loads the plugins)."""
+    _load_entry_points()
+    return dict(sorted(_TYPES.items()))

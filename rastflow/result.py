@@ -1,0 +1,101 @@
+"""Simulation results: logged signals as numpy arrays by name.
+
+A :class:`Result` is built either from an in-memory recorder or read back from an MCAP file
+(:func:`rastflow.recording.read_mcap`); both give the same object, so analysis code never
+cares where the run was stored.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rastflow.recording.base import ChannelSpec, MemoryRecorder, RunStatus
+
+
+def normalize_signal_name(name: str) -> str:
+    """``/primary/pump.q``, ``primary/pump.q`` and ``primary.pump.q`` -> ``primary/pump.q``."""
+    name = name.lstrip("/")
+    if "." not in name:
+        return name
+    path, port = name.rsplit(".", 1)
+    return path.replace(".", "/") + "." + port
+
+
+@dataclass
+class Result:
+    """Logged signals of one run.
+
+    ``t`` is simulated time in seconds (float64, from the integer-nanosecond log times);
+    ``result["cable.tension"]`` is that signal's samples at ``t``.
+    """
+
+    t_ns: np.ndarray
+    values: np.ndarray
+    channels: tuple[ChannelSpec, ...]
+    metadata: dict[str, str] = field(default_factory=dict)
+    status: RunStatus | None = None
+    aux: dict[str, list[tuple[int, dict[str, Any]]]] = field(default_factory=dict)
+    path: str | None = None
+
+    def __post_init__(self) -> None:
+        self._index: dict[str, int] = {}
+        self._units: dict[str, str] = {}
+        col = 0
+        for ch in self.channels:
+            block = ch.topic.lstrip("/")
+            for fld, unit in zip(ch.fields, ch.units, strict=True):
+                self._index[f"{block}.{fld}"] = col
+                self._units[f"{block}.{fld}"] = unit
+                col += 1
+
+    @classmethod
+    def from_recorder(cls, rec: MemoryRecorder, path: str | None = None) -> Result:
+        assert rec.info is not None
+        t_ns, values = rec.arrays()
+        return cls(t_ns=t_ns, values=values, channels=rec.info.channels,
+                   metadata=dict(rec.info.metadata), status=rec.status, aux=rec.aux, path=path)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.t_ns / 1e9
+
+    @property
+    def names(self) -> list[str]:
+        return list(self._index)
+
+    def __contains__(self, name: str) -> bool:
+        return normalize_signal_name(name) in self._index
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._index)
+
+    def _column(self, name: str) -> int:
+        key = normalize_signal_name(name)
+        try:
+            return self._index[key]
+        except KeyError:
+            import difflib
+
+            near = difflib.get_close_matches(key, self._index, n=1)
+            hint = f"; did you mean `{near[0]}`?" if near else ""
+            raise KeyError(f"no logged signal `{name}`{hint}") from None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.values[:, self._column(name)]
+
+    def unit(self, name: str) -> str:
+        self._column(name)
+        return self._units[normalize_signal_name(name)]
+
+    @property
+    def stats(self) -> dict[str, int]:
+        return dict(self.status.stats) if self.status else {}
+
+    def at(self, name: str, t: float) -> float:
+        """The sample of ``name`` logged at simulated time ``t`` (nearest tick)."""
+        i = int(np.argmin(np.abs(self.t_ns - round(t * 1e9))))
+        return float(self[name][i])

@@ -628,3 +628,35 @@ def check_fixed_step(model: CompiledModel, dt_ns: int, log_period_ns: int) -> No
 def _backticked(text: str) -> str | None:
     m = re.search(r"`([^`]+)`", text)
     return m.group(1) if m else None
+
+
+def state_sparsity(model: CompiledModel) -> np.ndarray:
+    """Boolean (n, n) pattern of d(dx_i/dt)/dx_j from the wiring alone.
+
+    Blocks couple only through wires: a state of block S can reach the derivative of block D
+    only if a path of wires and (continuous) direct feedthroughs leads from S's outputs to
+    D's inputs. Discrete blocks hold their outputs during a step and so cut such paths. Within
+    a block the pattern is dense (conservative).
+    """
+    n = model.n_states
+    pattern = np.zeros((n, n), dtype=bool)
+    graph = model.graph
+    discrete = {b.path for b in model.blocks if b.discrete}
+    ranges = {b.path: b.x_slice for b in model.blocks if b.x_slice[1] > b.x_slice[0]}
+    for src, (a0, a1) in ranges.items():
+        pattern[a0:a1, a0:a1] = True
+        seen: set = set()
+        stack = [("out", src, p.name) for p in model.block(src).block.outputs]
+        while stack:
+            node = stack.pop()
+            if node in seen:
+                continue
+            seen.add(node)
+            for nxt in graph.successors(node):
+                if nxt[0] == "in" and nxt[1] in ranges:
+                    d0, d1 = ranges[nxt[1]]
+                    pattern[d0:d1, a0:a1] = True
+                if nxt[0] == "out" and nxt[1] in discrete:
+                    continue
+                stack.append(nxt)
+    return pattern

@@ -138,7 +138,7 @@ class Evaluator:
     def _outputs(self, env: list, plan) -> None:
         bi = -1
         try:
-            for bi, fn, get, outs, single in plan:
+            for bi, fn, get, outs, single in plan:  # noqa: B007 - read in except
                 if single:
                     env[outs[0]] = fn(*get(env))
                 else:
@@ -155,7 +155,7 @@ class Evaluator:
         dx: list = []
         bi = -1
         try:
-            for bi, fn, get, single in self.derivs:
+            for bi, fn, get, single in self.derivs:  # noqa: B007 - read in except
                 if single:
                     dx.append(fn(*get(env)))
                 else:

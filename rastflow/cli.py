@@ -1,0 +1,328 @@
+"""The ``rastflow`` command line: argv -> the library calls; the only place that prints.
+
+Exit codes: 0 ok, 1 simulation failure, 2 usage error, 3 invalid diagram, 130 interrupted.
+Errors print as ``file:line:col: error: message`` without a traceback (``--debug`` shows it).
+Heavy modules are imported inside the commands, so ``rastflow --help`` answers at once.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import sys
+import time
+from typing import Any
+
+import click
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_DIAGRAM, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+def _fail(message: str, code: int) -> None:
+    click.echo(message, err=True)
+    raise SystemExit(code)
+
+
+def _format_error(exc: Exception) -> str:
+    from rastflow.errors import RastflowError
+
+    if isinstance(exc, RastflowError):
+        if exc.loc is not None:
+            return f"{exc.loc}: error: {exc.message}"
+        return f"error: {exc.message}"
+    return f"error: {type(exc).__name__}: {exc}"
+
+
+def handles_errors(fn):
+    """Turn rastflow errors into one-line messages and exit codes."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from rastflow.errors import DiagramError, RastflowError
+
+        debug = click.get_current_context().find_root().params.get("debug", False)
+        try:
+            return fn(*args, **kwargs)
+        except KeyboardInterrupt:
+            if debug:
+                raise
+            _fail("interrupted", EXIT_INTERRUPTED)
+        except DiagramError as exc:
+            if debug:
+                raise
+            _fail(_format_error(exc), EXIT_DIAGRAM)
+        except RastflowError as exc:
+            if debug:
+                raise
+            _fail(_format_error(exc), EXIT_FAILURE)
+        except OSError as exc:
+            if debug:
+                raise
+            _fail(f"error: {exc.filename or ''}: {exc.strerror}", EXIT_FAILURE)
+
+    return wrapper
+
+
+def _quantity(value: str | None, unit: str, what: str) -> float | None:
+    if value is None:
+        return None
+    from rastflow.errors import UnitError
+    from rastflow.units import to_si
+
+    try:
+        return to_si(value, unit, what=what)
+    except UnitError as exc:
+        raise click.BadParameter(exc.message) from None
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--debug", is_flag=True, help="Show tracebacks for errors.")
+@click.version_option(package_name="rastflow")
+def main(debug: bool) -> None:
+    """rastflow: block-diagram simulation of hydraulic winch control.
+
+    Diagrams are YAML files (see docs/diagram-format.md); runs are logged to MCAP files
+    that Foxglove opens.
+    """
+
+
+def _common_run_options(fn):
+    options = [
+        click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
+                     help="Override a diagram parameter, block.param, sub.block.param or "
+                          "simulation.key (repeatable)."),
+        click.option("--scenario", type=click.Path(exists=True, dir_okay=False),
+                     help="Scenario YAML file (set:, simulation:, metric:)."),
+    ]
+    for opt in reversed(options):
+        fn = opt(fn)
+    return fn
+
+
+@main.command()
+@click.argument("diagram", type=click.Path(exists=True, dir_okay=False))
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help="MCAP file to write (default: <diagram name>.mcap).")
+@click.option("--t-end", help="Simulated duration, e.g. 5 or '500 ms'.")
+@click.option("--solver", help="Solver name (rk4, euler, ...).")
+@click.option("--dt", help="Fixed step, e.g. 1e-4 or '0.1 ms'.")
+@click.option("--seed", type=int, help="Seed of every random source.")
+@_common_run_options
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing on success.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@handles_errors
+def run(diagram, output, t_end, solver, dt, seed, overrides, scenario, quiet, as_json):
+    """Simulate DIAGRAM and log every signal to an MCAP file."""
+    from rastflow.api import load
+    from rastflow.engine import RunOptions
+    from rastflow.engine import run as run_engine
+    from rastflow.errors import RastflowError
+    from rastflow.recording import McapRecorder
+
+    model = load(diagram, overrides, scenario)
+    options = RunOptions.from_model(model, t_end=_quantity(t_end, "s", "--t-end"),
+                                    solver=solver, dt=_quantity(dt, "s", "--dt"), seed=seed)
+    output = output or f"{model.name}.mcap"
+    recorder = McapRecorder(output)
+    bar = _progress(quiet or as_json, options.t_end)
+    wall0 = time.perf_counter()
+    try:
+        status = run_engine(model, recorder, options, progress=bar.update if bar else None)
+    except RastflowError as exc:
+        if bar:
+            bar.close()
+        click.echo(_format_error(exc), err=True)
+        click.echo(f"partial results up to the failure are in {output}", err=True)
+        raise SystemExit(EXIT_FAILURE) from None
+    except KeyboardInterrupt:
+        if bar:
+            bar.close()
+        click.echo(f"interrupted; results up to then are in {output}", err=True)
+        raise SystemExit(EXIT_INTERRUPTED) from None
+    if bar:
+        bar.close()
+    wall = time.perf_counter() - wall0
+    summary = _summary(model, options, status, output, wall)
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+    elif not quiet:
+        click.echo(_summary_text(summary))
+
+
+class _Bar:
+    def __init__(self, t_end: float):
+        from tqdm import tqdm
+
+        self.t_end = t_end
+        self.bar = tqdm(total=1000, unit="‰", delay=1.0, file=sys.stderr, leave=False,
+                        bar_format="{l_bar}{bar}| {elapsed}<{remaining}",
+                        desc=f"simulating {t_end:g} s")
+
+    def update(self, fraction: float) -> None:
+        target = min(1000, int(fraction * 1000))
+        if target > self.bar.n:
+            self.bar.update(target - self.bar.n)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _progress(silent: bool, t_end: float) -> _Bar | None:
+    if silent or not sys.stderr.isatty():
+        return None
+    return _Bar(t_end)
+
+
+def _summary(model, options, status, output, wall) -> dict[str, Any]:
+    stats = status.stats
+    return {
+        "diagram": model.path,
+        "name": model.name,
+        "output": output,
+        "status": status.state,
+        "t_end": options.t_end,
+        "solver": options.solver,
+        "dt": options.dt,
+        "seed": options.seed,
+        "wall_s": round(wall, 4),
+        "real_time_factor": (options.t_end / wall) if wall > 0 else None,
+        "blocks": len(model.blocks),
+        "states": model.n_states,
+        "stats": stats,
+    }
+
+
+def _summary_text(s: dict[str, Any]) -> str:
+    st = s["stats"]
+    rtf = s["real_time_factor"]
+    speed = f"{rtf:.3g}x real time" if rtf else "instant"
+    return (f"Simulated {s['t_end']:g} s of `{s['name']}` ({s['blocks']} blocks, "
+            f"{s['states']} states) with {s['solver']} (dt = {s['dt']:g} s) in "
+            f"{s['wall_s']:.3g} s wall ({speed}): {st.get('steps', 0)} steps, "
+            f"{st.get('rejected', 0)} rejected, {st.get('rhs_evals', 0)} RHS evaluations, "
+            f"{st.get('jac_evals', 0)} Jacobians, {st.get('events', 0)} events. "
+            f"Signals written to {s['output']}.")
+
+
+@main.command()
+@click.argument("diagram", type=click.Path(exists=True, dir_okay=False))
+@_common_run_options
+@click.option("--json", "as_json", is_flag=True, help="Print the model description as JSON.")
+@handles_errors
+def check(diagram, overrides, scenario, as_json):
+    """Load and compile DIAGRAM; list blocks, states and rates."""
+    from rastflow.api import load
+
+    model = load(diagram, overrides, scenario)
+    info = _describe_model(model)
+    if as_json:
+        click.echo(json.dumps(info, indent=2))
+        return
+    click.echo(f"{model.path}: `{model.name}` is valid: {len(model.blocks)} blocks, "
+               f"{model.n_states} continuous states, {len(model.xd0)} discrete states, "
+               f"{len(model.rates)} discrete rate(s).")
+    click.echo("")
+    click.echo(f"{'order':>5}  {'block':<28} {'type':<18} {'rate':<16} states / feedthrough")
+    for i, b in enumerate(info["blocks"]):
+        states = ", ".join(b["states"] + [f"{d} (discrete)" for d in b["discrete_states"]])
+        ft = ", ".join(b["feedthrough"]) or "-"
+        click.echo(f"{i:>5}  {b['path']:<28} {b['type']:<18} {b['rate']:<16} "
+                   f"{states or '-'} / {ft}")
+    if model.rates:
+        click.echo("")
+        click.echo("rates:")
+        for r in info["rates"]:
+            click.echo(f"  every {r['period_s']:g} s (offset {r['offset_s']:g} s): "
+                       f"{', '.join(r['blocks'])}")
+    sim = info["simulation"]
+    click.echo("")
+    click.echo("simulation: " + ", ".join(f"{k} = {v}" for k, v in sim.items()
+                                          if v is not None))
+
+
+def _describe_model(model) -> dict[str, Any]:
+    blocks = []
+    for blk in model.blocks:
+        rate = "continuous" if blk.period_ns is None else f"{blk.period_ns / 1e9:g} s"
+        blocks.append({
+            "path": blk.path, "type": blk.type_name, "rate": rate,
+            "states": [s.name for s in blk.block.states],
+            "discrete_states": [s.name for s in blk.block.discrete_states],
+            "feedthrough": list(blk.block.feedthrough),
+            "inputs": [p.name for p in blk.block.inputs],
+            "outputs": [p.name for p in blk.block.outputs],
+        })
+    rates = [{"period_s": r.period_ns / 1e9, "offset_s": r.offset_ns / 1e9,
+              "blocks": [model.blocks[i].path for i in r.blocks]} for r in model.rates]
+    return {"diagram": model.path, "name": model.name, "hash": model.diagram_hash,
+            "blocks": blocks, "rates": rates, "n_states": model.n_states,
+            "simulation": {k: v for k, v in model.simulation.items()}}
+
+
+@main.command()
+@click.argument("type_name", required=False)
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@handles_errors
+def blocks(type_name, as_json):
+    """The block catalogue, or the full description of one block TYPE."""
+    from rastflow import catalogue
+
+    if type_name is None:
+        if as_json:
+            from rastflow.registry import block_types
+
+            click.echo(json.dumps({t: catalogue.describe_block(t) for t in block_types()},
+                                  indent=2, default=str))
+        else:
+            click.echo(catalogue.format_catalogue())
+        return
+    if as_json:
+        click.echo(json.dumps(catalogue.describe_block(type_name), indent=2, default=str))
+    else:
+        click.echo(catalogue.format_block(type_name))
+
+
+@main.command()
+@click.option("--kind", type=click.Choice(["diagram", "params", "scenario"]),
+              default="diagram", show_default=True, help="Which file format.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write to a file.")
+@handles_errors
+def schema(kind, output):
+    """Print the JSON Schema of the diagram format (for editors)."""
+    from rastflow import schema as schema_mod
+
+    fn = {"diagram": schema_mod.diagram_schema, "params": schema_mod.params_file_schema,
+          "scenario": schema_mod.scenario_schema}[kind]
+    text = json.dumps(fn(), indent=2)
+    if output:
+        with open(output, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+    else:
+        click.echo(text)
+
+
+@main.command()
+@click.argument("run_file", type=click.Path(exists=True, dir_okay=False))
+@click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
+              help="CSV file to write.")
+@click.option("--signals", help="Comma-separated block.port names (default: all).")
+@handles_errors
+def export(run_file, output, signals):
+    """Export signals of a run (read back from its MCAP file) as a time-indexed CSV."""
+    from rastflow.recording import export_csv
+
+    names = [s.strip() for s in signals.split(",") if s.strip()] if signals else None
+    try:
+        export_csv(run_file, output, names)
+    except KeyError as exc:
+        _fail(f"{run_file}: error: {exc.args[0]}", EXIT_USAGE)
+    click.echo(f"wrote {output}")
+
+
+def entry() -> None:  # pragma: no cover - console script shim
+    main(prog_name=os.path.basename(sys.argv[0]) or "rastflow")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -133,3 +133,37 @@ class FirstOrderLag(Block):
     @staticmethod
     def derivative(y, u, tau):
         return (u - y) / tau
+
+
+@register
+class SecondOrder(Block):
+    """Second-order lag ``y'' + 2*zeta*omega*y' + omega^2*y = omega^2*u`` (servo-valve
+    spool dynamics in the form Moog quotes).
+
+    Ports: input ``u``; output ``y`` (same unit). States ``y``, ``y_dot``.
+    """
+
+    type_name = "second_order"
+
+    @dataclass(frozen=True)
+    class Params(Params):
+        omega: float = param("rad/s", "natural angular frequency", 1.0, positive=True)
+        zeta: float = param("1", "damping ratio", 0.7, nonnegative=True)
+        unit: str = param("1", "SI unit of input and output", "?", kind="str")
+
+    def __init__(self, params=None):
+        super().__init__(params)
+        unit = self.params.unit
+        rate = f"{unit}/s" if unit not in ("?", "1") else ("1/s" if unit == "1" else "?")
+        self.inputs = (Port("u", unit, doc="command"),)
+        self.outputs = (Port("y", unit, doc="response"),)
+        self.states = (State("y", unit, doc="response"),
+                       State("y_dot", rate, doc="rate of the response"))
+
+    @staticmethod
+    def output(y):
+        return y
+
+    @staticmethod
+    def derivative(y, y_dot, u, omega, zeta):
+        return y_dot, omega * omega * (u - y) - 2.0 * zeta * omega * y_dot

@@ -10,7 +10,10 @@ A block is a class that *declares* what it has and *computes* through pure kerne
 * ``noise``: names of standard-normal draws the update kernel receives (from a random stream
   the engine derives from the run seed and the block's path).
 
-Kernels are plain functions (staticmethods) named ``output``, ``derivative`` and ``update``.
+Kernels are plain functions (staticmethods) named ``output``, ``derivative`` and ``update``
+(and, for blocks with zero-crossing events, ``crossings`` and ``reset``: ``reset`` receives
+``event``, the index of the crossing that fired, and returns the new continuous states
+followed by the new modes).
 Their arguments are bound **by name** once, at compile time: ``t``, state names, discrete
 state names, input names, numeric parameter names, ``noise`` names (update only) and a final
 ``*args`` meaning "every remaining input, in port order". They return the outputs (resp.
@@ -68,6 +71,17 @@ class State:
     @property
     def size(self) -> int:
         return math.prod(self.shape)
+
+
+@dataclass(frozen=True)
+class ZeroCrossing:
+    """An event function of a block: the ``crossings`` kernel returns one value per declared
+    crossing; the event fires when it crosses zero in ``direction`` (+1 rising, -1 falling,
+    0 both). The solver locates the crossing and calls the block's ``reset`` kernel."""
+
+    name: str
+    direction: int = 0
+    doc: str = ""
 
 
 @dataclass(frozen=True)
@@ -195,6 +209,10 @@ class Block:
     discrete_states: tuple[State, ...] = ()
     feedthrough: tuple[str, ...] = ()
     noise: tuple[str, ...] = ()
+    #: event-driven discrete variables (a friction mode, a contact flag): changed only by
+    #: the ``reset`` kernel when one of ``zero_crossings`` fires, held otherwise.
+    modes: tuple[State, ...] = ()
+    zero_crossings: tuple[ZeroCrossing, ...] = ()
 
     def __init__(self, params: Params | None = None):
         self.params = params if params is not None else self.Params()
@@ -226,7 +244,8 @@ class Block:
         return []
 
     def kernel(self, name: str) -> Callable | None:
-        """The kernel function ``name`` (``output``, ``derivative``, ``update``) or None."""
+        """The kernel function ``name`` (``output``, ``derivative``, ``update``,
+        ``crossings``, ``reset``) or None."""
         fn = getattr(type(self), name, None)
         return fn if callable(fn) else None
 
@@ -248,8 +267,8 @@ class KernelSpec:
     """A kernel with its arguments resolved to sources.
 
     ``args`` is a tuple of ``(source, name)`` with source one of ``t``, ``state``,
-    ``dstate``, ``input``, ``param``, ``noise``; ``varargs`` lists the inputs passed through
-    a trailing ``*args``.
+    ``dstate``, ``mode``, ``input``, ``param``, ``noise``, ``event``; ``varargs`` lists the
+    inputs passed through a trailing ``*args``.
     """
 
     name: str
@@ -274,10 +293,13 @@ def bind_kernel(block: Block, kernel_name: str) -> KernelSpec | None:
 
     add([s.name for s in block.states], "state")
     add([s.name for s in block.discrete_states], "dstate")
+    add([s.name for s in block.modes], "mode")
     add([p.name for p in block.inputs], "input")
     add(block.numeric_params(), "param")
     if kernel_name == "update":
         add(block.noise, "noise")
+    if kernel_name == "reset":
+        add(["event"], "event")
     try:
         sig = inspect.signature(fn)
     except (TypeError, ValueError) as exc:  # pragma: no cover - builtins

@@ -69,6 +69,11 @@ class CompiledBlock:
     noise_slots: tuple[int, ...]
     period_ns: int | None = None
     offset_ns: int = 0
+    mode_slots: tuple[int, ...] = ()
+    crossings: CompiledKernel | None = None
+    reset: CompiledKernel | None = None
+    event_slot: int = -1
+    directions: tuple[int, ...] = ()
 
     @property
     def discrete(self) -> bool:
@@ -443,17 +448,20 @@ class _Compiler:
         n_xd = 0
         per_block_dstate_slots: list[tuple[int, ...]] = []
         xd_first = len(slots)
+        per_block_mode_slots: list[tuple[int, ...]] = []
         for inst in order:
             own = []
-            for st in inst.block.discrete_states:
+            modes = []
+            for st in tuple(inst.block.discrete_states) + tuple(inst.block.modes):
                 arr = init_value(inst, st)
                 dstates.append(StateInfo(f"{inst.spec.path}.{st.name}", st.unit, st.shape,
                                          len(slots), n_xd, st.atol))
-                own.append(len(slots))
+                (own if st in inst.block.discrete_states else modes).append(len(slots))
                 slots.append(float(arr) if not st.shape else arr)
                 xd_parts.append(arr.reshape(-1))
                 n_xd += arr.size if st.shape else 1
             per_block_dstate_slots.append(tuple(own))
+            per_block_mode_slots.append(tuple(modes))
         xd_last = len(slots)
         for inst in order:
             for p in inst.block.outputs:
@@ -475,6 +483,8 @@ class _Compiler:
                 names[st.name] = slot
             for st, slot in zip(block.discrete_states, per_block_dstate_slots[bi], strict=True):
                 names[st.name] = slot
+            for st, slot in zip(block.modes, per_block_mode_slots[bi], strict=True):
+                names[st.name] = slot
             input_slots = []
             for p in block.inputs:
                 spath, sport, _conn = drivers[(path, p.name)]
@@ -493,9 +503,13 @@ class _Compiler:
                 names[nname] = len(slots)
                 noise_slots.append(len(slots))
                 slots.append(0.0)
+            if block.zero_crossings:
+                names["event"] = len(slots)
+                slots.append(0.0)
             outs = tuple(out_slot[(path, p.name)] for p in block.outputs)
             try:
-                kernels = {k: bind_kernel(block, k) for k in ("output", "derivative", "update")}
+                kernels = {k: bind_kernel(block, k) for k in ("output", "derivative", "update",
+                                                               "crossings", "reset")}
             except RegistryError as exc:
                 raise CompileError(f"block `{path}`: {exc.message}", inst.spec.loc) from None
             if block.outputs and kernels["output"] is None:
@@ -531,8 +545,13 @@ class _Compiler:
                 if period_ns <= 0:
                     raise CompileError(f"block `{path}`: sample period must be positive",
                                        inst.spec.loc)
+            if block.zero_crossings and (kernels["crossings"] is None or
+                                         kernels["reset"] is None):
+                raise CompileError(f"block `{path}` declares zero crossings but lacks a "
+                                   f"`crossings` or `reset` kernel", inst.spec.loc)
             n_own_x = sum(max(s.size, 1) for s in block.states)
-            n_own_xd = sum(max(s.size, 1) for s in block.discrete_states)
+            n_own_xd = sum(max(s.size, 1) for s in tuple(block.discrete_states) +
+                           tuple(block.modes))
             compiled.append(CompiledBlock(
                 path=path, type_name=inst.spec.type, block=block, loc=inst.spec.loc,
                 x_slice=(x_cursor, x_cursor + n_own_x),
@@ -543,6 +562,11 @@ class _Compiler:
                 derivative=ck("derivative", per_block_state_slots[bi]),
                 update=ck("update", per_block_dstate_slots[bi]),
                 noise_slots=tuple(noise_slots), period_ns=period_ns, offset_ns=offset_ns or 0,
+                mode_slots=per_block_mode_slots[bi],
+                crossings=ck("crossings", ()),
+                reset=ck("reset", per_block_state_slots[bi] + per_block_mode_slots[bi]),
+                event_slot=names.get("event", -1),
+                directions=tuple(int(z.direction) for z in block.zero_crossings),
             ))
             x_cursor += n_own_x
             xd_cursor += n_own_xd

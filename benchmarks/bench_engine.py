@@ -1,0 +1,98 @@
+"""Engine overhead per block per evaluation, and logging's share of a run's wall time.
+
+Run:  python benchmarks/bench_engine.py [--quick]
+
+Prints, measured side by side in one run:
+* the cost of one right-hand-side evaluation of a chain of N integrators (a constant driving
+  N integrators in series), divided by the number of blocks, for N = 10, 100 (and 1000);
+* a full RK4 run of the winch-servo model with logging to memory only vs to an MCAP file at
+  the default log rate, and logging's share of the wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+import rastflow
+from rastflow.evaluator import Evaluator
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+
+
+def chain_yaml(n: int) -> str:
+    lines = ["version: 1", f"name: chain{n}", "blocks:",
+             "  - {id: src, type: constant, params: {value: 1.0}}"]
+    lines += [f"  - {{id: i{i}, type: integrator}}" for i in range(n)]
+    lines.append("connections:")
+    lines.append("  - {from: src.y, to: i0.u}")
+    lines += [f"  - {{from: i{i}.y, to: i{i + 1}.u}}" for i in range(n - 1)]
+    lines.append("simulation: {t_end: 1, dt: 1e-3, solver: rk4}")
+    return "\n".join(lines) + "\n"
+
+
+def load_chain(n: int, tmp: str):
+    path = os.path.join(tmp, f"chain{n}.yaml")
+    with open(path, "w") as fh:
+        fh.write(chain_yaml(n))
+    return rastflow.load(path)
+
+
+def time_rhs(model, repeats: int) -> float:
+    ev = Evaluator(model, seed=0)
+    x = np.array(model.x0, dtype=float) + 0.5
+    ev.rhs(0.0, x)
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            ev.rhs(0.1, x)
+        best = min(best, (time.perf_counter() - t0) / repeats)
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, skip N=1000")
+    args = ap.parse_args()
+    sizes = (10, 100) if args.quick else (10, 100, 1000)
+    print("== engine overhead: one RHS evaluation of a chain of N integrators ==")
+    print(f"{'N blocks':>9} {'us / eval':>11} {'us / block / eval':>19}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            model = load_chain(n, tmp)
+            per = time_rhs(model, repeats=max(20, 20000 // n))
+            n_blocks = len(model.blocks)
+            print(f"{n_blocks:>9} {per * 1e6:>11.2f} {per * 1e6 / n_blocks:>19.3f}")
+    print("(peers bdsim and PathSim measure 4.5-7 us per block per evaluation)")
+    print()
+    print("== logging share of wall time: winch-servo model, RK4 ==")
+    model = rastflow.load(os.path.join(ROOT, "diagrams", "benchmarks", "winch_servo.yaml"))
+    t_end = 2.0 if args.quick else 5.0
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, rate, out in (("memory only, 1 signal @100 Hz", 100.0, None),
+                                 ("MCAP, all signals @1 kHz", 1000.0, "run.mcap")):
+            signals = ["cable.y"] if out is None else None
+            t0 = time.perf_counter()
+            r = rastflow.simulate(model, t_end=t_end, log_rate=rate, log_signals=signals,
+                                  out=os.path.join(tmp, out) if out else None)
+            wall = time.perf_counter() - t0
+            n_msgs = len(r.t) * len(r.channels)
+            rows.append((label, wall, n_msgs, r.values.size))
+    base = rows[0][1]
+    print(f"{'configuration':<34} {'wall s':>8} {'messages':>9} {'samples':>9} {'share':>7}")
+    for label, wall, msgs, samples in rows:
+        share = max(0.0, (wall - base) / wall)
+        print(f"{label:<34} {wall:>8.3f} {msgs:>9} {samples:>9} {share:>7.1%}")
+    print("share = (wall - wall without logging) / wall; target: under 30% at the default rate")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,268 @@
+"""Interpreted evaluation of a compiled model over a flat slot list ("env").
+
+An :class:`Evaluator` serves one run: it holds the run's discrete states, modes and held
+discrete outputs (``self.held``) and recomputes everything else per call, calling each
+block's kernels with the argument slots resolved at compile time.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import operator
+from collections.abc import Callable
+
+import numpy as np
+
+from rastflow.compile import CompiledBlock, CompiledModel
+from rastflow.errors import BlockError
+from rastflow.recording.base import ChannelSpec
+
+
+def stream_seed(seed: int, path: str) -> np.random.SeedSequence:
+    """The random stream of block ``path`` in a run seeded ``seed`` (stable across machines)."""
+    key = int.from_bytes(hashlib.sha256(path.encode()).digest()[:8], "little")
+    return np.random.SeedSequence(entropy=seed, spawn_key=(key,))
+
+
+def _getter(slots: tuple[int, ...]) -> Callable[[list], tuple]:
+    if not slots:
+        return lambda env: ()
+    if len(slots) == 1:
+        (i,) = slots
+        return lambda env: (env[i],)
+    return operator.itemgetter(*slots)
+
+
+def _flat(values) -> np.ndarray:
+    return np.concatenate([np.atleast_1d(np.asarray(v, dtype=float)).reshape(-1)
+                           for v in values]) if values else np.zeros(0)
+
+
+class Evaluator:
+    """Outputs, derivatives, discrete updates and event functions of one run."""
+
+    def __init__(self, model: CompiledModel, seed: int):
+        self.model = model
+        self.held = list(model.env_template)
+        xd0 = model.xd0
+        for info in model.dstates:
+            self.held[info.slot] = (float(xd0[info.start]) if not info.shape else
+                                    xd0[info.start:info.start + math.prod(info.shape)]
+                                    .reshape(info.shape).copy())
+        self.x_first, self.x_last = model.x_slots
+        self.scalar_states = all(not s.shape for s in model.states)
+        self.state_views = [(s.slot, s.start, s.shape) for s in model.states]
+        self.cont_out = []
+        self.all_out = []
+        self.derivs = []
+        self.events = []
+        for bi, blk in enumerate(model.blocks):
+            if blk.output is not None:
+                entry = (bi, blk.output.spec.fn, _getter(blk.output.arg_slots),
+                         blk.output_slots, len(blk.output_slots) == 1)
+                self.all_out.append(entry)
+                if not blk.discrete:
+                    self.cont_out.append(entry)
+            if blk.derivative is not None:
+                self.derivs.append((bi, blk.derivative.spec.fn,
+                                    _getter(blk.derivative.arg_slots),
+                                    len(blk.derivative.out_slots) == 1))
+            if blk.crossings is not None:
+                self.events.append((bi, blk.crossings.spec.fn, _getter(blk.crossings.arg_slots),
+                                    len(blk.directions)))
+        #: per event function: (block index, index within the block, direction)
+        self.event_index = [(bi, j, model.blocks[bi].directions[j])
+                            for bi, _fn, _get, n in self.events for j in range(n)]
+        self.directions = np.array([d for _, _, d in self.event_index], dtype=int)
+        self.rngs = {bi: np.random.Generator(np.random.PCG64(stream_seed(seed, blk.path)))
+                     for bi, blk in enumerate(model.blocks) if blk.block.noise}
+
+    @property
+    def has_events(self) -> bool:
+        return bool(self.event_index)
+
+    # -- continuous part ----------------------------------------------------------------
+    def _load_states(self, env: list, x: np.ndarray) -> None:
+        if self.scalar_states:
+            env[self.x_first:self.x_last] = x.tolist()
+        else:
+            for slot, start, shape in self.state_views:
+                if shape:
+                    env[slot] = x[start:start + math.prod(shape)].reshape(shape)
+                else:
+                    env[slot] = float(x[start])
+
+    def _outputs(self, env: list, plan) -> None:
+        bi = -1
+        try:
+            for bi, fn, get, outs, single in plan:  # noqa: B007 - read in except
+                if single:
+                    env[outs[0]] = fn(*get(env))
+                else:
+                    env[outs[0]:outs[-1] + 1] = fn(*get(env))
+        except Exception as exc:
+            raise self._block_error(bi, "output", env, exc) from exc
+
+    def continuous_env(self, t: float, x: np.ndarray) -> list:
+        """The env at (t, x) with continuous outputs computed and discrete ones held."""
+        env = self.held.copy()
+        env[0] = t
+        self._load_states(env, x)
+        self._outputs(env, self.cont_out)
+        return env
+
+    def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
+        """dx/dt at (t, x), with discrete outputs held."""
+        env = self.continuous_env(t, x)
+        dx: list = []
+        bi = -1
+        try:
+            for bi, fn, get, single in self.derivs:  # noqa: B007 - read in except
+                if single:
+                    dx.append(fn(*get(env)))
+                else:
+                    dx.extend(fn(*get(env)))
+        except Exception as exc:
+            raise self._block_error(bi, "derivative", env, exc) from exc
+        if self.scalar_states:
+            return np.array(dx, dtype=float)
+        return _flat(dx)
+
+    # -- events -------------------------------------------------------------------------
+    def crossings(self, t: float, x: np.ndarray) -> np.ndarray:
+        """All event function values at (t, x), in ``event_index`` order."""
+        env = self.continuous_env(t, x)
+        values: list = []
+        bi = -1
+        try:
+            for bi, fn, get, n in self.events:  # noqa: B007 - read in except
+                g = fn(*get(env))
+                if n == 1:
+                    values.append(g)
+                else:
+                    values.extend(g)
+        except Exception as exc:
+            raise self._block_error(bi, "crossings", env, exc) from exc
+        return np.array(values, dtype=float)
+
+    def apply_event(self, k: int, t: float, x: np.ndarray) -> np.ndarray:
+        """Run the ``reset`` kernel of event ``k`` at (t, x); returns the new state vector
+        (modes are updated in ``held``)."""
+        bi, j, _direction = self.event_index[k]
+        blk = self.model.blocks[bi]
+        env = self.continuous_env(t, x)
+        env[blk.event_slot] = float(j)
+        try:
+            result = blk.reset.spec.fn(*_getter(blk.reset.arg_slots)(env))
+        except Exception as exc:
+            raise self._block_error(bi, "reset", env, exc) from exc
+        outs = blk.reset.out_slots
+        if len(outs) == 1:
+            result = (result,)
+        x_new = np.array(x, dtype=float)
+        n_states = len(blk.state_slots)
+        cursor = blk.x_slice[0]
+        for value, state in zip(result[:n_states], blk.block.states, strict=True):
+            size = max(1, math.prod(state.shape))
+            x_new[cursor:cursor + size] = np.asarray(value, dtype=float).reshape(-1)
+            cursor += size
+        for slot, value in zip(blk.mode_slots, result[n_states:], strict=True):
+            self.held[slot] = float(value) if not isinstance(value, np.ndarray) else value
+        return x_new
+
+    def event_name(self, k: int) -> str:
+        bi, j, _ = self.event_index[k]
+        blk = self.model.blocks[bi]
+        return f"{blk.path}.{blk.block.zero_crossings[j].name}"
+
+    # -- major times --------------------------------------------------------------------
+    def major_outputs(self, t: float, x: np.ndarray, hits: frozenset[int]) -> list:
+        """All outputs at a major time; discrete blocks in ``hits`` recompute theirs."""
+        env = self.held.copy()
+        env[0] = t
+        self._load_states(env, x)
+        blocks = self.model.blocks
+        plan = [e for e in self.all_out if not blocks[e[0]].discrete or e[0] in hits]
+        self._outputs(env, plan)
+        for bi in hits:
+            for slot in blocks[bi].output_slots:
+                self.held[slot] = env[slot]
+        return env
+
+    def update(self, env: list, hits: frozenset[int]) -> None:
+        """Discrete updates of the blocks in ``hits`` (in execution order)."""
+        for bi in sorted(hits):
+            blk = self.model.blocks[bi]
+            if blk.update is None:
+                continue
+            if blk.noise_slots:
+                draws = self.rngs[bi].standard_normal(len(blk.noise_slots))
+                for slot, w in zip(blk.noise_slots, draws, strict=True):
+                    env[slot] = float(w)
+            try:
+                result = blk.update.spec.fn(*_getter(blk.update.arg_slots)(env))
+            except Exception as exc:
+                raise self._block_error(bi, "update", env, exc) from exc
+            outs = blk.update.out_slots
+            if len(outs) == 1:
+                result = (result,)
+            for slot, value in zip(outs, result, strict=True):
+                self.held[slot] = value if not isinstance(value, np.ndarray) else value.copy()
+
+    def xd(self) -> np.ndarray:
+        return _flat([self.held[s.slot] for s in self.model.dstates])
+
+    def _block_error(self, bi: int, kernel: str, env: list, exc: Exception) -> BlockError:
+        if bi < 0:
+            return BlockError(f"evaluation failed: {exc}")
+        blk: CompiledBlock = self.model.blocks[bi]
+        t = env[0]
+        x = [env[s] for s in blk.state_slots]
+        u = {p.name: env[s] for p, s in zip(blk.block.inputs, blk.input_slots, strict=True)}
+        return BlockError(f"block `{blk.path}` ({blk.type_name}): {kernel} kernel raised "
+                          f"{type(exc).__name__}: {exc} at t = {t:.9g} s with inputs {u} and "
+                          f"states {x}", block=blk.path, kernel=kernel, t=t, x=x, u=u)
+
+
+class LogPlan:
+    """Which slots are logged, as channels, and how a row is taken from the env."""
+
+    def __init__(self, model: CompiledModel, signals: tuple[str, ...] | None):
+        from rastflow.result import normalize_signal_name
+
+        wanted = None
+        if signals:
+            wanted = {normalize_signal_name(model.aliases.get(s, s)) for s in signals}
+        channels: list[ChannelSpec] = []
+        slots: list[int] = []
+        shapes: list[tuple[int, ...]] = []
+        for blk in model.blocks:
+            fields: list[str] = []
+            units: list[str] = []
+            for port, slot in zip(blk.block.outputs, blk.output_slots, strict=True):
+                name = f"{blk.path}.{port.name}"
+                if wanted is not None and name not in wanted and blk.path not in wanted:
+                    continue
+                unit = "" if port.unit == "?" else port.unit
+                if port.shape:
+                    for idx in np.ndindex(*port.shape):
+                        fields.append(f"{port.name}[{','.join(map(str, idx))}]")
+                        units.append(unit)
+                else:
+                    fields.append(port.name)
+                    units.append(unit)
+                slots.append(slot)
+                shapes.append(port.shape)
+            if fields:
+                channels.append(ChannelSpec(f"/{blk.path}", tuple(fields), tuple(units),
+                                            blk.type_name))
+        self.channels = tuple(channels)
+        self.scalar = all(not s for s in shapes)
+        self.slots = tuple(slots)
+        self.get = _getter(self.slots)
+
+    def row(self, env: list):
+        if self.scalar:
+            return self.get(env)
+        return _flat(self.get(env))

@@ -1,0 +1,244 @@
+"""Time stepping of a run: fixed-step and variable-step drivers over one :class:`Evaluator`.
+
+Timing is integer nanoseconds. *Major times* are sample hits (``offset + k*period``, exact
+integers), source discontinuities (breakpoints) and ``t_end``. At a major time the engine
+computes outputs (discrete blocks with a hit recompute theirs), logs if a log tick falls
+there, and updates discrete states; then the solver continues. A variable-step solver never
+steps across a major time: the driver asks it to land exactly on the next one, and after a
+discrete update calls ``reset`` (which keeps the step size and any Jacobian), not a cold
+restart. Log ticks between major times come from the solver's dense output.
+
+Zero-crossing events: after each accepted step the driver evaluates every block's event
+functions; a sign change in the declared direction is located on the dense output
+(variable-step) and the step is cut back to it, or taken at the step's end (fixed-step, so
+located to within ``dt``). The block's ``reset`` kernel then sets new states and modes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from rastflow.compile import CompiledModel, check_fixed_step, state_sparsity
+from rastflow.errors import SolverError
+from rastflow.evaluator import Evaluator
+from rastflow.solvers import SolverStats, Status
+
+#: without ``log.rate``, runs log every fixed step up to this rate (1 kHz); variable-step
+#: runs log at 1 kHz.
+DEFAULT_LOG_PERIOD_NS = 1_000_000
+#: events at one instant beyond this many mean the model chatters (a Zeno behaviour).
+MAX_EVENTS_AT_ONE_TIME = 100
+
+
+class _Run:
+    """State shared by both drivers: schedule, logging, events, progress."""
+
+    def __init__(self, model: CompiledModel, options, stats: SolverStats, log, state,
+                 progress: Callable[[float], None] | None, note):
+        self.model = model
+        self.options = options
+        self.stats = stats
+        self.log = log
+        self.state = state
+        self.progress = progress
+        self.note = note
+        self.ev = Evaluator(model, options.seed)
+        self.schedule = [[r.period_ns, r.offset_ns, frozenset(r.blocks)] for r in model.rates]
+        self.t_end_ns = round(options.t_end * 1e9)
+        self.next_log = 0
+        self.log_period_ns = DEFAULT_LOG_PERIOD_NS
+        self._progress_step = max(1, self.t_end_ns // 200)
+        self._next_progress = self._progress_step
+
+    def hits_at(self, t_ns: int) -> frozenset[int]:
+        hits: set[int] = set()
+        for entry in self.schedule:
+            if entry[1] == t_ns:
+                hits |= entry[2]
+                entry[1] += entry[0]
+        return frozenset(hits)
+
+    def next_hit_ns(self) -> int:
+        return min((entry[1] for entry in self.schedule), default=self.t_end_ns)
+
+    def major(self, t_ns: int, x: np.ndarray) -> bool:
+        """Outputs, log and discrete updates at a major time; True if held values changed."""
+        hits = self.hits_at(t_ns) if self.schedule else frozenset()
+        logging = t_ns == self.next_log
+        if hits or logging:
+            env = self.ev.major_outputs(t_ns / 1e9, x, hits)
+            if logging:
+                self.log(t_ns, env)
+                self.next_log += self.log_period_ns
+            if hits:
+                self.ev.update(env, hits)
+        return bool(hits)
+
+    def log_between(self, t0_ns: int, t1: float, interpolate) -> None:
+        """Log ticks in (t0_ns, t1] (t1 in s, exclusive of later major times) from dense
+        output."""
+        empty: frozenset[int] = frozenset()
+        while self.next_log > t0_ns and self.next_log / 1e9 <= t1 and \
+                self.next_log <= self.t_end_ns:
+            tq = self.next_log / 1e9
+            env = self.ev.major_outputs(tq, interpolate(tq), empty)
+            self.log(self.next_log, env)
+            self.next_log += self.log_period_ns
+
+    def fired(self, g_old: np.ndarray, g_new: np.ndarray) -> np.ndarray:
+        d = self.ev.directions
+        rising = (g_old < 0.0) & (g_new >= 0.0) & (d >= 0)
+        falling = (g_old > 0.0) & (g_new <= 0.0) & (d <= 0)
+        return np.flatnonzero(rising | falling)
+
+    def apply_events(self, ks, t: float, x: np.ndarray) -> np.ndarray:
+        for k in ks:
+            x = self.ev.apply_event(int(k), t, x)
+            self.stats.events += 1
+            self.note(round(t * 1e9), f"event {self.ev.event_name(int(k))} at t = {t:.9g} s")
+        return x
+
+    def tick_progress(self, t_ns: int) -> None:
+        if self.progress is not None and t_ns >= self._next_progress:
+            self._next_progress = t_ns + self._progress_step
+            self.progress(t_ns / max(self.t_end_ns, 1))
+
+    def nonfinite(self, x: np.ndarray, t: float) -> SolverError:
+        bad = [s.name for s in self.model.states if not np.all(np.isfinite(
+            x[s.start:s.start + max(1, math.prod(s.shape))]))]
+        names = ", ".join(f"`{b}`" for b in bad[:5]) or "the state"
+        return SolverError(f"state {names} became non-finite at t = {t:.9g} s (step "
+                           f"{self.stats.steps}); try a smaller step or a stiff solver",
+                           t=t, step=self.stats.steps, status=Status.NONFINITE)
+
+
+def run_fixed(model, solver, options, stats, log, state, progress, note) -> None:
+    """Fixed step ``dt``: every step boundary is ``k*dt`` in integer nanoseconds."""
+    run = _Run(model, options, stats, log, state, progress, note)
+    dt_ns = round(options.dt * 1e9)
+    if dt_ns <= 0:
+        raise SolverError(f"dt = {options.dt!r} s is below 1 ns")
+    if options.log_rate is None:
+        run.log_period_ns = -(-DEFAULT_LOG_PERIOD_NS // dt_ns) * dt_ns
+    else:
+        run.log_period_ns = round(1e9 / options.log_rate)
+    check_fixed_step(model, dt_ns, run.log_period_ns)
+    ev = run.ev
+    rhs = ev.rhs
+    x = np.array(model.x0, dtype=float)
+    sparsity = state_sparsity(model) if solver.implicit else None
+    cache = solver.init(rhs, 0.0, x, stats, sparsity=sparsity, adaptive=False)
+    t_ns = 0
+    g_old = ev.crossings(0.0, x) if ev.has_events else None
+    while True:
+        state["t"] = t_ns / 1e9
+        if run.major(t_ns, x):
+            cache = solver.invalidate(cache, rhs_changed=True)
+        if t_ns >= run.t_end_ns:
+            break
+        h_ns = min(dt_ns, run.t_end_ns - t_ns)
+        res = solver.step(rhs, t_ns / 1e9, x, h_ns / 1e9, cache, stats)
+        if res.status is not Status.SUCCESS:
+            raise SolverError(f"solver `{solver.name}` failed at t = {t_ns / 1e9:.9g} s: "
+                              f"{res.status.message}", t=t_ns / 1e9, step=stats.steps,
+                              status=res.status)
+        x = res.x
+        cache = res.cache
+        stats.steps += 1
+        t_ns += h_ns
+        if not math.isfinite(float(np.sum(x))):
+            state["t"] = t_ns / 1e9
+            raise run.nonfinite(x, t_ns / 1e9)
+        if g_old is not None:
+            t = t_ns / 1e9
+            g_new = ev.crossings(t, x)
+            ks = run.fired(g_old, g_new)
+            if ks.size:
+                x = run.apply_events(ks, t, x)
+                cache = solver.invalidate(cache, rhs_changed=True)
+                g_new = ev.crossings(t, x)
+            g_old = g_new
+        run.tick_progress(t_ns)
+
+
+def run_variable(model, solver, options, stats, log, state, progress, note) -> None:
+    """Variable step: land on every major time, dense output for logs, located events."""
+    from rastflow.solvers import PIController, find_event, make_integrator
+
+    run = _Run(model, options, stats, log, state, progress, note)
+    if options.log_rate is not None:
+        run.log_period_ns = round(1e9 / options.log_rate)
+    ev = run.ev
+    atol = np.array([s.atol if s.atol is not None else options.atol for s in model.states],
+                    dtype=float)
+    controller = PIController(rtol=options.rtol, atol=atol if atol.size else options.atol,
+                              h_min=options.min_step or 0.0,
+                              h_max=options.max_step or math.inf)
+    x0 = np.array(model.x0, dtype=float)
+    sparsity = state_sparsity(model) if solver.implicit else None
+    integ = make_integrator(solver, controller, ev.rhs, 0.0, x0, stats=stats,
+                            sparsity=sparsity)
+    breaks = [round(b * 1e9) for b in model.breakpoints if 0 < b * 1e9 < run.t_end_ns]
+    breaks = sorted(set(breaks))
+    bi = 0
+    t_ns = 0
+    g_old = ev.crossings(0.0, x0) if ev.has_events else None
+    events_here = 0
+    while True:
+        state["t"] = t_ns / 1e9
+        changed = run.major(t_ns, np.asarray(integ.x))
+        at_break = bi < len(breaks) and breaks[bi] == t_ns
+        if at_break:
+            bi += 1
+        if (changed or at_break) and t_ns > 0:
+            integ.reset(t_ns / 1e9, rhs_changed=True)
+            if g_old is not None:
+                g_old = ev.crossings(t_ns / 1e9, np.asarray(integ.x))
+        if t_ns >= run.t_end_ns:
+            break
+        next_ns = min(run.next_hit_ns(), run.t_end_ns,
+                      breaks[bi] if bi < len(breaks) else run.t_end_ns)
+        t_stop = next_ns / 1e9
+        while integ.t < t_stop:
+            t_prev_ns = round(integ.t * 1e9)
+            status = integ.step(t_stop)
+            if status is not Status.SUCCESS:
+                state["t"] = integ.t
+                if status is Status.NONFINITE:
+                    raise run.nonfinite(np.asarray(integ.x) * np.nan, integ.t)
+                raise integ.error(status)
+            state["t"] = integ.t
+            if g_old is not None:
+                g_new = ev.crossings(integ.t, np.asarray(integ.x))
+                ks = run.fired(g_old, g_new)
+                if ks.size:
+                    first = None
+                    for k in ks:
+                        hit = find_event(lambda t, x, k=k: ev.crossings(t, x)[k],
+                                         integ.interpolate, integ.t_prev, integ.t,
+                                         direction=int(ev.directions[k]))
+                        if hit is not None and (first is None or hit.t < first[0].t):
+                            first = (hit, [k])
+                        elif hit is not None and hit.t == first[0].t:
+                            first[1].append(k)
+                    if first is not None:
+                        hit, which = first
+                        events_here = events_here + 1 if hit.t == integ.t_prev else 1
+                        if events_here > MAX_EVENTS_AT_ONE_TIME:
+                            raise SolverError(
+                                f"event {ev.event_name(which[0])} fired more than "
+                                f"{MAX_EVENTS_AT_ONE_TIME} times at t = {hit.t:.9g} s "
+                                f"(the model chatters)", t=hit.t, step=stats.steps)
+                        run.log_between(t_prev_ns, hit.t, integ.interpolate)
+                        x_new = run.apply_events(which, hit.t, np.asarray(hit.x))
+                        integ.reset(hit.t, x_new, rhs_changed=True)
+                        g_old = ev.crossings(hit.t, x_new)
+                        continue
+                g_old = g_new
+            log_until = integ.t if integ.t < t_stop else np.nextafter(t_stop, -math.inf)
+            run.log_between(t_prev_ns, log_until, integ.interpolate)
+            run.tick_progress(round(integ.t * 1e9))
+        t_ns = next_ns

@@ -1,0 +1,133 @@
+"""The command line: exit codes, one-line errors, summary, partial results on failure."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+from click.testing import CliRunner
+
+import rastflow
+from rastflow.cli import main
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MSD = os.path.join(ROOT, "diagrams", "examples", "mass_spring_damper.yaml")
+
+RUNAWAY = textwrap.dedent("""\
+    version: 1
+    name: runaway
+    blocks:
+      - {id: x, type: integrator, initial: {x: 1.0}}
+      - {id: g, type: gain, params: {k: 2000}}
+    connections:
+      - {from: x.y, to: g.u}
+      - {from: g.y, to: x.u}
+    simulation: {t_end: 2, dt: 1e-3, solver: rk4}
+    """)
+
+
+def invoke(*args):
+    return CliRunner().invoke(main, list(args), catch_exceptions=False)
+
+
+def test_run_writes_mcap_and_prints_summary(tmp_path):
+    out = tmp_path / "msd.mcap"
+    res = invoke("run", MSD, "-o", str(out), "--t-end", "1 s")
+    assert res.exit_code == 0, res.output
+    assert "Simulated 1 s of `mass_spring_damper`" in res.output
+    assert "RHS evaluations" in res.output and str(out) in res.output
+    result = rastflow.read_mcap(str(out))
+    assert result.t[-1] == pytest.approx(1.0)
+    assert result.status.state == "completed"
+
+
+def test_run_json_summary(tmp_path):
+    res = invoke("run", MSD, "-o", str(tmp_path / "a.mcap"), "--t-end", "0.5", "--json")
+    assert res.exit_code == 0
+    summary = json.loads(res.output)
+    assert summary["status"] == "completed" and summary["stats"]["steps"] == 500
+
+
+def test_invalid_diagram_exits_3_with_located_one_line_error(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("version: 1\nblocks:\n  - {id: s, type: sprnig}\n")
+    res = CliRunner().invoke(main, ["run", str(bad)])
+    assert res.exit_code == 3
+    line = res.output.strip()
+    assert line.startswith(f"{bad}:3:") and "error:" in line and "did you mean `spring`" in line
+    assert "Traceback" not in res.output and len(line.splitlines()) == 1
+
+
+def test_bad_override_exits_3():
+    res = CliRunner().invoke(main, ["check", MSD, "--set", "kk=3"])
+    assert res.exit_code == 3
+    assert "unknown diagram parameter `kk`" in res.output and "did you mean `k`" in res.output
+
+
+def test_usage_error_exits_2():
+    res = CliRunner().invoke(main, ["run", MSD, "--no-such-option"])
+    assert res.exit_code == 2
+
+
+def test_simulation_failure_exits_1_and_leaves_valid_partial_mcap(tmp_path):
+    diagram = tmp_path / "runaway.yaml"
+    diagram.write_text(RUNAWAY)
+    out = tmp_path / "runaway.mcap"
+    res = CliRunner().invoke(main, ["run", str(diagram), "-o", str(out)])
+    assert res.exit_code == 1
+    assert "became non-finite" in res.output and "`x.x`" in res.output
+    result = rastflow.read_mcap(str(out))
+    assert result.status.state == "failed"
+    assert "non-finite" in result.status.reason
+    # everything up to the failure is there: exp(2000 t) overflows near t = 0.35 s
+    assert 0.2 < result.t[-1] < 0.5
+    assert result.status.t_stop == pytest.approx(result.t[-1], abs=2e-3)
+
+
+def test_interrupt_leaves_valid_mcap(tmp_path):
+    out = str(tmp_path / "int.mcap")
+    model = rastflow.load(MSD)
+
+    def interrupt(fraction):
+        if fraction > 0.3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        rastflow.simulate(model, out=out, progress=interrupt)
+    result = rastflow.read_mcap(out)
+    assert result.status.state == "interrupted"
+    assert 2.5 < result.t[-1] < 4.0 and "Ctrl-C" in result.status.reason
+
+
+def test_check_lists_blocks_in_execution_order():
+    res = invoke("check", MSD)
+    assert res.exit_code == 0
+    assert "is valid: 4 blocks, 2 continuous states" in res.output
+    assert res.output.index(" mass ") < res.output.index(" spring ")
+
+
+def test_export_csv_reads_back_from_mcap(tmp_path):
+    out = tmp_path / "msd.mcap"
+    assert invoke("run", MSD, "-o", str(out), "--t-end", "0.01", "-q").exit_code == 0
+    csv_path = tmp_path / "msd.csv"
+    res = invoke("export", str(out), "-o", str(csv_path), "--signals", "mass.x,mass.v")
+    assert res.exit_code == 0
+    lines = csv_path.read_text().splitlines()
+    assert lines[0].startswith("t") and "mass.x" in lines[0] and "mass.v" in lines[0]
+    assert len(lines) == 1 + 11
+    first = lines[1].split(",")
+    assert float(first[1]) == 0.1
+
+
+def test_help_is_fast_and_imports_nothing_heavy():
+    code = ("import sys, time; t=time.perf_counter(); from rastflow.cli import main; "
+            "heavy=[m for m in ('numpy','scipy','networkx','pint','mcap','matplotlib') "
+            "if m in sys.modules]; print(heavy)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.stdout.strip() == "[]", proc.stdout + proc.stderr
+    exe = os.path.join(os.path.dirname(sys.executable), "rastflow")
+    if os.path.exists(exe):
+        proc = subprocess.run([exe, "--help"], capture_output=True, text=True)
+        assert proc.returncode == 0 and "run" in proc.stdout

@@ -4,4 +4,4 @@ Importing this package registers every block type; the engine finds it through t
 ``rastflow.blocks`` entry-point group, like any third-party block package.
 """
 
-from rastflow.blocks import discrete, linear, mechanical, sources  # noqa: F401 - registers
+from rastflow.blocks import contact, discrete, linear, mechanical, sources  # noqa: F401 - registers

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rastflow.block import Block, Params, Port, State, param
+from rastflow.block import Block, Params, Port, param
 from rastflow.registry import register
 from rastflow.tables import read_csv_column
 
@@ -87,7 +87,7 @@ class Ramp(Block):
     @dataclass(frozen=True)
     class Params(Params):
         start: float = param("s", "time the ramp starts", 0.0, nonnegative=True)
-        slope: float = param("?", "rate of change (output unit per second)", 1.0)
+        slope: float = param("@unit/s", "rate of change (output unit per second)", 1.0)
         initial: float = param("@unit", "value before the ramp starts", 0.0)
         unit: str = param("1", "SI unit of the output", "?", kind="str")
 
@@ -139,12 +139,14 @@ class Table(Block):
     The CSV has a header row; the time column is ``t`` (or ``time``) and values in
     ``column``. A header may carry a unit in brackets, ``v [ft/s]``, converted once to the
     block's ``unit``; without one, values are taken as SI. Outside the table the end values
-    hold. Breakpoints of a ``hold`` table are discontinuities the solver stops on.
+    hold. Variable-step solvers stop on every breakpoint (a jump of a ``hold`` table, a kink
+    of a ``linear`` one).
 
     Ports: ``y`` (unit).
     """
 
     type_name = "table"
+    outputs = (Port("y", "?", doc="table value at t"),)
 
     @dataclass(frozen=True)
     class Params(Params):
@@ -188,11 +190,10 @@ class WhiteNoise(Block):
     ``w`` is drawn from the block's own random stream, derived from the run seed and the
     block's path, so runs are reproducible and blocks independent.
 
-    Ports: ``y`` (unit). Discrete state: ``value`` (the held sample).
+    Ports: ``y`` (unit); the sample is drawn at each hit and held until the next.
     """
 
     type_name = "white_noise"
-    discrete_states = (State("value", "?", doc="the held sample"),)
     noise = ("w",)
 
     @dataclass(frozen=True)
@@ -208,9 +209,5 @@ class WhiteNoise(Block):
         self.outputs = _out(self.params.unit)
 
     @staticmethod
-    def output(value):
-        return value
-
-    @staticmethod
-    def update(mean, std, w):
+    def output(mean, std, w):
         return mean + std * w

@@ -7,7 +7,8 @@ A block is a class that *declares* what it has and *computes* through pure kerne
 * ``discrete_states`` and :meth:`Block.sample_time` for a block updated at sample hits;
 * ``feedthrough``: the inputs that reach an output in the same instant;
 * ``Params``: a frozen dataclass of :func:`param` fields, each declaring its unit;
-* ``noise``: names of standard-normal draws the update kernel receives (from a random stream
+* ``noise``: names of standard-normal draws a discrete block's output and update kernels
+  receive, fresh at each sample hit (from a random stream
   the engine derives from the run seed and the block's path).
 
 Kernels are plain functions (staticmethods) named ``output``, ``derivative`` and ``update``
@@ -15,7 +16,7 @@ Kernels are plain functions (staticmethods) named ``output``, ``derivative`` and
 ``event``, the index of the crossing that fired, and returns the new continuous states
 followed by the new modes).
 Their arguments are bound **by name** once, at compile time: ``t``, state names, discrete
-state names, input names, numeric parameter names, ``noise`` names (update only) and a final
+state names, input names, numeric parameter names, ``noise`` names (discrete blocks) and a final
 ``*args`` meaning "every remaining input, in port order". They return the outputs (resp.
 state derivatives, new discrete states) in declaration order: a tuple, or a bare value when
 there is exactly one. Kernels hold no objects, dicts or mutation, so generated flat code can
@@ -296,7 +297,7 @@ def bind_kernel(block: Block, kernel_name: str) -> KernelSpec | None:
     add([s.name for s in block.modes], "mode")
     add([p.name for p in block.inputs], "input")
     add(block.numeric_params(), "param")
-    if kernel_name == "update":
+    if kernel_name in ("update", "output"):
         add(block.noise, "noise")
     if kernel_name == "reset":
         add(["event"], "event")

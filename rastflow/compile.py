@@ -217,9 +217,12 @@ class _Compiler:
         for name in ordered:
             meta = param_meta(fields[name])
             if meta["unit"].startswith("@"):
-                ref = meta["unit"][1:]
+                ref, _, suffix = meta["unit"][1:].partition("/")
                 unit = kwargs.get(ref, fields[ref].default)
-                meta = dict(meta, unit=unit if isinstance(unit, str) else WILDCARD)
+                unit = unit if isinstance(unit, str) else WILDCARD
+                if suffix and unit != WILDCARD:
+                    unit = f"({unit})/{suffix}" if unit != "1" else f"1/{suffix}"
+                meta = dict(meta, unit=unit)
             kwargs[name] = self._convert(bspec, name, bspec.params[name], meta)
         missing = [n for n, f in fields.items() if n not in kwargs and
                    f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
@@ -232,9 +235,11 @@ class _Compiler:
         except ValueError as exc:
             name = _backticked(str(exc))
             loc = bspec.loc
+            via = ""
             if name in bspec.params:
-                loc = bspec.params[name].used_at or bspec.params[name].loc
-            raise CompileError(f"block `{bspec.path}` ({bspec.type}): {exc}", loc,
+                loc = bspec.params[name].where
+                via = f" (via {bspec.params[name].via})" if bspec.params[name].via else ""
+            raise CompileError(f"block `{bspec.path}` ({bspec.type}): {exc}{via}", loc,
                                key=name) from None
         try:
             block = cls(params)
@@ -251,7 +256,8 @@ class _Compiler:
                     raise CompileError(f"block `{bspec.path}` port `{port.name}`: "
                                        f"{exc.message}", bspec.loc) from None
         initial = dict(block.initial())
-        all_states = {s.name: s for s in tuple(block.states) + tuple(block.discrete_states)}
+        all_states = {s.name: s for s in tuple(block.states) + tuple(block.discrete_states)
+                      + tuple(block.modes)}
         for name, value in bspec.initial.items():
             if name not in all_states:
                 near = difflib.get_close_matches(name, all_states, n=1)
@@ -260,7 +266,8 @@ class _Compiler:
                 raise CompileError(f"block `{bspec.path}` has no state `{name}`{hint}",
                                    value.used_at or value.loc, key=name)
             state = all_states[name]
-            what = f"initial `{name}` of block `{bspec.path}`"
+            via = f" (via {value.via})" if value.via else ""
+            what = f"initial `{name}` of block `{bspec.path}`{via}"
             try:
                 if state.shape:
                     raw = value.raw if isinstance(value.raw, list) else [value.raw]
@@ -275,7 +282,7 @@ class _Compiler:
     def _convert(self, bspec: BlockSpec, name: str, value: Value, meta: dict[str, Any]) -> Any:
         kind = meta["kind"]
         via = f" (via {value.via})" if value.via else ""
-        what = f"block `{bspec.path}` parameter `{name}`{via}"
+        what = f"block `{bspec.path}` ({bspec.type}) parameter `{name}`{via}"
         loc = value.loc
         raw = value.raw
         try:
@@ -311,10 +318,13 @@ class _Compiler:
     def _wire(self, by_path: dict[str, _Inst]) -> dict[tuple[str, str], tuple[str, str, Any]]:
         """Map every input (path, port) to its driver (path, port, connection)."""
         drivers: dict[tuple[str, str], tuple[str, str, Any]] = {}
+        for exposed in self.spec.exposed:
+            path, port = exposed.target.rsplit(".", 1)
+            self._port(by_path, path, port, exposed.kind, exposed.loc)
         for conn in self.spec.connections:
             spath, sport = conn.src.rsplit(".", 1)
             dpath, dport = conn.dst.rsplit(".", 1)
-            src = self._port(by_path, spath, sport, "output", conn.loc)
+            src = self._port(by_path, spath, sport, "output", conn.src_loc or conn.loc)
             dst = self._port(by_path, dpath, dport, "input", conn.loc)
             key = (dpath, dport)
             if key in drivers:
@@ -508,8 +518,14 @@ class _Compiler:
                 slots.append(0.0)
             outs = tuple(out_slot[(path, p.name)] for p in block.outputs)
             try:
-                kernels = {k: bind_kernel(block, k) for k in ("output", "derivative", "update",
-                                                               "crossings", "reset")}
+                # A kernel binds only where the block has what it computes (a PI class
+                # carries both a derivative and an update; its period picks one).
+                wanted = {"output": bool(block.outputs), "derivative": bool(block.states),
+                          "update": bool(block.discrete_states),
+                          "crossings": bool(block.zero_crossings),
+                          "reset": bool(block.zero_crossings)}
+                kernels = {k: bind_kernel(block, k) if on else None
+                           for k, on in wanted.items()}
             except RegistryError as exc:
                 raise CompileError(f"block `{path}`: {exc.message}", inst.spec.loc) from None
             if block.outputs and kernels["output"] is None:
@@ -522,6 +538,9 @@ class _Compiler:
             if block.discrete_states and kernels["update"] is None:
                 raise CompileError(f"block `{path}` has discrete states but no update kernel",
                                    inst.spec.loc)
+            if block.noise and st_time is None:
+                raise CompileError(f"block `{path}` draws noise but has no sample time; "
+                                   f"random draws are made at sample hits", inst.spec.loc)
             if st_time is not None and block.states:
                 raise CompileError(f"block `{path}` mixes continuous states with a sample "
                                    f"time; split it into a continuous and a discrete block",
@@ -590,6 +609,16 @@ class _Compiler:
             if (path, port) not in out_slot:
                 raise CompileError(f"alias `{alias}` names `{target}`, which is not an output",
                                    Location(self.spec.path))
+        solver = sim.get("solver")
+        from rastflow.solvers import SOLVERS
+
+        if solver not in SOLVERS:
+            near = difflib.get_close_matches(str(solver), SOLVERS, n=1)
+            hint = f"; did you mean `{near[0]}`?" if near else \
+                f"; known: {', '.join(sorted(SOLVERS))}"
+            raise CompileError(f"unknown solver `{solver}`{hint}",
+                               self.spec.simulation_locs.get("solver", Location(self.spec.path)),
+                               key="solver")
         model = CompiledModel(
             name=self.spec.name, path=self.spec.path, blocks=tuple(compiled),
             signals=tuple(signals), states=tuple(states), dstates=tuple(dstates),

@@ -128,8 +128,9 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
     """Simulate ``model`` to ``options.t_end``, sending logged signals to ``recorder``.
 
     Fixed-step solvers (``euler``, ``rk4``, ``backward_euler``, ...) step ``dt``; adaptive
-    ones (``dopri5``, ``rosenbrock``, ``lsoda``, ...) are driven variable-step. Always closes the recorder, also on failure or
-    interrupt (with a status saying why and when); re-raises the failure after closing.
+    ones (``dopri5``, ``rosenbrock``, ``lsoda``, ...) are driven variable-step. Always
+    closes the recorder, also on failure or interrupt (with a status saying why and when);
+    re-raises the failure after closing.
     """
     from rastflow.recording import LogLevel, foxglove_log_record
 

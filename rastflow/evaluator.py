@@ -183,6 +183,11 @@ class Evaluator:
         env[0] = t
         self._load_states(env, x)
         blocks = self.model.blocks
+        for bi in hits:
+            if blocks[bi].noise_slots:
+                draws = self.rngs[bi].standard_normal(len(blocks[bi].noise_slots))
+                for slot, w in zip(blocks[bi].noise_slots, draws, strict=True):
+                    env[slot] = float(w)
         plan = [e for e in self.all_out if not blocks[e[0]].discrete or e[0] in hits]
         self._outputs(env, plan)
         for bi in hits:
@@ -196,10 +201,6 @@ class Evaluator:
             blk = self.model.blocks[bi]
             if blk.update is None:
                 continue
-            if blk.noise_slots:
-                draws = self.rngs[bi].standard_normal(len(blk.noise_slots))
-                for slot, w in zip(blk.noise_slots, draws, strict=True):
-                    env[slot] = float(w)
             try:
                 result = blk.update.spec.fn(*_getter(blk.update.arg_slots)(env))
             except Exception as exc:

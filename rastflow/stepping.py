@@ -88,11 +88,22 @@ class _Run:
             self.log(self.next_log, env)
             self.next_log += self.log_period_ns
 
-    def fired(self, g_old: np.ndarray, g_new: np.ndarray) -> np.ndarray:
+    def fired(self, g_old: np.ndarray, g_new: np.ndarray, located: bool) -> np.ndarray:
+        """Event functions that may have crossed in the last step.
+
+        With ``located`` (variable-step, the crossing is then searched on dense output) a
+        function that starts the step at exactly 0, as one does right after its own event,
+        and ends on the far side is a candidate too: it may have gone out and come back
+        within the step (a ball bouncing in one long step). The search decides.
+        """
         d = self.ev.directions
-        rising = (g_old < 0.0) & (g_new >= 0.0) & (d >= 0)
-        falling = (g_old > 0.0) & (g_new <= 0.0) & (d <= 0)
-        return np.flatnonzero(rising | falling)
+        if located:
+            rising = (g_old <= 0.0) & (g_new >= 0.0) & ((g_old < 0.0) | (g_new > 0.0))
+            falling = (g_old >= 0.0) & (g_new <= 0.0) & ((g_old > 0.0) | (g_new < 0.0))
+        else:
+            rising = (g_old < 0.0) & (g_new >= 0.0)
+            falling = (g_old > 0.0) & (g_new <= 0.0)
+        return np.flatnonzero((rising & (d >= 0)) | (falling & (d <= 0)))
 
     def apply_events(self, ks, t: float, x: np.ndarray) -> np.ndarray:
         for k in ks:
@@ -155,7 +166,7 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
         if g_old is not None:
             t = t_ns / 1e9
             g_new = ev.crossings(t, x)
-            ks = run.fired(g_old, g_new)
+            ks = run.fired(g_old, g_new, located=False)
             if ks.size:
                 x = run.apply_events(ks, t, x)
                 cache = solver.invalidate(cache, rhs_changed=True)
@@ -213,7 +224,7 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
             state["t"] = integ.t
             if g_old is not None:
                 g_new = ev.crossings(integ.t, np.asarray(integ.x))
-                ks = run.fired(g_old, g_new)
+                ks = run.fired(g_old, g_new, located=True)
                 if ks.size:
                     first = None
                     for k in ks:

@@ -76,12 +76,14 @@ def to_si(value: object, unit: str, *, what: str = "value") -> float:
     dimension mismatch.
     """
     if is_plain_number(value):
+        if not math.isfinite(value):
+            raise UnitError(f"{what}: {value!r} is not finite")
         return float(value)
     if not isinstance(value, str):
         raise UnitError(f"{what} must be a number or a quantity string like \"850 lbf\", "
                         f"not {type(value).__name__}")
     if _NUMBER.match(value):
-        return float(value)
+        return to_si(float(value), unit, what=what)
     ureg = registry()
     try:
         quantity = ureg.Quantity(value)
@@ -138,7 +140,7 @@ def _dimension(dims) -> str:
 def _hint(quantity) -> str:
     units = str(quantity.units)
     for key, hint in _HINTS.items():
-        if key in units:
+        if re.search(rf"(?<![\w]){re.escape(key)}(?![\w])", units):
             return hint
     return ""
 

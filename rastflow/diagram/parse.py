@@ -16,7 +16,14 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from rastflow.diagram.spec import BlockSpec, Connection, DiagramSpec, ParameterSpec, Value
+from rastflow.diagram.spec import (
+    BlockSpec,
+    Connection,
+    DiagramSpec,
+    ExposedPort,
+    ParameterSpec,
+    Value,
+)
 from rastflow.diagram.yamlio import LocDict, LocList, load_yaml_file, load_yaml_text
 from rastflow.errors import DiagramError, Location, UnitError
 
@@ -91,13 +98,14 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
     if scenario is not None:
         scen = ctx.read(scenario, kind="scenario")
         _check_keys(scen, SCENARIO_KEYS, "scenario")
-        for key, raw in (scen.get("set") or {}).items():
-            loc = scen["set"].loc_of(key)
+        sets = _need_mapping(scen.get("set"), scen.loc_of("set"), "scenario `set`")
+        _need_mapping(scen.get("metric"), scen.loc_of("metric"), "scenario `metric`")
+        for key, raw in sets.items():
+            loc = sets.loc_of(key)
             parts = tuple(p for p in re.split(r"[./]", str(key)) if p)
             ovs.append(Override(parts, Value(raw, loc), f"{key}={raw}"))
-        sim = scen.get("simulation") or {}
-        if not isinstance(sim, dict):
-            raise DiagramError("`simulation` must be a mapping", scen.loc_of("simulation"))
+        sim = _need_mapping(scen.get("simulation"), scen.loc_of("simulation"),
+                            "scenario `simulation`")
         for key, raw in _flatten_mapping(sim):
             ovs.append(Override(("simulation",) + key, Value(raw, _deep_loc(sim, key)),
                                 f"simulation.{'.'.join(key)}={raw}"))
@@ -119,6 +127,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
         simulation_locs=sim_locs,
         parameters=top_params,
         aliases=flat.aliases,
+        exposed=tuple(flat.exposed),
         files=files,
         overrides=tuple(overrides),
         scenario=scenario,
@@ -165,7 +174,7 @@ class _Context:
         version = doc.get("version", None)
         if version is None:
             raise DiagramError(f"the {kind} file has no `version: 1` key", Location(path, 1, 1))
-        if version != 1:
+        if isinstance(version, bool) or version != 1:
             raise DiagramError(f"unsupported version {version!r}; this rastflow reads version 1",
                                doc.loc_of("version"), key="version")
         return doc
@@ -179,6 +188,7 @@ class _Flat:
     inputs: dict[str, list[str]]
     outputs: dict[str, str]
     aliases: dict[str, str]
+    exposed: list[ExposedPort]
 
 
 def _check_keys(mapping: LocDict, allowed: set[str], what: str) -> None:
@@ -220,7 +230,14 @@ def _parameter_value(raw: Any, loc: Location, name: str) -> Value:
         notes = [f"{k}: {raw[k]}" for k in ("source", "chosen", "calibrated") if k in raw]
         if "doc" in raw:
             notes.append(str(raw["doc"]))
-        return Value(raw["value"], raw.loc_of("value"), note="; ".join(notes))
+        value = raw["value"]
+        if "unit" in raw:
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise DiagramError(f"parameter `{name}`: `unit` goes with a plain number "
+                                   f"`value`; write the quantity as one string instead",
+                                   raw.loc_of("unit"), key=name)
+            value = f"{value!r} {raw['unit']}"
+        return Value(value, raw.loc_of("value"), note="; ".join(notes))
     return Value(raw, loc)
 
 
@@ -273,6 +290,9 @@ class _Flattener:
                 block_over.setdefault(head, {})[ov.target[1]] = ov.value
             elif head in sub_entries:
                 sub_over[head].append(Override(ov.target[1:], ov.value, ov.text))
+            elif head in block_entries:
+                raise DiagramError(f"override `{ov.text}`: `{head}` is a block; name one of "
+                                   f"its parameters as {head}.<param>", ov.value.loc, key=head)
             else:
                 known = list(block_entries) + list(sub_entries) + list(parameters)
                 near = difflib.get_close_matches(head, known, n=1)
@@ -280,11 +300,22 @@ class _Flattener:
                 raise DiagramError(f"override `{ov.text}` names no parameter, block or "
                                    f"subsystem `{head}`{hint}", ov.value.loc, key=head)
 
+        for bid, values in file_block_params.items():
+            if bid not in block_entries:
+                first = next(iter(values.values()))
+                near = difflib.get_close_matches(bid, block_entries, n=1)
+                hint = f"; did you mean `{near[0]}`?" if near else ""
+                raise DiagramError(f"params file names block `{bid}`, which this diagram does "
+                                   f"not have{hint}", first.loc, key=bid)
+        if prefix and "simulation" in doc:
+            raise DiagramError("a subsystem file cannot set `simulation`; the including "
+                               "diagram's settings apply", doc.key_locs["simulation"],
+                               key="simulation")
         for name, value in param_over.items():
-            parameters[name] = Value(value.raw, value.loc, note=parameters[name].note)
+            parameters[name] = Value(value.raw, value.loc, note=f"overridden at {value.loc}")
         parameters = self._resolve_parameters(parameters)
 
-        flat = _Flat([], [], parameters, {}, {}, {})
+        flat = _Flat([], [], parameters, {}, {}, {}, [])
         for bid, entry in block_entries.items():
             flat.blocks.append(self._block(entry, bid, prefix, parameters,
                                            file_block_params.get(bid, {}),
@@ -296,6 +327,9 @@ class _Flattener:
             sub_ports[sid] = sub_flat
             flat.blocks.extend(sub_flat.blocks)
             flat.connections.extend(sub_flat.connections)
+            flat.exposed.extend(sub_flat.exposed)
+            for alias, target in sub_flat.aliases.items():
+                flat.aliases[f"{sid}/{alias}"] = target
 
         endpoints = _Endpoints(prefix, block_entries, sub_ports)
         conns = _need_list(doc.get("connections"), doc.loc_of("connections"), "`connections`")
@@ -305,13 +339,14 @@ class _Flattener:
             for key in ("from", "to"):
                 if key not in entry:
                     raise DiagramError(f"connection has no `{key}`", entry.loc, key=key)
-            srcs = endpoints.output(entry["from"], entry.loc_of("from"))
+            src_loc = entry.loc_of("from")
+            srcs = endpoints.output(entry["from"], src_loc)
             targets = entry["to"]
             targets = targets if isinstance(targets, LocList) else [targets]
             for j, target in enumerate(targets):
                 tloc = targets.loc_of(j) if isinstance(targets, LocList) else entry.loc_of("to")
                 for dst in endpoints.inputs(target, tloc):
-                    flat.connections.append(Connection(srcs, dst, tloc))
+                    flat.connections.append(Connection(srcs, dst, tloc, src_loc))
 
         ports = _need_mapping(doc.get("ports"), doc.loc_of("ports"), "`ports`")
         _check_keys(ports, {"inputs", "outputs"}, "`ports`")
@@ -322,11 +357,14 @@ class _Flattener:
             flat.inputs[name] = []
             for j, tgt in enumerate(targets):
                 tloc = targets.loc_of(j) if isinstance(targets, LocList) else ins.loc_of(name)
-                flat.inputs[name].extend(endpoints.inputs(tgt, tloc))
+                for inner in endpoints.inputs(tgt, tloc):
+                    flat.inputs[name].append(inner)
+                    flat.exposed.append(ExposedPort(inner, "input", tloc))
         outs = _need_mapping(ports.get("outputs"), ports.loc_of("outputs"), "`ports.outputs`")
         for name, src in outs.items():
             self._port_name(name, outs.key_locs[name])
             flat.outputs[name] = endpoints.output(src, outs.loc_of(name))
+            flat.exposed.append(ExposedPort(flat.outputs[name], "output", outs.loc_of(name)))
         aliases = _need_mapping(doc.get("aliases"), doc.loc_of("aliases"), "`aliases`")
         for name, src in aliases.items():
             self._port_name(name, aliases.key_locs[name])
@@ -368,6 +406,9 @@ class _Flattener:
                 pmap = _need_mapping(pdoc.get("parameters"), pdoc.loc_of("parameters"),
                                      "`parameters`")
                 for name, raw in pmap.items():
+                    if not isinstance(name, str) or not _ID.match(name):
+                        raise DiagramError(f"parameter name {name!r} must be a name of "
+                                           f"letters, digits and `_`", pmap.key_locs[name])
                     if name in parameters:
                         raise DiagramError(f"parameter `{name}` is defined twice (also at "
                                            f"{parameters[name].loc})", pmap.key_locs[name],
@@ -400,12 +441,13 @@ class _Flattener:
             ref = _REF.match(value.raw) if isinstance(value.raw, str) else None
             if ref:
                 target = ref.group(1)
-                if target in chain or target == name:
+                if target in chain:
+                    cycle = chain[chain.index(target):] + (target,)
                     raise DiagramError(f"parameter `{name}` refers to itself through "
-                                       f"{' -> '.join(chain + (target,))}", value.loc, key=name)
+                                       f"{' -> '.join(cycle)}", value.loc, key=name)
                 if target not in parameters:
                     raise self._unknown_ref(target, parameters, value.loc)
-                inner = resolve(target, chain + (name,))
+                inner = resolve(target, chain + (target,))
                 value = Value(inner.raw, inner.loc, used_at=value.loc, note=value.note or
                               inner.note, via=f"${target}")
             resolved[name] = value
@@ -620,6 +662,4 @@ def _simulation(doc: LocDict, overrides: list[Override]) -> tuple[dict[str, Any]
             raise DiagramError(exc.message, loc, key=name) from None
         out[name] = value
         locs[name] = loc
-    if out["t_end"] < 0:
-        raise DiagramError("simulation.t_end must not be negative", locs.get("t_end"))
     return out, locs

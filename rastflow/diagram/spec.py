@@ -27,7 +27,8 @@ class Value:
 
     @property
     def where(self) -> Location:
-        """The location to blame: the use site for direct values, the definition otherwise."""
+        """The location to blame for a bad value: where it was written (for a ``$name``
+        reference, the parameter's definition; the message names the reference)."""
         return self.loc
 
 
@@ -45,6 +46,16 @@ class BlockSpec:
 class Connection:
     src: str          # "block/path.port"
     dst: str
+    loc: Location     # where the target was written
+    src_loc: Location | None = None
+
+
+@dataclass(frozen=True)
+class ExposedPort:
+    """A port a subsystem file exposes (``ports:``), checked even when nothing wires it."""
+
+    target: str       # "sub/block.port"
+    kind: str         # "input" or "output"
     loc: Location
 
 
@@ -74,6 +85,7 @@ class DiagramSpec:
     simulation_locs: dict[str, Location]
     parameters: tuple[ParameterSpec, ...] = ()
     aliases: dict[str, str] = field(default_factory=dict)
+    exposed: tuple[ExposedPort, ...] = ()
     files: dict[str, bytes] = field(default_factory=dict)
     overrides: tuple[str, ...] = ()
     scenario: str | None = None

@@ -20,6 +20,12 @@ finishes the MCAP (summary, indexes, footer), fsyncs it and renames it to ``path
 running ``close`` (SIGKILL, power loss) leaves only the ``.partial`` file. The engine calls
 ``close`` in a ``finally``, so a failed or interrupted run still produces ``path`` holding every
 tick written before the failure plus its ``rastflow.status`` record. ``close`` is idempotent.
+
+Never a torn record: Ctrl-C raises ``KeyboardInterrupt`` between any two Python bytecodes,
+also half-way through a message the ``mcap`` writer is appending to its chunk, which would
+corrupt the chunk that ``close`` then finishes. So ``write_signals``, ``write_aux`` and
+``close`` hold SIGINT (main thread only) and re-raise it with :func:`signal.raise_signal` as
+soon as the block is written: an interrupt is delayed by at most one block, never dropped.
 """
 
 from __future__ import annotations
@@ -28,6 +34,8 @@ import difflib
 import json
 import math
 import os
+import signal
+import threading
 from typing import Any
 
 import numpy as np
@@ -99,14 +107,20 @@ class McapRecorder:
     def open(self, info: RunInfo) -> None:
         """Create ``<path>.partial`` and write channels, attachments and run metadata."""
         if self._writer is not None or self._closed:
-            raise RuntimeError(f"McapRecorder for `{self.path}` was already opened")
+            raise RuntimeError(f"McapRecorder for `{self.path}` was already opened (or closed); "
+                               "use one recorder per run")
         _check_info(info)
         self.info = info
-        self._file = open(self.partial_path, "wb")  # closed in close()
-        writer = Writer(self._file, chunk_size=self.chunk_size,
-                        compression=COMPRESSIONS[self.compression])
-        writer.start(profile="", library=f"rastflow; {LIBRARY_IDENTIFIER}")
-        self._writer = writer  # from here on, close() finishes the file
+        stream = open(self.partial_path, "wb")  # closed in close()
+        try:
+            writer = Writer(stream, chunk_size=self.chunk_size,
+                            compression=COMPRESSIONS[self.compression])
+            writer.start(profile="", library=f"rastflow; {LIBRARY_IDENTIFIER}")
+        except BaseException:
+            stream.close()
+            os.remove(self.partial_path)
+            raise
+        self._file, self._writer = stream, writer  # from here on, close() finishes the file
 
         writer.add_metadata(RUN_METADATA_NAME, dict(info.metadata))
         for att in info.attachments:
@@ -159,10 +173,11 @@ class McapRecorder:
         plan = self._plan
         row_bytes = self._row_bytes
         start = 0
-        for t in ticks.tolist():
-            for cid, first, end in plan:
-                add(cid, t, raw[start + first:start + end], t)
-            start += row_bytes
+        with _HoldSigint():
+            for t in ticks.tolist():
+                for cid, first, end in plan:
+                    add(cid, t, raw[start + first:start + end], t)
+                start += row_bytes
 
     def write_aux(self, topic: str, t_ns: int, record: dict[str, Any]) -> None:
         """Write one JSON record on an auxiliary channel declared in ``RunInfo.aux_channels``.
@@ -177,7 +192,11 @@ class McapRecorder:
             hint = f"; did you mean `{near[0]}`?" if near else ""
             raise KeyError(f"no auxiliary channel `{topic}` was declared in RunInfo{hint}")
         t = int(t_ns)
-        writer.add_message(cid, t, _json_bytes(record), t)
+        if t < 0:
+            raise ValueError(f"MCAP log times are unsigned; simulated time must be >= 0, got {t}")
+        data = _json_bytes(record)
+        with _HoldSigint():
+            writer.add_message(cid, t, data, t)
 
     def close(self, status: RunStatus) -> None:
         """Write the ``rastflow.status`` record, finish the MCAP and rename it to ``path``.
@@ -192,14 +211,15 @@ class McapRecorder:
         if writer is None:
             return
         self._writer = self._file = None
-        try:
-            writer.add_metadata(STATUS_METADATA_NAME, status.as_metadata())
-            writer.finish()
-            stream.flush()
-            os.fsync(stream.fileno())
-        finally:
-            stream.close()
-        os.replace(self.partial_path, self.path)
+        with _HoldSigint():
+            try:
+                writer.add_metadata(STATUS_METADATA_NAME, status.as_metadata())
+                writer.finish()
+                stream.flush()
+                os.fsync(stream.fileno())
+            finally:
+                stream.close()
+            os.replace(self.partial_path, self.path)
 
     # -- helpers -----------------------------------------------------------------------------
 
@@ -211,6 +231,31 @@ class McapRecorder:
 
     def __repr__(self) -> str:
         return f"McapRecorder({self.path!r}, compression={self.compression!r})"
+
+
+class _HoldSigint:
+    """Delay SIGINT to the end of the ``with`` block, then deliver it to whatever handler is
+    installed. A no-op outside the main thread, where Python never runs signal handlers."""
+
+    __slots__ = ("_previous", "_pending")
+
+    def __enter__(self) -> None:
+        self._pending = False
+        self._previous = None
+        if threading.current_thread() is threading.main_thread():
+            previous = signal.getsignal(signal.SIGINT)
+            if previous is not None:  # None: a handler set outside Python; leave it alone
+                signal.signal(signal.SIGINT, self._hold)
+                self._previous = previous
+
+    def _hold(self, signum: int, frame: Any) -> None:
+        self._pending = True
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            if self._pending:
+                signal.raise_signal(signal.SIGINT)
 
 
 def _check_info(info: RunInfo) -> None:

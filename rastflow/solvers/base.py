@@ -143,7 +143,7 @@ class Solver:
         return f"{type(self).__name__}()"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class ExplicitRungeKutta(Solver):
     """An explicit Runge-Kutta method given by its Butcher tableau.
 

@@ -102,3 +102,32 @@ def test_bad_input_is_refused_with_a_clear_message(tmp_path, info):
         rec.write_signals(np.array([-1]), np.zeros((1, 6)))
     rec.close(RunStatus("failed", t_stop=0.0))
     assert read_mcap(tmp_path / "x.mcap").values.shape == (0, 6)
+
+
+def test_ctrl_c_during_writes_never_tears_a_message(tmp_path, info, make_blocks):
+    """SIGINT arrives while the writer is busy; the file must still hold whole ticks only."""
+    import os
+    import signal
+    import threading
+
+    t_ns, values = make_blocks(info.n_fields, n_ticks=2000, block=2000)[0]
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path)
+    rec.open(info)
+    timer = threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT))
+    written = 0
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            for _ in range(10_000):  # seconds of writing; the interrupt comes after 50 ms
+                rec.write_signals(t_ns + written * 1_000_000, values)
+                written += len(t_ns)
+    finally:
+        timer.cancel()
+        rec.close(RunStatus("interrupted", t_stop=written / 1e3, reason="KeyboardInterrupt"))
+    res = read_mcap(path)  # raises if a record were torn or channels disagreed
+    # The block being written when Ctrl-C came was finished first (KeyboardInterrupt is raised
+    # as write_signals returns, before the loop counts it): whole blocks only.
+    assert len(res.t_ns) in (written, written + len(t_ns)) and len(res.t_ns) > 0
+    assert res.values[:len(t_ns)].tobytes() == values.tobytes()
+    assert res.status.state == "interrupted"

@@ -1,0 +1,420 @@
+"""Implicit methods for stiff plants.
+
+* :class:`BackwardEuler` ("backward_euler", order 1) and :class:`TRBDF2` ("trbdf2",
+  order 2): fixed-step singly diagonally implicit Runge-Kutta methods, one simplified-Newton
+  iteration per implicit stage on one LU of ``I - h*gamma*J``.
+* :class:`Ros34PW2` ("ros34pw2", aliases "rosenbrock" and "stiff"): the native
+  variable-step stiff method, a Rosenbrock-W method of order 3(2) with dense output.
+
+Jacobians come from a supplied ``jac(t, x)`` or from finite differences grouped by a
+sparsity pattern (:mod:`rastflow.solvers.jacobian`); they are reused while they work and
+counted in ``SolverStats.jac_evals``, LU factorisations in ``SolverStats.lu_decomps``.
+
+Caches are immutable :class:`ImplicitCache` objects: a step returns a new one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from scipy.linalg import lu_factor, lu_solve
+
+from rastflow.solvers.base import Solver, SolverStats, Status, StepResult
+from rastflow.solvers.control import rms_norm
+from rastflow.solvers.dense import DenseOutput, hermite_dense, polynomial_dense
+from rastflow.solvers.jacobian import JacobianSetup, evaluate_jacobian, fd_time_derivative
+
+_EPS = float(np.finfo(float).eps)
+
+
+@dataclass(frozen=True)
+class ImplicitCache:
+    """What an implicit method carries from step to step.
+
+    ``f0`` is the exact ``f(t, x)`` at the current point if known; ``f_start`` the stage
+    derivative a stiffly accurate DIRK leaves at its end (its FSAL value); ``jac`` the
+    Jacobian in use, ``jac_fresh`` whether it was computed at the current point, ``refresh``
+    a request to recompute it before the next step, ``jac_age`` accepted steps since it was
+    computed; ``lu`` the factors of the iteration matrix and ``lu_key`` the ``h * gamma``
+    they belong to; ``faccon`` the Newton contraction estimate ``rate / (1 - rate)``;
+    ``retry`` the cache to retry the same step from after a rejection.
+    """
+
+    setup: JacobianSetup
+    adaptive: bool = False
+    f0: np.ndarray | None = None
+    f_start: np.ndarray | None = None
+    jac: np.ndarray | None = None
+    ft: np.ndarray | None = None
+    jac_fresh: bool = False
+    refresh: bool = False
+    jac_age: int = 0
+    lu: Any = None
+    lu_key: float = math.nan
+    faccon: float = 1.0
+    retry: ImplicitCache | None = None
+
+
+class _ImplicitBase(Solver):
+    """Shared Jacobian/LU bookkeeping."""
+
+    implicit = True
+
+    def init(self, f, t, x, stats, *, f0=None, jac=None, sparsity=None, x_typ=None,
+             adaptive=False):
+        setup = JacobianSetup.build(x.shape[0], sparsity=sparsity, jac=jac, x_typ=x_typ)
+        return ImplicitCache(setup=setup, adaptive=adaptive,
+                             f0=None if f0 is None else np.array(f0, dtype=float))
+
+    def invalidate(self, cache, *, rhs_changed):
+        """Keep Jacobian, LU and step size; drop derivatives at the current point."""
+        if cache is None or not rhs_changed:
+            return cache
+        return replace(cache, f0=None, f_start=None, jac_fresh=False, retry=None)
+
+    def rejected(self, cache, result):
+        """Retry with the Jacobian and LU of the attempt; refresh a Jacobian that was stale."""
+        retry = result.cache.retry if result.cache is not None else None
+        if retry is None:
+            return cache
+        return replace(retry, refresh=not retry.jac_fresh)
+
+    @staticmethod
+    def _current_f0(f, t, x, cache, stats) -> np.ndarray:
+        if cache.f0 is not None:
+            return cache.f0
+        stats.rhs_evals += 1
+        return np.array(f(t, x), dtype=float)
+
+    def _jacobian(self, f, t, x, f0, h, cache, stats, max_age) -> ImplicitCache:
+        """Return ``cache`` with a Jacobian valid for this step (recomputed if needed)."""
+        stale = cache.jac is None or cache.refresh or cache.jac_age >= max_age
+        if stale and not cache.jac_fresh or cache.jac is None:
+            jac = evaluate_jacobian(f, t, x, f0, cache.setup, stats)
+            ft = (fd_time_derivative(f, t, x, f0, h, stats) if self._wants_ft()
+                  else np.zeros(x.shape[0]))
+            return replace(cache, jac=jac, ft=ft, jac_fresh=True, refresh=False, jac_age=0,
+                           lu=None, lu_key=math.nan)
+        return replace(cache, refresh=False)
+
+    def _wants_ft(self) -> bool:
+        return False
+
+    @staticmethod
+    def _factor(cache: ImplicitCache, key: float, scaled: bool, stats) -> ImplicitCache:
+        """LU of ``I - key*J`` (``scaled`` False) or ``I/key - J`` (True), reused if same key."""
+        # Keys that differ by rounding only (step sizes computed from integer ticks) share
+        # one factorisation: a W-method is exact for any W, Newton only converges slower.
+        if cache.lu is not None and abs(cache.lu_key - key) <= 1e-10 * abs(key):
+            return cache
+        n = cache.jac.shape[0]
+        mat = (np.eye(n) / key - cache.jac) if scaled else (np.eye(n) - key * cache.jac)
+        stats.lu_decomps += 1
+        return replace(cache, lu=lu_factor(mat, check_finite=False), lu_key=key)
+
+
+class SingleDiagonallyImplicitRK(_ImplicitBase):
+    """Fixed-step SDIRK/ESDIRK methods given by a tableau ``a`` (lower), ``b``, ``c``.
+
+    All nonzero diagonal entries equal ``gamma``: every implicit stage solves
+    ``X = base + h*gamma*f(t + c_i h, X)`` by simplified Newton on one LU of
+    ``I - h*gamma*J``. An explicit first stage (``a[0, 0] == 0``) uses ``f(t, x)``. A stiffly
+    accurate method (``b == a[-1]``) takes ``x_new = X_s``.
+
+    Newton stops when ``faccon * ||dX|| <= 1`` in the norm scaled by
+    ``newton_tol * max(|x|, x_typ)`` (Hairer & Wanner II, Sec. IV.8, with ``faccon`` carried
+    over between stages and steps). A divergent or too slow iteration with a Jacobian from
+    an earlier point recomputes the Jacobian and retries once; then ``NEWTON_FAILED``.
+    A contraction rate above ``jac_rate_limit`` refreshes the Jacobian for the next step.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    gamma: float
+
+    def __init__(self, *, newton_tol: float = 1e-8, max_newton_iter: int = 10,
+                 jac_rate_limit: float = 0.3):
+        self.newton_tol = float(newton_tol)
+        self.max_newton_iter = int(max_newton_iter)
+        self.jac_rate_limit = float(jac_rate_limit)
+
+    def __repr__(self):
+        return (f"{type(self).__name__}(newton_tol={self.newton_tol}, "
+                f"max_newton_iter={self.max_newton_iter})")
+
+    @property
+    def stiffly_accurate(self) -> bool:
+        return bool(np.array_equal(self.a[-1], self.b))
+
+    def step(self, f, t, x, h, cache, stats: SolverStats) -> StepResult:
+        """One step; shapes ``x`` (n,), stage derivatives ``F`` (s, n)."""
+        if cache is None:
+            cache = self.init(f, t, x, stats)
+        res = self._attempt(f, t, x, h, cache, stats)
+        if res.status is Status.NEWTON_FAILED and not res.cache.retry.jac_fresh:
+            res = self._attempt(f, t, x, h, replace(res.cache.retry, refresh=True), stats)
+        return res
+
+    def _attempt(self, f, t, x, h, cache, stats) -> StepResult:
+        a, c = self.a, self.c
+        s, n = len(self.b), x.shape[0]
+        key = h * self.gamma
+        f0 = cache.f0
+        if cache.jac is None or cache.refresh or a[0, 0] == 0.0 and cache.f_start is None:
+            f0 = self._current_f0(f, t, x, cache, stats)
+            cache = replace(cache, f0=f0)
+        cache = self._jacobian(f, t, x, f0, h, cache, stats, max_age=math.inf)
+        cache = self._factor(cache, key, False, stats)
+        retry = replace(cache, retry=None)
+        scale = self.newton_tol * np.maximum(np.abs(x), cache.setup.x_typ)
+        big_f = np.empty((s, n))
+        faccon = cache.faccon
+        worst_rate = 0.0
+        xs = x
+        for i in range(s):
+            if a[i, i] == 0.0:
+                big_f[i] = cache.f_start if cache.f_start is not None else f0
+                continue
+            base = x + h * (a[i, :i] @ big_f[:i]) if i > 0 else x
+            xs = base + key * big_f[i - 1] if i > 0 else x.copy()
+            faccon = max(faccon, _EPS) ** 0.8
+            nrm_old = -1.0
+            converged = False
+            for _ in range(self.max_newton_iter):
+                fx = f(t + c[i] * h, xs)
+                stats.rhs_evals += 1
+                if not np.all(np.isfinite(fx)):
+                    return StepResult(x=x, status=Status.NONFINITE, cache=replace(cache,
+                                      retry=retry))
+                dx = lu_solve(cache.lu, -(xs - base - key * fx), check_finite=False)
+                xs = xs + dx
+                nrm = rms_norm(dx, scale)
+                if nrm_old > 0.0:
+                    rate = nrm / nrm_old
+                    worst_rate = max(worst_rate, rate)
+                    if rate >= 0.99:
+                        break
+                    faccon = rate / (1.0 - rate)
+                if faccon * nrm <= 1.0 or nrm == 0.0:
+                    converged = True
+                    break
+                nrm_old = nrm
+            if not converged:
+                return StepResult(x=x, status=Status.NEWTON_FAILED,
+                                  cache=replace(cache, retry=retry))
+            big_f[i] = (xs - base) / key
+        x_new = xs if self.stiffly_accurate else x + h * (self.b @ big_f)
+        nxt = replace(cache, f0=None, f_start=big_f[s - 1].copy() if self.stiffly_accurate
+                      else None, jac_fresh=False, jac_age=cache.jac_age + 1,
+                      refresh=worst_rate > self.jac_rate_limit, faccon=faccon, retry=retry)
+        return StepResult(x=x_new, error=None, cache=nxt, stages=big_f)
+
+    def dense_output(self, f, t, x, h, result, stats) -> DenseOutput:
+        """Cubic Hermite with the stage derivatives at both ends (no ``f`` calls) when the
+        method has an explicit first stage and is stiffly accurate; otherwise linear."""
+        big_f = result.stages
+        if self.a[0, 0] == 0.0 and self.stiffly_accurate:
+            return hermite_dense(f, t, h, x, result.x, big_f[0], big_f[-1], stats)
+        x1 = result.x
+        return DenseOutput(t, h, lambda th: x + th[:, None] * (x1 - x))
+
+
+class BackwardEuler(SingleDiagonallyImplicitRK):
+    """Backward (implicit) Euler, order 1, L-stable; linear dense output."""
+
+    name = "backward_euler"
+    order = 1
+    a = np.array([[1.0]])
+    b = np.array([1.0])
+    c = np.array([1.0])
+    gamma = 1.0
+
+
+_SQ2 = math.sqrt(2.0)
+
+
+class TRBDF2(SingleDiagonallyImplicitRK):
+    """TR-BDF2 (Bank et al. 1985; Hosea & Shampine 1996), order 2, L-stable.
+
+    A trapezoidal step to ``t + gamma_tr h`` (``gamma_tr = 2 - sqrt(2)``) then BDF2 to
+    ``t + h``, written as the ESDIRK with ``d = gamma_tr / 2``, ``w = sqrt(2)/4``:
+    ``c = (0, 2d, 1)``, ``a = [[0], [d, d], [w, w, d]]``, ``b = a[-1]`` (stiffly accurate,
+    FSAL). Dense output: cubic Hermite on the end derivatives.
+    """
+
+    name = "trbdf2"
+    order = 2
+    a = np.array([[0.0, 0.0, 0.0],
+                  [1.0 - _SQ2 / 2, 1.0 - _SQ2 / 2, 0.0],
+                  [_SQ2 / 4, _SQ2 / 4, 1.0 - _SQ2 / 2]])
+    b = np.array([_SQ2 / 4, _SQ2 / 4, 1.0 - _SQ2 / 2])
+    c = np.array([0.0, 2.0 - _SQ2, 1.0])
+    gamma = 1.0 - _SQ2 / 2
+
+
+# ROS34PW2: Rang & Angermann, "New Rosenbrock W-methods of order 3 for partial
+# differential algebraic equations of index 1", BIT 45 (2005) 761-787, Table 4.1 (alpha_ij,
+# gamma_ij, b, b_hat); third-order dense-output weights as tabulated with the method in
+# PETSc's TSROSWRA34PW2. Checked by tests/solvers/test_implicit.py (order conditions,
+# convergence order with exact and with wrong Jacobians).
+_ROS_GAMMA = 4.3586652150845900e-01
+_ROS_ALPHA = np.array([
+    [0.0, 0.0, 0.0, 0.0],
+    [8.7173304301691801e-01, 0.0, 0.0, 0.0],
+    [8.4457060015369423e-01, -1.1299064236484185e-01, 0.0, 0.0],
+    [0.0, 0.0, 1.0, 0.0],
+])
+_ROS_GAMMA_MAT = np.array([
+    [_ROS_GAMMA, 0.0, 0.0, 0.0],
+    [-8.7173304301691801e-01, _ROS_GAMMA, 0.0, 0.0],
+    [-9.0338057013044082e-01, 5.4180672388095326e-02, _ROS_GAMMA, 0.0],
+    [2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01, _ROS_GAMMA],
+])
+_ROS_B = np.array([2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00,
+                   4.3586652150845900e-01])
+_ROS_B_HAT = np.array([3.7810903145819369e-01, -9.6042292212423178e-02, 0.5,
+                       2.1793326075422950e-01])
+# _ROS_DENSE[i, p]: coefficient of theta^(p+1) in the weight of stage i.
+_ROS_DENSE = np.array([
+    [1.0564298455794094, -1.3864882699759573, 0.5721822314575016],
+    [2.296429974281067, -8.262611700275677, 4.742931142090097],
+    [-1.307599564525376, 7.250979895056055, -4.398120075195578],
+    [-1.045260255335102, 2.398120075195581, -0.9169932983520199],
+])
+
+
+class Ros34PW2(_ImplicitBase):
+    """Variable-step stiff solver: the Rosenbrock-W method ROS34PW2, order 3(2).
+
+    Why this method. The engine stops the integrator at every sample hit and changes the
+    held inputs there, so the stiff method must carry its Jacobian and step size across
+    hits and live with a Jacobian that is no longer exact. A *W-method* keeps its order for
+    any matrix in place of ``df/dx`` (Rang & Angermann 2005): a lagged, finite-difference
+    or pre-hit Jacobian costs accuracy nothing, and the embedded estimate stays valid; only
+    stability depends on the Jacobian's quality, so it is recomputed only when a step is
+    rejected (and, in fixed-step use, once per step). Being linearly implicit there is no
+    Newton iteration to diverge on a held-input jump: each step costs 4 ``f`` calls and one
+    triangular solve per stage, plus one LU when ``h`` or the Jacobian changed. It is
+    L-stable and stiffly accurate (``R(inf) = 0``; the embedded 2nd-order solution has
+    ``R(inf) = 0.48``) and has a third-order dense output from the stages. Classical
+    Rosenbrock methods of higher order (RODAS) need the exact Jacobian every step; an
+    ESDIRK needs a Newton iteration per stage.
+
+    Formulation (Hairer & Wanner II, Sec. IV.7, transformed variables ``u = Gamma k``):
+    ``(I/(h gamma) - J) u_i = f(t + alpha_i h, x + sum_j a_ij u_j) + sum_j C_ij u_j / h
+    + gamma_i h f_t`` with ``a = alpha Gamma^-1``, ``C = diag(1/gamma) - Gamma^-1``;
+    ``x_new = x + m u`` with ``m = b Gamma^-1``. ``f_t`` is a forward difference taken with
+    each Jacobian (``time_derivative=False`` drops it; a W-method keeps its order either
+    way).
+
+    Parameters
+    ----------
+    max_jac_age : int or None
+        Recompute the Jacobian after this many accepted steps. None: never by age when an
+        error controller drives the steps, every step in fixed-step use.
+    time_derivative : bool
+        Whether to estimate ``df/dt`` (one extra ``f`` call per Jacobian).
+    jac_rate_limit : float
+        After each step the solver measures how well ``J`` predicted the change of ``f``
+        along the step, as the contraction rate a simplified-Newton iteration with ``J``
+        would have (:meth:`_linearization_rate`); above this limit the Jacobian is
+        recomputed before the next step. So a Jacobian is kept across steps and resets as
+        long as it describes the plant, and refreshed when the plant has moved on.
+    """
+
+    name = "ros34pw2"
+    order = 3
+    error_order = 2
+    alpha = _ROS_ALPHA
+    gamma_matrix = _ROS_GAMMA_MAT
+    b = _ROS_B
+    b_hat = _ROS_B_HAT
+    dense_weights = _ROS_DENSE
+
+    def __init__(self, *, max_jac_age: int | None = None, time_derivative: bool = True,
+                 jac_rate_limit: float = 0.1):
+        self.max_jac_age = max_jac_age
+        self.jac_rate_limit = float(jac_rate_limit)
+        self.time_derivative = bool(time_derivative)
+        g_inv = np.linalg.inv(self.gamma_matrix)
+        self._gamma = float(self.gamma_matrix[0, 0])
+        self._a = self.alpha @ g_inv
+        self._c = np.diag(1.0 / np.diag(self.gamma_matrix)) - g_inv
+        self._m = self.b @ g_inv
+        self._e = (self.b - self.b_hat) @ g_inv
+        self._alpha_sum = self.alpha.sum(axis=1)
+        self._gamma_sum = self.gamma_matrix.sum(axis=1)
+        self._dense = self.dense_weights.T @ g_inv
+
+    def __repr__(self):
+        return (f"Ros34PW2(max_jac_age={self.max_jac_age}, "
+                f"time_derivative={self.time_derivative})")
+
+    def _wants_ft(self) -> bool:
+        return self.time_derivative
+
+    def step(self, f, t, x, h, cache, stats: SolverStats) -> StepResult:
+        """One step; shapes ``x`` (n,), transformed stages ``u`` (4, n)."""
+        if cache is None:
+            cache = self.init(f, t, x, stats)
+        f0 = self._current_f0(f, t, x, cache, stats)
+        cache = replace(cache, f0=f0)
+        if not np.all(np.isfinite(f0)):
+            return StepResult(x=x, status=Status.NONFINITE,
+                              cache=replace(cache, retry=replace(cache, retry=None)))
+        max_age = self.max_jac_age
+        if max_age is None:
+            max_age = math.inf if cache.adaptive else 1
+        cache = self._jacobian(f, t, x, f0, h, cache, stats, max_age=max_age)
+        cache = self._factor(cache, h * self._gamma, True, stats)
+        retry = replace(cache, retry=None)
+        a, cm, lu, ft = self._a, self._c, cache.lu, cache.ft
+        s, n = len(self.b), x.shape[0]
+        u = np.empty((s, n))
+        fi = f0
+        for i in range(s):
+            if i == 0:
+                rhs = f0.copy()
+            else:
+                xi = x + a[i, :i] @ u[:i]
+                fi = np.array(f(t + self._alpha_sum[i] * h, xi), dtype=float)
+                stats.rhs_evals += 1
+                if not np.all(np.isfinite(fi)):
+                    return StepResult(x=x, status=Status.NONFINITE,
+                                      cache=replace(cache, retry=retry))
+                rhs = fi + (cm[i, :i] @ u[:i]) / h
+            if self._gamma_sum[i] != 0.0:
+                rhs = rhs + (self._gamma_sum[i] * h) * ft
+            u[i] = lu_solve(lu, rhs, check_finite=False)
+        x_new = x + self._m @ u
+        err = self._e @ u
+        rate = self._linearization_rate(x, f0, fi, a[s - 1, :s - 1] @ u[:s - 1],
+                                        self._alpha_sum[s - 1] * h, cache)
+        nxt = replace(cache, f0=None, jac_fresh=False, jac_age=cache.jac_age + 1,
+                      refresh=rate > self.jac_rate_limit, retry=retry)
+        return StepResult(x=x_new, error=err, cache=nxt, stages=u)
+
+    @staticmethod
+    def _linearization_rate(x, f0, f_last, dx, dt, cache) -> float:
+        """How far the Jacobian in use is from the one the step met, as a contraction rate.
+
+        ``d = f(t + dt, x + dx) - f0 - J dx - dt f_t`` is what the linearisation missed
+        along the last stage; ``||(I/(h gamma) - J)^-1 d|| / ||dx||`` is the rate a
+        simplified-Newton iteration with this ``J`` would contract at (Hairer & Wanner II,
+        Sec. IV.8). Small for a good (even stale) Jacobian, about 1 for a useless one.
+        """
+        weight = 1.0 / np.maximum(np.abs(x), cache.setup.x_typ)
+        denom = float(np.max(np.abs(dx) * weight)) if dx.shape[0] else 0.0
+        if denom == 0.0:
+            return 0.0
+        miss = f_last - f0 - cache.jac @ dx - dt * cache.ft
+        q = lu_solve(cache.lu, miss, check_finite=False)
+        return float(np.max(np.abs(q) * weight)) / denom
+
+    def dense_output(self, f, t, x, h, result, stats) -> DenseOutput:
+        """Third-order continuous extension from the stages; no ``f`` calls."""
+        return polynomial_dense(t, h, x, self._dense @ result.stages)

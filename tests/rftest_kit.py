@@ -1,0 +1,131 @@
+"""Helpers for the unit tests (not a test module).
+
+* :class:`Files` / :class:`Doc`: write small YAML (or CSV) files into a temporary folder and
+  compute the ``path:line:col:`` prefix an error about some piece of their text must start
+  with, so tests state *what* is blamed instead of hard-coding line numbers.
+* Test-only blocks, used from diagrams as ``type: "rftest_kit:<Class>"``: a vector source, a
+  vector sink and a block whose output kernel raises.
+"""
+
+from __future__ import annotations
+
+import os
+import textwrap
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+import rastflow
+
+
+@dataclass(frozen=True)
+class Doc:
+    """A file written by :class:`Files`: its path and the exact text written."""
+
+    path: str
+    text: str
+
+    def pos(self, needle: str, nth: int = 1) -> tuple[int, int]:
+        """1-based (line, column) of the ``nth`` occurrence of ``needle`` in the text."""
+        start = -1
+        for _ in range(nth):
+            start = self.text.index(needle, start + 1)
+        line = self.text.count("\n", 0, start) + 1
+        col = start - (self.text.rfind("\n", 0, start) + 1) + 1
+        return line, col
+
+    def at(self, needle: str, nth: int = 1) -> str:
+        """``"path:line:col: "``: the prefix of an error blaming ``needle``."""
+        line, col = self.pos(needle, nth)
+        return f"{self.path}:{line}:{col}: "
+
+    def line_of(self, needle: str, nth: int = 1) -> int:
+        return self.pos(needle, nth)[0]
+
+
+class Files:
+    """Writes dedented files into one folder."""
+
+    def __init__(self, root):
+        self.root = os.fspath(root)
+
+    def write(self, name: str, text: str) -> Doc:
+        text = textwrap.dedent(text).lstrip("\n")
+        path = os.path.join(self.root, name)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        return Doc(path, text)
+
+
+def raises_at(exc_type, prefix: str, *names: str):
+    """Context manager: expect ``exc_type`` whose ``str()`` starts with ``prefix`` and
+    mentions every one of ``names``; yields pytest's ExceptionInfo."""
+    return _RaisesAt(exc_type, prefix, names)
+
+
+class _RaisesAt:
+    def __init__(self, exc_type, prefix, names):
+        self.ctx = pytest.raises(exc_type)
+        self.prefix = prefix
+        self.names = names
+
+    def __enter__(self):
+        self.info = self.ctx.__enter__()
+        return self.info
+
+    def __exit__(self, *exc):
+        suppressed = self.ctx.__exit__(*exc)
+        text = str(self.info.value)
+        assert text.startswith(self.prefix), f"{text!r} does not start with {self.prefix!r}"
+        for name in self.names:
+            assert name in text, f"{name!r} not in {text!r}"
+        assert "\n" not in text, f"error is not one line: {text!r}"
+        return suppressed
+
+
+# -- test-only blocks -------------------------------------------------------------------
+
+
+class VectorSource(rastflow.Block):
+    """Outputs ``y = [t, 2 t]`` (m), a 2-vector."""
+
+    type_name = "rftest_vector_source"
+    outputs = (rastflow.Port("y", "m", shape=(2,), doc="[t, 2t]"),)
+
+    @staticmethod
+    def output(t):
+        return np.array([t, 2.0 * t])
+
+
+class VectorSink(rastflow.Block):
+    """Takes a 3-vector ``u`` (m) and outputs its sum."""
+
+    type_name = "rftest_vector_sink"
+    inputs = (rastflow.Port("u", "m", shape=(3,), doc="a 3-vector"),)
+    outputs = (rastflow.Port("y", "m", doc="sum of u"),)
+    feedthrough = ("u",)
+
+    @staticmethod
+    def output(u):
+        return float(np.sum(u))
+
+
+class Exploding(rastflow.Block):
+    """Outputs ``1 / (t_zero - t)``; raises ZeroDivisionError at ``t = t_zero``."""
+
+    type_name = "rftest_exploding"
+    outputs = (rastflow.Port("y", "1", doc="1 / (t_zero - t)"),)
+
+    @dataclass(frozen=True)
+    class Params(rastflow.Params):
+        t_zero: float = rastflow.param("s", "time of the pole", 0.005)
+
+    @staticmethod
+    def output(t, t_zero):
+        return 1.0 / (t_zero - t)
+
+
+class NotABlock:
+    """Named by a diagram to check that ``module:Class`` refuses non-blocks."""

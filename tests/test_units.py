@@ -1,0 +1,119 @@
+"""rastflow.units.to_si: quantities in the literature's units, converted once to SI.
+
+Reference values are computed by hand from exact definitions (1 lbf = 4.4482216152605 N,
+1 ft = 0.3048 m, 1 psi = 6894.757293168 Pa, 1 rev = 2 pi rad, 1 cc = 1e-6 m^3); they are
+compared with rel=1e-12, i.e. only floating-point round-off of a few operations is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from rastflow.errors import RastflowError, UnitError
+from rastflow.units import to_si
+
+ROUNDOFF = 1e-12  # relative: a handful of float multiplications
+
+
+@pytest.mark.parametrize(("text", "unit", "expected"), [
+    ("850 lbf", "N", 850 * 4.4482216152605),
+    ("18 ft/s", "m/s", 18 * 0.3048),
+    ("3000 psi", "Pa", 3000 * 6894.757293168),
+    ("9.5 1/min", "Hz", 9.5 / 60.0),
+    ("9.5 cycle/min", "Hz", 9.5 / 60.0),
+    ("250 cc/rev", "m^3/rad", 250e-6 / (2 * math.pi)),
+    ("1780 rpm", "rad/s", 1780 * 2 * math.pi / 60.0),
+    ("1780 rev/min", "rad/s", 1780 * 2 * math.pi / 60.0),
+    ("90 deg", "rad", math.pi / 2),
+    ("1 ms", "s", 1e-3),
+    ("2 N*s/m", "N*s/m", 2.0),
+    ("5 %", "1", 0.05),
+    ("850lbf", "N", 850 * 4.4482216152605),
+])
+def test_quantity_converts_to_si(text, unit, expected):
+    assert to_si(text, unit) == pytest.approx(expected, rel=ROUNDOFF)
+
+
+def test_pump_flow_from_displacement_and_speed():
+    # 250 cc/rev * 1780 rev/min = 445 L/min = 7.4167e-3 m^3/s; the 2*pi of rev cancels.
+    displacement = to_si("250 cc/rev", "m^3/rad")
+    speed = to_si("1780 rpm", "rad/s")
+    assert displacement * speed == pytest.approx(7.4167e-3, rel=1e-4)  # 5 significant digits
+    assert displacement * speed == pytest.approx(250e-6 * 1780 / 60, rel=ROUNDOFF)
+
+
+@pytest.mark.parametrize("value", [0, 3, -2.5, 1e-3, 1e300])
+def test_plain_numbers_are_si(value):
+    assert to_si(value, "N") == float(value)
+    assert to_si(value, "rad/s") == float(value)
+
+
+@pytest.mark.parametrize("text", ["1e3", " -2.5 ", "+.5", "7"])
+def test_number_strings_are_si(text):
+    assert to_si(text, "Pa") == float(text)
+
+
+def test_wildcard_unit_takes_base_si():
+    assert to_si("2 mm", "?") == pytest.approx(2e-3, rel=ROUNDOFF)
+    assert to_si("3 N", "?") == 3.0
+
+
+def test_pound_mass_for_a_force_is_an_error_naming_lbf():
+    with pytest.raises(UnitError) as info:
+        to_si("850 lbs", "N", what="block `winch` parameter `f`")
+    text = str(info.value)
+    assert "850 lbs" in text and "lbf" in text and "`f`" in text
+
+
+def test_displacement_without_per_rev_is_an_error():
+    with pytest.raises(UnitError) as info:
+        to_si("250 cc", "m^3/rad")
+    assert "250 cc" in str(info.value) and "cc/rev" in str(info.value)
+
+
+def test_frequency_for_an_angular_speed_is_an_error():
+    with pytest.raises(UnitError) as info:
+        to_si("1780 1/min", "rad/s")
+    assert "1780 1/min" in str(info.value) and "rpm" in str(info.value)
+
+
+def test_rpm_for_a_frequency_is_an_error():
+    with pytest.raises(UnitError, match="angular speed"):
+        to_si("60 rpm", "Hz")
+
+
+@pytest.mark.parametrize("text", ["banana", "12 furlongs zz", "", "3 N N N +", "1..2 m"])
+def test_garbage_strings_are_errors(text):
+    with pytest.raises(UnitError) as info:
+        to_si(text, "N", what="thing")
+    assert str(info.value).startswith("thing")
+
+
+@pytest.mark.parametrize("value", [None, True, [1, 2], {"a": 1}])
+def test_non_numbers_are_errors(value):
+    with pytest.raises(UnitError, match="number or a quantity string"):
+        to_si(value, "N")
+
+
+@pytest.mark.parametrize("text", ["nan N", "inf N"])
+def test_non_finite_quantity_strings_are_errors(text):
+    with pytest.raises(UnitError, match="not finite"):
+        to_si(text, "N")
+
+
+@pytest.mark.parametrize("value", [math.inf, math.nan])
+def test_non_finite_plain_numbers_are_errors(value):
+    with pytest.raises(UnitError):
+        to_si(value, "N")
+
+
+def test_lbf_with_wrong_dimension_does_not_blame_pound_mass():
+    with pytest.raises(UnitError) as info:
+        to_si("3 lbf", "m")
+    assert "pound-mass" not in str(info.value)
+
+
+def test_unit_error_is_a_rastflow_error():
+    assert issubclass(UnitError, RastflowError)

@@ -239,6 +239,14 @@ def check(diagram, overrides, scenario, as_json):
     click.echo("")
     click.echo("simulation: " + ", ".join(f"{k} = {v}" for k, v in sim.items()
                                           if v is not None))
+    st = info["stiffness"]
+    if st.get("n_states"):
+        click.echo("")
+        if "lambda_max" in st:
+            click.echo(f"stiffness at t0: |lambda| from {st['lambda_min']:.3g} to "
+                       f"{st['lambda_max']:.3g} 1/s (spread {st['spread']:.3g}); fastest "
+                       f"mode in {', '.join(f'`{n}`' for n in st['fastest_states'])}")
+        click.echo(f"suggestion: {st['suggestion']}")
 
 
 def _describe_model(model) -> dict[str, Any]:
@@ -255,9 +263,12 @@ def _describe_model(model) -> dict[str, Any]:
         })
     rates = [{"period_s": r.period_ns / 1e9, "offset_s": r.offset_ns / 1e9,
               "blocks": [model.blocks[i].path for i in r.blocks]} for r in model.rates]
+    from rastflow.analysis import stiffness_report
+
     return {"diagram": model.path, "name": model.name, "hash": model.diagram_hash,
             "blocks": blocks, "rates": rates, "n_states": model.n_states,
-            "simulation": {k: v for k, v in model.simulation.items()}}
+            "simulation": {k: v for k, v in model.simulation.items()},
+            "stiffness": stiffness_report(model)}
 
 
 @main.command()

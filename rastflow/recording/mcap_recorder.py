@@ -52,9 +52,10 @@ COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE}
 
 DEFAULT_COMPRESSION = "zstd"
-"""Chosen with ``benchmarks/bench_logging.py``: zstd costs about as much write time as no
-compression (the per-message Python work in the ``mcap`` writer dominates) and gives the
-smallest files; Foxglove reads zstd and lz4 chunks alike."""
+"""Chosen with ``benchmarks/bench_logging.py`` (10 blocks x 5 fields, 100k ticks): zstd adds
+about 6 % CPU to the write (0.44 s to compress 87 MB; the ``mcap`` writer's per-message Python
+takes ~7 s) for files 2.2x smaller than uncompressed and 1.25x smaller than lz4. Foxglove
+reads zstd and lz4 chunks alike."""
 
 DEFAULT_CHUNK_SIZE = 1 << 20
 """Uncompressed chunk size in bytes (the ``mcap`` default; see the benchmark)."""

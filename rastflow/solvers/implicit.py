@@ -319,11 +319,17 @@ class Ros34PW2(_ImplicitBase):
     time_derivative : bool
         Whether to estimate ``df/dt`` (one extra ``f`` call per Jacobian).
     jac_rate_limit : float
-        After each step the solver measures how well ``J`` predicted the change of ``f``
-        along the step, as the contraction rate a simplified-Newton iteration with ``J``
-        would have (:meth:`_linearization_rate`); above this limit the Jacobian is
-        recomputed before the next step. So a Jacobian is kept across steps and resets as
-        long as it describes the plant, and refreshed when the plant has moved on.
+        After each step the solver measures how well ``J`` predicted the change of ``f``,
+        as the contraction rate a simplified-Newton iteration with ``J`` would have
+        (:meth:`_contraction`); above this limit the Jacobian is recomputed before the next
+        step. So a Jacobian is kept across steps and resets as long as it describes the
+        plant, and refreshed when the plant has moved on.
+    jac_check_interval : int
+        A Jacobian from an earlier point is also checked along the step's error estimate
+        every this many steps (one ``f`` call each; 0 disables). Needed because a stale
+        Jacobian that misses a stiff mode the solution does not excite does not show along
+        the trajectory: the step then settles at the explicit stability limit, without
+        rejections.
     """
 
     name = "ros34pw2"
@@ -336,9 +342,10 @@ class Ros34PW2(_ImplicitBase):
     dense_weights = _ROS_DENSE
 
     def __init__(self, *, max_jac_age: int | None = None, time_derivative: bool = True,
-                 jac_rate_limit: float = 0.1):
+                 jac_rate_limit: float = 0.1, jac_check_interval: int = 4):
         self.max_jac_age = max_jac_age
         self.jac_rate_limit = float(jac_rate_limit)
+        self.jac_check_interval = int(jac_check_interval)
         self.time_derivative = bool(time_derivative)
         g_inv = np.linalg.inv(self.gamma_matrix)
         self._gamma = float(self.gamma_matrix[0, 0])
@@ -392,28 +399,44 @@ class Ros34PW2(_ImplicitBase):
             u[i] = lu_solve(lu, rhs, check_finite=False)
         x_new = x + self._m @ u
         err = self._e @ u
-        rate = self._linearization_rate(x, f0, fi, a[s - 1, :s - 1] @ u[:s - 1],
-                                        self._alpha_sum[s - 1] * h, cache)
+        weight = 1.0 / np.maximum(np.abs(x), cache.setup.x_typ)
+        # Is the Jacobian still good? Along the last stage (free) ...
+        rate = self._contraction(fi - f0 - self._alpha_sum[s - 1] * h * cache.ft,
+                                 a[s - 1, :s - 1] @ u[:s - 1], weight, cache)
+        # ... and, for a Jacobian from an earlier point, every few steps along the error
+        # estimate, which is where a stale Jacobian shows (one extra f call).
+        check = self.jac_check_interval
+        if (rate <= self.jac_rate_limit and not cache.jac_fresh and check
+                and cache.jac_age % check == 0):
+            rate = max(rate, self._probe(f, t, x, f0, err, weight, cache, stats))
         nxt = replace(cache, f0=None, jac_fresh=False, jac_age=cache.jac_age + 1,
                       refresh=rate > self.jac_rate_limit, retry=retry)
         return StepResult(x=x_new, error=err, cache=nxt, stages=u)
 
     @staticmethod
-    def _linearization_rate(x, f0, f_last, dx, dt, cache) -> float:
-        """How far the Jacobian in use is from the one the step met, as a contraction rate.
+    def _contraction(df, dx, weight, cache) -> float:
+        """The rate ``||(I/(h gamma) - J)^-1 (df - J dx)|| / ||dx||`` (weighted max norms).
 
-        ``d = f(t + dt, x + dx) - f0 - J dx - dt f_t`` is what the linearisation missed
-        along the last stage; ``||(I/(h gamma) - J)^-1 d|| / ||dx||`` is the rate a
-        simplified-Newton iteration with this ``J`` would contract at (Hairer & Wanner II,
-        Sec. IV.8). Small for a good (even stale) Jacobian, about 1 for a useless one.
+        ``df`` is the change of ``f`` met along ``dx``; ``df - J dx`` is what the Jacobian
+        in use missed. The ratio is the contraction rate a simplified-Newton iteration with
+        this ``J`` would have in that direction (Hairer & Wanner II, Sec. IV.8): small for a
+        good (even stale) Jacobian, about 1 or more for a useless one.
         """
-        weight = 1.0 / np.maximum(np.abs(x), cache.setup.x_typ)
         denom = float(np.max(np.abs(dx) * weight)) if dx.shape[0] else 0.0
-        if denom == 0.0:
+        if not denom > 0.0:
             return 0.0
-        miss = f_last - f0 - cache.jac @ dx - dt * cache.ft
-        q = lu_solve(cache.lu, miss, check_finite=False)
+        q = lu_solve(cache.lu, df - cache.jac @ dx, check_finite=False)
         return float(np.max(np.abs(q) * weight)) / denom
+
+    def _probe(self, f, t, x, f0, direction, weight, cache, stats) -> float:
+        """:meth:`_contraction` along ``direction`` by one forward difference at ``(t, x)``."""
+        size = float(np.max(np.abs(direction) * weight)) if direction.shape[0] else 0.0
+        if not (size > 0.0 and math.isfinite(size)):
+            return 0.0
+        dx = direction * (math.sqrt(_EPS) / size)
+        stats.rhs_evals += 1
+        df = np.asarray(f(t, x + dx), dtype=float) - f0
+        return self._contraction(df, dx, weight, cache)
 
     def dense_output(self, f, t, x, h, result, stats) -> DenseOutput:
         """Third-order continuous extension from the stages; no ``f`` calls."""

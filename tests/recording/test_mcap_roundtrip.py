@@ -135,3 +135,21 @@ def test_field_names_a_schema_cannot_spell_survive(tmp_path, make_blocks):
     res = read_mcap(path)
     assert res.channels == info.channels
     assert res["odd.q[0]"].tobytes() == blocks[0][1][:, 3].tobytes()
+
+
+def test_a_foreign_file_with_unequal_ticks_is_refused(tmp_path):
+    from mcap.writer import Writer
+
+    path = tmp_path / "foreign.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        sid = writer.register_schema("x/X", "ros1msg", b"float64 a")
+        first = writer.register_channel("/a", "ros1", sid)
+        second = writer.register_channel("/b", "ros1", sid)
+        for t in range(3):
+            writer.add_message(first, t, np.float64(t).tobytes(), t)
+        writer.add_message(second, 0, np.float64(0).tobytes(), 0)
+        writer.finish()
+    with pytest.raises(ValueError, match="`/b` is logged at other ticks than `/a`"):
+        read_mcap(path)

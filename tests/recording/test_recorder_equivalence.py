@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 from rastflow.recording import McapRecorder, MemoryRecorder, RunStatus, read_mcap
 from rastflow.result import Result
@@ -41,5 +42,5 @@ def test_memory_and_mcap_results_are_equal(tmp_path, info, blocks):
 def test_importing_result_first_is_not_circular():
     code = "import rastflow.result, rastflow.recording; print(rastflow.recording.read_mcap)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          cwd=str(__import__("pathlib").Path(__file__).parents[2]))
+                          cwd=Path(__file__).parents[2])
     assert done.returncode == 0, done.stderr

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from rastflow.block import Block, Params, Port, State, ZeroCrossing, param
-from rastflow.numerics import sign
+from rastflow.numerics import friction_crossings, friction_event, friction_new_mode
 from rastflow.registry import register
 
 
@@ -183,19 +183,16 @@ class FrictionMass(Block):
         return x, v, mode
 
     @staticmethod
-    def derivative(v, mode, force, m, c, F_c):
+    def derivative(v, mode, force, m, c, F_c, F_s):
         if mode == 0.0:
             return 0.0, 0.0
-        return v, (force - c * v - F_c * mode) / m
+        drive = force - c * v
+        return v, (drive - friction_event(mode, drive, F_c, F_s)) / m
 
     @staticmethod
-    def crossings(v, mode, force, F_s):
-        if mode == 0.0:
-            return 1.0, abs(force) - F_s
-        return v * mode, -1.0
+    def crossings(v, mode, force, c, F_s):
+        return friction_crossings(v, mode, force - c * v, F_s)
 
     @staticmethod
-    def reset(event, x, mode, force, F_s):
-        if abs(force) <= F_s:
-            return x, 0.0, 0.0
-        return x, 0.0, sign(force)
+    def reset(event, x, v, mode, force, c, F_s):
+        return x, 0.0, friction_new_mode(force - c * v, F_s)

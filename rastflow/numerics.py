@@ -47,3 +47,55 @@ def saturate(x: float, lo: float, hi: float) -> float:
     if x < lo:
         return lo
     return x
+
+
+# -- Coulomb friction in three forms -------------------------------------------------------
+# Each returns the friction force (or torque) that OPPOSES the motion, so a block writes
+#     m dv/dt = f_drive - friction
+# where f_drive is every other force on the body (including viscous terms). Blocks pick the
+# form with a structural parameter `friction: tanh | sign | karnopp` and pass the numeric
+# code FRICTION_TANH / FRICTION_SIGN / FRICTION_KARNOPP to their kernels.
+
+FRICTION_TANH = 0.0
+FRICTION_SIGN = 1.0
+FRICTION_KARNOPP = 2.0
+FRICTION_CODES = {"tanh": FRICTION_TANH, "sign": FRICTION_SIGN, "karnopp": FRICTION_KARNOPP}
+
+
+def friction_tanh(v: float, f_c: float, v_eps: float) -> float:
+    """Smoothed Coulomb friction ``f_c * tanh(v / v_eps)`` (ODE-solver friendly)."""
+    return f_c * math.tanh(v / v_eps)
+
+
+def friction_karnopp(v: float, f_drive: float, f_c: float, f_s: float, v_eps: float) -> float:
+    """Karnopp stick-slip: inside the stick band ``|v| < v_eps`` friction balances the drive
+    up to the breakaway force ``f_s``; outside it is ``f_c * sign(v)``."""
+    if abs(v) < v_eps:
+        return saturate(f_drive, -f_s, f_s)
+    return f_c * sign(v)
+
+
+def friction_event(mode: float, f_drive: float, f_c: float, f_s: float) -> float:
+    """Exact Coulomb friction driven by a stick/slip *mode* that zero-crossing events switch:
+    slipping (mode = +1/-1, the direction of motion) gives ``f_c * mode``; stuck (mode 0)
+    friction balances the drive (the block holds v = 0 exactly)."""
+    if mode == 0.0:
+        return saturate(f_drive, -f_s, f_s)
+    return f_c * mode
+
+
+def friction_crossings(v: float, mode: float, f_drive: float, f_s: float):
+    """Event functions of :func:`friction_event`: (v reaches 0 while slipping, the drive
+    exceeds breakaway while stuck). Declare them as ZeroCrossing("stop", 0) and
+    ZeroCrossing("breakaway", +1)."""
+    if mode == 0.0:
+        return 1.0, abs(f_drive) - f_s
+    return v * mode, -1.0
+
+
+def friction_new_mode(f_drive: float, f_s: float) -> float:
+    """The mode after a friction event at v = 0: stick if the drive is within breakaway,
+    else slip in the drive's direction. The block sets v = 0 with it."""
+    if abs(f_drive) <= f_s:
+        return 0.0
+    return sign(f_drive)

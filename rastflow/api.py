@@ -43,7 +43,7 @@ class _Tee:
 def simulate(model: CompiledModel, *, t_end: float | None = None, solver: str | None = None,
              dt: float | None = None, seed: int | None = None, log_rate: float | None = None,
              log_signals: Sequence[str] | None = None, rtol: float | None = None,
-             atol: float | None = None, out: str | None = None,
+             atol: float | None = None, backend: str | None = None, out: str | None = None,
              recorder: Recorder | None = None,
              progress: Callable[[float], None] | None = None) -> Result:
     """Run ``model``; settings default to the diagram's ``simulation:`` section.
@@ -54,7 +54,7 @@ def simulate(model: CompiledModel, *, t_end: float | None = None, solver: str | 
     options = RunOptions.from_model(
         model, t_end=t_end, solver=solver, dt=dt, seed=seed, log_rate=log_rate,
         log_signals=tuple(log_signals) if log_signals is not None else None, rtol=rtol,
-        atol=atol)
+        atol=atol, backend=backend)
     memory = MemoryRecorder()
     sinks: list[Recorder] = [memory]
     if out is not None:

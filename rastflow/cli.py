@@ -108,11 +108,14 @@ def _common_run_options(fn):
 @click.option("--solver", help="Solver name (rk4, euler, ...).")
 @click.option("--dt", help="Fixed step, e.g. 1e-4 or '0.1 ms'.")
 @click.option("--seed", type=int, help="Seed of every random source.")
+@click.option("--backend", type=click.Choice(["auto", "python", "numba", "interpreted"]),
+              help="How the model is evaluated (default: the diagram's, else auto).")
 @_common_run_options
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing on success.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @handles_errors
-def run(diagram, output, t_end, solver, dt, seed, overrides, scenario, quiet, as_json):
+def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, quiet,
+        as_json):
     """Simulate DIAGRAM and log every signal to an MCAP file."""
     from rastflow.api import load
     from rastflow.engine import RunOptions
@@ -122,7 +125,8 @@ def run(diagram, output, t_end, solver, dt, seed, overrides, scenario, quiet, as
 
     model = load(diagram, overrides, scenario)
     options = RunOptions.from_model(model, t_end=_quantity(t_end, "s", "--t-end"),
-                                    solver=solver, dt=_quantity(dt, "s", "--dt"), seed=seed)
+                                    solver=solver, dt=_quantity(dt, "s", "--dt"), seed=seed,
+                                    backend=backend)
     output = output or f"{model.name}.mcap"
     recorder = McapRecorder(output)
     bar = _progress(quiet or as_json, options.t_end)
@@ -209,12 +213,20 @@ def _summary_text(s: dict[str, Any]) -> str:
 @click.argument("diagram", type=click.Path(exists=True, dir_okay=False))
 @_common_run_options
 @click.option("--json", "as_json", is_flag=True, help="Print the model description as JSON.")
+@click.option("--show-code", is_flag=True, help="Print the generated model code and exit.")
+@click.option("--backend", type=click.Choice(["python", "numba"]), default="python",
+              show_default=True, help="Dialect of the code --show-code prints.")
 @handles_errors
-def check(diagram, overrides, scenario, as_json):
-    """Load and compile DIAGRAM; list blocks, states and rates."""
+def check(diagram, overrides, scenario, as_json, show_code, backend):
+    """Load and compile DIAGRAM; list blocks, states, rates and where each block runs."""
     from rastflow.api import load
 
     model = load(diagram, overrides, scenario)
+    if show_code:
+        from rastflow.codegen import generate
+
+        click.echo(generate(model, backend).source)
+        return
     info = _describe_model(model)
     if as_json:
         click.echo(json.dumps(info, indent=2))
@@ -229,6 +241,9 @@ def check(diagram, overrides, scenario, as_json):
         ft = ", ".join(b["feedthrough"]) or "-"
         click.echo(f"{i:>5}  {b['path']:<28} {b['type']:<18} {b['rate']:<16} "
                    f"{states or '-'} / {ft}")
+    where = info["execution"]
+    click.echo("")
+    click.echo(f"execution: backend auto -> {where['backend']}; " + where["summary"])
     if model.rates:
         click.echo("")
         click.echo("rates:")
@@ -249,6 +264,27 @@ def check(diagram, overrides, scenario, as_json):
         click.echo(f"suggestion: {st['suggestion']}")
 
 
+def _execution(model) -> dict[str, Any]:
+    """Which backend ``auto`` picks and which blocks run compiled vs in Python."""
+    from rastflow.codegen import generate
+    from rastflow.jit import numba_available
+
+    code = generate(model, "numba")
+    backend = "numba" if numba_available() and code.jittable else "python"
+    continuous = [b.path for b in model.blocks if not b.discrete]
+    discrete = [b.path for b in model.blocks if b.discrete]
+    if backend == "numba":
+        summary = (f"{len(continuous)} continuous blocks run in compiled code (right-hand "
+                   f"side and stepping loops); {len(discrete)} discrete blocks run in Python "
+                   f"at their sample hits" + (f" ({', '.join(discrete)})" if discrete else ""))
+    else:
+        why = "numba is not installed" if not numba_available() else "; ".join(code.reasons)
+        summary = (f"generated Python code for all {len(model.blocks)} blocks ({why})")
+    return {"backend": backend, "compiled": continuous if backend == "numba" else [],
+            "python": discrete if backend == "numba" else [b.path for b in model.blocks],
+            "summary": summary}
+
+
 def _describe_model(model) -> dict[str, Any]:
     blocks = []
     for blk in model.blocks:
@@ -265,7 +301,8 @@ def _describe_model(model) -> dict[str, Any]:
               "blocks": [model.blocks[i].path for i in r.blocks]} for r in model.rates]
     from rastflow.analysis import stiffness_report
 
-    return {"diagram": model.path, "name": model.name, "hash": model.diagram_hash,
+    return {"execution": _execution(model), "diagram": model.path, "name": model.name,
+            "hash": model.diagram_hash,
             "blocks": blocks, "rates": rates, "n_states": model.n_states,
             "simulation": {k: v for k, v in model.simulation.items()},
             "stiffness": stiffness_report(model)}

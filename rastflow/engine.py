@@ -146,11 +146,13 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
 
     def flush() -> None:
         if buffer_t:
-            recorder.write_signals(np.array(buffer_t, dtype=np.int64),
-                                   np.array(buffer_v, dtype=np.float64).reshape(
-                                       len(buffer_t), -1))
+            # take the block out of the buffer first: if the write raises (Ctrl-C), the
+            # error path's flush must not write the same ticks again
+            t_ns = np.array(buffer_t, dtype=np.int64)
+            values = np.array(buffer_v, dtype=np.float64).reshape(len(buffer_t), -1)
             buffer_t.clear()
             buffer_v.clear()
+            recorder.write_signals(t_ns, values)
 
     def log(t_ns: int, env: list) -> None:
         buffer_t.append(t_ns)

@@ -40,10 +40,17 @@ def _flat(values) -> np.ndarray:
 
 
 class Evaluator:
-    """Outputs, derivatives, discrete updates and event functions of one run."""
+    """Outputs, derivatives, discrete updates and event functions of one run.
 
-    def __init__(self, model: CompiledModel, seed: int):
+    ``backend`` picks how the continuous part is evaluated: ``interpreted`` (a loop over
+    the schedule: the reference), ``python`` (generated flat code, identical results) or
+    ``numba`` (the generated code compiled; see :mod:`rastflow.jit`). Major times (sample
+    hits, discrete updates, events) always run through the schedule in Python.
+    """
+
+    def __init__(self, model: CompiledModel, seed: int, backend: str = "interpreted"):
         self.model = model
+        self.backend = backend
         self.held = list(model.env_template)
         xd0 = model.xd0
         for info in model.dstates:
@@ -77,6 +84,44 @@ class Evaluator:
         self.directions = np.array([d for _, _, d in self.event_index], dtype=int)
         self.rngs = {bi: np.random.Generator(np.random.PCG64(stream_seed(seed, blk.path)))
                      for bi, blk in enumerate(model.blocks) if blk.block.noise}
+        self._gen_outputs = None
+        self.jit = None
+        if backend in ("python", "numba"):
+            from rastflow.codegen import generate
+
+            gen_rhs, self._gen_outputs = generate(model, "python").functions()
+            held = self.held
+            interpreted = self._interpreted_rhs
+
+            def rhs(t, x):
+                try:
+                    return gen_rhs(t, x, held)
+                except Exception:
+                    # the reference path raises the same error, with the block named
+                    return interpreted(t, x)
+
+            self.rhs = rhs
+        if backend == "numba":
+            from rastflow.jit import JitModel
+
+            self.jit = JitModel.for_model(model)
+            self.p = self.jit.params(self.held)
+            self.d = self.jit.held(self.held)
+            jit_rhs, p, d = self.jit.rhs, self.p, self.d
+            interpreted = self._interpreted_rhs
+
+            def rhs_jit(t, x):
+                try:
+                    return jit_rhs(t, x, p, d)
+                except Exception:
+                    return interpreted(t, x)
+
+            self.rhs = rhs_jit
+
+    def sync_held(self) -> None:
+        """Copy changed held values into the jitted code's array (after hits and events)."""
+        if self.jit is not None:
+            self.d[:] = self.jit.held(self.held)
 
     @property
     def has_events(self) -> bool:
@@ -109,12 +154,25 @@ class Evaluator:
         env = self.held.copy()
         env[0] = t
         self._load_states(env, x)
+        if self._gen_outputs is not None:
+            try:
+                self._gen_outputs(t, x, env)
+                return env
+            except Exception:  # redo on the reference path, which names the block
+                pass
         self._outputs(env, self.cont_out)
         return env
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
-        """dx/dt at (t, x), with discrete outputs held."""
-        env = self.continuous_env(t, x)
+        """dx/dt at (t, x), with discrete outputs held (replaced per instance by the
+        generated code of the python and numba backends)."""
+        return self._interpreted_rhs(t, x)
+
+    def _interpreted_rhs(self, t: float, x: np.ndarray) -> np.ndarray:
+        env = self.held.copy()
+        env[0] = t
+        self._load_states(env, x)
+        self._outputs(env, self.cont_out)
         dx: list = []
         bi = -1
         try:
@@ -169,6 +227,7 @@ class Evaluator:
             cursor += size
         for slot, value in zip(blk.mode_slots, result[n_states:], strict=True):
             self.held[slot] = float(value) if not isinstance(value, np.ndarray) else value
+        self.sync_held()
         return x_new
 
     def event_name(self, k: int) -> str:
@@ -179,6 +238,8 @@ class Evaluator:
     # -- major times --------------------------------------------------------------------
     def major_outputs(self, t: float, x: np.ndarray, hits: frozenset[int]) -> list:
         """All outputs at a major time; discrete blocks in ``hits`` recompute theirs."""
+        if not hits:
+            return self.continuous_env(t, x)
         env = self.held.copy()
         env[0] = t
         self._load_states(env, x)
@@ -193,6 +254,7 @@ class Evaluator:
         for bi in hits:
             for slot in blocks[bi].output_slots:
                 self.held[slot] = env[slot]
+        self.sync_held()
         return env
 
     def update(self, env: list, hits: frozenset[int]) -> None:
@@ -210,6 +272,7 @@ class Evaluator:
                 result = (result,)
             for slot, value in zip(outs, result, strict=True):
                 self.held[slot] = value if not isinstance(value, np.ndarray) else value.copy()
+        self.sync_held()
 
     def xd(self) -> np.ndarray:
         return _flat([self.held[s.slot] for s in self.model.dstates])

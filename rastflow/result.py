@@ -25,7 +25,7 @@ def normalize_signal_name(name: str) -> str:
     return path.replace(".", "/") + "." + port
 
 
-@dataclass
+@dataclass(eq=False)
 class Result:
     """Logged signals of one run.
 

@@ -17,6 +17,7 @@ located to within ``dt``). The block's ``reset`` kernel then sets new states and
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 
 import numpy as np
@@ -33,6 +34,26 @@ DEFAULT_LOG_PERIOD_NS = 1_000_000
 MAX_EVENTS_AT_ONE_TIME = 100
 
 
+def resolve_backend(model: CompiledModel, backend: str) -> str:
+    """``auto`` -> ``numba`` where installed and the model compiles, else ``python``; the
+    environment variable ``RASTFLOW_BACKEND`` can pin what ``auto`` means (the test suite
+    pins ``python`` and runs the backend-parametrized tests explicitly)."""
+    if backend not in ("auto", "python", "numba", "interpreted"):
+        raise SolverError(f"unknown backend `{backend}`; use auto, python, numba or "
+                          f"interpreted")
+    if backend != "auto":
+        return backend
+    forced = os.environ.get("RASTFLOW_BACKEND")
+    if forced in ("python", "numba", "interpreted"):
+        return forced
+    from rastflow.codegen import generate
+    from rastflow.jit import numba_available
+
+    if numba_available() and generate(model, "numba").jittable:
+        return "numba"
+    return "python"
+
+
 class _Run:
     """State shared by both drivers: schedule, logging, events, progress."""
 
@@ -45,7 +66,7 @@ class _Run:
         self.state = state
         self.progress = progress
         self.note = note
-        self.ev = Evaluator(model, options.seed)
+        self.ev = Evaluator(model, options.seed, resolve_backend(model, options.backend))
         self.schedule = [[r.period_ns, r.offset_ns, frozenset(r.blocks)] for r in model.rates]
         self.t_end_ns = round(options.t_end * 1e9)
         self.next_log = 0
@@ -144,12 +165,36 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
     cache = solver.init(rhs, 0.0, x, stats, sparsity=sparsity, adaptive=False)
     t_ns = 0
     g_old = ev.crossings(0.0, x) if ev.has_events else None
+    jit_steps = None
+    if ev.jit is not None and g_old is None and solver.name in ("rk4", "euler"):
+        jit_steps = ev.jit.rk4_steps if solver.name == "rk4" else ev.jit.euler_steps
+        evals = 4 if solver.name == "rk4" else 1
     while True:
         state["t"] = t_ns / 1e9
         if run.major(t_ns, x):
             cache = solver.invalidate(cache, rhs_changed=True)
         if t_ns >= run.t_end_ns:
             break
+        if jit_steps is not None:
+            # compiled loop up to the next major time (hit, log tick or the end)
+            stop = min(run.next_hit_ns(), run.next_log, run.t_end_ns)
+            n = (stop - t_ns) // dt_ns
+            if n > 0:
+                try:
+                    x_new = jit_steps(x, t_ns, dt_ns, n, ev.p, ev.d)
+                except Exception:
+                    # redo this stretch step by step in Python, which names the block
+                    jit_steps = None
+                    continue
+                x = x_new
+                stats.steps += n
+                stats.rhs_evals += evals * n
+                t_ns += n * dt_ns
+                if not math.isfinite(float(np.sum(x))):
+                    state["t"] = t_ns / 1e9
+                    raise run.nonfinite(x, t_ns / 1e9)
+                run.tick_progress(t_ns)
+                continue
         h_ns = min(dt_ns, run.t_end_ns - t_ns)
         res = solver.step(rhs, t_ns / 1e9, x, h_ns / 1e9, cache, stats)
         if res.status is not Status.SUCCESS:
@@ -189,6 +234,8 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
                               h_min=options.min_step or 0.0,
                               h_max=options.max_step or math.inf)
     x0 = np.array(model.x0, dtype=float)
+    if ev.jit is not None and solver.name == "dopri5" and not ev.has_events:
+        return _run_dopri5_jit(run, x0, controller, options)
     sparsity = state_sparsity(model) if solver.implicit else None
     integ = make_integrator(solver, controller, ev.rhs, 0.0, x0, stats=stats,
                             sparsity=sparsity)
@@ -253,3 +300,71 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
             run.log_between(t_prev_ns, log_until, integ.interpolate)
             run.tick_progress(round(integ.t * 1e9))
         t_ns = next_ns
+
+
+def _run_dopri5_jit(run: _Run, x: np.ndarray, controller, options) -> None:
+    """Dormand-Prince with the compiled segment loop: it lands exactly on every major time
+    (sample hits, breakpoints, log ticks) and keeps its step size and error memory across
+    them; only a changed right-hand side (a discrete update) drops the FSAL derivative."""
+    ev, stats, state = run.ev, run.stats, run.state
+    model = run.model
+    n = x.shape[0]
+    atol = np.broadcast_to(np.asarray(controller.atol, dtype=float), (n,)).copy()
+    h_max = controller.h_max if math.isfinite(controller.h_max) else 1e300
+    breaks = sorted({round(b * 1e9) for b in model.breakpoints if 0 < b * 1e9 < run.t_end_ns})
+    bi = 0
+    h = 0.0
+    f0 = np.zeros(n)
+    have_f0 = False
+    err_prev = 1e-4
+    t_ns = 0
+    while True:
+        state["t"] = t_ns / 1e9
+        changed = run.major(t_ns, x)
+        at_break = bi < len(breaks) and breaks[bi] == t_ns
+        if at_break:
+            bi += 1
+        if changed or at_break:
+            have_f0 = False
+        if t_ns >= run.t_end_ns:
+            break
+        stop = min(run.next_hit_ns(), run.next_log, run.t_end_ns,
+                   breaks[bi] if bi < len(breaks) else run.t_end_ns)
+        if h == 0.0:
+            h = _initial_step(ev.rhs, t_ns / 1e9, x, options.rtol, atol, stats)
+        try:
+            x, h, f0, err_prev, steps, rejected, nfev, status = ev.jit.dopri5_segment(
+                x, t_ns / 1e9, stop / 1e9, h, options.rtol, atol, controller.h_min, h_max,
+                ev.p, ev.d, f0, have_f0, err_prev, 10_000_000)
+        except Exception as exc:
+            raise SolverError(f"the compiled dopri5 loop failed between t = {t_ns / 1e9:.9g} "
+                              f"s and {stop / 1e9:.9g} s ({type(exc).__name__}: {exc}); run "
+                              f"with backend: python to see which block", t=t_ns / 1e9,
+                              step=stats.steps) from exc
+        have_f0 = True
+        stats.steps += steps
+        stats.rejected += rejected
+        stats.rhs_evals += nfev
+        if status:
+            state["t"] = t_ns / 1e9
+            if status == 2:
+                raise run.nonfinite(x * np.nan, t_ns / 1e9)
+            why = "step size fell below the minimum" if status == 1 else "too many steps"
+            raise SolverError(f"solver `dopri5` stopped after t = {t_ns / 1e9:.9g} s: {why}",
+                              t=t_ns / 1e9, step=stats.steps)
+        t_ns = stop
+        run.tick_progress(t_ns)
+
+
+def _initial_step(f, t, x, rtol, atol, stats) -> float:
+    """Hairer's initial step guess for an order-5 method."""
+    f0 = f(t, x)
+    stats.rhs_evals += 2
+    scale = atol + rtol * np.abs(x)
+    d0 = float(np.sqrt(np.mean((x / scale) ** 2))) if x.size else 0.0
+    d1 = float(np.sqrt(np.mean((f0 / scale) ** 2))) if x.size else 0.0
+    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+    f1 = f(t + h0, x + h0 * f0)
+    d2 = float(np.sqrt(np.mean(((f1 - f0) / scale) ** 2))) / h0 if x.size else 0.0
+    h1 = max(1e-6, h0 * 1e-3) if max(d1, d2) <= 1e-15 else (0.01 / max(d1, d2)) ** (1 / 5)
+    return min(100 * h0, h1)

@@ -16,6 +16,11 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 if HERE not in sys.path:
     sys.path.insert(0, HERE)
 
+# `backend: auto` would JIT-compile every test diagram with numba (seconds each on a cold
+# cache); the suite runs the generated-python backend by default and the tests marked with
+# the `backends` fixture run once per installed backend.
+os.environ.setdefault("RASTFLOW_BACKEND", "python")
+
 from rftest_kit import Files  # noqa: E402 - needs the path above
 
 
@@ -23,3 +28,15 @@ from rftest_kit import Files  # noqa: E402 - needs the path above
 def files(tmp_path) -> Files:
     """``files.write("d.yaml", text)`` writes a dedented file and returns a :class:`Doc`."""
     return Files(tmp_path)
+
+
+def installed_backends() -> list[str]:
+    from rastflow.jit import numba_available
+
+    return ["interpreted", "python"] + (["numba"] if numba_available() else [])
+
+
+@pytest.fixture(params=installed_backends())
+def backend(request) -> str:
+    """Each installed backend in turn (interpreted reference, generated python, numba)."""
+    return request.param

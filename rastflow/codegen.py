@@ -1,0 +1,309 @@
+"""Generated flat model code: one function for the right-hand side, one for the outputs.
+
+From the compiled schedule, :func:`generate` writes Python source in which the state vector
+is unpacked to locals and each block kernel is called with positional floats, in execution
+order: no dicts, attribute look-ups or per-block allocation in the hot path. Parameters and
+held discrete values are *arguments*, never baked-in constants, so ``--set``, sweeps and
+batches reuse one compiled function; the source depends only on the diagram's structure
+(its :attr:`GeneratedCode.key`).
+
+Two dialects of the same schedule:
+
+``python``
+    ``rhs(t, x, e) -> dx`` and ``outputs(t, x, e)``, where ``e`` is the evaluator's slot list
+    (parameters and held discrete values live there); states come in as ``x.tolist()``.
+``numba``
+    ``rhs(t, x, p, d) -> dx`` and ``outputs(t, x, p, d, y)`` over float64 arrays (``p`` the
+    numeric parameters, flat; ``d`` the held discrete values), compiled with ``numba.njit``.
+
+Both call the very same kernel functions with the same arguments in the same order as the
+interpreted evaluator, so the python dialect reproduces it bit for bit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import inspect
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rastflow.compile import CompiledModel
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where each env slot lives for the array (numba) dialect."""
+
+    p_slots: tuple[int, ...]                 # env slots of numeric parameters, in p order
+    p_offsets: tuple[tuple[int, int], ...]   # (start, stop) in the flat p array per p slot
+    d_slots: tuple[int, ...]                 # env slots of held values, in d order
+    signal_slots: tuple[int, ...]            # env slots of output ports, in y order
+
+
+@dataclass(frozen=True)
+class GeneratedCode:
+    """Generated source and what it needs; picklable (functions are rebuilt from source)."""
+
+    dialect: str
+    source: str
+    kernels: tuple[tuple[str, str, str], ...]     # (global name, module, qualname)
+    layout: Layout
+    key: str
+    jittable: bool = True
+    reasons: tuple[str, ...] = field(default_factory=tuple)
+
+    def functions(self) -> tuple[Any, Any]:
+        """(rhs, outputs), compiled once per process and cached by :attr:`key`."""
+        cached = _FUNCTIONS.get((self.dialect, self.key))
+        if cached is None:
+            namespace: dict[str, Any] = {"np": np}
+            for name, module, qualname in self.kernels:
+                namespace[name] = _resolve(module, qualname)
+            code = compile(self.source, f"<rastflow generated {self.dialect} {self.key[:12]}>",
+                           "exec")
+            exec(code, namespace)  # noqa: S102 - our own generated source
+            cached = (namespace["rhs"], namespace["outputs"])
+            _FUNCTIONS[(self.dialect, self.key)] = cached
+        return cached
+
+
+_FUNCTIONS: dict[tuple[str, str], tuple[Any, Any]] = {}
+
+
+def _resolve(module: str, qualname: str):
+    obj: Any = importlib.import_module(module)
+    for part in qualname.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def kernel_source_hash(fn) -> str:
+    """Hash of a kernel's source (for cache keys: edit a kernel, get new code)."""
+    try:
+        text = inspect.getsource(fn)
+    except (OSError, TypeError):
+        text = f"{fn.__module__}:{fn.__qualname__}"
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _needed_slots(model: CompiledModel) -> set[int]:
+    """Output slots the derivatives depend on (transitively through continuous blocks)."""
+    producer: dict[int, Any] = {}
+    for blk in model.blocks:
+        if blk.output is not None and not blk.discrete:
+            for slot in blk.output_slots:
+                producer[slot] = blk
+    need: set[int] = set()
+    stack = [s for blk in model.blocks if blk.derivative is not None
+             for s in blk.derivative.arg_slots]
+    while stack:
+        slot = stack.pop()
+        if slot in need:
+            continue
+        need.add(slot)
+        blk = producer.get(slot)
+        if blk is not None:
+            stack.extend(blk.output.arg_slots)
+            need.update(blk.output_slots)
+    return need
+
+
+def layout_of(model: CompiledModel) -> Layout:
+    """Array layout of parameters, held values and signals."""
+    x_first, x_last = model.x_slots
+    signal_slots = tuple(s.slot for s in model.signals)
+    computed = set(range(x_first, x_last)) | {0}
+    continuous_out = {s for blk in model.blocks if not blk.discrete for s in blk.output_slots}
+    param_slots: list[int] = []
+    offsets: list[tuple[int, int]] = []
+    cursor = 0
+    held: list[int] = []
+    template = model.env_template
+    param_like: set[int] = set()
+    for blk in model.blocks:
+        for kernel in (blk.output, blk.derivative, blk.update, blk.crossings, blk.reset):
+            if kernel is None:
+                continue
+            for (source, _name), slot in zip(kernel.spec.args, kernel.arg_slots, strict=False):
+                if source == "param":
+                    param_like.add(slot)
+    for slot in sorted(param_like):
+        value = template[slot]
+        size = int(np.size(value)) if isinstance(value, np.ndarray) else 1
+        param_slots.append(slot)
+        offsets.append((cursor, cursor + size))
+        cursor += size
+    for slot in range(len(template)):
+        if slot in computed or slot in continuous_out or slot in param_like:
+            continue
+        held.append(slot)
+    return Layout(tuple(param_slots), tuple(offsets), tuple(held), signal_slots)
+
+
+def structure_key(model: CompiledModel, dialect: str) -> str:
+    """Hash of everything the generated source depends on, and nothing else."""
+    h = hashlib.sha256(dialect.encode())
+    for blk in model.blocks:
+        h.update(f"{blk.path}|{blk.discrete}|".encode())
+        for kernel in (blk.output, blk.derivative):
+            if kernel is None:
+                h.update(b"-")
+                continue
+            h.update(f"{kernel.spec.fn.__module__}:{kernel.spec.fn.__qualname__}:"
+                     f"{kernel_source_hash(kernel.spec.fn)}:{kernel.arg_slots}:"
+                     f"{kernel.out_slots}".encode())
+    h.update(repr(model.x_slots).encode())
+    h.update(repr([(s.slot, s.start, s.shape) for s in model.states]).encode())
+    for slot, value in enumerate(model.env_template):
+        if isinstance(value, np.ndarray):
+            h.update(f"{slot}:{value.shape}".encode())
+    return h.hexdigest()
+
+
+def generate(model: CompiledModel, dialect: str = "python") -> GeneratedCode:
+    """Generate the flat ``rhs``/``outputs`` source of ``model`` in ``dialect``."""
+    if dialect not in ("python", "numba"):
+        raise ValueError(f"unknown dialect {dialect!r}")
+    layout = layout_of(model)
+    key = structure_key(model, dialect)
+    kernels: dict[Any, str] = {}
+    reasons: list[str] = []
+
+    def kname(fn) -> str:
+        if fn not in kernels:
+            kernels[fn] = f"k{len(kernels)}_{fn.__qualname__.replace('.', '_')}"
+        return kernels[fn]
+
+    x_first, x_last = model.x_slots
+    scalar_states = all(not s.shape for s in model.states)
+    if not scalar_states and dialect == "numba":
+        reasons.append("vector-shaped continuous states")
+    p_index = {slot: i for i, slot in enumerate(layout.p_slots)}
+    d_index = {slot: i for i, slot in enumerate(layout.d_slots)}
+    template = model.env_template
+    for slot in layout.d_slots:
+        if isinstance(template[slot], np.ndarray) and dialect == "numba":
+            reasons.append(f"vector-valued held slot {slot}")
+
+    def ref(slot: int) -> str:
+        if slot == 0:
+            return "t"
+        if x_first <= slot < x_last or slot in computed:
+            return f"s{slot}"
+        if dialect == "python":
+            return f"e[{slot}]"
+        if slot in p_index:
+            a, b = layout.p_offsets[p_index[slot]]
+            return f"p[{a}:{b}]" if isinstance(template[slot], np.ndarray) else f"p[{a}]"
+        return f"d[{d_index[slot]}]"
+
+    def call(kernel) -> str:
+        args = ", ".join(ref(s) for s in kernel.arg_slots)
+        return f"{kname(kernel.spec.fn)}({args})"
+
+    def unpack_states(lines: list[str]) -> None:
+        if not model.states:
+            return
+        if scalar_states and dialect == "python":
+            names = ", ".join(f"s{s.slot}" for s in model.states)
+            lines.append(f"    {names}{',' if len(model.states) == 1 else ''} = x.tolist()")
+            return
+        for s in model.states:
+            size = int(np.prod(s.shape)) if s.shape else 1
+            if s.shape:
+                lines.append(f"    s{s.slot} = x[{s.start}:{s.start + size}]"
+                             f".reshape({s.shape!r})")
+            else:
+                lines.append(f"    s{s.slot} = x[{s.start}]")
+
+    def output_lines(blocks, lines: list[str]) -> None:
+        for blk in blocks:
+            lines.append(f"    # {blk.path} ({blk.type_name})")
+            outs = blk.output_slots
+            target = ", ".join(f"s{s}" for s in outs) + ("," if len(outs) == 1 else "")
+            if len(outs) == 1:
+                target = f"s{outs[0]}"
+            lines.append(f"    {target} = {call(blk.output)}")
+            computed.update(outs)
+
+    need = _needed_slots(model)
+    cont = [b for b in model.blocks if b.output is not None and not b.discrete]
+    rhs_blocks = [b for b in cont if any(s in need for s in b.output_slots)]
+
+    # -- rhs --------------------------------------------------------------------------
+    computed: set[int] = set()
+    sig = "t, x, e" if dialect == "python" else "t, x, p, d"
+    lines = [f"def rhs({sig}):"]
+    unpack_states(lines)
+    output_lines(rhs_blocks, lines)
+    parts: list[str] = []
+    for blk in model.blocks:
+        if blk.derivative is None:
+            continue
+        n = len(blk.derivative.out_slots)
+        names = [f"ds{s}" for s in blk.derivative.out_slots]
+        lines.append(f"    # d/dt {blk.path}")
+        lines.append(f"    {', '.join(names)}{',' if n == 1 else ''} = {call(blk.derivative)}"
+                     if n > 1 else f"    {names[0]} = {call(blk.derivative)}")
+        parts.extend(names)
+    if dialect == "python":
+        if scalar_states:
+            lines.append(f"    return np.array(({', '.join(parts)}{',' if len(parts) == 1 else ''}"
+                         f"), dtype=np.float64)" if parts else
+                         "    return np.zeros(0)")
+        else:
+            lines.append("    return np.concatenate([np.atleast_1d(np.asarray(v, dtype=np.float64))"
+                         f".reshape(-1) for v in ({', '.join(parts)},)])")
+    else:
+        lines.append(f"    out = np.empty({model.n_states})")
+        for i, name in enumerate(parts):
+            lines.append(f"    out[{i}] = {name}")
+        lines.append("    return out")
+    rhs_src = "\n".join(lines)
+
+    # -- outputs ----------------------------------------------------------------------
+    computed = set()
+    sig = "t, x, e" if dialect == "python" else "t, x, p, d, y"
+    lines = [f"def outputs({sig}):"]
+    unpack_states(lines)
+    output_lines(cont, lines)
+    slot_to_y = {s: i for i, s in enumerate(layout.signal_slots)}
+    for blk in cont:
+        for slot in blk.output_slots:
+            if dialect == "python":
+                lines.append(f"    e[{slot}] = s{slot}")
+            else:
+                lines.append(f"    y[{slot_to_y[slot]}] = s{slot}")
+    if dialect == "numba":
+        for blk in model.blocks:
+            if blk.discrete:
+                for slot in blk.output_slots:
+                    lines.append(f"    y[{slot_to_y[slot]}] = d[{d_index[slot]}]")
+    lines.append("    return None")
+    out_src = "\n".join(lines)
+
+    header = (f'"""Generated by rastflow for `{model.name}` ({dialect}); structure key '
+              f'{key[:16]}."""\n')
+    source = header + "\n\n" + rhs_src + "\n\n\n" + out_src + "\n"
+    specs = tuple((name, fn.__module__, fn.__qualname__) for fn, name in kernels.items())
+    return GeneratedCode(dialect, source, specs, layout, key, jittable=not reasons,
+                         reasons=tuple(dict.fromkeys(reasons)))
+
+
+def pack_params(model_or_env, layout: Layout, env=None) -> np.ndarray:
+    """The flat float64 parameter array of the numba dialect, from an env slot list."""
+    env = env if env is not None else model_or_env
+    size = layout.p_offsets[-1][1] if layout.p_offsets else 0
+    p = np.empty(size)
+    for slot, (a, b) in zip(layout.p_slots, layout.p_offsets, strict=True):
+        p[a:b] = np.asarray(env[slot], dtype=float).reshape(-1)
+    return p
+
+
+def pack_held(env, layout: Layout) -> np.ndarray:
+    """The float64 held-values array of the numba dialect, from an env slot list."""
+    return np.array([float(env[s]) if not isinstance(env[s], np.ndarray) else np.nan
+                     for s in layout.d_slots], dtype=float)

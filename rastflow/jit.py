@@ -1,0 +1,269 @@
+"""The numba backend: generated model code and stepping loops compiled with ``numba.njit``.
+
+:class:`JitModel` writes the numba dialect of the generated code (``rhs``, ``outputs``) and
+the stepping loops (fixed-step RK4 and an adaptive Dormand-Prince 5(4) segment) into one
+module file in the cache folder, named by the diagram's *structure* key, and compiles it
+with ``njit(cache=True)``: a second run, or a run with other parameter values, loads the
+machine code from disk instead of compiling. Block kernels are plain Python functions; they
+(and the helpers they call, e.g. :mod:`rastflow.numerics`) are compiled as copies with their
+globals swapped for compiled versions, so no block is written twice.
+
+The loops run between major times (sample hits, log ticks, breakpoints); the engine keeps
+discrete blocks, events and logging in Python, so a block numba cannot compile (one wrapping
+filterpy, say) runs in Python at its sample hits while the continuous plant stays compiled.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import sys
+import time
+import types
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rastflow.codegen import GeneratedCode, Layout, generate, pack_held, pack_params
+from rastflow.compile import CompiledModel
+from rastflow.errors import RastflowError
+
+LOOPS = '''
+
+def rk4_steps(x, t0_ns, dt_ns, n, p, d):
+    """n RK4 steps of dt_ns from t0_ns (times from integer nanoseconds)."""
+    h = dt_ns / 1e9
+    for k in range(n):
+        t = (t0_ns + k * dt_ns) / 1e9
+        k1 = rhs(t, x, p, d)
+        k2 = rhs(t + 0.5 * h, x + (0.5 * h) * k1, p, d)
+        k3 = rhs(t + 0.5 * h, x + (0.5 * h) * k2, p, d)
+        k4 = rhs(t + h, x + h * k3, p, d)
+        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+def euler_steps(x, t0_ns, dt_ns, n, p, d):
+    h = dt_ns / 1e9
+    for k in range(n):
+        t = (t0_ns + k * dt_ns) / 1e9
+        x = x + h * rhs(t, x, p, d)
+    return x
+
+
+def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
+                   err_prev, max_steps):
+    """Adaptive Dormand-Prince 5(4) from t to exactly t_stop.
+
+    PI step control (Hairer: alpha = 0.7/5, beta = 0.4/5), safety 0.9, factor in [0.2, 10];
+    RMS error norm with scale atol + rtol*max(|x|, |x_new|). Returns
+    (x, h, f_last, err_prev, steps, rejected, nfev, status) with status 0 ok, 1 step too
+    small, 2 non-finite, 3 too many steps.
+    """
+    c2 = 1.0 / 5.0
+    c3 = 3.0 / 10.0
+    c4 = 4.0 / 5.0
+    c5 = 8.0 / 9.0
+    a21 = 1.0 / 5.0
+    a31 = 3.0 / 40.0
+    a32 = 9.0 / 40.0
+    a41 = 44.0 / 45.0
+    a42 = -56.0 / 15.0
+    a43 = 32.0 / 9.0
+    a51 = 19372.0 / 6561.0
+    a52 = -25360.0 / 2187.0
+    a53 = 64448.0 / 6561.0
+    a54 = -212.0 / 729.0
+    a61 = 9017.0 / 3168.0
+    a62 = -355.0 / 33.0
+    a63 = 46732.0 / 5247.0
+    a64 = 49.0 / 176.0
+    a65 = -5103.0 / 18656.0
+    b1 = 35.0 / 384.0
+    b3 = 500.0 / 1113.0
+    b4 = 125.0 / 192.0
+    b5 = -2187.0 / 6784.0
+    b6 = 11.0 / 84.0
+    e1 = 71.0 / 57600.0
+    e3 = -71.0 / 16695.0
+    e4 = 71.0 / 1920.0
+    e5 = -17253.0 / 339200.0
+    e6 = 22.0 / 525.0
+    e7 = -1.0 / 40.0
+    n = x.shape[0]
+    steps = 0
+    rejected = 0
+    nfev = 0
+    if have_f0:
+        k1 = f0
+    else:
+        k1 = rhs(t, x, p, d)
+        nfev += 1
+    while t < t_stop:
+        if steps >= max_steps:
+            return x, h, k1, err_prev, steps, rejected, nfev, 3
+        hh = min(h, h_max)
+        landing = t + hh * 1.01 >= t_stop
+        if landing:
+            hh = t_stop - t
+        k2 = rhs(t + c2 * hh, x + hh * (a21 * k1), p, d)
+        k3 = rhs(t + c3 * hh, x + hh * (a31 * k1 + a32 * k2), p, d)
+        k4 = rhs(t + c4 * hh, x + hh * (a41 * k1 + a42 * k2 + a43 * k3), p, d)
+        k5 = rhs(t + c5 * hh, x + hh * (a51 * k1 + a52 * k2 + a53 * k3 + a54 * k4), p, d)
+        k6 = rhs(t + hh, x + hh * (a61 * k1 + a62 * k2 + a63 * k3 + a64 * k4 + a65 * k5),
+                 p, d)
+        x_new = x + hh * (b1 * k1 + b3 * k3 + b4 * k4 + b5 * k5 + b6 * k6)
+        k7 = rhs(t + hh, x_new, p, d)
+        nfev += 6
+        err = hh * (e1 * k1 + e3 * k3 + e4 * k4 + e5 * k5 + e6 * k6 + e7 * k7)
+        acc = 0.0
+        finite = True
+        for i in range(n):
+            sc = atol[i] + rtol * max(abs(x[i]), abs(x_new[i]))
+            q = err[i] / sc
+            acc += q * q
+            if not np.isfinite(x_new[i]):
+                finite = False
+        err_norm = np.sqrt(acc / max(n, 1)) if finite else np.inf
+        if err_norm <= 1.0:
+            if err_norm == 0.0:
+                fac = 10.0
+            else:
+                fac = 0.9 * err_norm ** (-0.7 / 5.0) * max(err_prev, 1e-4) ** (0.4 / 5.0)
+                fac = min(10.0, max(0.2, fac))
+            h_next = hh * fac
+            if landing:
+                h_next = max(h_next, h)
+            t = t_stop if landing else t + hh
+            x = x_new
+            k1 = k7
+            err_prev = max(err_norm, 1e-4)
+            steps += 1
+            h = h_next
+        else:
+            rejected += 1
+            if not finite:
+                h = hh * 0.25
+            else:
+                h = hh * max(0.2, 0.9 * err_norm ** (-0.2))
+            if h < h_min or h < 1e-15 * max(abs(t), 1.0):
+                status = 2 if not finite else 1
+                return x, h, k1, err_prev, steps, rejected, nfev, status
+    return x, h, k1, err_prev, steps, rejected, nfev, 0
+'''
+
+
+def numba_available() -> bool:
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def cache_dir() -> str:
+    """Where generated modules and numba's machine code live (``RASTFLOW_CACHE`` or
+    ``~/.cache/rastflow``)."""
+    root = os.environ.get("RASTFLOW_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "rastflow")
+    path = os.path.join(root, "generated")
+    os.makedirs(path, exist_ok=True)
+    return path
+
+
+def _jitify(fn, memo: dict, numba):
+    """A numba-compiled copy of ``fn`` whose global plain-Python functions are compiled
+    copies too (recursively); modules, constants and numba dispatchers pass through."""
+    if fn in memo:
+        return memo[fn]
+    if hasattr(fn, "py_func"):  # already a dispatcher
+        memo[fn] = fn
+        return fn
+    globs = dict(fn.__globals__)
+    for name in fn.__code__.co_names:
+        obj = globs.get(name)
+        if isinstance(obj, types.FunctionType) and obj is not fn:
+            globs[name] = _jitify(obj, memo, numba)
+    copy = types.FunctionType(fn.__code__, globs, fn.__name__, fn.__defaults__,
+                              fn.__closure__)
+    compiled = numba.njit(cache=True)(copy)
+    memo[fn] = compiled
+    globs[fn.__name__] = compiled
+    return compiled
+
+
+@dataclass
+class JitModel:
+    """Compiled ``rhs``/``outputs`` and loops of one diagram structure."""
+
+    code: GeneratedCode
+    module: Any
+    compile_s: float
+
+    @property
+    def layout(self) -> Layout:
+        return self.code.layout
+
+    def __getattr__(self, name: str):
+        if name in ("rhs", "outputs", "rk4_steps", "euler_steps", "dopri5_segment"):
+            return getattr(self.module, name)
+        raise AttributeError(name)
+
+    def params(self, env) -> np.ndarray:
+        return pack_params(env, self.code.layout)
+
+    def held(self, env) -> np.ndarray:
+        return pack_held(env, self.code.layout)
+
+    @classmethod
+    def for_model(cls, model: CompiledModel) -> JitModel:
+        code = generate(model, "numba")
+        if not code.jittable:
+            raise RastflowError(f"the numba backend cannot compile `{model.name}`: "
+                                f"{'; '.join(code.reasons)}; use backend: python")
+        return _load(code)
+
+
+_LOADED: dict[str, JitModel] = {}
+
+
+def _load(code: GeneratedCode) -> JitModel:
+    cached = _LOADED.get(code.key)
+    if cached is not None:
+        return cached
+    try:
+        import numba
+    except ImportError:
+        raise RastflowError("backend `numba` needs numba: pip install 'rastflow[fast]'") \
+            from None
+    t0 = time.perf_counter()
+    name = f"rastflow_gen_{code.key[:24]}"
+    path = os.path.join(cache_dir(), name + ".py")
+    source = code.source + LOOPS
+    if not os.path.exists(path) or _read(path) != source:
+        tmp = f"{path}.{os.getpid()}.tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write("import numpy as np\n\n" + source)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    memo: dict = {}
+    for gname, mod, qualname in code.kernels:
+        from rastflow.codegen import _resolve
+
+        setattr(module, gname, _jitify(_resolve(mod, qualname), memo, numba))
+    spec.loader.exec_module(module)
+    sys.modules[name] = module
+    for fname in ("rhs", "outputs", "rk4_steps", "euler_steps", "dopri5_segment"):
+        setattr(module, fname, numba.njit(cache=True)(getattr(module, fname)))
+    jm = JitModel(code, module, time.perf_counter() - t0)
+    _LOADED[code.key] = jm
+    return jm
+
+
+def _read(path: str) -> str:
+    with open(path, encoding="utf-8") as fh:
+        text = fh.read()
+    return text.removeprefix("import numpy as np\n\n")

@@ -1,0 +1,94 @@
+"""Generated code against the interpreted reference, on every installed backend."""
+
+import os
+import pickle
+
+import numpy as np
+import pytest
+
+import rastflow
+from rastflow.codegen import generate
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MSD = os.path.join(ROOT, "diagrams", "examples", "mass_spring_damper.yaml")
+SERVO = os.path.join(ROOT, "diagrams", "benchmarks", "winch_servo.yaml")
+DPI = """
+version: 1
+blocks:
+  - {id: ref, type: constant, params: {value: 1.0}}
+  - {id: noise, type: white_noise, params: {std: 0.01, period: 1 ms}}
+  - {id: meas, type: sum, params: {signs: "++"}}
+  - {id: ctrl, type: pi, params: {Kp: 2.0, Ki: 50.0, period: 1 ms}}
+  - {id: plant, type: first_order_lag, params: {tau: 20 ms}}
+connections:
+  - {from: ref.y, to: ctrl.ref}
+  - {from: plant.y, to: meas.in1}
+  - {from: noise.y, to: meas.in2}
+  - {from: meas.y, to: ctrl.meas}
+  - {from: ctrl.u, to: plant.u}
+simulation: {t_end: 0.2, solver: rk4, dt: 1e-4, seed: 7}
+"""
+
+
+def run(model, backend, **kw):
+    return rastflow.simulate(model, backend=backend, **kw)
+
+
+@pytest.mark.parametrize("solver", ["rk4", "dopri5", "rosenbrock"])
+def test_generated_python_is_bit_identical_to_interpreted(solver, tmp_path):
+    path = tmp_path / "dpi.yaml"
+    path.write_text(DPI)
+    for diagram in (MSD, SERVO, str(path)):
+        model = rastflow.load(diagram, overrides=["simulation.t_end=0.2"])
+        ref = run(model, "interpreted", solver=solver)
+        gen = run(model, "python", solver=solver)
+        # same kernels, same arguments, same order: the same floats, bit for bit
+        assert np.array_equal(ref.values, gen.values), diagram
+        assert ref.stats == gen.stats
+
+
+def test_every_backend_agrees(backend, tmp_path):
+    path = tmp_path / "dpi.yaml"
+    path.write_text(DPI)
+    for diagram in (MSD, SERVO, str(path)):
+        model = rastflow.load(diagram, overrides=["simulation.t_end=0.2"])
+        ref = run(model, "interpreted", solver="rk4")
+        other = run(model, backend, solver="rk4")
+        # numba compiles the same arithmetic; libm differences stay at rounding level
+        np.testing.assert_allclose(other.values, ref.values, rtol=1e-12, atol=1e-12)
+
+
+def test_variable_step_backends_agree_to_tolerance(backend):
+    model = rastflow.load(SERVO, overrides=["simulation.t_end=2"])
+    ref = run(model, "interpreted", solver="dopri5", rtol=1e-10, atol=1e-10)
+    other = run(model, backend, solver="dopri5", rtol=1e-10, atol=1e-10)
+    # the compiled Dormand-Prince loop has its own (equivalent) step controller: both are
+    # within their tolerance of the truth, so of each other to ~1e-6 relative here
+    np.testing.assert_allclose(other["cable.y"], ref["cable.y"], rtol=1e-6, atol=1e-3)
+
+
+def test_generated_source_is_flat_and_parameter_free():
+    model = rastflow.load(MSD)
+    source = generate(model, "python").source
+    assert "def rhs(t, x, e):" in source and "x.tolist()" in source
+    assert "100.0" not in source  # k = 100 N/m is an argument, not a constant
+    other = rastflow.load(MSD, overrides=["k=300 N/m"])
+    assert generate(other, "python").key == generate(model, "python").key
+
+
+def test_compiled_model_with_generated_code_pickles():
+    model = rastflow.load(MSD, overrides=["simulation.t_end=0.5"])
+    first = run(model, "python")
+    clone = pickle.loads(pickle.dumps(model))
+    again = run(clone, "python")
+    assert np.array_equal(first.values, again.values)
+
+
+def test_check_show_code_prints_the_source():
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    res = CliRunner().invoke(main, ["check", MSD, "--show-code"])
+    assert res.exit_code == 0, res.output
+    assert "def rhs(t, x, e):" in res.output and "k0_Mass_output" in res.output

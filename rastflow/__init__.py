@@ -18,6 +18,8 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "load": "rastflow.api",
     "simulate": "rastflow.api",
+    "simulate_batch": "rastflow.batch",
+    "with_params": "rastflow.batch",
     "load_diagram": "rastflow.diagram",
     "compile_model": "rastflow.compile",
     "CompiledModel": "rastflow.compile",

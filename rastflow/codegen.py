@@ -258,11 +258,17 @@ def generate(model: CompiledModel, dialect: str = "python") -> GeneratedCode:
             lines.append("    return np.concatenate([np.atleast_1d(np.asarray(v, dtype=np.float64))"
                          f".reshape(-1) for v in ({', '.join(parts)},)])")
     else:
-        lines.append(f"    out = np.empty({model.n_states})")
-        for i, name in enumerate(parts):
-            lines.append(f"    out[{i}] = {name}")
-        lines.append("    return out")
+        lines.append(f"    return ({', '.join(parts)}{',' if len(parts) == 1 else ''})")
     rhs_src = "\n".join(lines)
+    if dialect == "numba":
+        # scalar form: states as arguments, derivatives as a tuple (no heap allocation),
+        # so the generated RK4 loop below keeps everything in registers
+        state_args = ", ".join(f"s{s.slot}" for s in model.states)
+        rhs_src = rhs_src.replace("def rhs(t, x, p, d):", f"def rhs_s(t, {state_args}, p, d):"
+                                  if model.states else "def rhs_s(t, p, d):")
+        rhs_src = "\n".join(line for line in rhs_src.splitlines()
+                            if not line.startswith("    s") or " = x[" not in line)
+        rhs_src += "\n\n\n" + _array_rhs(model) + "\n\n\n" + _scalar_steps(model)
 
     # -- outputs ----------------------------------------------------------------------
     computed = set()
@@ -307,3 +313,60 @@ def pack_held(env, layout: Layout) -> np.ndarray:
     """The float64 held-values array of the numba dialect, from an env slot list."""
     return np.array([float(env[s]) if not isinstance(env[s], np.ndarray) else np.nan
                      for s in layout.d_slots], dtype=float)
+
+
+def _array_rhs(model: CompiledModel) -> str:
+    n = model.n_states
+    xs = ", ".join(f"x[{i}]" for i in range(n))
+    lines = ["def rhs(t, x, p, d):",
+             f"    r = rhs_s(t, {xs}, p, d)" if n else "    r = rhs_s(t, p, d)",
+             f"    out = np.empty({n})"]
+    lines += [f"    out[{i}] = r[{i}]" for i in range(n)]
+    lines.append("    return out")
+    return "\n".join(lines)
+
+
+def _scalar_steps(model: CompiledModel) -> str:
+    """RK4 and Euler loops unrolled over the states (same arithmetic, element by element,
+    as the array methods in rastflow.solvers, so results agree bit for bit)."""
+    n = model.n_states
+    xs = [f"x{i}" for i in range(n)]
+    tup = ", ".join(xs)
+
+    def call(tvar, args):
+        return f"rhs_s({tvar}, {', '.join(args)}, p, d)" if n else f"rhs_s({tvar}, p, d)"
+
+    def names(prefix):
+        return [f"{prefix}{i}" for i in range(n)]
+
+    def unpack(prefix):
+        return ", ".join(names(prefix)) + ("," if n == 1 else "")
+
+    load = [f"    {x} = x[{i}]" for i, x in enumerate(xs)]
+    store = [f"    out = np.empty({n})"] + [f"    out[{i}] = {x}" for i, x in enumerate(xs)]
+    rk4 = ["def rk4_steps(x, t0_ns, dt_ns, n, p, d):", "    h = dt_ns / 1e9", *load,
+           "    for k in range(n):", "        t = (t0_ns + k * dt_ns) / 1e9"]
+    if n:
+        rk4.append(f"        {unpack('a')} = {call('t', xs)}")
+        rk4.append(f"        {unpack('b')} = "
+                   f"{call('t + 0.5 * h', [f'{x} + (0.5 * h) * a{i}' for i, x in enumerate(xs)])}")
+        rk4.append(f"        {unpack('c')} = "
+                   f"{call('t + 0.5 * h', [f'{x} + (0.5 * h) * b{i}' for i, x in enumerate(xs)])}")
+        rk4.append(f"        {unpack('e')} = "
+                   f"{call('t + h', [f'{x} + h * c{i}' for i, x in enumerate(xs)])}")
+        for i, x in enumerate(xs):
+            rk4.append(f"        {x} = {x} + (h / 6.0) * (a{i} + 2.0 * b{i} + 2.0 * c{i} + e{i})")
+    else:
+        rk4.append("        pass")
+    rk4 += store + ["    return out"]
+    eu = ["def euler_steps(x, t0_ns, dt_ns, n, p, d):", "    h = dt_ns / 1e9", *load,
+          "    for k in range(n):", "        t = (t0_ns + k * dt_ns) / 1e9"]
+    if n:
+        eu.append(f"        {unpack('a')} = {call('t', xs)}")
+        for i, x in enumerate(xs):
+            eu.append(f"        {x} = {x} + h * a{i}")
+    else:
+        eu.append("        pass")
+    eu += store + ["    return out"]
+    del tup
+    return "\n".join(rk4) + "\n\n\n" + "\n".join(eu)

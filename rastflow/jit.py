@@ -31,25 +31,28 @@ from rastflow.errors import RastflowError
 
 LOOPS = '''
 
-def rk4_steps(x, t0_ns, dt_ns, n, p, d):
-    """n RK4 steps of dt_ns from t0_ns (times from integer nanoseconds)."""
-    h = dt_ns / 1e9
-    for k in range(n):
-        t = (t0_ns + k * dt_ns) / 1e9
-        k1 = rhs(t, x, p, d)
-        k2 = rhs(t + 0.5 * h, x + (0.5 * h) * k1, p, d)
-        k3 = rhs(t + 0.5 * h, x + (0.5 * h) * k2, p, d)
-        k4 = rhs(t + h, x + h * k3, p, d)
-        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return x
-
-
-def euler_steps(x, t0_ns, dt_ns, n, p, d):
-    h = dt_ns / 1e9
-    for k in range(n):
-        t = (t0_ns + k * dt_ns) / 1e9
-        x = x + h * rhs(t, x, p, d)
-    return x
+def batch_run(X, dt_ns, steps_per_tick, n_ticks, P, D, out, cols, n_signals, method):
+    """Whole runs of every variant (row of X), parallel over variants: each thread takes
+    variants and integrates them from 0 to the last log tick, logging the selected output
+    columns at every tick. method 0 = RK4, 1 = Euler. Returns the final states."""
+    for b in prange(X.shape[0]):
+        x = X[b].copy()
+        y = np.empty(n_signals)
+        t_ns = 0
+        outputs(0.0, x, P[b], D[b], y)
+        for j in range(cols.shape[0]):
+            out[b, 0, j] = y[cols[j]]
+        for k in range(1, n_ticks):
+            if method == 0:
+                x = rk4_steps(x, t_ns, dt_ns, steps_per_tick, P[b], D[b])
+            else:
+                x = euler_steps(x, t_ns, dt_ns, steps_per_tick, P[b], D[b])
+            t_ns += steps_per_tick * dt_ns
+            outputs(t_ns / 1e9, x, P[b], D[b], y)
+            for j in range(cols.shape[0]):
+                out[b, k, j] = y[cols[j]]
+        X[b] = x
+    return X
 
 
 def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
@@ -154,6 +157,11 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
 '''
 
 
+_PRELUDE = "import numpy as np\nfrom numba import prange\n\n"
+_SERIAL = ("rhs_s", "rhs", "outputs", "rk4_steps", "euler_steps", "dopri5_segment")
+_PARALLEL = ("batch_run",)
+
+
 def numba_available() -> bool:
     try:
         import numba  # noqa: F401
@@ -207,7 +215,7 @@ class JitModel:
         return self.code.layout
 
     def __getattr__(self, name: str):
-        if name in ("rhs", "outputs", "rk4_steps", "euler_steps", "dopri5_segment"):
+        if name in _SERIAL + _PARALLEL:
             return getattr(self.module, name)
         raise AttributeError(name)
 
@@ -245,7 +253,7 @@ def _load(code: GeneratedCode) -> JitModel:
     if not os.path.exists(path) or _read(path) != source:
         tmp = f"{path}.{os.getpid()}.tmp"
         with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write("import numpy as np\n\n" + source)
+            fh.write(_PRELUDE + source)
         os.replace(tmp, path)
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
@@ -256,8 +264,10 @@ def _load(code: GeneratedCode) -> JitModel:
         setattr(module, gname, _jitify(_resolve(mod, qualname), memo, numba))
     spec.loader.exec_module(module)
     sys.modules[name] = module
-    for fname in ("rhs", "outputs", "rk4_steps", "euler_steps", "dopri5_segment"):
+    for fname in _SERIAL:
         setattr(module, fname, numba.njit(cache=True)(getattr(module, fname)))
+    for fname in _PARALLEL:
+        setattr(module, fname, numba.njit(cache=True, parallel=True)(getattr(module, fname)))
     jm = JitModel(code, module, time.perf_counter() - t0)
     _LOADED[code.key] = jm
     return jm
@@ -266,4 +276,4 @@ def _load(code: GeneratedCode) -> JitModel:
 def _read(path: str) -> str:
     with open(path, encoding="utf-8") as fh:
         text = fh.read()
-    return text.removeprefix("import numpy as np\n\n")
+    return text.removeprefix(_PRELUDE)

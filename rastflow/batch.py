@@ -1,0 +1,245 @@
+"""Parameter variants of one compiled model: ``with_params`` and ``simulate_batch``.
+
+A variant differs from the model only in numeric parameter values, so it reuses the model's
+generated (and compiled) code: the code depends on the diagram's structure, the values are
+arguments. ``simulate_batch`` runs N variants; on the numba backend with a fixed-step solver
+and a purely continuous model, all variants advance together in one compiled loop that is
+parallel over the batch axis (``numba.prange``), and outputs are logged at log ticks from
+compiled code. Anything else (discrete blocks, events, variable-step solvers) runs the
+variants one after another through the ordinary engine.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rastflow.compile import CompiledModel
+from rastflow.errors import RastflowError
+from rastflow.result import Result, normalize_signal_name
+
+
+def parameter_slots(model: CompiledModel) -> dict[str, int]:
+    """``block/path.param`` -> env slot, for every numeric parameter of every block."""
+    out: dict[str, int] = {}
+    for blk in model.blocks:
+        for kernel in (blk.output, blk.derivative, blk.update, blk.crossings, blk.reset):
+            if kernel is None:
+                continue
+            for (source, name), slot in zip(kernel.spec.args, kernel.arg_slots, strict=False):
+                if source == "param":
+                    out[f"{blk.path}.{name}"] = slot
+    return out
+
+
+def _targets(model: CompiledModel, name: str, slots: dict[str, int]) -> list[str]:
+    """A name is a diagram parameter (every block parameter written as ``$name``) or a
+    ``block.param`` / ``sub.block.param``."""
+    if "." in name:
+        key = normalize_signal_name(name)
+        if key in slots:
+            return [key]
+    else:
+        uses = [f"{b.path}.{pname}" for b in model.spec.blocks
+                for pname, value in b.params.items() if value.via == f"${name}"]
+        uses = [u for u in uses if u in slots]
+        if uses:
+            return uses
+    known = sorted(slots) + [p.name for p in model.spec.parameters]
+    near = difflib.get_close_matches(name, known, n=1)
+    hint = f"; did you mean `{near[0]}`?" if near else ""
+    raise RastflowError(f"`{name}` is not a numeric block parameter or a diagram parameter "
+                        f"used by one{hint}")
+
+
+def with_params(model: CompiledModel, values: Mapping[str, Any]) -> CompiledModel:
+    """A copy of ``model`` with numeric parameters replaced (SI numbers or unit strings).
+
+    ``values`` maps ``"k"`` (a diagram parameter: every use) or ``"cable.k"`` to a value.
+    Parameters that shape the diagram (ports, kernels, derived tables) cannot change here;
+    reload the diagram with overrides for those.
+    """
+    from rastflow.units import to_si
+
+    slots = parameter_slots(model)
+    template = list(model.env_template)
+    resolved = {k: dict(v) for k, v in model.resolved_params.items()}
+    units = _param_units(model)
+    for name, raw in values.items():
+        for target in _targets(model, name, slots):
+            value = to_si(raw, units.get(target, "?"), what=f"parameter `{target}`")
+            template[slots[target]] = float(value)
+            path, pname = target.rsplit(".", 1)
+            if pname in resolved.get(path, {}):
+                resolved[path][pname] = float(value)
+    return dataclasses.replace(model, env_template=tuple(template), resolved_params=resolved)
+
+
+def _param_units(model: CompiledModel) -> dict[str, str]:
+    from rastflow.block import param_meta
+
+    units: dict[str, str] = {}
+    for blk in model.blocks:
+        for fld in dataclasses.fields(blk.block.params):
+            unit = param_meta(fld)["unit"]
+            if unit.startswith("@"):
+                unit = "?"
+            units[f"{blk.path}.{fld.name}"] = unit
+    return units
+
+
+@dataclass
+class BatchResult:
+    """Signals of N variants on a common time base: ``values[i, k, j]`` is variant i at
+    ``t[k]`` for field ``names[j]``; ``summary`` holds what ``summarize`` returned."""
+
+    t: np.ndarray
+    values: np.ndarray
+    names: tuple[str, ...]
+    params: dict[str, np.ndarray]
+    summary: list[Any] = field(default_factory=list)
+    wall_s: float = 0.0
+    mode: str = ""
+
+    def __len__(self) -> int:
+        return int(self.values.shape[0])
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """All variants of one signal, shape (N, n_ticks)."""
+        key = normalize_signal_name(name)
+        if key not in self.names:
+            near = difflib.get_close_matches(key, self.names, n=1)
+            hint = f"; did you mean `{near[0]}`?" if near else ""
+            raise KeyError(f"no logged signal `{name}`{hint}")
+        return self.values[:, :, self.names.index(key)]
+
+
+def _table(params: Mapping[str, Sequence[Any]] | Sequence[Mapping[str, Any]]
+           ) -> tuple[list[dict[str, Any]], dict[str, np.ndarray]]:
+    if isinstance(params, Mapping):
+        names = list(params)
+        lengths = {len(params[n]) for n in names}
+        if len(lengths) != 1:
+            raise RastflowError("every column of the parameter table needs the same length")
+        n = lengths.pop()
+        rows = [{name: params[name][i] for name in names} for i in range(n)]
+    else:
+        rows = [dict(r) for r in params]
+        names = sorted({k for r in rows for k in r})
+    cols = {name: np.array([r.get(name, np.nan) for r in rows], dtype=object) for name in names}
+    return rows, cols
+
+
+def simulate_batch(model: CompiledModel,
+                   params: Mapping[str, Sequence[Any]] | Sequence[Mapping[str, Any]], *,
+                   t_end: float | None = None, solver: str | None = None,
+                   dt: float | None = None, log_rate: float | None = None,
+                   log_signals: Sequence[str] | None = None, backend: str | None = None,
+                   summarize: Callable[[Result], Any] | None = None) -> BatchResult:
+    """Run one variant of ``model`` per row of ``params`` (a table of columns, or a list of
+    rows, naming diagram parameters or ``block.param``), on one time base.
+
+    ``summarize(result)`` is called per variant (with a :class:`Result` view of its
+    signals) and its return values are collected in ``BatchResult.summary``.
+    """
+    from rastflow.engine import RunOptions
+
+    rows, cols = _table(params)
+    variants = [with_params(model, row) for row in rows]
+    options = RunOptions.from_model(model, t_end=t_end, solver=solver, dt=dt,
+                                    log_rate=log_rate, backend=backend,
+                                    log_signals=tuple(log_signals) if log_signals else None)
+    wall0 = time.perf_counter()
+    fast = _fast_path_reason(model, options)
+    if fast is None:
+        result = _run_compiled_batch(model, variants, options)
+    else:
+        result = _run_sequential(variants, options)
+    result.params = cols
+    result.mode = "compiled batch" if fast is None else f"sequential ({fast})"
+    if summarize is not None:
+        for i in range(len(result)):
+            result.summary.append(summarize(_variant_result(result, model, i)))
+    result.wall_s = time.perf_counter() - wall0
+    return result
+
+
+def _fast_path_reason(model: CompiledModel, options) -> str | None:
+    from rastflow.stepping import resolve_backend
+
+    if resolve_backend(model, options.backend) != "numba":
+        return "the batched loop needs the numba backend"
+    if options.solver not in ("rk4", "euler"):
+        return f"solver `{options.solver}` is not fixed-step"
+    if model.rates:
+        return "the model has discrete blocks"
+    if any(b.crossings is not None for b in model.blocks):
+        return "the model has zero-crossing events"
+    return None
+
+
+def _run_sequential(variants: list[CompiledModel], options) -> BatchResult:
+    from rastflow.engine import run
+    from rastflow.recording.base import MemoryRecorder
+
+    results = []
+    for variant in variants:
+        rec = MemoryRecorder()
+        run(variant, rec, options)
+        results.append(Result.from_recorder(rec))
+    first = results[0]
+    values = np.stack([r.values for r in results])
+    return BatchResult(first.t, values, tuple(first.names), {})
+
+
+def _run_compiled_batch(model: CompiledModel, variants: list[CompiledModel], options
+                        ) -> BatchResult:
+    from rastflow.evaluator import LogPlan
+    from rastflow.jit import JitModel
+    from rastflow.stepping import DEFAULT_LOG_PERIOD_NS
+
+    jm = JitModel.for_model(model)
+    plan = LogPlan(model, options.log_signals)
+    dt_ns = round(options.dt * 1e9)
+    log_ns = (-(-DEFAULT_LOG_PERIOD_NS // dt_ns) * dt_ns if options.log_rate is None
+              else round(1e9 / options.log_rate))
+    if log_ns % dt_ns:
+        raise RastflowError(f"the log period {log_ns / 1e6:g} ms is not a multiple of dt")
+    t_end_ns = round(options.t_end * 1e9)
+    n_var = len(variants)
+    P = np.stack([jm.params(v.env_template) for v in variants])
+    D = np.stack([jm.held(v.env_template) for v in variants])
+    X = np.stack([np.array(v.x0, dtype=float) for v in variants])
+    y_index = {slot: i for i, slot in enumerate(jm.layout.signal_slots)}
+    cols = np.array([y_index[s] for s in plan.slots], dtype=np.int64)
+    ticks = list(range(0, t_end_ns + 1, log_ns))
+    out = np.empty((n_var, len(ticks), len(cols)))
+    X = jm.batch_run(X, dt_ns, log_ns // dt_ns, len(ticks), P, D, out, cols,
+                     len(jm.layout.signal_slots), 0 if options.solver == "rk4" else 1)
+    if not np.all(np.isfinite(X)):
+        bad = np.flatnonzero(~np.all(np.isfinite(X), axis=1))
+        raise RastflowError(f"variants {bad.tolist()[:10]} became non-finite")
+    names = tuple(f"{ch.topic.lstrip('/')}.{f}" for ch in plan.channels for f in ch.fields)
+    return BatchResult(np.array(ticks) / 1e9, out, names, {})
+
+
+def _variant_result(batch: BatchResult, model: CompiledModel, i: int) -> Result:
+    from rastflow.evaluator import LogPlan
+
+    plan = LogPlan(model, None)
+    channels = []
+    for ch in plan.channels:
+        fields = tuple(f for f in ch.fields if f"{ch.topic.lstrip('/')}.{f}" in batch.names)
+        if fields:
+            units = tuple(u for f, u in zip(ch.fields, ch.units, strict=True) if f in fields)
+            channels.append(dataclasses.replace(ch, fields=fields, units=units))
+    order = [batch.names.index(f"{c.topic.lstrip('/')}.{f}") for c in channels for f in c.fields]
+    return Result(t_ns=np.round(batch.t * 1e9).astype(np.int64),
+                  values=np.ascontiguousarray(batch.values[i][:, order]),
+                  channels=tuple(channels))

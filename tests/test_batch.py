@@ -1,0 +1,65 @@
+"""Parameter variants: with_params and simulate_batch (compiled batch vs sequential)."""
+
+import os
+
+import numpy as np
+import pytest
+
+import rastflow
+from rastflow.jit import numba_available
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MSD = os.path.join(ROOT, "diagrams", "examples", "mass_spring_damper.yaml")
+
+
+def analytic(t, k, m=1.0, c=2.0, x0=0.1):
+    wn = np.sqrt(k / m)
+    zeta = c / (2.0 * np.sqrt(k * m))
+    wd = wn * np.sqrt(1.0 - zeta**2)
+    return x0 * np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t))
+
+
+def test_with_params_changes_every_use_and_reuses_the_code():
+    from rastflow.codegen import generate
+
+    model = rastflow.load(MSD, overrides=["simulation.t_end=1"])
+    variant = rastflow.with_params(model, {"k": "250 N/m"})
+    assert variant.resolved_params["spring"]["k"] == 250.0
+    assert generate(variant).key == generate(model).key
+    r = rastflow.simulate(variant)
+    # RK4 at 1 ms on a 15.8 rad/s mode: global error ~1e-9
+    assert np.max(np.abs(r["mass.x"] - analytic(r.t, 250.0))) < 1e-6
+    same = rastflow.simulate(rastflow.load(MSD, overrides=["simulation.t_end=1", "k=250"]))
+    assert np.array_equal(r.values, same.values)
+
+
+def test_with_params_rejects_unknown_names():
+    model = rastflow.load(MSD)
+    with pytest.raises(rastflow.RastflowError, match="did you mean `spring.k`"):
+        rastflow.with_params(model, {"spring.kk": 3.0})
+
+
+def test_batch_sequential_matches_single_runs():
+    model = rastflow.load(MSD, overrides=["simulation.t_end=1"])
+    ks = [80.0, 100.0, 120.0]
+    batch = rastflow.simulate_batch(model, {"k": ks}, backend="python",
+                                    summarize=lambda r: float(np.max(r["mass.x"])))
+    assert batch.mode.startswith("sequential") and len(batch) == 3
+    for i, k in enumerate(ks):
+        single = rastflow.simulate(rastflow.with_params(model, {"k": k}), backend="python")
+        assert np.array_equal(batch["mass.x"][i], single["mass.x"])
+        assert batch.summary[i] == pytest.approx(float(np.max(single["mass.x"])))
+
+
+@pytest.mark.skipif(not numba_available(), reason="numba is not installed")
+def test_compiled_batch_matches_single_runs():
+    model = rastflow.load(MSD, overrides=["simulation.t_end=1"])
+    ks = np.linspace(80.0, 120.0, 5)
+    batch = rastflow.simulate_batch(model, {"spring.k": ks}, backend="numba")
+    assert batch.mode == "compiled batch"
+    for i, k in enumerate(ks):
+        single = rastflow.simulate(rastflow.with_params(model, {"spring.k": k}),
+                                   backend="numba")
+        # the same compiled RK4 arithmetic per variant: identical samples
+        assert np.array_equal(batch["mass.x"][i], single["mass.x"])
+        assert np.max(np.abs(batch["mass.x"][i] - analytic(batch.t, k))) < 1e-6

@@ -55,6 +55,108 @@ def batch_run(X, dt_ns, steps_per_tick, n_ticks, P, D, out, cols, n_signals, met
     return X
 
 
+def fd_jacobian(t, x, f0, p, d, color, n_colors, pattern, x_typ, J):
+    """Forward-difference Jacobian into J, one f call per column group (colour)."""
+    n = x.shape[0]
+    dx = np.empty(n)
+    for j in range(n):
+        dx[j] = 1.4901161193847656e-08 * max(abs(x[j]), x_typ[j])
+    for c in range(n_colors):
+        xp = x.copy()
+        for j in range(n):
+            if color[j] == c:
+                xp[j] = x[j] + dx[j]
+        fp = rhs(t, xp, p, d)
+        for j in range(n):
+            if color[j] == c:
+                for i in range(n):
+                    J[i, j] = (fp[i] - f0[i]) / dx[j] if pattern[i, j] else 0.0
+    return n_colors
+
+
+def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, have_J, age,
+                       color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma,
+                       max_steps):
+    """Rosenbrock-W ROS34PW2 (order 3, embedded 2) from t to exactly t_stop.
+
+    The Jacobian J (n, n) is an argument and comes back: it is kept across calls (sample
+    hits) and recomputed only on the first step, after a rejection with an aged J, or every
+    60 accepted steps; a W-method keeps its order with a stale J. The stage matrix
+    I/(h gamma) - J is factored (here: inverted) once per step size. Returns
+    (x, h, J, have_J, age, steps, rejected, nfev, njev, nlu, status).
+    """
+    n = x.shape[0]
+    steps = 0
+    rejected = 0
+    nfev = 0
+    njev = 0
+    nlu = 0
+    u = np.empty((4, n))
+    eye = np.eye(n)
+    while t < t_stop:
+        if steps >= max_steps:
+            return x, h, J, have_J, age, steps, rejected, nfev, njev, nlu, 3
+        hh = min(h, h_max)
+        landing = t + hh * 1.01 >= t_stop
+        if landing:
+            hh = t_stop - t
+        f0 = rhs(t, x, p, d)
+        nfev += 1
+        if not have_J or age >= 60:
+            nfev += fd_jacobian(t, x, f0, p, d, color, n_colors, pattern, x_typ, J)
+            njev += 1
+            have_J = True
+            age = 0
+        W = np.linalg.inv(eye / (hh * gamma) - J)
+        nlu += 1
+        finite = True
+        for i in range(4):
+            if i == 0:
+                r = f0.copy()
+            else:
+                xi = x.copy()
+                for j in range(i):
+                    xi += ta[i, j] * u[j]
+                fi = rhs(t + alpha_sum[i] * hh, xi, p, d)
+                nfev += 1
+                r = fi.copy()
+                for j in range(i):
+                    r += (tc[i, j] / hh) * u[j]
+            u[i] = W @ r
+        x_new = x.copy()
+        err = np.zeros(n)
+        for i in range(4):
+            x_new += tm[i] * u[i]
+            err += te[i] * u[i]
+        acc = 0.0
+        for i in range(n):
+            if not np.isfinite(x_new[i]):
+                finite = False
+            sc = atol[i] + rtol * max(abs(x[i]), abs(x_new[i]))
+            q = err[i] / sc
+            acc += q * q
+        err_norm = np.sqrt(acc / max(n, 1)) if finite else np.inf
+        if err_norm <= 1.0:
+            fac = 5.0 if err_norm == 0.0 else min(5.0, max(0.2, 0.9 * err_norm ** (-1.0 / 3.0)))
+            h_next = hh * fac
+            if landing:
+                h_next = max(h_next, h)
+            t = t_stop if landing else t + hh
+            x = x_new
+            steps += 1
+            age += 1
+            h = h_next
+        else:
+            rejected += 1
+            if age > 0:
+                have_J = False
+            h = hh * (0.25 if not finite else max(0.2, 0.9 * err_norm ** (-1.0 / 3.0)))
+            if h < h_min or h < 1e-15 * max(abs(t), 1.0):
+                status = 2 if not finite else 1
+                return x, h, J, have_J, age, steps, rejected, nfev, njev, nlu, status
+    return x, h, J, have_J, age, steps, rejected, nfev, njev, nlu, 0
+
+
 def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                    err_prev, max_steps):
     """Adaptive Dormand-Prince 5(4) from t to exactly t_stop.
@@ -158,7 +260,8 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
 
 
 _PRELUDE = "import numpy as np\nfrom numba import prange\n\n"
-_SERIAL = ("rhs_s", "rhs", "outputs", "rk4_steps", "euler_steps", "dopri5_segment")
+_SERIAL = ("rhs_s", "rhs", "outputs", "rk4_steps", "euler_steps", "dopri5_segment",
+           "fd_jacobian", "rosenbrock_segment")
 _PARALLEL = ("batch_run",)
 
 

@@ -234,8 +234,8 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
                               h_min=options.min_step or 0.0,
                               h_max=options.max_step or math.inf)
     x0 = np.array(model.x0, dtype=float)
-    if ev.jit is not None and solver.name == "dopri5" and not ev.has_events:
-        return _run_dopri5_jit(run, x0, controller, options)
+    if ev.jit is not None and solver.name in ("dopri5", "ros34pw2") and not ev.has_events:
+        return _run_compiled_variable(run, x0, controller, options, solver.name)
     sparsity = state_sparsity(model) if solver.implicit else None
     integ = make_integrator(solver, controller, ev.rhs, 0.0, x0, stats=stats,
                             sparsity=sparsity)
@@ -302,10 +302,12 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
         t_ns = next_ns
 
 
-def _run_dopri5_jit(run: _Run, x: np.ndarray, controller, options) -> None:
-    """Dormand-Prince with the compiled segment loop: it lands exactly on every major time
-    (sample hits, breakpoints, log ticks) and keeps its step size and error memory across
-    them; only a changed right-hand side (a discrete update) drops the FSAL derivative."""
+def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, method: str
+                           ) -> None:
+    """Dormand-Prince or Rosenbrock-W in a compiled segment loop: it lands exactly on every
+    major time (sample hits, breakpoints, log ticks) and keeps its step size (and the
+    Jacobian) across them; only a changed right-hand side (a discrete update) drops the
+    FSAL derivative."""
     ev, stats, state = run.ev, run.stats, run.state
     model = run.model
     n = x.shape[0]
@@ -317,6 +319,11 @@ def _run_dopri5_jit(run: _Run, x: np.ndarray, controller, options) -> None:
     f0 = np.zeros(n)
     have_f0 = False
     err_prev = 1e-4
+    if method == "ros34pw2":
+        ros = _rosenbrock_setup(model, atol)
+        J = np.zeros((n, n))
+        have_J = False
+        age = 0
     t_ns = 0
     while True:
         state["t"] = t_ns / 1e9
@@ -331,17 +338,26 @@ def _run_dopri5_jit(run: _Run, x: np.ndarray, controller, options) -> None:
         stop = min(run.next_hit_ns(), run.next_log, run.t_end_ns,
                    breaks[bi] if bi < len(breaks) else run.t_end_ns)
         if h == 0.0:
-            h = _initial_step(ev.rhs, t_ns / 1e9, x, options.rtol, atol, stats)
+            h = _initial_step(ev.rhs, t_ns / 1e9, x, options.rtol, atol, stats,
+                              5 if method == "dopri5" else 3)
         try:
-            x, h, f0, err_prev, steps, rejected, nfev, status = ev.jit.dopri5_segment(
-                x, t_ns / 1e9, stop / 1e9, h, options.rtol, atol, controller.h_min, h_max,
-                ev.p, ev.d, f0, have_f0, err_prev, 10_000_000)
+            if method == "dopri5":
+                x, h, f0, err_prev, steps, rejected, nfev, status = ev.jit.dopri5_segment(
+                    x, t_ns / 1e9, stop / 1e9, h, options.rtol, atol, controller.h_min,
+                    h_max, ev.p, ev.d, f0, have_f0, err_prev, 10_000_000)
+                have_f0 = True
+            else:
+                (x, h, J, have_J, age, steps, rejected, nfev, njev, nlu,
+                 status) = ev.jit.rosenbrock_segment(
+                    x, t_ns / 1e9, stop / 1e9, h, options.rtol, atol, controller.h_min,
+                    h_max, ev.p, ev.d, J, have_J, age, *ros, 10_000_000)
+                stats.jac_evals += njev
+                stats.lu_decomps += nlu
         except Exception as exc:
-            raise SolverError(f"the compiled dopri5 loop failed between t = {t_ns / 1e9:.9g} "
-                              f"s and {stop / 1e9:.9g} s ({type(exc).__name__}: {exc}); run "
-                              f"with backend: python to see which block", t=t_ns / 1e9,
-                              step=stats.steps) from exc
-        have_f0 = True
+            raise SolverError(f"the compiled {method} loop failed between t = "
+                              f"{t_ns / 1e9:.9g} s and {stop / 1e9:.9g} s "
+                              f"({type(exc).__name__}: {exc}); run with backend: python to "
+                              f"see which block", t=t_ns / 1e9, step=stats.steps) from exc
         stats.steps += steps
         stats.rejected += rejected
         stats.rhs_evals += nfev
@@ -350,14 +366,33 @@ def _run_dopri5_jit(run: _Run, x: np.ndarray, controller, options) -> None:
             if status == 2:
                 raise run.nonfinite(x * np.nan, t_ns / 1e9)
             why = "step size fell below the minimum" if status == 1 else "too many steps"
-            raise SolverError(f"solver `dopri5` stopped after t = {t_ns / 1e9:.9g} s: {why}",
+            raise SolverError(f"solver `{method}` stopped after t = {t_ns / 1e9:.9g} s: {why}",
                               t=t_ns / 1e9, step=stats.steps)
         t_ns = stop
         run.tick_progress(t_ns)
 
 
-def _initial_step(f, t, x, rtol, atol, stats) -> float:
-    """Hairer's initial step guess for an order-5 method."""
+def _rosenbrock_setup(model: CompiledModel, atol: np.ndarray) -> tuple:
+    """Column colouring of the wiring's sparsity and the ROS34PW2 tableau, as arrays."""
+    from rastflow.solvers.implicit import Ros34PW2
+    from rastflow.solvers.jacobian import color_columns
+
+    pattern = state_sparsity(model)
+    n = pattern.shape[0]
+    color = np.zeros(n, dtype=np.int64)
+    groups = color_columns(pattern)
+    for c, members in enumerate(groups):
+        color[members] = c
+    method = Ros34PW2()
+    x_typ = np.maximum(atol * 1e3, 1e-6)
+    return (color, len(groups), pattern, x_typ, np.ascontiguousarray(method._a),
+            np.ascontiguousarray(method._c), np.ascontiguousarray(method._m),
+            np.ascontiguousarray(method._e), np.ascontiguousarray(method._alpha_sum),
+            float(method._gamma))
+
+
+def _initial_step(f, t, x, rtol, atol, stats, order: int = 5) -> float:
+    """Hairer's initial step guess for a method of the given order."""
     f0 = f(t, x)
     stats.rhs_evals += 2
     scale = atol + rtol * np.abs(x)
@@ -366,5 +401,6 @@ def _initial_step(f, t, x, rtol, atol, stats) -> float:
     h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
     f1 = f(t + h0, x + h0 * f0)
     d2 = float(np.sqrt(np.mean(((f1 - f0) / scale) ** 2))) / h0 if x.size else 0.0
-    h1 = max(1e-6, h0 * 1e-3) if max(d1, d2) <= 1e-15 else (0.01 / max(d1, d2)) ** (1 / 5)
+    h1 = max(1e-6, h0 * 1e-3) if max(d1, d2) <= 1e-15 else \
+        (0.01 / max(d1, d2)) ** (1 / order)
     return min(100 * h0, h1)

@@ -15,7 +15,8 @@ Rules an implementer keeps (the engine relies on them):
 * Fixed-step use: the engine computes every ``t`` from integer ticks and passes ``h``; the
   solver does not accumulate time.
 * ``init`` builds the first cache (it may be skipped: ``step`` accepts ``cache=None``);
-  ``rejected`` gives the cache to retry from after a rejected attempt (same ``t`` and ``x``);
+  ``rejected`` gives the cache to retry from after a rejected attempt (same ``t`` and ``x``),
+  ``accepted`` the cache to continue from after an accepted one (default ``result.cache``);
   ``dense_output`` builds the continuous extension of an accepted step and may call ``f``
   only while ``f`` is still the one the step used (before the engine changes held inputs).
 """
@@ -115,6 +116,16 @@ class Solver:
         implicit method may keep the Jacobian it computed during the attempt.
         """
         return cache
+
+    def accepted(self, f: RHS, t: float, x: np.ndarray, h: float, result: StepResult,
+                 err_norm: float | None, stats: SolverStats) -> Any:
+        """Cache for the next step after the step ``t -> t + h`` from ``x`` was accepted.
+
+        ``err_norm`` is the controller's weighted error norm of the step (None in fixed-step
+        use). Implicit methods decide here whether their Jacobian still works. The default
+        is ``result.cache``.
+        """
+        return result.cache
 
     def dense_output(self, f: RHS, t: float, x: np.ndarray, h: float, result: StepResult,
                      stats: SolverStats) -> DenseOutput:

@@ -93,8 +93,11 @@ class PIController:
         First step [s]; None selects it with Hairer's algorithm (:func:`initial_step`).
     hold : (float, float) or None
         If the proposed factor of an accepted step lies in ``[hold[0], hold[1]]`` the step
-        size is kept, so an implicit method can reuse its LU factors. ``None`` (default)
-        means ``(1.0, 1.2)`` for implicit solvers and no band for explicit ones.
+        size is kept, so an implicit method can reuse its LU factors (Radau5 uses
+        ``(1.0, 1.2)``). Default None: no band. With PI control a band costs steps: at a
+        steady error norm ``e`` the PI factor is ``safety * e^(-(alpha-beta)/k)``, only
+        slightly above 1, so a band can freeze ``h`` well below what the tolerance allows;
+        worth it only where an LU costs more than a few ``f`` calls.
     """
 
     rtol: float = 1e-6
@@ -142,8 +145,8 @@ class PIController:
         return ControllerState()
 
     # -- adaptation -------------------------------------------------------------------------
-    def adapt(self, h: float, err_norm: float, state: ControllerState, error_order: int,
-              implicit: bool = False) -> tuple[bool, float, ControllerState]:
+    def adapt(self, h: float, err_norm: float, state: ControllerState,
+              error_order: int) -> tuple[bool, float, ControllerState]:
         """Decide on the attempted step of size ``h`` with error norm ``err_norm``.
 
         Returns ``(accepted, h_next, new_state)``; ``h_next`` is clipped to ``h_max`` (the
@@ -159,8 +162,7 @@ class PIController:
                 factor = min(self.factor_max, max(self.factor_min, factor))
             if state.rejected:
                 factor = min(factor, 1.0)
-            band = self.hold if self.hold is not None else ((1.0, 1.2) if implicit else None)
-            if band is not None and band[0] <= factor <= band[1]:
+            if self.hold is not None and self.hold[0] <= factor <= self.hold[1]:
                 factor = 1.0
             new_state = ControllerState(err_prev=max(err_norm, 1e-4), rejected=False)
             return True, min(h * factor, self.h_max), new_state

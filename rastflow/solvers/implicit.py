@@ -40,7 +40,8 @@ class ImplicitCache:
     a request to recompute it before the next step, ``jac_age`` accepted steps since it was
     computed; ``lu`` the factors of the iteration matrix and ``lu_key`` the ``h * gamma``
     they belong to; ``faccon`` the Newton contraction estimate ``rate / (1 - rate)``;
-    ``retry`` the cache to retry the same step from after a rejection.
+    ``rate`` the Rosenbrock Jacobian-quality measure of the last step, ``checks`` a counter
+    of its probes; ``retry`` the cache to retry the same step from after a rejection.
     """
 
     setup: JacobianSetup
@@ -55,6 +56,8 @@ class ImplicitCache:
     lu: Any = None
     lu_key: float = math.nan
     faccon: float = 1.0
+    rate: float = 0.0
+    checks: int = 0
     retry: ImplicitCache | None = None
 
 
@@ -318,18 +321,19 @@ class Ros34PW2(_ImplicitBase):
         error controller drives the steps, every step in fixed-step use.
     time_derivative : bool
         Whether to estimate ``df/dt`` (one extra ``f`` call per Jacobian).
-    jac_rate_limit : float
-        After each step the solver measures how well ``J`` predicted the change of ``f``,
-        as the contraction rate a simplified-Newton iteration with ``J`` would have
-        (:meth:`_contraction`); above this limit the Jacobian is recomputed before the next
-        step. So a Jacobian is kept across steps and resets as long as it describes the
-        plant, and refreshed when the plant has moved on.
-    jac_check_interval : int
-        A Jacobian from an earlier point is also checked along the step's error estimate
-        every this many steps (one ``f`` call each; 0 disables). Needed because a stale
-        Jacobian that misses a stiff mode the solution does not excite does not show along
-        the trajectory: the step then settles at the explicit stability limit, without
-        rejections.
+    jac_rate_limit, jac_rate_floor, jac_err_limit, jac_check_interval
+        The Jacobian policy (:meth:`accepted`, :meth:`rejected`). Jacobian quality is
+        measured as the contraction rate a simplified-Newton iteration with ``J`` would
+        have (:meth:`_contraction`): along the last stage after every step (free), and
+        along the error estimate by a probe (one ``f`` call) on every
+        ``jac_check_interval``-th error-limited step (error norm above
+        ``jac_err_limit``). The Jacobian is recomputed when the free rate exceeds
+        ``jac_rate_limit``, when a probe exceeds ``jac_rate_floor``, or when a step with a
+        stale Jacobian is rejected and the free rate exceeds ``jac_rate_floor``. In the stiff
+        regime the W-method's error constants grow with ``h * (J_true - J)`` even though its
+        order does not suffer, so a stale Jacobian shows as error-limited steps (often
+        without rejections: the step settles at the explicit stability limit), which is
+        what the probe looks for.
     """
 
     name = "ros34pw2"
@@ -342,9 +346,12 @@ class Ros34PW2(_ImplicitBase):
     dense_weights = _ROS_DENSE
 
     def __init__(self, *, max_jac_age: int | None = None, time_derivative: bool = True,
-                 jac_rate_limit: float = 0.1, jac_check_interval: int = 4):
+                 jac_rate_limit: float = 0.1, jac_rate_floor: float = 1e-3,
+                 jac_err_limit: float = 0.2, jac_check_interval: int = 4):
         self.max_jac_age = max_jac_age
         self.jac_rate_limit = float(jac_rate_limit)
+        self.jac_rate_floor = float(jac_rate_floor)
+        self.jac_err_limit = float(jac_err_limit)
         self.jac_check_interval = int(jac_check_interval)
         self.time_derivative = bool(time_derivative)
         g_inv = np.linalg.inv(self.gamma_matrix)
@@ -398,20 +405,55 @@ class Ros34PW2(_ImplicitBase):
                 rhs = rhs + (self._gamma_sum[i] * h) * ft
             u[i] = lu_solve(lu, rhs, check_finite=False)
         x_new = x + self._m @ u
+        # Embedded error, unfiltered. Filtering by (I - h gamma J)^-1 (as Radau5 does) was
+        # tried: it under-reports errors along growing modes (Van der Pol's fast phase) and
+        # cost tolerance proportionality there, for a small gain on Robertson.
         err = self._e @ u
-        weight = 1.0 / np.maximum(np.abs(x), cache.setup.x_typ)
-        # Is the Jacobian still good? Along the last stage (free) ...
+        # How well J predicted the change of f along the last stage (free; see accepted()).
         rate = self._contraction(fi - f0 - self._alpha_sum[s - 1] * h * cache.ft,
-                                 a[s - 1, :s - 1] @ u[:s - 1], weight, cache)
-        # ... and, for a Jacobian from an earlier point, every few steps along the error
-        # estimate, which is where a stale Jacobian shows (one extra f call).
-        check = self.jac_check_interval
-        if (rate <= self.jac_rate_limit and not cache.jac_fresh and check
-                and cache.jac_age % check == 0):
-            rate = max(rate, self._probe(f, t, x, f0, err, weight, cache, stats))
+                                 a[s - 1, :s - 1] @ u[:s - 1], self._weight(x, cache), cache)
         nxt = replace(cache, f0=None, jac_fresh=False, jac_age=cache.jac_age + 1,
-                      refresh=rate > self.jac_rate_limit, retry=retry)
+                      refresh=False, rate=rate, retry=retry)
         return StepResult(x=x_new, error=err, cache=nxt, stages=u)
+
+    def accepted(self, f, t, x, h, result, err_norm, stats):
+        """Decide whether the Jacobian still works for the next step.
+
+        Recompute it if it grossly missed the change of ``f`` along the step (rate above
+        ``jac_rate_limit``). Otherwise a Jacobian is questioned only when the step's error
+        limited it (``err_norm`` above ``jac_err_limit``): every ``jac_check_interval``-th
+        such step probes it along the error estimate, where a stale Jacobian shows (one
+        ``f`` call at the step's start, so a time-varying input does not count against
+        it), and recomputes it if the rate exceeds ``jac_rate_floor``. Steps limited by a
+        stop time or ``h_max`` keep the Jacobian: it survives the resets at sample hits.
+        """
+        cache = result.cache
+        if cache.rate > self.jac_rate_limit:
+            return replace(cache, refresh=True)
+        if (err_norm is None or err_norm <= self.jac_err_limit or cache.jac_age <= 1
+                or not self.jac_check_interval):
+            return cache
+        checks = cache.checks + 1
+        cache = replace(cache, checks=checks)
+        if checks % self.jac_check_interval:
+            return cache
+        rate = self._probe(f, t, x, cache.retry.f0, result.error, self._weight(x, cache),
+                           cache, stats)
+        return replace(cache, refresh=rate > self.jac_rate_floor)
+
+    def rejected(self, cache, result):
+        """Retry with the attempt's Jacobian and LU; a stale Jacobian is recomputed only if
+        the attempt failed outright or the Jacobian measurably missed (a rejection after a
+        held-input jump says nothing against an exact Jacobian)."""
+        retry = result.cache.retry if result.cache is not None else None
+        if retry is None:
+            return cache
+        missed = result.status is not Status.SUCCESS or result.cache.rate > self.jac_rate_floor
+        return replace(retry, refresh=missed and not retry.jac_fresh)
+
+    @staticmethod
+    def _weight(x, cache) -> np.ndarray:
+        return 1.0 / np.maximum(np.abs(x), cache.setup.x_typ)
 
     @staticmethod
     def _contraction(df, dx, weight, cache) -> float:

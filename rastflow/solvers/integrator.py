@@ -17,6 +17,7 @@ land on it.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -150,7 +151,8 @@ class AdaptiveIntegrator:
             self._anchor_t, self._anchor_k = t_stop, 0
         else:
             self._anchor_k += 1
-        self._accept(t_new, h, res.x, res, res.cache)
+        cache = self.solver.accepted(self.f, self.t, self.x, h, res, None, self.stats)
+        self._accept(t_new, h, res.x, res, cache)
         return self.status
 
     def _step_adaptive(self, t_stop: float) -> Status:
@@ -173,13 +175,19 @@ class AdaptiveIntegrator:
                 # with a quarter of the step, as after a rejection.
                 accepted, h_next = False, h * 0.25
             else:
-                accepted, h_next, cstate = ctrl.adapt(h, err, self._cstate, self._error_order,
-                                                      solver.implicit)
+                accepted, h_next, cstate = ctrl.adapt(h, err, self._cstate, self._error_order)
             if accepted:
-                self._cstate = cstate
-                # A step shortened to land on t_stop says nothing against the planned size.
-                self.h = max(h_next, h_plan) if landing else h_next
-                self._accept(t_stop if landing else t + h, h, res.x, res, res.cache)
+                if landing and h < 0.5 * h_plan:
+                    # A step shortened to land on t_stop says nothing against the planned
+                    # size, and its small error must not enter the PI memory (it would
+                    # halve the next step after every sample hit).
+                    self.h = max(h_next, h_plan)
+                    self._cstate = replace(cstate, err_prev=self._cstate.err_prev)
+                else:
+                    self.h = max(h_next, h_plan) if landing else h_next
+                    self._cstate = cstate
+                cache = solver.accepted(self.f, t, x, h, res, err, self.stats)
+                self._accept(t_stop if landing else t + h, h, res.x, res, cache)
                 return self.status
             self.stats.rejected += 1
             if status is Status.SUCCESS:

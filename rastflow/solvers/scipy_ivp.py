@@ -158,7 +158,8 @@ class ScipyIntegrator:
     def _sync_stats(self) -> None:
         if self._ode is None:
             return
-        now = (self._ode.nfev, self._ode.njev, self._ode.nlu)
+        # int(): LSODA reports numpy integers; the stats go to JSON logs.
+        now = (int(self._ode.nfev), int(self._ode.njev), int(self._ode.nlu))
         self.stats.rhs_evals += now[0] - self._seen[0]
         self.stats.jac_evals += now[1] - self._seen[1]
         self.stats.lu_decomps += now[2] - self._seen[2]

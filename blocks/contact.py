@@ -6,6 +6,7 @@ solver locates their sign changes, and the ``reset`` kernel sets new states and 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from rastflow.block import Block, Params, Port, State, ZeroCrossing, param
@@ -19,8 +20,8 @@ class StopMass(Block):
 
     ``m dv/dt = force``, ``dx/dt = v``; when ``x`` reaches ``x_max`` moving up (or ``x_min``
     moving down) the velocity reverses to ``-e * v`` at the located instant (a bouncing ball
-    is ``x_min = 0`` with a weight as ``force``). Impacts faster than ``v_rest`` come to rest
-    instead of bouncing forever (a guard against Zeno chatter).
+    is ``x_min = 0`` with a weight as ``force``). Impacts slower than ``v_rest`` end at rest
+    on the stop instead of bouncing forever (a guard against Zeno chatter).
 
     ==========  ======  =============================
     port        unit    meaning
@@ -73,11 +74,14 @@ class StopMass(Block):
         return x - x_max, x - x_min, -1.0
 
     @staticmethod
-    def reset(event, x, v, e, v_rest, x_min, x_max):
+    def reset(event, x, v, force, m, e, v_rest, x_min, x_max):
         if event == 2.0:
             return x, 0.0, 0.0
         x_hit = x_max if event == 0.0 else x_min
-        v_new = -e * v
+        # the speed at the stop itself: a fixed-step run detects the impact past the stop,
+        # where the mass has already gained (force/m)(x - x_hit) of kinetic energy
+        v_hit = math.copysign(math.sqrt(max(v * v - 2.0 * (force / m) * (x - x_hit), 0.0)), v)
+        v_new = -e * v_hit
         if abs(v_new) <= v_rest:
             return x_hit, 0.0, 1.0
         return x_hit, v_new, 0.0

@@ -102,7 +102,7 @@ class _Run:
         """Log ticks in (t0_ns, t1] (t1 in s, exclusive of later major times) from dense
         output."""
         empty: frozenset[int] = frozenset()
-        while self.next_log > t0_ns and self.next_log / 1e9 <= t1 and \
+        while self.next_log >= t0_ns and self.next_log / 1e9 <= t1 and \
                 self.next_log <= self.t_end_ns:
             tq = self.next_log / 1e9
             env = self.ev.major_outputs(tq, interpolate(tq), empty)
@@ -122,8 +122,10 @@ class _Run:
             rising = (g_old <= 0.0) & (g_new >= 0.0) & ((g_old < 0.0) | (g_new > 0.0))
             falling = (g_old >= 0.0) & (g_new <= 0.0) & ((g_old > 0.0) | (g_new < 0.0))
         else:
-            rising = (g_old < 0.0) & (g_new >= 0.0)
-            falling = (g_old > 0.0) & (g_new <= 0.0)
+            # the step's end is where the event is applied; one starting on the surface
+            # (after its own event) and ending beyond it crossed back during the step
+            rising = (g_old <= 0.0) & (g_new > 0.0)
+            falling = (g_old >= 0.0) & (g_new < 0.0)
         return np.flatnonzero((rising & (d >= 0)) | (falling & (d <= 0)))
 
     def apply_events(self, ks, t: float, x: np.ndarray) -> np.ndarray:
@@ -237,6 +239,9 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
     if ev.jit is not None and solver.name in ("dopri5", "ros34pw2") and not ev.has_events:
         return _run_compiled_variable(run, x0, controller, options, solver.name)
     sparsity = state_sparsity(model) if solver.implicit else None
+    # outputs, log and updates at t = 0 first, so the integrator's first derivative sees
+    # the discrete outputs of the hits at 0
+    run.major(0, x0)
     integ = make_integrator(solver, controller, ev.rhs, 0.0, x0, stats=stats,
                             sparsity=sparsity)
     breaks = [round(b * 1e9) for b in model.breakpoints if 0 < b * 1e9 < run.t_end_ns]
@@ -247,11 +252,11 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
     events_here = 0
     while True:
         state["t"] = t_ns / 1e9
-        changed = run.major(t_ns, np.asarray(integ.x))
+        changed = run.major(t_ns, np.asarray(integ.x)) if t_ns > 0 else False
         at_break = bi < len(breaks) and breaks[bi] == t_ns
         if at_break:
             bi += 1
-        if (changed or at_break) and t_ns > 0:
+        if changed or (at_break and t_ns > 0):
             integ.reset(t_ns / 1e9, rhs_changed=True)
             if g_old is not None:
                 g_old = ev.crossings(t_ns / 1e9, np.asarray(integ.x))

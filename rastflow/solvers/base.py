@@ -61,7 +61,7 @@ class SolverStats:
     events: int = 0
 
     def as_dict(self) -> dict[str, int]:
-        return dict(self.__dict__)
+        return {k: int(v) for k, v in self.__dict__.items()}
 
 
 @dataclass(frozen=True)

@@ -64,6 +64,21 @@ def find_event(g: Callable[[float, np.ndarray], float],
     grid = np.linspace(t0, t1, samples + 1)
     grid[-1] = t1
     ta, ga = t0, g_at(t0)
+    if ga == 0.0:
+        # Starting on the surface (right after this event fired): take the sign g has just
+        # inside the step, found by halving towards t0, so a crossing back within the first
+        # sample interval (a bounce inside one long step) is bracketed, not skipped.
+        tn, near = float(grid[1]), None
+        for _ in range(40):
+            gn = g_at(tn)
+            if gn != 0.0:
+                near = (tn, gn)
+            tn = t0 + 0.5 * (tn - t0)
+            if tn - t0 <= xtol:
+                break
+        if near is not None:
+            ta, ga = near
+            grid = np.concatenate(([ta], grid[grid > ta]))
     for tb in grid[1:]:
         tb = float(tb)
         gb = g_at(tb)

@@ -4,4 +4,21 @@ Importing this package registers every block type; the engine finds it through t
 ``rastflow.blocks`` entry-point group, like any third-party block package.
 """
 
-from rastflow.blocks import contact, discrete, linear, mechanical, sources  # noqa: F401 - registers
+from rastflow.blocks import (  # noqa: F401 - registers
+    cable,
+    contact,
+    discrete,
+    gearbox,
+    heave,
+    linear,
+    mechanical,
+    motor,
+    orifice,
+    pressure_valve,
+    pump,
+    servo_valve,
+    sources,
+    supply,
+    swash_cylinder,
+    winch,
+)

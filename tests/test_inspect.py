@@ -1,0 +1,133 @@
+"""``rastflow inspect`` / :func:`rastflow.inspect.describe_run`: what a run file holds."""
+
+from __future__ import annotations
+
+import json
+import os
+import textwrap
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import rastflow
+from rastflow.cli import main
+from rastflow.inspect import decode_setting, describe_run
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MSD = os.path.join(ROOT, "diagrams", "examples", "mass_spring_damper.yaml")
+
+RUNAWAY = textwrap.dedent("""\
+    version: 1
+    name: runaway
+    blocks:
+      - {id: x, type: integrator, initial: {x: 1.0}}
+      - {id: g, type: gain, params: {k: 2000}}
+    connections:
+      - {from: x.y, to: g.u}
+      - {from: g.y, to: x.u}
+    simulation: {t_end: 2, dt: 1e-3, solver: rk4}
+    """)
+
+
+def invoke(*args):
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def msd_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("inspect") / "msd.mcap"
+    res = invoke("run", MSD, "-o", out, "--t-end", "0.2 s", "--set", "k=120", "--seed", "5",
+                 "-q")
+    assert res.exit_code == 0, res.output
+    return str(out)
+
+
+def test_describe_run_channels_units_counts_and_statistics(msd_run):
+    info = describe_run(msd_run)
+    result = rastflow.read_mcap(msd_run)
+    topics = [c["topic"] for c in info["channels"]]
+    assert topics == ["/mass", "/spring", "/damper", "/force"]
+    fields = {f["signal"]: f for c in info["channels"] for f in c["fields"]}
+    assert fields["mass.x"]["unit"] == "m" and fields["mass.v"]["unit"] == "m/s"
+    assert fields["spring.force"]["unit"] == "N"
+    x = result["mass.x"]
+    assert fields["mass.x"]["samples"] == x.size == 201  # 0.2 s logged every 1 ms step
+    # the statistics are computed from the very samples read back: exact equality is fair
+    assert fields["mass.x"]["min"] == x.min() and fields["mass.x"]["max"] == x.max()
+    assert fields["mass.x"]["mean"] == x.mean()
+    # rel 1e-12: the RMS is computed scaled by max |x| (overflow-safe), which may differ from
+    # numpy's direct formula by a few ulps
+    assert fields["mass.x"]["rms"] == pytest.approx(np.sqrt(np.mean(x ** 2)), rel=1e-12)
+    assert fields["mass.x"]["max"] == 0.1  # released from x0 = 0.1 m
+    assert info["time"] == {"t_start": 0.0, "t_end": pytest.approx(0.2), "ticks": 201,
+                            "log_period": pytest.approx(1e-3)}
+
+
+def test_describe_run_metadata_parameters_status_solver_log(msd_run):
+    info = describe_run(msd_run)
+    run = info["run"]
+    assert run["diagram_name"] == "mass_spring_damper"
+    assert len(run["diagram_hash"]) == 64 and run["overrides"] == ["k=120"]
+    assert run["seed"] == 5 and run["solver"] == "rk4"
+    assert run["settings"]["dt"] == 1e-3 and run["settings"]["t_end"] == pytest.approx(0.2)
+    assert run["versions"]["rastflow"] == rastflow.__version__
+    assert info["parameters"]["spring"]["k"] == 120.0  # the override, in SI
+    assert info["parameter_units"]["spring"]["k"] == "N/m"
+    assert info["status"]["state"] == "completed"
+    assert info["status"]["t_stop"] == pytest.approx(0.2)
+    assert info["solver"]["stats"]["steps"] == 200 and info["solver"]["records"] == 1
+    assert info["log"]["events"] == 0
+    assert "input/mass_spring_damper.yaml" in info["attachments"]
+    json.dumps(info)  # JSON-able as a whole
+
+
+def test_failed_run_status_reason_and_log_events(tmp_path):
+    diagram = tmp_path / "runaway.yaml"
+    diagram.write_text(RUNAWAY)
+    out = tmp_path / "runaway.mcap"
+    assert invoke("run", diagram, "-o", out).exit_code == 1
+    info = describe_run(out)
+    assert info["status"]["state"] == "failed"
+    assert "non-finite" in info["status"]["reason"]
+    assert 0 < info["status"]["t_stop"] < 2
+    assert info["log"]["events"] >= 1 and info["log"]["by_level"].get("ERROR", 0) >= 1
+    assert info["log"]["notable"][0]["level"] == "ERROR"
+    res = invoke("inspect", out)
+    assert res.exit_code == 0
+    first = res.output.splitlines()[0]
+    assert "`runaway` failed at t = " in first and "non-finite" in first
+    assert "ERROR: run failed" in res.output
+
+
+def test_cli_inspect_text_json_and_quiet(msd_run):
+    res = invoke("inspect", msd_run)
+    assert res.exit_code == 0, res.output
+    out = res.output
+    assert out.splitlines()[0] == f"{msd_run}: `mass_spring_damper` completed at t = 0.2 s"
+    for needle in ("overrides  k=120", "rk4, dt = 0.001 s", "spring.k = 120.0 N/m",
+                   "log        0 events", "steps 200", "signals (5 in 4 channels)"):
+        assert needle in out, needle
+    row = next(line for line in out.splitlines() if line.strip().startswith("mass.x"))
+    assert row.split()[:3] == ["mass.x", "m", "201"]
+
+    res = invoke("inspect", msd_run, "--json")
+    assert res.exit_code == 0 and json.loads(res.output)["signals"] == 5
+
+    res = invoke("inspect", msd_run, "-q")
+    assert res.exit_code == 0 and len(res.output.splitlines()) == 1
+
+
+def test_cli_inspect_unreadable_file_is_one_line_exit_1(tmp_path):
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not an mcap file")
+    res = CliRunner().invoke(main, ["inspect", str(bad)])
+    assert res.exit_code == 1
+    assert res.output.strip().startswith(f"{bad}: error: not a readable rastflow run file")
+    assert len(res.output.strip().splitlines()) == 1 and "Traceback" not in res.output
+
+
+def test_decode_setting_reads_back_repr():
+    assert decode_setting("0.001") == 1e-3 and decode_setting("None") is None
+    assert decode_setting("('a.x', 'b.y')") == ("a.x", "b.y")
+    assert decode_setting("rk4") == "rk4"

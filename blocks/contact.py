@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 
 from rastflow.block import Block, Params, Port, State, ZeroCrossing, param
-from rastflow.numerics import friction_crossings, friction_event, friction_new_mode
+from rastflow.numerics import friction_crossings, friction_event, friction_new_mode, saturate
 from rastflow.registry import register
 
 
@@ -91,14 +91,14 @@ class StopMass(Block):
 class Saturation(Block):
     """Clamp ``y = min(max(u, lo), hi)``, with the corners located as events.
 
-    The mode (-1 at ``lo``, 0 linear, +1 at ``hi``) switches exactly where ``u`` crosses a
-    limit, so a variable-step solver never integrates across the kink.
+    The output is always the exact clamp; the zero crossings ``u - hi`` and ``u - lo``
+    only make a variable-step solver stop where the slope changes, so it never integrates
+    across the kink with a polynomial (each corner is logged as an event).
 
     Ports: input ``u``; output ``y``.
     """
 
     type_name = "saturation"
-    modes = (State("region", "1", doc="-1 at the lower limit, 0 inside, +1 at the upper"),)
     zero_crossings = (ZeroCrossing("upper", 0, "u crosses hi"),
                       ZeroCrossing("lower", 0, "u crosses lo"))
 
@@ -119,22 +119,16 @@ class Saturation(Block):
         self.feedthrough = ("u",)
 
     @staticmethod
-    def output(region, u, lo, hi):
-        if region > 0.5:
-            return hi
-        if region < -0.5:
-            return lo
-        return u
+    def output(u, lo, hi):
+        return saturate(u, lo, hi)
 
     @staticmethod
     def crossings(u, lo, hi):
         return u - hi, u - lo
 
     @staticmethod
-    def reset(event, u, lo, hi):
-        if event == 0.0:
-            return 1.0 if u >= hi else 0.0
-        return -1.0 if u <= lo else 0.0
+    def reset(event):
+        return ()
 
 
 @register
@@ -166,7 +160,8 @@ class FrictionMass(Block):
               State("v", "m/s", atol=1e-9, doc="velocity"))
     modes = (State("mode", "1", doc="+1/-1 slipping in that direction, 0 sticking"),)
     zero_crossings = (ZeroCrossing("stop", 0, "a slipping mass reaches v = 0"),
-                      ZeroCrossing("breakaway", +1, "the force on a stuck mass exceeds F_s"))
+                      ZeroCrossing("breakaway", +1, "the force on a stuck mass exceeds F_s",
+                 fire_at_start=True))
 
     @dataclass(frozen=True)
     class Params(Params):

@@ -98,7 +98,8 @@ class VariableMotor(Block):
             self.zero_crossings = (
                 ZeroCrossing("halt", 0, "a slipping shaft reaches zero speed"),
                 ZeroCrossing("breakaway", +1, "the torque on a stuck shaft exceeds "
-                                              "breakaway"))
+                                              "breakaway",
+                 fire_at_start=True))
 
     def derived(self):
         values = {"friction_code": FRICTION_CODES[self.params.friction]}

@@ -39,7 +39,8 @@ STOP_CROSSINGS = (
 )
 SLIP_CROSSINGS = (
     ZeroCrossing("halt", 0, "a slipping piston reaches zero speed"),
-    ZeroCrossing("breakaway", +1, "the force on a stuck piston exceeds breakaway"),
+    ZeroCrossing("breakaway", +1, "the force on a stuck piston exceeds breakaway",
+                 fire_at_start=True),
 )
 
 

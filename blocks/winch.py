@@ -109,7 +109,8 @@ class WinchDrum(Block):
             self.zero_crossings = (
                 ZeroCrossing("stop", -1, "a slipping drum reaches zero speed"),
                 ZeroCrossing("breakaway", +1, "the net torque on a stuck drum reaches "
-                                              "breakaway"),
+                                              "breakaway",
+                 fire_at_start=True),
                 ZeroCrossing("resync", 0, "a drum started moving without a slip mode "
                                           "reaches zero speed"))
 

@@ -83,6 +83,10 @@ class ZeroCrossing:
     name: str
     direction: int = 0
     doc: str = ""
+    #: fire at t = 0 (and after a jump of the inputs) when the function already lies past
+    #: zero in ``direction``: for conditions such as "drive beyond breakaway" that must act
+    #: even if they never cross during the run. Off for plain state indicators.
+    fire_at_start: bool = False
 
 
 @dataclass(frozen=True)

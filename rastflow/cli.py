@@ -460,7 +460,7 @@ def _inspect_text(info: dict[str, Any]) -> list[str]:
 @handles_errors
 def inspect_run(run_file, as_json, quiet):
     """Describe a run file: channels, units, statistics, metadata, status, solver, log."""
-    from rastflow.inspect import describe_run
+    from rastflow.inspection import describe_run
 
     info = _read_run(describe_run, run_file)
     if as_json:
@@ -539,7 +539,7 @@ def plot(items, output, limit_specs, unit_specs, title, quiet, as_json):
 def graph(diagram, output, overrides, scenario, quiet, as_json):
     """Draw DIAGRAM's blocks and wires (subsystems as clusters, feedback wires dashed)."""
     from rastflow.api import load
-    from rastflow.graphviz import describe_graph, diagram_dot, output_format, write_graph
+    from rastflow.graph_dot import describe_graph, diagram_dot, output_format, write_graph
 
     if output is not None:
         try:

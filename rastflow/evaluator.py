@@ -82,6 +82,8 @@ class Evaluator:
         self.event_index = [(bi, j, model.blocks[bi].directions[j])
                             for bi, _fn, _get, n in self.events for j in range(n)]
         self.directions = np.array([d for _, _, d in self.event_index], dtype=int)
+        self.fire_at_start = np.array([model.blocks[bi].block.zero_crossings[j].fire_at_start
+                                       for bi, j, _ in self.event_index], dtype=bool)
         self.rngs = {bi: np.random.Generator(np.random.PCG64(stream_seed(seed, blk.path)))
                      for bi, blk in enumerate(model.blocks) if blk.block.noise}
         self._gen_outputs = None

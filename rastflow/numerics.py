@@ -94,8 +94,12 @@ def friction_crossings(v: float, mode: float, f_drive: float, f_s: float):
 
 
 def friction_new_mode(f_drive: float, f_s: float) -> float:
-    """The mode after a friction event at v = 0: stick if the drive is within breakaway,
-    else slip in the drive's direction. The block sets v = 0 with it."""
-    if abs(f_drive) <= f_s:
+    """The mode after a friction event at v = 0: stick if the drive is below breakaway,
+    else slip in the drive's direction. The block sets v = 0 with it.
+
+    The comparison is strict: a located breakaway event stops where ``|f_drive| - f_s`` has
+    just reached zero (or passed it), and must then slip, not stick again forever.
+    """
+    if abs(f_drive) < f_s:
         return 0.0
     return sign(f_drive)

@@ -75,9 +75,9 @@ def resolve_signal(result: Result, name: str) -> str:
     """
     from rastflow.result import normalize_signal_name
 
-    if name in result:
-        return normalize_signal_name(name)
     aliases = _aliases(result)
+    if name in result and name not in aliases:
+        return normalize_signal_name(name)
     target = aliases.get(name)
     if target is not None and target in result:
         return normalize_signal_name(target)
@@ -203,7 +203,7 @@ def plot_runs(runs: Sequence[str | os.PathLike[str] | Result], signals: Sequence
             if t.size:
                 t_lo, t_hi = min(t_lo, t[0]), max(t_hi, t[-1])
             ax.plot(t, values, color=colour, linewidth=1.1, label=label)
-        heading = name if normalize(asked) == name else f"{asked} ({name})"
+        heading = name if _normalize(asked) == name else f"{asked} ({name})"
         ax.set_title(heading, loc="left", fontsize=10)
         ax.set_ylabel(f"[{shown or '1'}]")
         ax.grid(True, linewidth=0.4, alpha=0.5)
@@ -223,7 +223,7 @@ def plot_runs(runs: Sequence[str | os.PathLike[str] | Result], signals: Sequence
     return out
 
 
-def normalize(name: str) -> str:
+def _normalize(name: str) -> str:
     from rastflow.result import normalize_signal_name
 
     return normalize_signal_name(name)
@@ -278,4 +278,4 @@ def _draw_band(ax: Any, band: tuple[float | None, float | None], unit: str, show
                        label=text if lo is None or hi is None else None)
     handles = [h for h, s in zip(*ax.get_legend_handles_labels(), strict=True)
                if s.startswith("limit")]
-    ax.legend(handles=handles, loc="upper right", fontsize=8, frameon=False)
+    ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.8)

@@ -11,7 +11,9 @@ replay
    recorded settings into a new MCAP file (by default a temporary one);
 3. compares the two runs: the same log ticks, and every field of every signal equal bit for
    bit (the float64 bit patterns, so ``-0.0 != 0.0`` and NaN payloads count). Where they
-   differ it reports the largest absolute and relative difference per signal.
+   differ it reports the largest absolute and relative difference per signal. It also
+   re-hashes the embedded inputs and overrides: a ``diagram_hash`` other than the recorded
+   one means they were changed after the run.
 
 Bit-for-bit equality is promised for the same rastflow version, backend and platform; the
 report lists the environment entries (versions, platform) that differ from the recording.
@@ -78,7 +80,7 @@ class ReplayReport:
     extra: tuple[str, ...] = ()
     status: dict[str, Any] = field(default_factory=dict)
     hash_recorded: str = ""
-    hash_replayed: str = ""
+    hash_inputs: str = ""
     environment: dict[str, tuple[str, str]] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
 
@@ -88,7 +90,7 @@ class ReplayReport:
 
     @property
     def hash_matches(self) -> bool:
-        return bool(self.hash_recorded) and self.hash_recorded == self.hash_replayed
+        return bool(self.hash_recorded) and self.hash_recorded == self.hash_inputs
 
     def as_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
@@ -109,6 +111,7 @@ class _Inputs:
     scenario: str | None         # extracted scenario file
     root: str                    # the temporary folder standing for the diagram's folder
     keys: dict[str, str]         # extracted path -> attachment key (for error messages)
+    guessed_root: bool = False   # outside inputs placed relative to the current folder
 
 
 def _safe_join(base: str, rel: str, source: str) -> str:
@@ -137,11 +140,10 @@ def _extract(source: str, attachments: dict[str, bytes], meta: dict[str, str],
     if outside:
         # Files outside the diagram's folder were recorded by absolute path: rebuild the
         # layout from their common ancestor so the diagram's `../x.yaml` still resolves.
-        if not os.path.isabs(diagram):
-            raise ReplayError(f"{source}: inputs outside the diagram's folder were recorded "
-                              f"by absolute path ({outside[0]}) but the diagram path "
-                              f"`{diagram}` is relative, so their layout cannot be rebuilt")
-        root_abs = os.path.dirname(os.path.normpath(diagram))
+        # A relative diagram path was relative to the folder `rastflow run` ran in, which
+        # is not recorded: assume it is the current one (if not, the references fail to
+        # resolve and the load error names the attachment).
+        root_abs = os.path.dirname(os.path.abspath(diagram))
         common = os.path.commonpath([root_abs, *outside])
         root = _safe_join(base, os.path.relpath(root_abs, common), source)
     else:
@@ -163,7 +165,21 @@ def _extract(source: str, attachments: dict[str, bytes], meta: dict[str, str],
     if scenario is not None:
         scenario_path = (_safe_join(base, os.path.relpath(scenario, common), source)
                          if os.path.isabs(scenario) else os.path.join(root, scenario))
-    return _Inputs(os.path.join(root, main_key), scenario_path, root, keys)
+    return _Inputs(os.path.join(root, main_key), scenario_path, root, keys,
+                   guessed_root=bool(outside) and not os.path.isabs(diagram))
+
+
+def inputs_hash(attachments: dict[str, bytes], overrides: list[str]) -> str:
+    """The ``diagram_hash`` the embedded inputs and overrides give (what the run recorded,
+    unless they were changed afterwards)."""
+    from types import SimpleNamespace
+
+    from rastflow.diagram import diagram_hash
+
+    files = {k[len(INPUT_PREFIX):]: v for k, v in attachments.items()
+             if k.startswith(INPUT_PREFIX)}
+    # diagram_hash reads only `files` and `overrides` of the spec
+    return diagram_hash(SimpleNamespace(files=files, overrides=tuple(overrides)))
 
 
 def _scenario_key(scenario: str, diagram: str, inputs: dict[str, bytes]) -> str | None:
@@ -288,7 +304,7 @@ def _folder() -> Iterator[str]:
 
 def recorded_t_end(path: str | os.PathLike[str]) -> float | None:
     """The simulated duration a run file was recorded with (``sim.t_end``), or None."""
-    from rastflow.inspect import decode_setting
+    from rastflow.inspection import decode_setting
     from rastflow.recording import RUN_METADATA_NAME, read_metadata
 
     value = decode_setting(read_metadata(path).get(RUN_METADATA_NAME, {}).get("sim.t_end", ""))
@@ -308,7 +324,7 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
     from rastflow.api import load
     from rastflow.engine import RunOptions
     from rastflow.engine import run as run_engine
-    from rastflow.inspect import sim_settings
+    from rastflow.inspection import sim_settings
     from rastflow.recording import McapRecorder, read_attachments, read_mcap
 
     source = os.fspath(path)
@@ -319,17 +335,16 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
     attachments = read_attachments(source)
     meta = recorded.metadata
     overrides, notes = _overrides(source, meta, attachments)
-    if out is None:
-        stem = os.path.splitext(os.path.basename(source))[0]
-        out = os.path.join(tempfile.mkdtemp(prefix="rastflow-replay-out-"),
-                           f"{stem}.replay.mcap")
-    out = os.fspath(out)
-    if os.path.abspath(out) == os.path.abspath(source):
+    if out is not None and os.path.abspath(out) == os.path.abspath(source):
         raise ReplayError(f"{source}: the replay would overwrite the recording; choose "
                           f"another -o file")
 
     with _folder() as folder:
         inputs = _extract(source, attachments, meta, folder)
+        if inputs.guessed_root:
+            notes.append(f"inputs outside the diagram's folder were recorded by absolute path "
+                         f"and the diagram path `{meta.get('diagram')}` is relative; it was "
+                         f"taken as relative to the current folder")
         try:
             model = load(inputs.diagram, overrides, inputs.scenario)
         except DiagramError as exc:
@@ -341,6 +356,11 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
         if settings.get("log_signals") is not None:
             settings["log_signals"] = tuple(settings["log_signals"])
         options = dataclasses.replace(options, **settings)
+        if out is None:  # only now: a file that cannot be replayed leaves nothing behind
+            stem = os.path.splitext(os.path.basename(source))[0]
+            out = os.path.join(tempfile.mkdtemp(prefix="rastflow-replay-out-"),
+                               f"{stem}.replay.mcap")
+        out = os.fspath(out)
         extra = {"replay_of": os.path.abspath(source), "diagram": meta.get("diagram", ""),
                  "scenario": meta.get("scenario", "")}
         try:
@@ -362,10 +382,10 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
     status_same = interrupted or (state_a == state_b and t_stop_a == t_stop_b)
     environment = {k: (meta.get(k, ""), replayed.metadata.get(k, "")) for k in ENVIRONMENT_KEYS
                    if meta.get(k, "") != replayed.metadata.get(k, "")}
-    hash_a, hash_b = meta.get("diagram_hash", ""), replayed.metadata.get("diagram_hash", "")
+    hash_a, hash_b = meta.get("diagram_hash", ""), inputs_hash(attachments, overrides)
     if hash_a and hash_a != hash_b:
-        notes.append("the inputs' hash differs from the recorded one: an embedded input file "
-                     "or the overrides were changed after the run")
+        notes.append("the embedded inputs and overrides do not hash to the recorded "
+                     "diagram_hash: they were changed after the run")
     identical = (ticks_equal and status_same and not missing and not extra_sig
                  and all(d.identical for d in diffs))
     return ReplayReport(
@@ -374,5 +394,5 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
         signals=diffs, missing=missing, extra=extra_sig,
         status={"recorded": {"state": state_a, "t_stop": t_stop_a},
                 "replayed": {"state": state_b, "t_stop": t_stop_b}, "same": status_same},
-        hash_recorded=hash_a, hash_replayed=hash_b, environment=environment,
+        hash_recorded=hash_a, hash_inputs=hash_b, environment=environment,
         notes=tuple(notes))

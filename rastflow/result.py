@@ -30,7 +30,8 @@ class Result:
     """Logged signals of one run.
 
     ``t`` is simulated time in seconds (float64, from the integer-nanosecond log times);
-    ``result["cable.tension"]`` is that signal's samples at ``t``.
+    ``result["cable.tension"]`` is that signal's samples at ``t``; a diagram's signal
+    aliases work too (``result["tension"]``).
     """
 
     t_ns: np.ndarray
@@ -42,6 +43,12 @@ class Result:
     path: str | None = None
 
     def __post_init__(self) -> None:
+        import json
+
+        try:
+            self.aliases: dict[str, str] = dict(json.loads(self.metadata.get("aliases", "{}")))
+        except (TypeError, ValueError):
+            self.aliases = {}
         self._index: dict[str, int] = {}
         self._units: dict[str, str] = {}
         col = 0
@@ -68,13 +75,13 @@ class Result:
         return list(self._index)
 
     def __contains__(self, name: str) -> bool:
-        return normalize_signal_name(name) in self._index
+        return normalize_signal_name(self.aliases.get(name, name)) in self._index
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._index)
 
     def _column(self, name: str) -> int:
-        key = normalize_signal_name(name)
+        key = normalize_signal_name(self.aliases.get(name, name))
         try:
             return self._index[key]
         except KeyError:
@@ -89,7 +96,7 @@ class Result:
 
     def unit(self, name: str) -> str:
         self._column(name)
-        return self._units[normalize_signal_name(name)]
+        return self._units[normalize_signal_name(self.aliases.get(name, name))]
 
     @property
     def stats(self) -> dict[str, int]:

@@ -128,6 +128,26 @@ class _Run:
             falling = (g_old >= 0.0) & (g_new < 0.0)
         return np.flatnonzero((rising & (d >= 0)) | (falling & (d <= 0)))
 
+    def initial_side(self, g0: np.ndarray) -> np.ndarray:
+        """The values event functions 'had' before t = 0: for those declared
+        ``fire_at_start``, the side they cross *from*, so one whose condition already holds
+        at the start fires there (a stuck body under a drive beyond breakaway); the others
+        keep their value and fire only on a real crossing."""
+        d = self.ev.directions
+        pre = np.where(d > 0, -1.0, np.where(d < 0, 1.0, g0))
+        return np.where(self.ev.fire_at_start, pre, g0)
+
+    def jump_events(self, t: float, x: np.ndarray, g_before: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Events fired by a jump at a major time (a discrete update, a source step): compare
+        the functions just before and just after it; apply those that crossed."""
+        g_after = self.ev.crossings(t, x)
+        ks = self.fired(g_before, g_after, located=False)
+        if not ks.size:
+            return x, g_after, False
+        x = self.apply_events(ks, t, x)
+        return x, self.ev.crossings(t, x), True
+
     def apply_events(self, ks, t: float, x: np.ndarray) -> np.ndarray:
         for k in ks:
             x = self.ev.apply_event(int(k), t, x)
@@ -166,7 +186,7 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
     sparsity = state_sparsity(model) if solver.implicit else None
     cache = solver.init(rhs, 0.0, x, stats, sparsity=sparsity, adaptive=False)
     t_ns = 0
-    g_old = ev.crossings(0.0, x) if ev.has_events else None
+    g_old = run.initial_side(ev.crossings(0.0, x)) if ev.has_events else None
     jit_steps = None
     if ev.jit is not None and g_old is None and solver.name in ("rk4", "euler"):
         jit_steps = ev.jit.rk4_steps if solver.name == "rk4" else ev.jit.euler_steps
@@ -175,6 +195,10 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
         state["t"] = t_ns / 1e9
         if run.major(t_ns, x):
             cache = solver.invalidate(cache, rhs_changed=True)
+        if g_old is not None:
+            x, g_old, jumped = run.jump_events(t_ns / 1e9, x, g_old)
+            if jumped:
+                cache = solver.invalidate(cache, rhs_changed=True)
         if t_ns >= run.t_end_ns:
             break
         if jit_steps is not None:
@@ -248,7 +272,7 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
     breaks = sorted(set(breaks))
     bi = 0
     t_ns = 0
-    g_old = ev.crossings(0.0, x0) if ev.has_events else None
+    g_old = run.initial_side(ev.crossings(0.0, x0)) if ev.has_events else None
     events_here = 0
     while True:
         state["t"] = t_ns / 1e9
@@ -258,8 +282,10 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
             bi += 1
         if changed or (at_break and t_ns > 0):
             integ.reset(t_ns / 1e9, rhs_changed=True)
-            if g_old is not None:
-                g_old = ev.crossings(t_ns / 1e9, np.asarray(integ.x))
+        if g_old is not None:
+            x_now, g_old, jumped = run.jump_events(t_ns / 1e9, np.asarray(integ.x), g_old)
+            if jumped:
+                integ.reset(t_ns / 1e9, x_now, rhs_changed=True)
         if t_ns >= run.t_end_ns:
             break
         next_ns = min(run.next_hit_ns(), run.t_end_ns,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import textwrap
 
 import pytest
@@ -143,15 +144,18 @@ def test_msd_with_override_replays_bit_for_bit(msd_run, tmp_path):
     assert again.metadata["diagram"] == read_metadata(msd_run)["rastflow.run"]["diagram"]
 
 
-def test_white_noise_with_seed_and_subsystem_replays_identical(noisy_run):
-    report = replay(noisy_run)
+def test_white_noise_with_seed_and_subsystem_replays_identical(noisy_run, tmp_path):
+    report = replay(noisy_run)  # default output: a new temporary folder
+    assert os.path.basename(report.output) == "noisy.replay.mcap"
+    shutil.move(os.path.dirname(report.output), tmp_path / "default")
+    report = replay(noisy_run, tmp_path / "r.mcap")
     assert report.identical and report.hash_matches and report.ticks == (201, 201)
     assert {s.name for s in report.signals} >= {"noise.y", "osc/mass.x"}
     assert report.environment == {} and report.notes == ()
     # the replay used the seed given on the command line (11), not the diagram's (3)
     assert rastflow.read_mcap(report.output).metadata["sim.seed"] == "11"
     # a replay is itself a replayable run file
-    assert replay(report.output).identical
+    assert replay(report.output, tmp_path / "again.mcap").identical
 
 
 def test_scenario_is_found_and_applied(tmp_path, monkeypatch):
@@ -163,7 +167,7 @@ def test_scenario_is_found_and_applied(tmp_path, monkeypatch):
     assert invoke("run", "noisy.yaml", "--scenario", "scenarios/stiff.yaml", "-o",
                   "s.mcap", "-q").exit_code == 0
     monkeypatch.chdir(os.path.dirname(folder))  # replaying from elsewhere works too
-    report = replay(tmp_path / "s.mcap")
+    report = replay(tmp_path / "s.mcap", tmp_path / "r.mcap")
     assert report.identical and report.hash_matches and report.ticks == (151, 151)
 
 
@@ -174,12 +178,12 @@ def test_inputs_outside_the_diagram_folder_are_laid_out_again(tmp_path, monkeypa
                     NOISY.replace("file: parts/osc.yaml", "file: ../shared/osc.yaml"))
     out = tmp_path / "outside.mcap"
     assert invoke("run", diagram, "-o", out, "-q").exit_code == 0  # absolute diagram path
-    report = replay(out)
+    report = replay(out, tmp_path / "r.mcap")
     assert report.identical and report.hash_matches and report.notes == ()
     # a relative diagram path is taken relative to the current folder, as when it ran
     monkeypatch.chdir(tmp_path)
     assert invoke("run", "main/noisy.yaml", "-o", "rel.mcap", "-q").exit_code == 0
-    report = replay("rel.mcap")
+    report = replay("rel.mcap", "rel.replay.mcap")
     assert report.identical and "current folder" in report.notes[0]
 
 
@@ -193,7 +197,7 @@ def test_tampered_attachment_differs_exit_4(noisy_run, tmp_path):
     assert res.exit_code == 4, res.output
     assert "DIFFERENT" in res.output and "noise.y" in res.output
     assert "do not hash to the recorded diagram_hash" in res.output
-    report = json.loads(invoke("replay", tampered, "--json").output)
+    report = json.loads(invoke("replay", tampered, "--json", "-o", tmp_path / "j.mcap").output)
     assert report["identical"] is False and report["hash_matches"] is False
     noise = next(s for s in report["signals"] if s["name"] == "noise.y")
     # every noise sample is scaled by 0.6/0.5: the relative difference is 1/6 everywhere
@@ -203,18 +207,18 @@ def test_tampered_attachment_differs_exit_4(noisy_run, tmp_path):
 def test_tampered_override_differs_exit_4(msd_run, tmp_path):
     tampered = tmp_path / "tampered.mcap"
     rewrite(msd_run, tampered, metadata={"overrides": '["k=130"]'})
-    res = invoke("replay", tampered, "--json")
+    res = invoke("replay", tampered, "--json", "-o", tmp_path / "r.mcap")
     assert res.exit_code == 4
     report = json.loads(res.output)
     assert "mass.x" in report["differing"] and report["ticks_equal"] is True
     assert any("disagree" in n for n in report["notes"])  # overrides.json still says 120
-    assert invoke("replay", tampered, "-q").output == ""
+    assert invoke("replay", tampered, "-q", "-o", tmp_path / "q.mcap").output == ""
 
 
 def test_tampered_settings_change_ticks(msd_run, tmp_path):
     tampered = tmp_path / "short.mcap"
     rewrite(msd_run, tampered, metadata={"sim.t_end": "0.2"})
-    report = replay(tampered)
+    report = replay(tampered, tmp_path / "r.mcap")
     assert not report.identical and not report.ticks_equal and report.ticks == (301, 201)
     assert all(s.identical is False for s in report.signals)
     assert all(s.max_abs == 0.0 for s in report.signals)  # the common ticks still agree
@@ -224,7 +228,7 @@ def test_failed_run_replays_to_the_same_failure(tmp_path):
     diagram = write(str(tmp_path), "runaway.yaml", RUNAWAY)
     out = tmp_path / "runaway.mcap"
     assert invoke("run", diagram, "-o", out).exit_code == 1
-    report = replay(out)
+    report = replay(out, tmp_path / "r.mcap")
     assert report.identical and report.status["recorded"]["state"] == "failed"
     assert report.status["same"] and any("the replay failed" in n for n in report.notes)
 

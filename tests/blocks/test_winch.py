@@ -52,8 +52,6 @@ def test_slipping_drum_hand_computed(files, solver):
     assert np.all(result["drum.slip"] == 1.0)
 
 
-@pytest.mark.xfail(strict=True, reason="engine: no crossing fires for a condition already "
-                                       "true at t = 0 (drive beyond breakaway on a stuck drum)")
 def test_stuck_drum_under_a_drive_beyond_breakaway_at_t0(files):
     result = _drum(files, 100, 500, "friction: sign, c_w: 0")
     assert result["drum.theta_dot"][-1] > 0.0

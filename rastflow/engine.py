@@ -19,6 +19,7 @@ The engine knows nothing about YAML or MCAP: it takes a :class:`Recorder`.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -95,7 +96,13 @@ def run_info(model: CompiledModel, options: RunOptions, channels: tuple[ChannelS
         "numpy_version": np.__version__,
         "python_version": platform.python_version(),
         "platform": platform.platform(),
-        "backend": "python",
+        "backend": options.backend,
+        "scipy_version": _version("scipy"),
+        "numba_version": _version("numba") if options.backend == "numba" else "",
+        "diagram_key": os.path.basename(model.path),
+        "scenario_key": (os.path.relpath(os.path.abspath(model.spec.scenario),
+                                         os.path.dirname(os.path.abspath(model.path)))
+                         if model.spec.scenario else ""),
     }
     meta.update({f"sim.{k}": v for k, v in options.as_metadata().items()})
     meta.update(extra_metadata or {})
@@ -112,6 +119,15 @@ def run_info(model: CompiledModel, options: RunOptions, channels: tuple[ChannelS
            AuxChannelSpec("/_log", FOXGLOVE_LOG_SCHEMA_NAME, FOXGLOVE_LOG_SCHEMA))
     return RunInfo(channels=channels, metadata=meta, attachments=tuple(attachments),
                    aux_channels=aux)
+
+
+def _version(package: str) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(package)
+    except PackageNotFoundError:
+        return ""
 
 
 def _media_type(name: str) -> str:
@@ -132,8 +148,13 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
     closes the recorder, also on failure or interrupt (with a status saying why and when);
     re-raises the failure after closing.
     """
-    from rastflow.recording import LogLevel, foxglove_log_record
+    import dataclasses
 
+    from rastflow.recording import LogLevel, foxglove_log_record
+    from rastflow.stepping import resolve_backend
+
+    # resolve `auto` once, so the metadata says what ran and a replay runs the same
+    options = dataclasses.replace(options, backend=resolve_backend(model, options.backend))
     solver = get_solver(options.solver)
     plan = LogPlan(model, options.log_signals)
     info = run_info(model, options, plan.channels, extra_metadata)

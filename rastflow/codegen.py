@@ -22,6 +22,7 @@ interpreted evaluator, so the python dialect reproduces it bit for bit.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import inspect
@@ -80,6 +81,7 @@ def _resolve(module: str, qualname: str):
     return obj
 
 
+@functools.lru_cache(maxsize=None)
 def kernel_source_hash(fn) -> str:
     """Hash of a kernel's source (for cache keys: edit a kernel, get new code)."""
     try:

@@ -19,6 +19,7 @@ The engine knows nothing about YAML or MCAP: it takes a :class:`Recorder`.
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from collections.abc import Callable
@@ -121,6 +122,7 @@ def run_info(model: CompiledModel, options: RunOptions, channels: tuple[ChannelS
                    aux_channels=aux)
 
 
+@functools.lru_cache(maxsize=None)
 def _version(package: str) -> str:
     from importlib.metadata import PackageNotFoundError, version
 

@@ -72,7 +72,7 @@ class Sum(Block):
         total = 0.0
         for i in range(len(u)):
             total += gains[i] * u[i]
-        return total
+        return float(total)  # a Python float downstream, not a numpy scalar
 
 
 @register

@@ -173,14 +173,14 @@ class Table(Block):
     def output(t, times, values, hold):
         n = times.shape[0]
         if t <= times[0]:
-            return values[0]
+            return float(values[0])
         if t >= times[n - 1]:
-            return values[n - 1]
+            return float(values[n - 1])
         i = int(np.searchsorted(times, t, side="right")) - 1
         if hold > 0.5:
-            return values[i]
+            return float(values[i])
         w = (t - times[i]) / (times[i + 1] - times[i])
-        return values[i] + w * (values[i + 1] - values[i])
+        return float(values[i] + w * (values[i + 1] - values[i]))
 
 
 @register

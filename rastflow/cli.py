@@ -625,6 +625,92 @@ def replay(run_file, output, quiet, as_json):
         raise SystemExit(EXIT_DIFFERENT)
 
 
+# -- report: the paper's Table 1 and landing bounce ------------------------------------
+
+_REPORT_EXIT = {"pass": 0, "fail": EXIT_DIFFERENT, "error": EXIT_FAILURE,
+                "invalid": EXIT_DIAGRAM}
+
+
+def _report_command(part, output, diagram, overrides, jobs) -> str:
+    import shlex
+
+    words = ["rastflow", "report", part, "-o", output, "--diagram", diagram]
+    for override in overrides:
+        words += ["--set", override]
+    if jobs is not None:
+        words += ["--jobs", str(jobs)]
+    return " ".join(shlex.quote(w) for w in words)
+
+
+def _report_text(report: dict[str, Any], output: str) -> list[str]:
+    lines = []
+    for row in report["table1"] + ([report["bounce"]] if report["bounce"] else []):
+        if "error" in row:
+            continue
+        verdict = "pass" if row["pass"] else "FAIL"
+        if "deviation_lbf" in row:
+            lines.append(f"{row['case']:<14} deviation \u00b1{row['deviation_lbf']:.1f} lbf "
+                         f"(limit \u00b1{row['limit_lbf']:g}, paper \u00b1{row['paper_lbf']:g}, "
+                         f"{row['label']}): {verdict}")
+        else:
+            lines.append(f"{row['case']:<14} peak {row['peak_lbf']:.0f} lbf (limit "
+                         f"{row['limit_lbf']:g}, paper {row['paper_lbf']:g}, {row['label']}): "
+                         f"{verdict}")
+    pressure = report["pressure_bar"]
+    if pressure["min"] is not None:
+        lines.append(f"supply pressure {pressure['min']:.1f} to {pressure['max']:.1f} bar")
+    lines.append(f"wrote {os.path.join(output, 'report.md')} and report.json; total wall time "
+                 f"{report['wall_s']:.1f} s on {report['jobs']} process(es)")
+    return lines
+
+
+@main.command()
+@click.argument("part", type=click.Choice(["paper", "table1", "bounce"]))
+@click.option("-o", "--output", type=click.Path(file_okay=False), required=True,
+              help="Folder for report.md, report.json, one MCAP and one PNG per case.")
+@click.option("--diagram", type=click.Path(exists=True, dir_okay=False),
+              default="diagrams/secondary_control.yaml", show_default=True,
+              help="The RA diagram; its scenarios/ folder holds table1_*.yaml and bounce.yaml.")
+@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
+              help="Override a parameter or simulation setting in every case (repeatable).")
+@click.option("--jobs", type=click.IntRange(min=1),
+              help="Worker processes (default: one per case, at most one per core).")
+@click.option("-q", "--quiet", is_flag=True, help="Print only errors.")
+@click.option("--json", "as_json", is_flag=True, help="Print report.json to stdout.")
+@handles_errors
+def report(part, output, diagram, overrides, jobs, quiet, as_json):
+    """Run the paper's cases (Table 1 and/or the landing bounce), compare, plot.
+
+    PART is `paper` (all cases), `table1` or `bounce`. Exit code 0: every case within its
+    limit; 4: a case exceeded its limit; 1: a run or a metric failed; 3: a scenario is invalid.
+    """
+    from rastflow.report import ReportError, run_report
+
+    bar = _progress(quiet or as_json, 1.0)
+    if bar:
+        bar.bar.set_description(f"report {part}")
+    command = _report_command(part, output, diagram, overrides, jobs)
+    try:
+        result = run_report(diagram, part, output, overrides, jobs=jobs,
+                            on_progress=bar.update if bar else None, command=command)
+    except ReportError as exc:
+        _fail(f"error: {exc.message}", EXIT_USAGE)
+    finally:
+        if bar:
+            bar.close()
+    for row in result["table1"] + ([result["bounce"]] if result["bounce"] else []):
+        if "error" in row:
+            click.echo(f"{row['scenario']}: {row['error']['kind']} error: "
+                       f"{row['error']['message']}", err=True)
+    if as_json:
+        click.echo(json.dumps(result, indent=2))
+    elif not quiet:
+        click.echo("\n".join(_report_text(result, output)))
+    code = _REPORT_EXIT[result["status"]]
+    if code:
+        raise SystemExit(code)
+
+
 def entry() -> None:  # pragma: no cover - console script shim
     main(prog_name=os.path.basename(sys.argv[0]) or "rastflow")
 

@@ -22,10 +22,12 @@ interpreted evaluator, so the python dialect reproduces it bit for bit.
 
 from __future__ import annotations
 
+import ast
 import functools
 import hashlib
 import importlib
 import inspect
+import textwrap
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -56,8 +58,9 @@ class GeneratedCode:
     jittable: bool = True
     reasons: tuple[str, ...] = field(default_factory=tuple)
 
-    def functions(self) -> tuple[Any, Any]:
-        """(rhs, outputs), compiled once per process and cached by :attr:`key`."""
+    def functions(self) -> tuple[Any, Any, Any, Any]:
+        """(rhs, outputs, rk4_steps, euler_steps) -- the last two None where not generated
+        -- compiled once per process and cached by :attr:`key`."""
         cached = _FUNCTIONS.get((self.dialect, self.key))
         if cached is None:
             namespace: dict[str, Any] = {"np": np}
@@ -66,7 +69,8 @@ class GeneratedCode:
             code = compile(self.source, f"<rastflow generated {self.dialect} {self.key[:12]}>",
                            "exec")
             exec(code, namespace)  # noqa: S102 - our own generated source
-            cached = (namespace["rhs"], namespace["outputs"])
+            cached = (namespace["rhs"], namespace["outputs"], namespace.get("rk4_steps"),
+                      namespace.get("euler_steps"))
             _FUNCTIONS[(self.dialect, self.key)] = cached
         return cached
 
@@ -81,7 +85,7 @@ def _resolve(module: str, qualname: str):
     return obj
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def kernel_source_hash(fn) -> str:
     """Hash of a kernel's source (for cache keys: edit a kernel, get new code)."""
     try:
@@ -89,6 +93,57 @@ def kernel_source_hash(fn) -> str:
     except (OSError, TypeError):
         text = f"{fn.__module__}:{fn.__qualname__}"
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+_SAFE_NODES = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Name, ast.Load, ast.Constant,
+               ast.Tuple, ast.Add, ast.Sub, ast.Mult, ast.Div, ast.USub, ast.UAdd, ast.Pow)
+
+
+@functools.cache
+def _inline_template(fn) -> tuple[ast.expr, tuple[str, ...]] | None:
+    """The returned expression of a kernel whose body is one ``return`` of arithmetic on its
+    arguments and constants (a gain, a spring, a state read-out), or None."""
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(fn)))
+    except (OSError, TypeError, SyntaxError):
+        return None
+    func = tree.body[0] if tree.body else None
+    if not isinstance(func, ast.FunctionDef) or func.decorator_list not in ([], ) and not all(
+            isinstance(d, ast.Name) and d.id == "staticmethod" for d in func.decorator_list):
+        return None
+    body = [st for st in func.body
+            if not (isinstance(st, ast.Expr) and isinstance(st.value, ast.Constant))]
+    if len(body) != 1 or not isinstance(body[0], ast.Return) or body[0].value is None:
+        return None
+    args = tuple(a.arg for a in func.args.args)
+    if func.args.vararg or func.args.kwonlyargs or func.args.defaults:
+        return None
+    expr = ast.Expression(body[0].value)
+    for node in ast.walk(expr):
+        if not isinstance(node, _SAFE_NODES):
+            return None
+        if isinstance(node, ast.Name) and node.id not in args:
+            return None
+    return expr, args
+
+
+def inline_expression(fn, refs: list[str]) -> str | None:
+    """``fn``'s returned expression with its arguments replaced by ``refs`` (parenthesized
+    so the operations, and so the rounding, are exactly the kernel's), or None."""
+    template = _inline_template(fn)
+    if template is None:
+        return None
+    expr, args = template
+    if len(args) != len(refs):
+        return None
+    mapping = dict(zip(args, refs, strict=True))
+
+    class Substitute(ast.NodeTransformer):
+        def visit_Name(self, node):
+            return ast.parse(f"({mapping[node.id]})", mode="eval").body
+
+    new = Substitute().visit(ast.parse(ast.unparse(expr), mode="eval"))
+    return f"({ast.unparse(new)})"
 
 
 def _needed_slots(model: CompiledModel) -> set[int]:
@@ -203,8 +258,12 @@ def generate(model: CompiledModel, dialect: str = "python") -> GeneratedCode:
         return f"d[{d_index[slot]}]"
 
     def call(kernel) -> str:
-        args = ", ".join(ref(s) for s in kernel.arg_slots)
-        return f"{kname(kernel.spec.fn)}({args})"
+        refs = [ref(s) for s in kernel.arg_slots]
+        if dialect == "python" and not kernel.spec.varargs:
+            inlined = inline_expression(kernel.spec.fn, refs)
+            if inlined is not None:
+                return inlined
+        return f"{kname(kernel.spec.fn)}({', '.join(refs)})"
 
     def unpack_states(lines: list[str]) -> None:
         if not model.states:
@@ -270,7 +329,16 @@ def generate(model: CompiledModel, dialect: str = "python") -> GeneratedCode:
                                   if model.states else "def rhs_s(t, p, d):")
         rhs_src = "\n".join(line for line in rhs_src.splitlines()
                             if not line.startswith("    s") or " = x[" not in line)
-        rhs_src += "\n\n\n" + _array_rhs(model) + "\n\n\n" + _scalar_steps(model)
+        rhs_src += "\n\n\n" + _array_rhs(model) + "\n\n\n" + _scalar_steps(model, "numba")
+    elif scalar_states and model.states:
+        # python dialect: the same scalar form, so fixed-step loops run on Python floats
+        # without numpy in the hot path
+        state_args = ", ".join(f"s{s.slot}" for s in model.states)
+        body = [line for line in rhs_src.splitlines()[1:]
+                if not line.endswith("= x.tolist()") and not line.startswith("    return")]
+        scalar = [f"def rhs_s(t, {state_args}, e):", *body,
+                  f"    return ({', '.join(parts)}{',' if len(parts) == 1 else ''})"]
+        rhs_src += "\n\n\n" + "\n".join(scalar) + "\n\n\n" + _scalar_steps(model, "python")
 
     # -- outputs ----------------------------------------------------------------------
     computed = set()
@@ -328,15 +396,15 @@ def _array_rhs(model: CompiledModel) -> str:
     return "\n".join(lines)
 
 
-def _scalar_steps(model: CompiledModel) -> str:
+def _scalar_steps(model: CompiledModel, dialect: str) -> str:
     """RK4 and Euler loops unrolled over the states (same arithmetic, element by element,
     as the array methods in rastflow.solvers, so results agree bit for bit)."""
     n = model.n_states
     xs = [f"x{i}" for i in range(n)]
-    tup = ", ".join(xs)
+    extra = "p, d" if dialect == "numba" else "e"
 
     def call(tvar, args):
-        return f"rhs_s({tvar}, {', '.join(args)}, p, d)" if n else f"rhs_s({tvar}, p, d)"
+        return f"rhs_s({tvar}, {', '.join(args)}, {extra})" if n else f"rhs_s({tvar}, {extra})"
 
     def names(prefix):
         return [f"{prefix}{i}" for i in range(n)]
@@ -344,9 +412,14 @@ def _scalar_steps(model: CompiledModel) -> str:
     def unpack(prefix):
         return ", ".join(names(prefix)) + ("," if n == 1 else "")
 
-    load = [f"    {x} = x[{i}]" for i, x in enumerate(xs)]
-    store = [f"    out = np.empty({n})"] + [f"    out[{i}] = {x}" for i, x in enumerate(xs)]
-    rk4 = ["def rk4_steps(x, t0_ns, dt_ns, n, p, d):", "    h = dt_ns / 1e9", *load,
+    if dialect == "numba":
+        load = [f"    {x} = x[{i}]" for i, x in enumerate(xs)]
+        store = [f"    out = np.empty({n})"] + [f"    out[{i}] = {x}" for i, x in enumerate(xs)]
+    else:
+        load = [f"    {', '.join(xs)}{',' if n == 1 else ''} = x.tolist()"] if n else []
+        store = [f"    out = np.array(({', '.join(xs)}{',' if n == 1 else ''}), "
+                 f"dtype=np.float64)"]
+    rk4 = [f"def rk4_steps(x, t0_ns, dt_ns, n, {extra}):", "    h = dt_ns / 1e9", *load,
            "    for k in range(n):", "        t = (t0_ns + k * dt_ns) / 1e9"]
     if n:
         rk4.append(f"        {unpack('a')} = {call('t', xs)}")
@@ -361,7 +434,7 @@ def _scalar_steps(model: CompiledModel) -> str:
     else:
         rk4.append("        pass")
     rk4 += store + ["    return out"]
-    eu = ["def euler_steps(x, t0_ns, dt_ns, n, p, d):", "    h = dt_ns / 1e9", *load,
+    eu = [f"def euler_steps(x, t0_ns, dt_ns, n, {extra}):", "    h = dt_ns / 1e9", *load,
           "    for k in range(n):", "        t = (t0_ns + k * dt_ns) / 1e9"]
     if n:
         eu.append(f"        {unpack('a')} = {call('t', xs)}")
@@ -370,5 +443,4 @@ def _scalar_steps(model: CompiledModel) -> str:
     else:
         eu.append("        pass")
     eu += store + ["    return out"]
-    del tup
     return "\n".join(rk4) + "\n\n\n" + "\n".join(eu)

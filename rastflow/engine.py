@@ -122,7 +122,7 @@ def run_info(model: CompiledModel, options: RunOptions, channels: tuple[ChannelS
                    aux_channels=aux)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _version(package: str) -> str:
     from importlib.metadata import PackageNotFoundError, version
 

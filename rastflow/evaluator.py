@@ -88,11 +88,17 @@ class Evaluator:
                      for bi, blk in enumerate(model.blocks) if blk.block.noise}
         self._gen_outputs = None
         self.jit = None
+        #: compiled or generated fixed-step loops by solver name: f(x, t0_ns, dt_ns, n, p, d)
+        self.steps: dict = {}
+        self.p = self.d = None
         if backend in ("python", "numba"):
             from rastflow.codegen import generate
 
-            gen_rhs, self._gen_outputs = generate(model, "python").functions()
+            gen_rhs, self._gen_outputs, rk4, euler = generate(model, "python").functions()
             held = self.held
+            if rk4 is not None:
+                self.steps = {"rk4": lambda x, t0, dt, n, p, d: rk4(x, t0, dt, n, held),
+                              "euler": lambda x, t0, dt, n, p, d: euler(x, t0, dt, n, held)}
             interpreted = self._interpreted_rhs
 
             def rhs(t, x):
@@ -109,6 +115,7 @@ class Evaluator:
             self.jit = JitModel.for_model(model)
             self.p = self.jit.params(self.held)
             self.d = self.jit.held(self.held)
+            self.steps = {"rk4": self.jit.rk4_steps, "euler": self.jit.euler_steps}
             jit_rhs, p, d = self.jit.rhs, self.p, self.d
             interpreted = self._interpreted_rhs
 

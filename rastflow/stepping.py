@@ -188,8 +188,8 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
     t_ns = 0
     g_old = run.initial_side(ev.crossings(0.0, x)) if ev.has_events else None
     jit_steps = None
-    if ev.jit is not None and g_old is None and solver.name in ("rk4", "euler"):
-        jit_steps = ev.jit.rk4_steps if solver.name == "rk4" else ev.jit.euler_steps
+    if g_old is None and solver.name in ev.steps:
+        jit_steps = ev.steps[solver.name]
         evals = 4 if solver.name == "rk4" else 1
     while True:
         state["t"] = t_ns / 1e9
@@ -202,7 +202,7 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
         if t_ns >= run.t_end_ns:
             break
         if jit_steps is not None:
-            # compiled loop up to the next major time (hit, log tick or the end)
+            # generated (or compiled) loop up to the next major time (hit, log tick, end)
             stop = min(run.next_hit_ns(), run.next_log, run.t_end_ns)
             n = (stop - t_ns) // dt_ns
             if n > 0:

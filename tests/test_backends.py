@@ -91,4 +91,15 @@ def test_check_show_code_prints_the_source():
 
     res = CliRunner().invoke(main, ["check", MSD, "--show-code"])
     assert res.exit_code == 0, res.output
-    assert "def rhs(t, x, e):" in res.output and "k0_Mass_output" in res.output
+    assert "def rhs(t, x, e):" in res.output and "Sum_output" in res.output
+
+
+def test_simple_kernels_are_inlined_with_their_exact_operations():
+    from rastflow.codegen import inline_expression
+
+    def spring(x, k, x_rest):
+        return k * (x - x_rest)
+
+    assert inline_expression(spring, ["s3", "e[9]", "e[10]"]) == "(e[9] * (s3 - e[10]))"
+    # calls, attributes and branches are left as kernel calls
+    assert inline_expression(lambda x: abs(x), ["s1"]) is None

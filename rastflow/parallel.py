@@ -1,0 +1,118 @@
+"""Run independent jobs on a process pool, with progress reported from inside the workers.
+
+:func:`run_jobs` calls ``fn(job, progress)`` for every job and returns the values in job
+order. ``fn`` must be a module-level function and the jobs picklable (the pool uses the
+``spawn`` start method on every platform: no forked copies of numba or matplotlib state,
+and the same behaviour on Linux, macOS and Windows). Inside ``fn``, ``progress(fraction)``
+sends 0..1 to the parent, which calls ``on_progress(index, fraction)`` there. With one
+worker, or one job, everything runs in this process and no pool is started.
+
+An exception raised by ``fn`` propagates from :func:`run_jobs` once it is seen; callers
+that want every job's outcome catch errors inside ``fn`` and return them as values.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import queue as queue_mod
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from rastflow.errors import RastflowError
+
+Progress = Callable[[float], None]
+
+_QUEUE: Any = None  # set in each worker by _init_worker
+
+
+class WorkerError(RastflowError):
+    """A worker process died (killed, out of memory, or could not start)."""
+
+
+def default_workers(n_jobs: int) -> int:
+    """Processes to use for ``n_jobs`` jobs: one per job, at most one per core."""
+    return max(1, min(n_jobs, os.cpu_count() or 1))
+
+
+def _init_worker(progress_queue: Any) -> None:
+    global _QUEUE
+    _QUEUE = progress_queue
+
+
+def _call(fn: Callable[[Any, Progress], Any], index: int, job: Any) -> Any:
+    def progress(fraction: float) -> None:
+        if _QUEUE is not None:
+            _QUEUE.put((index, float(fraction)))
+
+    return fn(job, progress)
+
+
+def run_jobs(fn: Callable[[Any, Progress], Any], jobs: Sequence[Any],
+             max_workers: int | None = None,
+             on_progress: Callable[[int, float], None] | None = None,
+             poll_s: float = 0.1) -> list[Any]:
+    """``[fn(job, progress) for job in jobs]``, over up to ``max_workers`` processes.
+
+    ``max_workers`` defaults to :func:`default_workers`; ``on_progress(index, fraction)``
+    runs in this process, also with 1.0 when a job finishes.
+    """
+    jobs = list(jobs)
+    workers = default_workers(len(jobs)) if max_workers is None else max(1, max_workers)
+    workers = min(workers, max(1, len(jobs)))
+
+    seen = [0.0] * len(jobs)
+
+    def report(index: int, fraction: float) -> None:
+        # late messages from a worker may arrive after its job is done: never go back
+        if on_progress is not None and fraction > seen[index]:
+            seen[index] = fraction
+            on_progress(index, fraction)
+
+    if workers == 1:
+        values = []
+        for i, job in enumerate(jobs):
+            values.append(fn(job, lambda f, i=i: report(i, f)))
+            report(i, 1.0)
+        return values
+
+    context = multiprocessing.get_context("spawn")
+    progress_queue = context.Queue()
+    results: dict[int, Any] = {}
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                               initializer=_init_worker, initargs=(progress_queue,))
+    try:
+        futures: dict[Future, int] = {pool.submit(_call, fn, i, job): i
+                                      for i, job in enumerate(jobs)}
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
+            _drain(progress_queue, report)
+            for future in done:
+                index = futures[future]
+                try:
+                    results[index] = future.result()
+                except BrokenProcessPool as exc:
+                    raise WorkerError(f"a worker process died while running job {index} "
+                                      f"({exc}); rerun with one worker (--jobs 1) to see "
+                                      f"why") from None
+                report(index, 1.0)
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    else:
+        pool.shutdown(wait=True)
+    finally:
+        progress_queue.close()
+    return [results[i] for i in range(len(jobs))]
+
+
+def _drain(progress_queue: Any, report: Callable[[int, float], None]) -> None:
+    while True:
+        try:
+            index, fraction = progress_queue.get_nowait()
+        except queue_mod.Empty:
+            return
+        report(index, fraction)

@@ -1,0 +1,593 @@
+"""The paper report: run the Table 1 and landing-bounce scenarios, measure, compare, plot.
+
+:func:`run_report` finds the scenarios in the diagram's ``scenarios/`` folder
+(``table1_*.yaml`` and ``bounce.yaml``), runs each case in its own process
+(:mod:`rastflow.parallel`; every worker loads the diagram itself from path, overrides and
+scenario), writes one MCAP file and one PNG per case, and ``report.json`` and
+``report.md`` into the output folder.
+
+The report knows no physics. It reads, per case:
+
+* the scenario's ``metric:`` section, ``{kind: deviation, limit_lbf, paper_lbf,
+  nominal_lbf, peak_speed_ftps}`` or ``{kind: bounce_peak, limit_lbf, paper_lbf}``;
+* the diagram parameters ``tension_set``, ``heave_rate`` (deviation), ``stop_time``
+  (bounce), and where declared ``v_peak``, ``profile``, ``ramp_time`` (default 0 s),
+  ``p_set`` (the pressure set point) and ``p0`` (the return pressure);
+* the signal aliases ``tension``, ``cable_speed``, ``supply_pressure``, ``q_pump``,
+  ``q_motor`` and, where exported, ``pump_power`` and ``motor_power`` (a missing one is
+  estimated as ``(p_s - p0) q``, and the report says so).
+
+The metrics themselves are :mod:`rastflow.metrics`. A case is labelled ``calibrated`` when
+a parameter note containing "calibrated" names its table or figure (``Table 1``,
+``Figure 8`` for the 850 lbf case, ``Figure 9`` or ``bounce``, or the case's file name),
+else ``predicted``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import glob
+import json
+import os
+import re
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rastflow import metrics as mx
+from rastflow.errors import DiagramError, Location, RastflowError
+
+PARTS = ("paper", "table1", "bounce")
+REQUIRED_ALIASES = ("tension", "cable_speed", "supply_pressure", "q_pump", "q_motor")
+METRIC_KEYS = {"deviation": ("limit_lbf", "paper_lbf", "nominal_lbf", "peak_speed_ftps"),
+               "bounce_peak": ("limit_lbf", "paper_lbf")}
+PART_KIND = {"table1": "deviation", "bounce": "bounce_peak"}
+
+
+class ReportError(RastflowError):
+    """The report cannot start (no scenarios found, bad output folder)."""
+
+    exit_code = 2
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run of the report; picklable, so a worker process can load it on its own."""
+
+    name: str
+    part: str
+    diagram: str
+    scenario: str
+    overrides: tuple[str, ...]
+    mcap: str
+    png: str
+
+
+def _nominal_key(path: str) -> tuple[float, str]:
+    numbers = re.findall(r"\d+(?:\.\d+)?", os.path.basename(path).removeprefix("table1"))
+    return (float(numbers[0]) if numbers else float("inf"), path)
+
+
+def find_cases(diagram: str, part: str, out_dir: str, overrides: Sequence[str] = ()
+               ) -> list[Case]:
+    """The cases of ``part`` (``paper``, ``table1`` or ``bounce``) for ``diagram``."""
+    if part not in PARTS:
+        raise ReportError(f"unknown report part `{part}`; use one of {', '.join(PARTS)}")
+    folder = os.path.join(os.path.dirname(os.path.abspath(diagram)), "scenarios")
+    found: list[tuple[str, str]] = []
+    if part in ("paper", "table1"):
+        tables = sorted(glob.glob(os.path.join(folder, "table1_*.yaml")), key=_nominal_key)
+        if not tables:
+            raise ReportError(f"no Table 1 scenarios (table1_*.yaml) in {folder}")
+        found += [("table1", p) for p in tables]
+    if part in ("paper", "bounce"):
+        bounce = os.path.join(folder, "bounce.yaml")
+        if not os.path.isfile(bounce):
+            raise ReportError(f"no bounce scenario {bounce}")
+        found.append(("bounce", bounce))
+    cases = []
+    for kind, path in found:
+        stem = os.path.splitext(os.path.basename(path))[0]
+        cases.append(Case(name=stem, part=kind, diagram=diagram, scenario=path,
+                          overrides=tuple(overrides),
+                          mcap=os.path.join(out_dir, f"{stem}.mcap"),
+                          png=os.path.join(out_dir, f"{stem}.png")))
+    return cases
+
+
+# -- one case (runs in a worker process) -----------------------------------------------------
+
+@dataclass(frozen=True)
+class _Plan:
+    """What a case needs from its scenario and diagram, in SI."""
+
+    kind: str
+    metric: dict[str, Any]
+    tension_set: float
+    frequency: float | None
+    ramp_time: float
+    stop_time: float | None
+    v_peak: float | None
+    p_set: float | None
+    p0: float = 0.0
+    p0_declared: bool = False
+
+
+def _param(model, name: str, unit: str, case: Case, required: bool = True) -> float | None:
+    from rastflow.units import to_si
+
+    values = {p.name: p.value for p in model.spec.parameters}
+    if name not in values:
+        if not required:
+            return None
+        raise DiagramError(f"diagram `{model.name}` declares no parameter `{name}`, which "
+                           f"the report reads (see the RA diagram contract in "
+                           f"rastflow/report.py)", Location(case.diagram))
+    value = values[name]
+    return to_si(value.raw, unit, what=f"diagram parameter `{name}`")
+
+
+def _plan(model, case: Case) -> _Plan:
+    """Read and check the scenario's metric and the diagram parameters, before running."""
+    where = Location(case.scenario)
+    metric = dict(model.spec.metric)
+    kind = metric.get("kind")
+    if kind != PART_KIND[case.part]:
+        raise DiagramError(f"scenario `{case.name}` has metric kind `{kind}`; a "
+                           f"{case.part} scenario needs `metric: {{kind: "
+                           f"{PART_KIND[case.part]}, ...}}`", where)
+    for key in METRIC_KEYS[kind]:
+        if not isinstance(metric.get(key), int | float) or isinstance(metric.get(key), bool):
+            raise DiagramError(f"scenario `{case.name}` metric needs a number `{key}` "
+                               f"(it has {metric.get(key)!r})", where)
+    profile = {p.name: p.value.raw for p in model.spec.parameters}.get("profile")
+    want = "sine" if kind == "deviation" else "bounce"
+    if profile is not None and str(profile) != want:
+        raise DiagramError(f"scenario `{case.name}` runs `profile: {profile}`, but its "
+                           f"metric `{kind}` needs `profile: {want}`", where)
+    plan = _Plan(
+        kind=kind, metric=metric, tension_set=_param(model, "tension_set", "N", case),
+        frequency=_param(model, "heave_rate", "Hz", case) if kind == "deviation" else None,
+        ramp_time=_param(model, "ramp_time", "s", case, required=False) or 0.0,
+        stop_time=_param(model, "stop_time", "s", case) if kind == "bounce_peak" else None,
+        v_peak=_param(model, "v_peak", "m/s", case, required=False),
+        p_set=_param(model, "p_set", "Pa", case, required=False))
+    p0 = _param(model, "p0", "Pa", case, required=False)
+    plan = dataclasses.replace(plan, p0=p0 or 0.0, p0_declared=p0 is not None)
+    missing = [a for a in REQUIRED_ALIASES if a not in model.aliases]
+    if missing:
+        raise DiagramError(f"diagram `{model.name}` exports no signal alias "
+                           f"{', '.join(f'`{a}`' for a in missing)}; the report needs "
+                           f"{', '.join(REQUIRED_ALIASES)} under `aliases:`",
+                           Location(model.path))
+    sim = model.simulation
+    rate = sim.get("log_rate")
+    if rate is None or rate < mx.MIN_LOG_RATE - 1e-9:
+        shown = "the default rate (at most 1 kHz)" if rate is None else f"{rate:g} Hz"
+        raise DiagramError(f"scenario `{case.name}` logs at {shown}; the report's metrics "
+                           f"need {mx.MIN_LOG_RATE / 1000:g} kHz or faster: add `log: "
+                           f"{{rate: 2 kHz}}` to its `simulation:` or pass --set "
+                           f"simulation.log.rate=2kHz", where)
+    t_end = float(sim["t_end"])
+    if kind == "deviation":
+        needed = mx.required_t_end(plan.frequency, plan.ramp_time)
+        if t_end < needed - 1e-9:
+            raise DiagramError(f"scenario `{case.name}` runs {t_end:g} s; {mx.SETTLE_CYCLES} "
+                               f"settled + {mx.MEASURE_CYCLES} measured heave cycles after "
+                               f"the {plan.ramp_time:g} s ramp need t_end >= {needed:.4g} s",
+                               where)
+    elif t_end <= plan.stop_time:
+        raise DiagramError(f"scenario `{case.name}` ends at {t_end:g} s, before the stop at "
+                           f"{plan.stop_time:g} s", where)
+    return plan
+
+
+def _signal(result, model, name: str) -> np.ndarray:
+    target = model.aliases.get(name, name)
+    if target not in result:
+        raise DiagramError(f"diagram `{model.name}` exports no logged signal alias `{name}`; "
+                           f"the report needs the aliases {', '.join(REQUIRED_ALIASES)}",
+                           Location(model.path))
+    return result[target]
+
+
+def _calibration(model, case: Case, nominal: float | None) -> list[str]:
+    """Parameters whose ``calibrated`` note names this case's table or figure."""
+    keys = [case.name.lower()]
+    if case.part == "table1":
+        keys += ["table 1", "table1"]
+        if nominal is not None and abs(nominal - 850) < 0.5:
+            keys += ["figure 8", "fig. 8", "fig 8"]
+    else:
+        keys += ["bounce", "figure 9", "fig. 9", "fig 9"]
+    notes = [(p.name, p.doc) for p in model.spec.parameters]
+    # block values written as `$name` carry that parameter's note: count the parameter once
+    notes += [(f"{b.path}.{k}", v.note) for b in model.spec.blocks
+              for k, v in b.params.items() if not v.via]
+    hits = []
+    for name, note in notes:
+        text = (note or "").lower()
+        if "calibrated" in text and any(k in text for k in keys) and name not in hits:
+            hits.append(name)
+    return hits
+
+
+def _controller(model) -> str:
+    rates: dict[float, list[str]] = {}
+    for blk in model.blocks:
+        if blk.period_ns is not None:
+            rates.setdefault(blk.period_ns / 1e9, []).append(blk.path)
+    if not rates:
+        return "continuous"
+    return "discrete (" + "; ".join(f"{p * 1e3:g} ms: {', '.join(b)}"
+                                    for p, b in sorted(rates.items())) + ")"
+
+
+def _compare(value: float, metric: dict[str, Any]) -> dict[str, Any]:
+    paper = float(metric["paper_lbf"])
+    ratio = value / paper - 1.0
+    return {"pass": bool(value <= float(metric["limit_lbf"])), "vs_paper": ratio,
+            "within_10pct": bool(abs(ratio) <= 0.10), "within_25pct": bool(abs(ratio) <= 0.25)}
+
+
+def _measure(result, model, plan: _Plan, case: Case) -> dict[str, Any]:
+    t = result.t
+    tension = _signal(result, model, "tension")
+    speed = _signal(result, model, "cable_speed")
+    p_s = _signal(result, model, "supply_pressure")
+    q_pump = _signal(result, model, "q_pump")
+    q_motor = _signal(result, model, "q_motor")
+    metric, row, notes = plan.metric, {}, []
+    if plan.kind == "deviation":
+        dev = mx.tension_deviation(t, tension, plan.tension_set, speed, plan.frequency,
+                                   plan.ramp_time)
+        row.update(dev.in_report_units())
+        row.update(_compare(row["deviation_lbf"], metric))
+        mask = dev.window.mask(t)
+        powers = {}
+        for name, flow in (("pump_power", q_pump), ("motor_power", q_motor)):
+            if name in model.aliases:
+                powers[name] = _signal(result, model, name)
+            else:
+                powers[name] = mx.hydraulic_power(p_s, flow, plan.p0)
+                notes.append(f"no `{name}` alias: estimated as (p_s - p0) q with p0 = "
+                             f"{plan.p0 / mx.BAR:g} bar" + ("" if plan.p0_declared else
+                                                            " (no parameter `p0`)"))
+        row["energy_kj_per_cycle"] = mx.cycle_energy(
+            t, powers["pump_power"], powers["motor_power"], dev.window).in_report_units()
+        if abs(row["tension_set_lbf"] - float(metric["nominal_lbf"])) > 0.5:
+            notes.append(f"tension_set is {row['tension_set_lbf']:.1f} lbf, the scenario's "
+                         f"nominal_lbf {metric['nominal_lbf']}")
+        if plan.v_peak is not None and abs(plan.v_peak / mx.FT - float(
+                metric["peak_speed_ftps"])) > 0.05:
+            notes.append(f"v_peak is {plan.v_peak / mx.FT:.2f} ft/s, the scenario's "
+                         f"peak_speed_ftps {metric['peak_speed_ftps']}")
+    else:
+        peak = mx.bounce_peak(t, tension, plan.stop_time)
+        row.update(peak.in_report_units())
+        row["tension_set_lbf"] = plan.tension_set / mx.LBF
+        row.update(_compare(row["peak_lbf"], metric))
+        mask = t >= plan.ramp_time
+    p_min, p_max = mx.value_range(p_s, mask)
+    row["pressure_bar"] = {"min": p_min / mx.BAR, "max": p_max / mx.BAR}
+    row["q_pump_peak_lpm"] = mx.peak_abs(q_pump, mask) / mx.L_PER_MIN
+    row["q_motor_peak_lpm"] = mx.peak_abs(q_motor, mask) / mx.L_PER_MIN
+    row["measured_cable_speed_peak_ftps"] = mx.peak_abs(speed, mask) / mx.FT
+    meta = result.metadata
+    row.update({"solver": meta.get("sim.solver"), "dt": _float(meta.get("sim.dt")),
+                "log_rate_hz": _float(meta.get("sim.log_rate")),
+                "backend": meta.get("backend"), "backend_requested": meta.get("sim.backend"),
+                "controller": _controller(model),
+                "sim_wall_s": result.status.wall_s if result.status else None,
+                "t_end_s": float(t[-1]) if t.size else 0.0, "notes": notes})
+    row["_plot"] = (t, tension, speed, q_pump, q_motor, p_s, mask)
+    return row
+
+
+def _float(text: str | None) -> float | None:
+    try:
+        return float(text) if text not in (None, "None") else None
+    except ValueError:
+        return None
+
+
+def run_case(case: Case, progress: Callable[[float], None] | None = None) -> dict[str, Any]:
+    """Load, check, run, measure and plot one case; errors come back in ``row["error"]``.
+
+    Module level (and taking only a picklable :class:`Case`) so that a spawned worker
+    process can run it.
+    """
+    from rastflow.api import load, simulate
+
+    wall0 = time.perf_counter()
+    row: dict[str, Any] = {"case": case.name, "scenario": case.scenario, "mcap": case.mcap}
+    metric: dict[str, Any] = {}
+    try:
+        model = load(case.diagram, case.overrides, case.scenario)
+        metric = dict(model.spec.metric)
+        row.update({k: metric.get(k) for k in METRIC_KEYS[PART_KIND[case.part]]})
+        plan = _plan(model, case)
+        calibrated = _calibration(model, case, metric.get("nominal_lbf"))
+        row.update({"label": "calibrated" if calibrated else "predicted",
+                    "calibrated_by": calibrated, "pressure_set_bar":
+                    plan.p_set / mx.BAR if plan.p_set is not None else None})
+        result = simulate(model, out=case.mcap, progress=progress)
+        row["status"] = result.status.state if result.status else "completed"
+        row.update(_measure(result, model, plan, case))
+        plot_case(case.png, row.pop("_plot"), case, row)
+        row["plot"] = case.png
+    except DiagramError as exc:
+        row["error"] = {"kind": "diagram", "message": _message(exc)}
+    except mx.MetricError as exc:
+        row["error"] = {"kind": "metric", "message": exc.message}
+    except RastflowError as exc:
+        row["error"] = {"kind": "simulation", "message": _message(exc),
+                        "partial_mcap": case.mcap if os.path.exists(case.mcap) else None}
+    except Exception as exc:  # report it with the case rather than lose the other cases
+        row["error"] = {"kind": "internal", "message": f"{type(exc).__name__}: {exc}",
+                        "traceback": traceback.format_exc()}
+    row.pop("_plot", None)
+    row.setdefault("pass", None)
+    row["wall_s"] = time.perf_counter() - wall0
+    return row
+
+
+def _message(exc: RastflowError) -> str:
+    return f"{exc.loc}: {exc.message}" if exc.loc is not None else exc.message
+
+
+# -- plots -------------------------------------------------------------------------------
+
+def plot_case(out: str, series: tuple, case: Case, row: dict[str, Any]) -> str:
+    """Figure 8/9 style: tension with the MIL limit, cable speed, flows, pressure vs time."""
+    from matplotlib.figure import Figure
+
+    from rastflow.plotting import BAND_COLOUR, PNG_DPI
+
+    t, tension, speed, q_pump, q_motor, p_s, mask = series
+    fig = Figure(figsize=(9.0, 9.0), layout="constrained")
+    axes = fig.subplots(4, 1, sharex=True)
+    limit, paper = float(row["limit_lbf"]), float(row["paper_lbf"])
+    f_set = row["tension_set_lbf"]
+    ax = axes[0]
+    ax.plot(t, tension / mx.LBF, color="C0", linewidth=0.9, label="tension")
+    if case.part == "table1":
+        ax.axhspan(f_set - limit, f_set + limit, color=BAND_COLOUR, alpha=0.12, linewidth=0,
+                   label=f"MIL limit \u00b1{limit:g} lbf")
+        for sign in (-1, 1):
+            ax.axhline(f_set + sign * paper, color="0.3", linewidth=0.8, linestyle=":",
+                       label=f"paper \u00b1{paper:g} lbf" if sign > 0 else None)
+        lo, hi = row["window_s"]
+        for a in axes:
+            a.axvspan(lo, hi, color="0.85", alpha=0.5, linewidth=0)
+        title = (f"{case.name}: {row['nominal_lbf']:g} lbf, {row['peak_speed_ftps']:g} ft/s "
+                 f"\u2014 deviation \u00b1{row['deviation_lbf']:.1f} lbf (limit "
+                 f"\u00b1{limit:g}, paper \u00b1{paper:g}; grey: measured cycles)")
+    else:
+        ax.axhline(limit, color=BAND_COLOUR, linewidth=1.0, linestyle="--",
+                   label=f"MIL limit {limit:g} lbf")
+        ax.axhline(paper, color="0.3", linewidth=0.8, linestyle=":",
+                   label=f"paper {paper:g} lbf")
+        for a in axes:
+            a.axvline(row["stop_time_s"], color="0.35", linewidth=0.9, linestyle="--",
+                      zorder=3)
+        title = (f"{case.name}: landing bounce \u2014 peak {row['peak_lbf']:.0f} lbf (limit "
+                 f"{limit:g}, paper {paper:g}; dashed: stop begins)")
+    ax.set_ylabel("tension [lbf]")
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=3, fontsize=8,
+              frameon=False, borderaxespad=0.1)
+    axes[1].plot(t, speed / mx.FT, color="C1", linewidth=0.9)
+    axes[1].set_ylabel("cable speed [ft/s]")
+    axes[2].plot(t, q_pump / mx.L_PER_MIN, color="C2", linewidth=0.9, label="pump")
+    axes[2].plot(t, q_motor / mx.L_PER_MIN, color="C3", linewidth=0.9, label="motor")
+    axes[2].set_ylabel("flow [L/min]")
+    axes[2].legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=2, fontsize=8,
+                   frameon=False, borderaxespad=0.1)
+    axes[3].plot(t, p_s / mx.BAR, color="C4", linewidth=0.9)
+    axes[3].set_ylabel("supply pressure [bar]")
+    axes[3].set_xlabel("t [s]")
+    axes[3].ticklabel_format(axis="y", useOffset=False)
+    for a in axes:
+        a.grid(True, linewidth=0.4, alpha=0.5)
+    if len(t):
+        axes[3].set_xlim(float(t[0]), float(t[-1]))
+    fig.suptitle(title, fontsize=10)
+    fig.savefig(out, dpi=PNG_DPI)
+    return out
+
+
+# -- the whole report -------------------------------------------------------------------------
+
+def run_report(diagram: str, part: str, out_dir: str, overrides: Sequence[str] = (),
+               jobs: int | None = None, on_progress: Callable[[float], None] | None = None,
+               command: str = "") -> dict[str, Any]:
+    """Run the cases of ``part``, write ``report.json``, ``report.md``, MCAPs and PNGs.
+
+    ``on_progress(fraction)`` gets the mean progress of all cases. Returns the report
+    (the content of ``report.json``); ``report["status"]`` is ``pass``, ``fail`` (a case
+    exceeded its limit), ``error`` (a run or a metric failed) or ``invalid`` (a scenario
+    or the diagram is invalid).
+    """
+    from rastflow.parallel import default_workers, run_jobs
+
+    wall0 = time.perf_counter()
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as exc:
+        raise ReportError(f"cannot create the output folder {out_dir}: {exc.strerror}") \
+            from None
+    cases = find_cases(diagram, part, out_dir, overrides)
+    workers = default_workers(len(cases)) if jobs is None else max(1, min(jobs, len(cases)))
+    done = [0.0] * len(cases)
+
+    def progress(index: int, fraction: float) -> None:
+        done[index] = fraction
+        if on_progress is not None:
+            on_progress(sum(done) / len(done))
+
+    rows = run_jobs(run_case, cases, max_workers=workers, on_progress=progress)
+    table = [r for r, c in zip(rows, cases, strict=True) if c.part == "table1"]
+    bounce = next((r for r, c in zip(rows, cases, strict=True) if c.part == "bounce"), None)
+    report = {"table1": table, "bounce": bounce,
+              "pressure_bar": _pressure(rows),
+              "wall_s": time.perf_counter() - wall0,
+              "status": _status(rows), "part": part, "diagram": diagram,
+              "overrides": list(overrides), "jobs": workers, "command": command}
+    report["run"] = _run_settings(rows)
+    with open(os.path.join(out_dir, "report.json"), "w", encoding="utf-8") as fh:
+        json.dump(report, fh, indent=2, default=_json_default)
+        fh.write("\n")
+    with open(os.path.join(out_dir, "report.md"), "w", encoding="utf-8") as fh:
+        fh.write(markdown(report, out_dir))
+    return report
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON-serialisable: {type(value).__name__}")
+
+
+def _pressure(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    ranges = [r["pressure_bar"] for r in rows if "pressure_bar" in r]
+    sets = [r.get("pressure_set_bar") for r in rows if r.get("pressure_set_bar") is not None]
+    out = {"set": sets[0] if sets else None,
+           "min": min((p["min"] for p in ranges), default=None),
+           "max": max((p["max"] for p in ranges), default=None)}
+    return out
+
+
+def _status(rows: list[dict[str, Any]]) -> str:
+    kinds = {r["error"]["kind"] for r in rows if "error" in r}
+    if "diagram" in kinds:
+        return "invalid"
+    if kinds:
+        return "error"
+    return "pass" if all(r["pass"] for r in rows) else "fail"
+
+
+def _run_settings(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    keys = ("solver", "dt", "log_rate_hz", "backend", "backend_requested", "controller")
+    out: dict[str, Any] = {}
+    for key in keys:
+        seen = []
+        for r in rows:
+            if r.get(key) is not None and r[key] not in seen:
+                seen.append(r[key])
+        out[key] = seen[0] if len(seen) == 1 else (seen or None)
+    return out
+
+
+# -- report.md ---------------------------------------------------------------------------
+
+def _fmt(value: Any, spec: str = ".1f") -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def _vs_paper(row: dict[str, Any]) -> str:
+    if "vs_paper" not in row:
+        return "-"
+    within = ("within 10%" if row["within_10pct"] else "within 25%" if row["within_25pct"]
+              else "no")
+    return f"{row['vs_paper'] * 100:+.0f}% ({within})"
+
+
+def _verdict(row: dict[str, Any]) -> str:
+    if "error" in row:
+        return f"**{row['error']['kind']} error**"
+    return "pass" if row["pass"] else "**FAIL**"
+
+
+def markdown(report: dict[str, Any], out_dir: str = ".") -> str:
+    """``report.md``: one table per part, pressure, energy, wall time, the command."""
+    lines = ["# rastflow paper report", ""]
+    run = report["run"]
+    lines += [f"- diagram: `{report['diagram']}`"
+              + (f" with `{' '.join(report['overrides'])}`" if report["overrides"] else ""),
+              f"- solver: {run['solver']}, dt {run['dt']} s, logged at {run['log_rate_hz']} Hz; "
+              f"backend {run['backend']} (requested {run['backend_requested']}); "
+              f"controller {run['controller']}",
+              f"- result: **{report['status']}**", ""]
+    errors = []
+    if report["table1"]:
+        lines += ["## Table 1: tension deviation, sinusoidal heave (MIL-R-85111A)", "",
+                  "max |F - F_set| over the last two full heave cycles after at least three "
+                  "settled ones; `about mean` is about the window's mean, `no reversal` "
+                  "leaves out the samples with |cable speed| <= 10 % of its peak.", "",
+                  "| case | nominal lbf | peak speed ft/s | limit ±lbf | paper ±lbf | rastflow "
+                  "±lbf | vs paper | about mean ±lbf | no reversal ±lbf | label | pass |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in report["table1"]:
+            lines.append(f"| {r['case']} | {_fmt(r.get('nominal_lbf'), 'g')} | "
+                         f"{_fmt(r.get('peak_speed_ftps'), 'g')} | "
+                         f"{_fmt(r.get('limit_lbf'), 'g')} | {_fmt(r.get('paper_lbf'), 'g')} | "
+                         f"{_fmt(r.get('deviation_lbf'))} | {_vs_paper(r)} | "
+                         f"{_fmt(r.get('deviation_from_mean_lbf'))} | "
+                         f"{_fmt(r.get('deviation_no_reversal_lbf'))} | "
+                         f"{r.get('label', '-')} | {_verdict(r)} |")
+            errors += [(r["case"], r["error"]["message"])] if "error" in r else []
+        lines.append("")
+    b = report["bounce"]
+    if b is not None:
+        lines += ["## Landing bounce: peak tension after the stop", "",
+                  "| case | limit lbf | paper lbf | rastflow lbf | at t s | vs paper | label "
+                  "| pass |", "|---|---|---|---|---|---|---|---|",
+                  f"| {b['case']} | {_fmt(b.get('limit_lbf'), 'g')} | "
+                  f"{_fmt(b.get('paper_lbf'), 'g')} | {_fmt(b.get('peak_lbf'), '.0f')} | "
+                  f"{_fmt(b.get('t_peak_s'), '.3f')} | {_vs_paper(b)} | "
+                  f"{b.get('label', '-')} | {_verdict(b)} |", ""]
+        errors += [(b["case"], b["error"]["message"])] if "error" in b else []
+    rows = report["table1"] + ([b] if b is not None else [])
+    pr = report["pressure_bar"]
+    lines += ["## Supply pressure", "",
+              f"set {_fmt(pr['set'])} bar; over every measured window {_fmt(pr['min'])} to "
+              f"{_fmt(pr['max'])} bar.", "",
+              "| case | min bar | max bar | peak pump L/min | peak motor L/min |",
+              "|---|---|---|---|---|"]
+    for r in rows:
+        if "pressure_bar" in r:
+            lines.append(f"| {r['case']} | {_fmt(r['pressure_bar']['min'])} | "
+                         f"{_fmt(r['pressure_bar']['max'])} | {_fmt(r['q_pump_peak_lpm'])} | "
+                         f"{_fmt(r['q_motor_peak_lpm'])} |")
+    lines.append("")
+    energy = [r for r in report["table1"] if "energy_kj_per_cycle" in r]
+    if energy:
+        lines += ["## Hydraulic energy per heave cycle", "",
+                  "Integrated over the measured cycles. In the reversed cycle the motor "
+                  "pumps and the pump motors; what the motor pumps is what an accumulator "
+                  "on the supply line could recover.", "",
+                  "| case | pump delivers kJ | pump motors kJ | motor drives kJ | motor pumps "
+                  "(recoverable) kJ |", "|---|---|---|---|---|"]
+        for r in energy:
+            e = r["energy_kj_per_cycle"]
+            lines.append(f"| {r['case']} | {e['pump_delivered_kj']:.2f} | "
+                         f"{e['pump_motoring_kj']:.2f} | {e['motor_driving_kj']:.2f} | "
+                         f"{e['recoverable_kj']:.2f} |")
+        lines.append("")
+    calibrated = sorted({n for r in rows for n in r.get("calibrated_by", [])})
+    if calibrated:
+        lines += ["## Calibrated parameters", "",
+                  "Cases labelled `calibrated` were used to fit these parameters (their "
+                  "notes say so); only the `predicted` ones test the model: "
+                  + ", ".join(f"`{n}`" for n in calibrated) + ".", ""]
+    notes = [(r["case"], n) for r in rows for n in r.get("notes", [])]
+    if errors or notes:
+        lines += ["## Errors and notes", ""]
+        lines += [f"- {case}: error: {msg}" for case, msg in errors]
+        lines += [f"- {case}: {note}" for case, note in notes]
+        lines.append("")
+    plots = [r for r in rows if r.get("plot")]
+    if plots:
+        lines += ["## Plots", ""]
+        lines += [f"![{r['case']}]({os.path.relpath(r['plot'], out_dir)})" for r in plots]
+        lines.append("")
+    lines += ["## Wall time", "",
+              f"{report['wall_s']:.1f} s in all, {len(rows)} cases on {report['jobs']} "
+              f"process(es); per case: "
+              + ", ".join(f"{r['case']} {r['wall_s']:.1f} s" for r in rows) + ".", "",
+              "Produced by:", "", f"    {report['command'] or '(python API)'}", ""]
+    return "\n".join(lines)

@@ -273,7 +273,8 @@ def _jsonable(value: Any) -> Any:
 
 
 def _num(value: float) -> str:
-    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer() \
+            and abs(value) < 1e15:
         return str(int(value))
     return f"{value:g}" if isinstance(value, float) else str(value)
 

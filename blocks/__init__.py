@@ -11,6 +11,7 @@ from rastflow.blocks import (  # noqa: F401 - registers
     gearbox,
     heave,
     linear,
+    load_cell,
     mechanical,
     motor,
     orifice,

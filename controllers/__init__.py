@@ -4,4 +4,11 @@ Controllers are ordinary blocks; they live here so a diagram can swap one for an
 Importing this package registers them.
 """
 
-from rastflow.controllers import feedforward, filters, pi, swash, tension  # noqa: F401 - registers
+from rastflow.controllers import (  # noqa: F401 - registers
+    feedforward,
+    filters,
+    kalman,
+    pi,
+    swash,
+    tension,
+)

@@ -14,12 +14,20 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import predict, update
 
 from rastflow.block import Block, Params, Port, State, param
 from rastflow.registry import register
 
+
 #: measurement matrix of the two-state model: the load cell reads F.
+def _filterpy():
+    """filterpy's functional predict/update, imported on first use (it pulls in
+    scipy.integrate, which `rastflow --help` and the catalogue must not pay for)."""
+    from filterpy.kalman import predict, update
+
+    return predict, update
+
+
 _H_TENSION = np.array([[1.0, 0.0]])
 _H_TENSION.setflags(write=False)
 
@@ -40,6 +48,7 @@ def _filter_rate(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std)
     transition, q = _constant_rate(period, q_jerk)
     x = np.array([F, F_rate])
     P = np.array([[P_FF, P_FR], [P_FR, P_RR]])
+    predict, update = _filterpy()
     x, P = predict(x, P, transition, q)
     x, P = update(x, P, F_meas, noise_std * noise_std, _H_TENSION)
     return x, 0.5 * (P + P.T)
@@ -56,6 +65,7 @@ def _filter_rate_v_e(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas,
     q = np.zeros((3, 3))
     q[:2, :2] = rate_q
     q[2, 2] = q_v * period
+    predict, update = _filterpy()
     x = np.array([F, F_rate, v_e])
     P = np.array([[P_FF, P_FR, P_Fv], [P_FR, P_RR, P_Rv], [P_Fv, P_Rv, P_vv]])
     x, P = predict(x, P, transition, q)

@@ -8,6 +8,7 @@ from rastflow.controllers import (  # noqa: F401 - registers
     feedforward,
     filters,
     kalman,
+    legacy_regulator,
     pi,
     swash,
     tension,

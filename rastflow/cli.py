@@ -700,7 +700,7 @@ def report(part, output, diagram, overrides, jobs, quiet, as_json):
             bar.close()
     for row in result["table1"] + ([result["bounce"]] if result["bounce"] else []):
         if "error" in row:
-            click.echo(f"{row['scenario']}: {row['error']['kind']} error: "
+            click.echo(f"{row['error']['where']}: {row['error']['kind']} error: "
                        f"{row['error']['message']}", err=True)
     if as_json:
         click.echo(json.dumps(result, indent=2))

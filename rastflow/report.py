@@ -11,21 +11,22 @@ The report knows no physics. It reads, per case:
 * the scenario's ``metric:`` section, ``{kind: deviation, limit_lbf, paper_lbf,
   nominal_lbf, peak_speed_ftps}`` or ``{kind: bounce_peak, limit_lbf, paper_lbf}``;
 * the diagram parameters ``tension_set``, ``heave_rate`` (deviation), ``stop_time``
-  (bounce), and where declared ``v_peak``, ``profile``, ``ramp_time`` (default 0 s),
+  (bounce, unless the metric says ``after:``), and where declared ``v_peak``, ``profile``,
+  ``ramp_time`` (default 0 s),
   ``p_set`` (the pressure set point) and ``p0`` (the return pressure);
 * the signal aliases ``tension``, ``cable_speed``, ``supply_pressure``, ``q_pump``,
   ``q_motor`` and, where exported, ``pump_power`` and ``motor_power`` (a missing one is
   estimated as ``(p_s - p0) q``, and the report says so).
 
 The metrics themselves are :mod:`rastflow.metrics`. A case is labelled ``calibrated`` when
-a parameter note containing "calibrated" names its table or figure (``Table 1``,
+a parameter note saying "calibrated", "fitted" or "to match" names its table or figure
+(``Table 1``,
 ``Figure 8`` for the 850 lbf case, ``Figure 9`` or ``bounce``, or the case's file name),
 else ``predicted``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import glob
 import json
 import os
@@ -43,8 +44,14 @@ from rastflow.errors import DiagramError, Location, RastflowError
 
 PARTS = ("paper", "table1", "bounce")
 REQUIRED_ALIASES = ("tension", "cable_speed", "supply_pressure", "q_pump", "q_motor")
-METRIC_KEYS = {"deviation": ("limit_lbf", "paper_lbf", "nominal_lbf", "peak_speed_ftps"),
-               "bounce_peak": ("limit_lbf", "paper_lbf")}
+METRIC_KEYS = {"deviation": ("limit_lbf", "paper_lbf"), "bounce_peak": ("limit_lbf", "paper_lbf")}
+"""Required numbers of a scenario's ``metric:``; ``nominal_lbf`` and ``peak_speed_ftps``
+are optional (default: the diagram parameters ``tension_set`` and ``v_peak``), as are
+``signal`` (the tension alias, default ``tension``) and, for the bounce, ``after`` (when the
+stop begins, default the parameter ``stop_time``)."""
+CALIBRATION_WORDS = ("calibrated", "fitted", "to match")
+"""A parameter note with one of these that names a case's table or figure makes the case
+``calibrated``."""
 PART_KIND = {"table1": "deviation", "bounce": "bounce_peak"}
 
 
@@ -108,6 +115,7 @@ class _Plan:
     kind: str
     metric: dict[str, Any]
     tension_set: float
+    signal: str
     frequency: float | None
     ramp_time: float
     stop_time: float | None
@@ -128,7 +136,10 @@ def _param(model, name: str, unit: str, case: Case, required: bool = True) -> fl
                            f"the report reads (see the RA diagram contract in "
                            f"rastflow/report.py)", Location(case.diagram))
     value = values[name]
-    return to_si(value.raw, unit, what=f"diagram parameter `{name}`")
+    try:
+        return to_si(value.raw, unit, what=f"diagram parameter `{name}`")
+    except DiagramError as exc:  # UnitError: point at where the value was written
+        raise DiagramError(exc.message, value.loc) from None
 
 
 def _plan(model, case: Case) -> _Plan:
@@ -149,16 +160,17 @@ def _plan(model, case: Case) -> _Plan:
     if profile is not None and str(profile) != want:
         raise DiagramError(f"scenario `{case.name}` runs `profile: {profile}`, but its "
                            f"metric `{kind}` needs `profile: {want}`", where)
+    p0 = _param(model, "p0", "Pa", case, required=False)
     plan = _Plan(
         kind=kind, metric=metric, tension_set=_param(model, "tension_set", "N", case),
+        signal=str(metric.get("signal", "tension")),
         frequency=_param(model, "heave_rate", "Hz", case) if kind == "deviation" else None,
         ramp_time=_param(model, "ramp_time", "s", case, required=False) or 0.0,
-        stop_time=_param(model, "stop_time", "s", case) if kind == "bounce_peak" else None,
+        stop_time=_stop_time(model, metric, case) if kind == "bounce_peak" else None,
         v_peak=_param(model, "v_peak", "m/s", case, required=False),
-        p_set=_param(model, "p_set", "Pa", case, required=False))
-    p0 = _param(model, "p0", "Pa", case, required=False)
-    plan = dataclasses.replace(plan, p0=p0 or 0.0, p0_declared=p0 is not None)
-    missing = [a for a in REQUIRED_ALIASES if a not in model.aliases]
+        p_set=_param(model, "p_set", "Pa", case, required=False),
+        p0=p0 or 0.0, p0_declared=p0 is not None)
+    missing = [a for a in (plan.signal,) + REQUIRED_ALIASES[1:] if a not in model.aliases]
     if missing:
         raise DiagramError(f"diagram `{model.name}` exports no signal alias "
                            f"{', '.join(f'`{a}`' for a in missing)}; the report needs "
@@ -186,6 +198,17 @@ def _plan(model, case: Case) -> _Plan:
     return plan
 
 
+def _stop_time(model, metric: dict[str, Any], case: Case) -> float:
+    if "after" not in metric:
+        return _param(model, "stop_time", "s", case)
+    from rastflow.units import to_si
+
+    try:
+        return to_si(metric["after"], "s", what=f"scenario `{case.name}` metric `after`")
+    except DiagramError as exc:
+        raise DiagramError(exc.message, Location(case.scenario)) from None
+
+
 def _signal(result, model, name: str) -> np.ndarray:
     target = model.aliases.get(name, name)
     if target not in result:
@@ -211,7 +234,8 @@ def _calibration(model, case: Case, nominal: float | None) -> list[str]:
     hits = []
     for name, note in notes:
         text = (note or "").lower()
-        if "calibrated" in text and any(k in text for k in keys) and name not in hits:
+        if (any(w in text for w in CALIBRATION_WORDS) and any(k in text for k in keys)
+                and name not in hits):
             hits.append(name)
     return hits
 
@@ -236,7 +260,7 @@ def _compare(value: float, metric: dict[str, Any]) -> dict[str, Any]:
 
 def _measure(result, model, plan: _Plan, case: Case) -> dict[str, Any]:
     t = result.t
-    tension = _signal(result, model, "tension")
+    tension = _signal(result, model, plan.signal)
     speed = _signal(result, model, "cable_speed")
     p_s = _signal(result, model, "supply_pressure")
     q_pump = _signal(result, model, "q_pump")
@@ -259,13 +283,15 @@ def _measure(result, model, plan: _Plan, case: Case) -> dict[str, Any]:
                                                             " (no parameter `p0`)"))
         row["energy_kj_per_cycle"] = mx.cycle_energy(
             t, powers["pump_power"], powers["motor_power"], dev.window).in_report_units()
-        if abs(row["tension_set_lbf"] - float(metric["nominal_lbf"])) > 0.5:
+        nominal = _number(metric.get("nominal_lbf"), None)
+        speed_ftps = _number(metric.get("peak_speed_ftps"), None)
+        if nominal is not None and abs(row["tension_set_lbf"] - nominal) > 0.5:
             notes.append(f"tension_set is {row['tension_set_lbf']:.1f} lbf, the scenario's "
-                         f"nominal_lbf {metric['nominal_lbf']}")
-        if plan.v_peak is not None and abs(plan.v_peak / mx.FT - float(
-                metric["peak_speed_ftps"])) > 0.05:
+                         f"nominal_lbf {nominal:g}")
+        if speed_ftps is not None and plan.v_peak is not None and abs(
+                plan.v_peak / mx.FT - speed_ftps) > 0.05:
             notes.append(f"v_peak is {plan.v_peak / mx.FT:.2f} ft/s, the scenario's "
-                         f"peak_speed_ftps {metric['peak_speed_ftps']}")
+                         f"peak_speed_ftps {speed_ftps:g}")
     else:
         peak = mx.bounce_peak(t, tension, plan.stop_time)
         row.update(peak.in_report_units())
@@ -279,12 +305,16 @@ def _measure(result, model, plan: _Plan, case: Case) -> dict[str, Any]:
     row["measured_cable_speed_peak_ftps"] = mx.peak_abs(speed, mask) / mx.FT
     meta = result.metadata
     row.update({"solver": meta.get("sim.solver"), "dt": _float(meta.get("sim.dt")),
+                "rtol": _float(meta.get("sim.rtol")),
+                "max_step": _float(meta.get("sim.max_step")),
                 "log_rate_hz": _float(meta.get("sim.log_rate")),
                 "backend": meta.get("backend"), "backend_requested": meta.get("sim.backend"),
                 "controller": _controller(model),
                 "sim_wall_s": result.status.wall_s if result.status else None,
                 "t_end_s": float(t[-1]) if t.size else 0.0, "notes": notes})
-    row["_plot"] = (t, tension, speed, q_pump, q_motor, p_s, mask)
+    # the bounce figure starts after the ramp-in, as the stop is what it shows
+    shown = t >= (min(plan.ramp_time, plan.stop_time) if plan.kind == "bounce_peak" else 0.0)
+    row["_plot"] = tuple(a[shown] for a in (t, tension, speed, q_pump, q_motor, p_s))
     return row
 
 
@@ -311,7 +341,11 @@ def run_case(case: Case, progress: Callable[[float], None] | None = None) -> dic
         metric = dict(model.spec.metric)
         row.update({k: metric.get(k) for k in METRIC_KEYS[PART_KIND[case.part]]})
         plan = _plan(model, case)
-        calibrated = _calibration(model, case, metric.get("nominal_lbf"))
+        if plan.kind == "deviation":
+            row["nominal_lbf"] = _number(metric.get("nominal_lbf"), plan.tension_set / mx.LBF)
+            speed = plan.v_peak / mx.FT if plan.v_peak is not None else None
+            row["peak_speed_ftps"] = _number(metric.get("peak_speed_ftps"), speed)
+        calibrated = _calibration(model, case, row.get("nominal_lbf"))
         row.update({"label": "calibrated" if calibrated else "predicted",
                     "calibrated_by": calibrated, "pressure_set_bar":
                     plan.p_set / mx.BAR if plan.p_set is not None else None})
@@ -321,14 +355,15 @@ def run_case(case: Case, progress: Callable[[float], None] | None = None) -> dic
         plot_case(case.png, row.pop("_plot"), case, row)
         row["plot"] = case.png
     except DiagramError as exc:
-        row["error"] = {"kind": "diagram", "message": _message(exc)}
+        row["error"] = _error("diagram", exc, case)
     except mx.MetricError as exc:
-        row["error"] = {"kind": "metric", "message": exc.message}
+        row["error"] = _error("metric", exc, case)
     except RastflowError as exc:
-        row["error"] = {"kind": "simulation", "message": _message(exc),
-                        "partial_mcap": case.mcap if os.path.exists(case.mcap) else None}
+        row["error"] = _error("simulation", exc, case)
+        row["error"]["partial_mcap"] = case.mcap if os.path.exists(case.mcap) else None
     except Exception as exc:  # report it with the case rather than lose the other cases
-        row["error"] = {"kind": "internal", "message": f"{type(exc).__name__}: {exc}",
+        row["error"] = {"kind": "internal", "where": case.scenario,
+                        "message": f"{type(exc).__name__}: {exc}",
                         "traceback": traceback.format_exc()}
     row.pop("_plot", None)
     row.setdefault("pass", None)
@@ -336,8 +371,16 @@ def run_case(case: Case, progress: Callable[[float], None] | None = None) -> dic
     return row
 
 
-def _message(exc: RastflowError) -> str:
-    return f"{exc.loc}: {exc.message}" if exc.loc is not None else exc.message
+def _error(kind: str, exc: RastflowError, case: Case) -> dict[str, Any]:
+    """``{kind, where, message}``: ``where`` is the error's file position, else the scenario."""
+    return {"kind": kind, "where": str(exc.loc) if exc.loc is not None else case.scenario,
+            "message": exc.message}
+
+
+def _number(given: Any, default: float | None) -> float | None:
+    if isinstance(given, int | float) and not isinstance(given, bool):
+        return given
+    return round(default, 3) if default is not None else None
 
 
 # -- plots -------------------------------------------------------------------------------
@@ -348,7 +391,7 @@ def plot_case(out: str, series: tuple, case: Case, row: dict[str, Any]) -> str:
 
     from rastflow.plotting import BAND_COLOUR, PNG_DPI
 
-    t, tension, speed, q_pump, q_motor, p_s, mask = series
+    t, tension, speed, q_pump, q_motor, p_s = series
     fig = Figure(figsize=(9.0, 9.0), layout="constrained")
     axes = fig.subplots(4, 1, sharex=True)
     limit, paper = float(row["limit_lbf"]), float(row["paper_lbf"])
@@ -364,7 +407,8 @@ def plot_case(out: str, series: tuple, case: Case, row: dict[str, Any]) -> str:
         lo, hi = row["window_s"]
         for a in axes:
             a.axvspan(lo, hi, color="0.85", alpha=0.5, linewidth=0)
-        title = (f"{case.name}: {row['nominal_lbf']:g} lbf, {row['peak_speed_ftps']:g} ft/s "
+        title = (f"{case.name}: {_fmt(row['nominal_lbf'], 'g')} lbf, "
+                 f"{_fmt(row['peak_speed_ftps'], '.3g')} ft/s "
                  f"\u2014 deviation \u00b1{row['deviation_lbf']:.1f} lbf (limit "
                  f"\u00b1{limit:g}, paper \u00b1{paper:g}; grey: measured cycles)")
     else:
@@ -471,7 +515,8 @@ def _status(rows: list[dict[str, Any]]) -> str:
 
 
 def _run_settings(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    keys = ("solver", "dt", "log_rate_hz", "backend", "backend_requested", "controller")
+    keys = ("solver", "dt", "rtol", "max_step", "log_rate_hz", "backend",
+            "backend_requested", "controller")
     out: dict[str, Any] = {}
     for key in keys:
         seen = []
@@ -493,7 +538,11 @@ def _vs_paper(row: dict[str, Any]) -> str:
         return "-"
     within = ("within 10%" if row["within_10pct"] else "within 25%" if row["within_25pct"]
               else "no")
-    return f"{row['vs_paper'] * 100:+.0f}% ({within})"
+    return f"{round(row['vs_paper'] * 100):+d}% ({within})"
+
+
+def _where(error: dict[str, Any]) -> str:
+    return f"{error['where']}: {error['message']}"
 
 
 def _verdict(row: dict[str, Any]) -> str:
@@ -502,13 +551,22 @@ def _verdict(row: dict[str, Any]) -> str:
     return "pass" if row["pass"] else "**FAIL**"
 
 
+def _solver_text(run: dict[str, Any]) -> str:
+    from rastflow.engine import FIXED_STEP
+
+    if run["solver"] in FIXED_STEP:
+        return f"{run['solver']} (fixed step {run['dt']} s)"
+    step = f", max step {run['max_step']} s" if run["max_step"] is not None else ""
+    return f"{run['solver']} (variable step, rtol {run['rtol']}{step})"
+
+
 def markdown(report: dict[str, Any], out_dir: str = ".") -> str:
     """``report.md``: one table per part, pressure, energy, wall time, the command."""
     lines = ["# rastflow paper report", ""]
     run = report["run"]
     lines += [f"- diagram: `{report['diagram']}`"
               + (f" with `{' '.join(report['overrides'])}`" if report["overrides"] else ""),
-              f"- solver: {run['solver']}, dt {run['dt']} s, logged at {run['log_rate_hz']} Hz; "
+              f"- solver: {_solver_text(run)}, logged at {run['log_rate_hz']} Hz; "
               f"backend {run['backend']} (requested {run['backend_requested']}); "
               f"controller {run['controller']}",
               f"- result: **{report['status']}**", ""]
@@ -529,7 +587,7 @@ def markdown(report: dict[str, Any], out_dir: str = ".") -> str:
                          f"{_fmt(r.get('deviation_from_mean_lbf'))} | "
                          f"{_fmt(r.get('deviation_no_reversal_lbf'))} | "
                          f"{r.get('label', '-')} | {_verdict(r)} |")
-            errors += [(r["case"], r["error"]["message"])] if "error" in r else []
+            errors += [(r["case"], _where(r["error"]))] if "error" in r else []
         lines.append("")
     b = report["bounce"]
     if b is not None:
@@ -540,7 +598,7 @@ def markdown(report: dict[str, Any], out_dir: str = ".") -> str:
                   f"{_fmt(b.get('paper_lbf'), 'g')} | {_fmt(b.get('peak_lbf'), '.0f')} | "
                   f"{_fmt(b.get('t_peak_s'), '.3f')} | {_vs_paper(b)} | "
                   f"{b.get('label', '-')} | {_verdict(b)} |", ""]
-        errors += [(b["case"], b["error"]["message"])] if "error" in b else []
+        errors += [(b["case"], _where(b["error"]))] if "error" in b else []
     rows = report["table1"] + ([b] if b is not None else [])
     pr = report["pressure_bar"]
     lines += ["## Supply pressure", "",
@@ -577,7 +635,7 @@ def markdown(report: dict[str, Any], out_dir: str = ".") -> str:
     notes = [(r["case"], n) for r in rows for n in r.get("notes", [])]
     if errors or notes:
         lines += ["## Errors and notes", ""]
-        lines += [f"- {case}: error: {msg}" for case, msg in errors]
+        lines += [f"- {case}: {msg}" for case, msg in errors]
         lines += [f"- {case}: {note}" for case, note in notes]
         lines.append("")
     plots = [r for r in rows if r.get("plot")]

@@ -75,22 +75,30 @@ def main() -> None:
     print("== logging share of wall time: winch-servo model, RK4 ==")
     model = rastflow.load(os.path.join(ROOT, "diagrams", "benchmarks", "winch_servo.yaml"))
     t_end = 2.0 if args.quick else 5.0
-    rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for label, rate, out in (("memory only, 1 signal @100 Hz", 100.0, None),
-                                 ("MCAP, all signals @1 kHz", 1000.0, "run.mcap")):
-            signals = ["cable.y"] if out is None else None
-            t0 = time.perf_counter()
-            r = rastflow.simulate(model, t_end=t_end, log_rate=rate, log_signals=signals,
-                                  out=os.path.join(tmp, out) if out else None)
-            wall = time.perf_counter() - t0
-            n_msgs = len(r.t) * len(r.channels)
-            rows.append((label, wall, n_msgs, r.values.size))
-    base = rows[0][1]
-    print(f"{'configuration':<34} {'wall s':>8} {'messages':>9} {'samples':>9} {'share':>7}")
-    for label, wall, msgs, samples in rows:
-        share = max(0.0, (wall - base) / wall)
-        print(f"{label:<34} {wall:>8.3f} {msgs:>9} {samples:>9} {share:>7.1%}")
+    from rastflow.jit import numba_available
+    from rastflow.recording.mcap_recorder import McapRecorder
+
+    print(f"(MCAP writer: {McapRecorder('x.mcap').writer}; best of 3 after a warm-up run)")
+    print(f"{'backend':<8} {'configuration':<34} {'wall s':>8} {'messages':>9} {'share':>7}")
+    for backend in ("python", "numba") if numba_available() else ("python",):
+        rows = []
+        with tempfile.TemporaryDirectory() as tmp:
+            rastflow.simulate(model, t_end=0.01, backend=backend)  # compile / load code
+            for label, rate, out in (("memory only, 1 signal @100 Hz", 100.0, None),
+                                     ("MCAP, all signals @1 kHz", 1000.0, "run.mcap")):
+                signals = ["cable.y"] if out is None else None
+                best = float("inf")
+                for _ in range(3):
+                    t0 = time.perf_counter()
+                    r = rastflow.simulate(model, t_end=t_end, log_rate=rate, backend=backend,
+                                          log_signals=signals,
+                                          out=os.path.join(tmp, out) if out else None)
+                    best = min(best, time.perf_counter() - t0)
+                rows.append((label, best, len(r.t) * len(r.channels)))
+        base = rows[0][1]
+        for label, wall, msgs in rows:
+            share = max(0.0, (wall - base) / wall)
+            print(f"{backend:<8} {label:<34} {wall:>8.3f} {msgs:>9} {share:>7.1%}")
     print("share = (wall - wall without logging) / wall; target: under 30% at the default rate")
 
 

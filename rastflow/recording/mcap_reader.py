@@ -89,6 +89,13 @@ def read_mcap(path: str | os.PathLike[str]) -> Result:
         specs.append(spec)
         blocks.append(np.frombuffer(raw, dtype="<f8").reshape(len(ticks), len(spec.fields)))
 
+    listed = metadata.get("rastflow.channels", {}).get("channels")
+    if listed and t_ns is None:
+        # no signal message at all (a run that stopped before its first tick): the channels
+        # come from the recorder's list
+        specs = [ChannelSpec(topic, tuple(fields), tuple(units), block_type)
+                 for topic, fields, units, block_type in json.loads(listed)]
+        blocks = [np.zeros((0, len(s.fields))) for s in specs]
     if t_ns is None:
         t_ns = np.zeros(0, np.int64)
     values = (np.concatenate(blocks, axis=1).astype(np.float64, copy=False) if blocks

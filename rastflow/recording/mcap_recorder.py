@@ -61,6 +61,70 @@ DEFAULT_CHUNK_SIZE = 1 << 20
 """Uncompressed chunk size in bytes (the ``mcap`` default; see the benchmark)."""
 
 
+CHANNELS_METADATA_NAME = "rastflow.channels"
+
+
+class _FoxgloveWriter:
+    """The subset of ``mcap.writer.Writer`` the recorder uses, on foxglove-sdk's Rust MCAP
+    writer (3-6x the messages per second of the pure-Python writer; see
+    benchmarks/bench_logging.py). A per-writer ``foxglove.Context`` keeps runs in one
+    process apart; channels are closed with the writer."""
+
+    def __init__(self, path: str, compression: str, chunk_size: int):
+        import foxglove
+        from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
+        self._fg = foxglove
+        comp = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4, "none": None}
+        self._context = foxglove.Context()
+        self._writer = foxglove.open_mcap(
+            path, allow_overwrite=True, context=self._context,
+            writer_options=MCAPWriteOptions(compression=comp[compression],
+                                            chunk_size=chunk_size))
+        self._schemas: list = []
+        self._channels: list = []
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._writer.write_metadata(name, {str(k): str(v) for k, v in data.items()})
+
+    def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str,
+                       data: bytes) -> None:
+        self._writer.attach(log_time=log_time, create_time=create_time, name=name,
+                            media_type=media_type, data=data)
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        self._schemas.append(self._fg.Schema(name=name, encoding=encoding, data=data))
+        return len(self._schemas) - 1
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: dict[str, str] | None = None) -> int:
+        self._channels.append(self._fg.Channel(
+            topic, schema=self._schemas[schema_id], message_encoding=message_encoding,
+            context=self._context, metadata=dict(metadata or {})))
+        return len(self._channels) - 1
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes,
+                    publish_time: int) -> None:
+        self._channels[channel_id].log(data, log_time=log_time)
+
+    def loggers(self) -> list:
+        return [ch.log for ch in self._channels]
+
+    def finish(self) -> None:
+        self._writer.close()
+        for ch in self._channels:
+            ch.close()
+
+
+def _foxglove_available() -> bool:
+    try:
+        import foxglove  # noqa: F401
+        from foxglove.mcap import MCAPWriteOptions  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 class McapRecorder:
     """Records a run into the MCAP file ``path`` (written as ``path + ".partial"`` until
     :meth:`close`).
@@ -73,6 +137,9 @@ class McapRecorder:
         Chunk compression: ``"zstd"`` (default), ``"lz4"`` or ``"none"``.
     chunk_size
         Uncompressed chunk size in bytes.
+    writer
+        ``"auto"`` (default: foxglove-sdk's Rust writer where installed, else ``mcap``),
+        ``"mcap"`` or ``"foxglove"``. Both write the same records; ``read_mcap`` reads both.
 
     All per-run encoding work (schemas, column byte ranges of each channel) is done in
     :meth:`open`; :meth:`write_signals` then only slices the block's bytes, one slice per
@@ -80,7 +147,12 @@ class McapRecorder:
     """
 
     def __init__(self, path: str | os.PathLike[str], *, compression: str = DEFAULT_COMPRESSION,
-                 chunk_size: int = DEFAULT_CHUNK_SIZE) -> None:
+                 chunk_size: int = DEFAULT_CHUNK_SIZE, writer: str = "auto") -> None:
+        if writer not in ("auto", "mcap", "foxglove"):
+            raise ValueError(f"unknown MCAP writer `{writer}` (auto, mcap or foxglove)")
+        if writer == "auto":
+            writer = "foxglove" if _foxglove_available() else "mcap"
+        self.writer = writer
         if compression not in COMPRESSIONS:
             near = difflib.get_close_matches(compression, COMPRESSIONS, n=1)
             hint = f"; did you mean `{near[0]}`?" if near else ""
@@ -112,18 +184,27 @@ class McapRecorder:
                                "use one recorder per run")
         _check_info(info)
         self.info = info
-        stream = open(self.partial_path, "wb")  # closed in close()
-        try:
-            writer = Writer(stream, chunk_size=self.chunk_size,
-                            compression=COMPRESSIONS[self.compression])
-            writer.start(profile="", library=f"rastflow; {LIBRARY_IDENTIFIER}")
-        except BaseException:
-            stream.close()
-            os.remove(self.partial_path)
-            raise
+        if self.writer == "foxglove":
+            stream = None
+            writer = _FoxgloveWriter(self.partial_path, self.compression, self.chunk_size)
+        else:
+            stream = open(self.partial_path, "wb")  # closed in close()
+            try:
+                writer = Writer(stream, chunk_size=self.chunk_size,
+                                compression=COMPRESSIONS[self.compression])
+                writer.start(profile="", library=f"rastflow; {LIBRARY_IDENTIFIER}")
+            except BaseException:
+                stream.close()
+                os.remove(self.partial_path)
+                raise
         self._file, self._writer = stream, writer  # from here on, close() finishes the file
 
         writer.add_metadata(RUN_METADATA_NAME, dict(info.metadata))
+        # the channel list as data too: a writer may leave out channels that got no message
+        # (foxglove-sdk registers channels on first use), and a run that failed before its
+        # first tick must still read back with its channels
+        writer.add_metadata(CHANNELS_METADATA_NAME, {"channels": json.dumps(
+            [[c.topic, list(c.fields), list(c.units), c.block_type] for c in info.channels])})
         for att in info.attachments:
             writer.add_attachment(create_time=0, log_time=0, name=att.name,
                                   media_type=att.media_type, data=bytes(att.data))
@@ -170,11 +251,18 @@ class McapRecorder:
             raise ValueError("MCAP log times are unsigned; simulated time must be >= 0, "
                              f"got t_ns = {int(ticks.min())}")
         raw = rows.tobytes()
-        add = writer.add_message
         plan = self._plan
         row_bytes = self._row_bytes
         start = 0
         with _HoldSigint():
+            if isinstance(writer, _FoxgloveWriter):
+                logs = writer.loggers()
+                for t in ticks.tolist():
+                    for cid, first, end in plan:
+                        logs[cid](raw[start + first:start + end], log_time=t)
+                    start += row_bytes
+                return
+            add = writer.add_message
             for t in ticks.tolist():
                 for cid, first, end in plan:
                     add(cid, t, raw[start + first:start + end], t)
@@ -216,10 +304,12 @@ class McapRecorder:
             try:
                 writer.add_metadata(STATUS_METADATA_NAME, status.as_metadata())
                 writer.finish()
-                stream.flush()
-                os.fsync(stream.fileno())
+                if stream is not None:
+                    stream.flush()
+                    os.fsync(stream.fileno())
             finally:
-                stream.close()
+                if stream is not None:
+                    stream.close()
             os.replace(self.partial_path, self.path)
 
     # -- helpers -----------------------------------------------------------------------------

@@ -47,7 +47,10 @@ def test_mcap_reader_sees_one_ros1_channel_per_block(tmp_path, info, blocks):
         reader = make_reader(f, validate_crcs=True)
         summary = reader.get_summary()
         by_topic = {c.topic: c for c in summary.channels.values()}
-        assert set(by_topic) == {"/cable", "/primary/pump", "/drum", "/_solver", "/_log"}
+        # every signal channel; aux channels that got no message may be left out by the
+        # foxglove-sdk writer (it registers channels on first use)
+        assert {"/cable", "/primary/pump", "/drum"} <= set(by_topic)
+        assert set(by_topic) <= {"/cable", "/primary/pump", "/drum", "/_solver", "/_log"}
         cable = by_topic["/cable"]
         assert cable.message_encoding == "ros1"
         schema = summary.schemas[cable.schema_id]
@@ -153,3 +156,24 @@ def test_a_foreign_file_with_unequal_ticks_is_refused(tmp_path):
         writer.finish()
     with pytest.raises(ValueError, match="`/b` is logged at other ticks than `/a`"):
         read_mcap(path)
+
+
+
+@pytest.mark.parametrize("writer", ["mcap", "foxglove"])
+def test_both_writers_give_the_same_result(tmp_path, info, blocks, writer):
+    if writer == "foxglove":
+        pytest.importorskip("foxglove")
+    path = tmp_path / f"{writer}.mcap"
+    rec = McapRecorder(path, writer=writer)
+    rec.open(info)
+    for t_ns, values in blocks:
+        rec.write_signals(t_ns, values)
+    rec.write_aux("/_solver", 0, {"steps": 1})
+    rec.close(RunStatus("completed", t_stop=1.0))
+    result = read_mcap(path)
+    t_ns, values = stacked(blocks)
+    # bit for bit, NaN and signed zeros included
+    assert np.array_equal(result.t_ns, t_ns) and result.values.tobytes() == values.tobytes()
+    assert [c.topic for c in result.channels] == [c.topic for c in info.channels]
+    assert result.status.state == "completed"
+    assert set(read_attachments(path)) == {a.name for a in info.attachments}

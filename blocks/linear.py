@@ -67,6 +67,16 @@ class Sum(Block):
     def derived(self):
         return {"gains": np.array([1.0 if s == "+" else -1.0 for s in self.params.signs])}
 
+    def inline_source(self, kernel: str, refs: list[str]) -> str | None:
+        """The output kernel unrolled for generated Python code: ``0.0 + a - b``, which is
+        bit for bit ``output`` (adding ``-1.0 * u`` is subtracting ``u``; the leading
+        ``0.0 +`` keeps the kernel's treatment of -0.0)."""
+        if kernel != "output":
+            return None
+        terms = "".join(f" {'+' if s == '+' else '-'} {r}"
+                        for s, r in zip(self.params.signs, refs[1:], strict=True))
+        return f"(0.0{terms})"
+
     @staticmethod
     def output(gains, *u):
         total = 0.0

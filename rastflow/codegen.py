@@ -221,9 +221,17 @@ def structure_key(model: CompiledModel, dialect: str) -> str:
 
 
 def generate(model: CompiledModel, dialect: str = "python") -> GeneratedCode:
-    """Generate the flat ``rhs``/``outputs`` source of ``model`` in ``dialect``."""
+    """Generate the flat ``rhs``/``outputs`` source of ``model`` in ``dialect`` (memoized
+    on the model: a run, its backend check and ``rastflow check`` share one generation)."""
     if dialect not in ("python", "numba"):
         raise ValueError(f"unknown dialect {dialect!r}")
+    memo = model.__dict__.setdefault("_generated", {})
+    if dialect not in memo:
+        memo[dialect] = _generate(model, dialect)
+    return memo[dialect]
+
+
+def _generate(model: CompiledModel, dialect: str) -> GeneratedCode:
     layout = layout_of(model)
     key = structure_key(model, dialect)
     kernels: dict[Any, str] = {}
@@ -257,10 +265,13 @@ def generate(model: CompiledModel, dialect: str = "python") -> GeneratedCode:
             return f"p[{a}:{b}]" if isinstance(template[slot], np.ndarray) else f"p[{a}]"
         return f"d[{d_index[slot]}]"
 
-    def call(kernel) -> str:
+    def call(kernel, blk=None) -> str:
         refs = [ref(s) for s in kernel.arg_slots]
-        if dialect == "python" and not kernel.spec.varargs:
-            inlined = inline_expression(kernel.spec.fn, refs)
+        if dialect == "python":
+            hook = getattr(blk.block, "inline_source", None) if blk is not None else None
+            inlined = hook(kernel.spec.name, refs) if hook is not None else None
+            if inlined is None and not kernel.spec.varargs:
+                inlined = inline_expression(kernel.spec.fn, refs)
             if inlined is not None:
                 return inlined
         return f"{kname(kernel.spec.fn)}({', '.join(refs)})"
@@ -287,7 +298,7 @@ def generate(model: CompiledModel, dialect: str = "python") -> GeneratedCode:
             target = ", ".join(f"s{s}" for s in outs) + ("," if len(outs) == 1 else "")
             if len(outs) == 1:
                 target = f"s{outs[0]}"
-            lines.append(f"    {target} = {call(blk.output)}")
+            lines.append(f"    {target} = {call(blk.output, blk)}")
             computed.update(outs)
 
     need = _needed_slots(model)
@@ -388,11 +399,14 @@ def pack_held(env, layout: Layout) -> np.ndarray:
 def _array_rhs(model: CompiledModel) -> str:
     n = model.n_states
     xs = ", ".join(f"x[{i}]" for i in range(n))
-    lines = ["def rhs(t, x, p, d):",
-             f"    r = rhs_s(t, {xs}, p, d)" if n else "    r = rhs_s(t, p, d)",
-             f"    out = np.empty({n})"]
+    call = f"rhs_s(t, {xs}, p, d)" if n else "rhs_s(t, p, d)"
+    lines = ["def rhs(t, x, p, d):", f"    r = {call}", f"    out = np.empty({n})"]
     lines += [f"    out[{i}] = r[{i}]" for i in range(n)]
     lines.append("    return out")
+    # the same into a caller's buffer (the compiled Dormand-Prince loop: no allocation)
+    lines += ["", "", "def rhs_into(t, x, p, d, out):", f"    r = {call}"]
+    lines += [f"    out[{i}] = r[{i}]" for i in range(n)]
+    lines.append("    return None")
     return "\n".join(lines)
 
 

@@ -140,6 +140,12 @@ class CompiledModel:
     def n_states(self) -> int:
         return int(self.x0.shape[0])
 
+    def __getstate__(self) -> dict[str, Any]:
+        # generated code memoized on the instance is rebuilt on demand, not shipped
+        state = dict(self.__dict__)
+        state.pop("_generated", None)
+        return state
+
     def signal(self, name: str) -> SignalInfo:
         from rastflow.result import normalize_signal_name
 

@@ -200,10 +200,21 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
     steps = 0
     rejected = 0
     nfev = 0
+    # stage derivatives and work vectors allocated once per segment, filled in place
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    k5 = np.empty(n)
+    k6 = np.empty(n)
+    k7 = np.empty(n)
+    xs = np.empty(n)
+    x = x.copy()
+    x_new = np.empty(n)
     if have_f0:
-        k1 = f0
+        k1[:] = f0
     else:
-        k1 = rhs(t, x, p, d)
+        rhs_into(t, x, p, d, k1)
         nfev += 1
     while t < t_stop:
         if steps >= max_steps:
@@ -212,21 +223,34 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
         landing = t + hh * 1.01 >= t_stop
         if landing:
             hh = t_stop - t
-        k2 = rhs(t + c2 * hh, x + hh * (a21 * k1), p, d)
-        k3 = rhs(t + c3 * hh, x + hh * (a31 * k1 + a32 * k2), p, d)
-        k4 = rhs(t + c4 * hh, x + hh * (a41 * k1 + a42 * k2 + a43 * k3), p, d)
-        k5 = rhs(t + c5 * hh, x + hh * (a51 * k1 + a52 * k2 + a53 * k3 + a54 * k4), p, d)
-        k6 = rhs(t + hh, x + hh * (a61 * k1 + a62 * k2 + a63 * k3 + a64 * k4 + a65 * k5),
-                 p, d)
-        x_new = x + hh * (b1 * k1 + b3 * k3 + b4 * k4 + b5 * k5 + b6 * k6)
-        k7 = rhs(t + hh, x_new, p, d)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a21 * k1[i])
+        rhs_into(t + c2 * hh, xs, p, d, k2)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a31 * k1[i] + a32 * k2[i])
+        rhs_into(t + c3 * hh, xs, p, d, k3)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a41 * k1[i] + a42 * k2[i] + a43 * k3[i])
+        rhs_into(t + c4 * hh, xs, p, d, k4)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a51 * k1[i] + a52 * k2[i] + a53 * k3[i] + a54 * k4[i])
+        rhs_into(t + c5 * hh, xs, p, d, k5)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a61 * k1[i] + a62 * k2[i] + a63 * k3[i] + a64 * k4[i]
+                                 + a65 * k5[i])
+        rhs_into(t + hh, xs, p, d, k6)
+        for i in range(n):
+            x_new[i] = x[i] + hh * (b1 * k1[i] + b3 * k3[i] + b4 * k4[i] + b5 * k5[i]
+                                    + b6 * k6[i])
+        rhs_into(t + hh, x_new, p, d, k7)
         nfev += 6
-        err = hh * (e1 * k1 + e3 * k3 + e4 * k4 + e5 * k5 + e6 * k6 + e7 * k7)
         acc = 0.0
         finite = True
         for i in range(n):
+            err_i = hh * (e1 * k1[i] + e3 * k3[i] + e4 * k4[i] + e5 * k5[i] + e6 * k6[i]
+                          + e7 * k7[i])
             sc = atol[i] + rtol * max(abs(x[i]), abs(x_new[i]))
-            q = err[i] / sc
+            q = err_i / sc
             acc += q * q
             if not np.isfinite(x_new[i]):
                 finite = False
@@ -241,8 +265,8 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
             if landing:
                 h_next = max(h_next, h)
             t = t_stop if landing else t + hh
-            x = x_new
-            k1 = k7
+            x[:] = x_new
+            k1[:] = k7
             err_prev = max(err_norm, 1e-4)
             steps += 1
             h = h_next
@@ -260,7 +284,7 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
 
 
 _PRELUDE = "import numpy as np\nfrom numba import prange\n\n"
-_SERIAL = ("rhs_s", "rhs", "outputs", "rk4_steps", "euler_steps", "dopri5_segment",
+_SERIAL = ("rhs_s", "rhs", "rhs_into", "outputs", "rk4_steps", "euler_steps", "dopri5_segment",
            "fd_jacobian", "rosenbrock_segment")
 _PARALLEL = ("batch_run",)
 

@@ -91,7 +91,7 @@ def test_check_show_code_prints_the_source():
 
     res = CliRunner().invoke(main, ["check", MSD, "--show-code"])
     assert res.exit_code == 0, res.output
-    assert "def rhs(t, x, e):" in res.output and "Sum_output" in res.output
+    assert "def rhs(t, x, e):" in res.output and "(0.0 - s5 - s6)" in res.output
 
 
 def test_simple_kernels_are_inlined_with_their_exact_operations():

@@ -17,7 +17,9 @@ from rastflow.numerics import (
     FRICTION_SIGN,
     FRICTION_TANH,
     friction_crossings,
+    friction_derived,
     friction_event,
+    friction_initial,
     friction_karnopp,
     friction_new_mode,
     friction_tanh,
@@ -137,13 +139,10 @@ class FixedMotor(Block):
                                               "breakaway", fire_at_start=True))
 
     def derived(self):
-        values = {"friction_code": FRICTION_CODES[self.params.friction]}
-        if self.params.friction != "sign":
-            values["slip"] = 1.0  # no stick/slip mode without events: always "slipping"
-        return values
+        return friction_derived(self.params.friction)
 
     def initial(self):
-        return {"slip": 0.0} if self.params.friction == "sign" else {}
+        return friction_initial(self.params.friction)
 
     @staticmethod
     def output(phi, omega, p_A, p_B, D_m, eta_hm, k_lm, v_eps, friction_code):

@@ -7,11 +7,12 @@ from dataclasses import dataclass
 
 from rastflow.block import Block, Params, Port, State, ZeroCrossing, param
 from rastflow.numerics import (
-    FRICTION_CODES,
     FRICTION_KARNOPP,
     FRICTION_SIGN,
     friction_crossings,
+    friction_derived,
     friction_event,
+    friction_initial,
     friction_karnopp,
     friction_new_mode,
     friction_tanh,
@@ -102,13 +103,10 @@ class VariableMotor(Block):
                  fire_at_start=True))
 
     def derived(self):
-        values = {"friction_code": FRICTION_CODES[self.params.friction]}
-        if self.params.friction != "sign":
-            values["slip"] = 1.0  # no stick/slip mode without events: always "slipping"
-        return values
+        return friction_derived(self.params.friction)
 
     def initial(self):
-        return {"slip": 0.0} if self.params.friction == "sign" else {}
+        return friction_initial(self.params.friction)
 
     @staticmethod
     def output(phi, omega, alpha, p_s, V_phi, p0):

@@ -13,11 +13,11 @@ from dataclasses import dataclass
 
 from rastflow.block import Block, Params, Port, State, ZeroCrossing, param
 from rastflow.numerics import (
-    FRICTION_CODES,
     FRICTION_KARNOPP,
     FRICTION_SIGN,
     FRICTION_TANH,
     friction_crossings,
+    friction_derived,
     friction_event,
     friction_karnopp,
     friction_new_mode,
@@ -179,10 +179,7 @@ class PressureCompensatedPump(Block):
             self.zero_crossings = STOP_CROSSINGS
 
     def derived(self):
-        values = {"friction_code": FRICTION_CODES[self.params.friction]}
-        if self.params.friction != "sign":
-            values["slip"] = 1.0  # no stick/slip mode without events: always "slipping"
-        return values
+        return friction_derived(self.params.friction)
 
     def kernel(self, name):
         if self.params.friction == "sign" and name in ("crossings", "reset"):

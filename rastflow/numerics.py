@@ -103,3 +103,18 @@ def friction_new_mode(f_drive: float, f_s: float) -> float:
     if abs(f_drive) < f_s:
         return 0.0
     return sign(f_drive)
+
+
+def friction_derived(kind: str) -> dict[str, float]:
+    """The numeric kernel arguments of a block's friction choice: ``friction_code``, and a
+    constant ``slip = 1`` for the forms without a stick/slip mode (only ``sign`` has one,
+    switched by events)."""
+    values = {"friction_code": FRICTION_CODES[kind]}
+    if kind != "sign":
+        values["slip"] = 1.0  # no stick/slip mode without events: always "slipping"
+    return values
+
+
+def friction_initial(kind: str) -> dict[str, float]:
+    """Initial values of the friction mode: stuck (0) for ``sign``, nothing otherwise."""
+    return {"slip": 0.0} if kind == "sign" else {}

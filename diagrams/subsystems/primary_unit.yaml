@@ -6,6 +6,10 @@
 #   piston and spring sets the pump stroke x1 (eqs 2-4); the pump delivers eq 1's flow into
 #   the supply line with its accumulator (eq 8), which the secondary unit draws from.
 #
+# The regulator is a proportional-plus-integral pressure loop: the pilot flow integrates into
+# the control chamber, and the bias spring with the bleed and valve flow slopes adds the
+# proportional (damping) part: about 1.5 % droop from zero to full pump flow, load steps
+# settle within about a second (see k_c1, A_v, A0 in the params file).
 # Values come from ../params/ra_cable.yaml (the including diagram passes every one of them
 # down, so a top-level `--set NAME=...` reaches this unit too).
 version: 1
@@ -13,9 +17,9 @@ name: primary_unit
 description: Pressure-compensated pump, pilot valve, bleed orifice, supply line and accumulator.
 params: ../params/ra_cable.yaml
 parameters:
-  x1_0: {value: "0.3 mm", chosen: "settled stroke at rest (leakage and pilot flows only)"}
-  p_v0: {value: "41 bar", chosen: "settled control-chamber pressure at rest"}
-  y1_0: {value: "0 mm", chosen: "settled pilot spool position at rest"}
+  x1_0: {value: "0.59 mm", chosen: "settled stroke at zero load flow (leakage and pilot flows only), from a settling run"}
+  p_v0: {value: "107.1 bar", chosen: "settled control-chamber pressure at zero load flow, from a settling run"}
+  y1_0: {value: "0.38 mm", chosen: "settled pilot spool opening at zero load flow (passes the bleed flow), from a settling run"}
 
 blocks:
   - id: supply

@@ -18,9 +18,11 @@ description: Variable motor, swash cylinder, servo valve, gearbox, winch drum an
 params: ../params/ra_cable.yaml
 parameters:
   controller_period: {value: "0 s", chosen: "continuous controller (the paper's analog ACSL model); 0.5 ms for the 2 kHz discrete one"}
-  x2_0: {value: "3.5 mm", chosen: "swash stroke holding tension0 at rest"}
-  twist0: {value: "0 rad", chosen: "gear twist holding tension0 at rest"}
-  tension0: {value: "850 lbf", chosen: "tension at t = 0 (the measurement filter starts on it); the diagram passes its tension_set"}
+  # the state at t = 0: at rest, holding tension0 (the including diagram passes the first three)
+  tension0: {value: "850 lbf", chosen: "tension at t = 0 (the measurement filter starts on it)"}
+  gear_twist0: {value: "1.1343 mrad", chosen: "tension0 R_w / (i k_g): the gear twist that holds tension0"}
+  swash_x2_0: {value: "3.481 mm", chosen: "x2max tension0 R_w / (i V_phi (p_s - p0)): the swash stroke that holds tension0"}
+  swash_p0: {value: "104.5 bar", chosen: "(p_s + p0) / 2: the chamber pressures of a critically centred valve at null"}
 
 blocks:
   # ---- hydraulics and mechanics -----------------------------------------------------------
@@ -32,14 +34,14 @@ blocks:
     params: {x2max: $x2max, A: $A_cyl, m_c2: $m_c2, c_c2: $c_c2, mu2: $mu2,
              v_eps: $v_eps_piston, V_a: $V_ab, V_b: $V_ab, zeta2: $zeta2, c_fg: $c_fg, E: $E,
              p0: $p0}
-    initial: {x2: $x2_0, p_a: $p_set, p_b: $p_set}
+    initial: {x2: $swash_x2_0, p_a: $swash_p0, p_b: $swash_p0}
   - id: motor
     type: variable_motor
     params: {V_phi: $V_phi, I_m: $I_m, c_m: $c_m, M_m: $M_m, v_eps: $v_eps_motor, p0: $p0}
   - id: gear
     type: gearbox
     params: {i: $i_gear, k_g: $k_g, c_g: $c_g}
-    initial: {twist: $twist0}
+    initial: {twist: $gear_twist0}
   - id: drum
     type: winch_drum
     params: {I_w: $I_w, c_w: $c_w, R_w: $R_w, M_w0: $M_w0, mu_F: $mu_F, v_eps: $v_eps_drum}

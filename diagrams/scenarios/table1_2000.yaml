@@ -1,0 +1,17 @@
+# Paper Table 1, row 3: 2000 lbf nominal mean tension, 18 ft/s peak cable speed, sinusoid at
+# 9.5 cycles/min (MIL-R-85111A); limit +-300 lbf, the paper's ACSL model +-108 lbf.
+# A prediction: nothing in the parameter set was fitted to it.
+#
+# Metric: max |F - F_set| over the last two full heave cycles (t in [4T, 6T], T = 60/9.5 s =
+# 6.316 s) after a 3 s ramp-in and three settled cycles; t_end = 38 s covers 6T = 37.9 s.
+#   rastflow run diagrams/secondary_control.yaml --scenario diagrams/scenarios/table1_2000.yaml
+version: 1
+name: table1_2000
+description: Table 1 row 3, 2000 lbf at 18 ft/s peak (limit +-300 lbf, paper +-108 lbf).
+set:
+  tension_set: 2000 lbf
+  v_peak: 18 ft/s
+  profile: sine
+simulation:
+  t_end: 38 s
+metric: {kind: deviation, signal: tension, limit_lbf: 300, paper_lbf: 108}

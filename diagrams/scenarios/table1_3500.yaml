@@ -1,0 +1,17 @@
+# Paper Table 1, row 5: 3500 lbf nominal mean tension, 11.4 ft/s peak cable speed, sinusoid at
+# 9.5 cycles/min (MIL-R-85111A); limit +-400 lbf, the paper's ACSL model +-119 lbf.
+# A prediction: nothing in the parameter set was fitted to it.
+#
+# Metric: max |F - F_set| over the last two full heave cycles (t in [4T, 6T], T = 60/9.5 s =
+# 6.316 s) after a 3 s ramp-in and three settled cycles; t_end = 38 s covers 6T = 37.9 s.
+#   rastflow run diagrams/secondary_control.yaml --scenario diagrams/scenarios/table1_3500.yaml
+version: 1
+name: table1_3500
+description: Table 1 row 5, 3500 lbf at 11.4 ft/s peak (limit +-400 lbf, paper +-119 lbf).
+set:
+  tension_set: 3500 lbf
+  v_peak: 11.4 ft/s
+  profile: sine
+simulation:
+  t_end: 38 s
+metric: {kind: deviation, signal: tension, limit_lbf: 400, paper_lbf: 119}

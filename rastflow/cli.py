@@ -178,7 +178,16 @@ def _progress(silent: bool, t_end: float) -> _Bar | None:
     return _Bar(t_end)
 
 
+def _resolved_backend(options, model) -> str:
+    from rastflow.stepping import resolve_backend
+
+    return resolve_backend(model, options.backend)
+
+
 def _summary(model, options, status, output, wall) -> dict[str, Any]:
+    from rastflow.engine import FIXED_STEP
+    from rastflow.solvers import get_solver
+
     stats = status.stats
     return {
         "diagram": model.path,
@@ -187,7 +196,10 @@ def _summary(model, options, status, output, wall) -> dict[str, Any]:
         "status": status.state,
         "t_end": options.t_end,
         "solver": options.solver,
+        "fixed_step": not get_solver(options.solver).adaptive or options.solver in FIXED_STEP,
         "dt": options.dt,
+        "rtol": options.rtol,
+        "backend": _resolved_backend(options, model),
         "seed": options.seed,
         "wall_s": round(wall, 4),
         "real_time_factor": (options.t_end / wall) if wall > 0 else None,
@@ -201,8 +213,9 @@ def _summary_text(s: dict[str, Any]) -> str:
     st = s["stats"]
     rtf = s["real_time_factor"]
     speed = f"{rtf:.3g}x real time" if rtf else "instant"
+    step = (f"dt = {s['dt']:g} s" if s.get("fixed_step") else f"rtol = {s['rtol']:g}")
     return (f"Simulated {s['t_end']:g} s of `{s['name']}` ({s['blocks']} blocks, "
-            f"{s['states']} states) with {s['solver']} (dt = {s['dt']:g} s) in "
+            f"{s['states']} states) with {s['solver']} ({step}, {s['backend']} backend) in "
             f"{s['wall_s']:.3g} s wall ({speed}): {st.get('steps', 0)} steps, "
             f"{st.get('rejected', 0)} rejected, {st.get('rhs_evals', 0)} RHS evaluations, "
             f"{st.get('jac_evals', 0)} Jacobians, {st.get('events', 0)} events. "
@@ -274,9 +287,15 @@ def _execution(model) -> dict[str, Any]:
     continuous = [b.path for b in model.blocks if not b.discrete]
     discrete = [b.path for b in model.blocks if b.discrete]
     if backend == "numba":
-        summary = (f"{len(continuous)} continuous blocks run in compiled code (right-hand "
-                   f"side and stepping loops); {len(discrete)} discrete blocks run in Python "
-                   f"at their sample hits" + (f" ({', '.join(discrete)})" if discrete else ""))
+        events = [b.path for b in model.blocks if b.crossings is not None]
+        loops = ("right-hand side compiled; zero-crossing events in "
+                 f"{', '.join(events[:4])}{' ...' if len(events) > 4 else ''} keep the "
+                 f"variable-step loop in Python (fixed-step without events, and the "
+                 f"Dormand-Prince/Rosenbrock loops of event-free models, run compiled)"
+                 if events else "right-hand side and stepping loops compiled")
+        summary = (f"{len(continuous)} continuous blocks in compiled code ({loops}); "
+                   f"{len(discrete)} discrete blocks run in Python at their sample hits"
+                   + (f" ({', '.join(discrete)})" if discrete else ""))
     else:
         why = "numba is not installed" if not numba_available() else "; ".join(code.reasons)
         summary = (f"generated Python code for all {len(model.blocks)} blocks ({why})")

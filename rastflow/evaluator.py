@@ -199,7 +199,10 @@ class Evaluator:
     # -- events -------------------------------------------------------------------------
     def crossings(self, t: float, x: np.ndarray) -> np.ndarray:
         """All event function values at (t, x), in ``event_index`` order."""
-        env = self.continuous_env(t, x)
+        return self.crossings_from_env(self.continuous_env(t, x))
+
+    def crossings_from_env(self, env: list) -> np.ndarray:
+        """Event function values from an env whose outputs are already computed."""
         values: list = []
         bi = -1
         try:

@@ -85,12 +85,15 @@ class _Run:
     def next_hit_ns(self) -> int:
         return min((entry[1] for entry in self.schedule), default=self.t_end_ns)
 
-    def major(self, t_ns: int, x: np.ndarray) -> bool:
-        """Outputs, log and discrete updates at a major time; True if held values changed."""
+    def major(self, t_ns: int, x: np.ndarray, env: list | None = None) -> bool:
+        """Outputs, log and discrete updates at a major time; True if held values changed.
+
+        ``env``: the continuous outputs at (t, x) if the caller has them already (used
+        unless a discrete block has a hit here)."""
         hits = self.hits_at(t_ns) if self.schedule else frozenset()
         logging = t_ns == self.next_log
         if hits or logging:
-            env = self.ev.major_outputs(t_ns / 1e9, x, hits)
+            env = self.ev.major_outputs(t_ns / 1e9, x, hits) if hits or env is None else env
             if logging:
                 self.log(t_ns, env)
                 self.next_log += self.log_period_ns
@@ -248,7 +251,7 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
 
 def run_variable(model, solver, options, stats, log, state, progress, note) -> None:
     """Variable step: land on every major time, dense output for logs, located events."""
-    from rastflow.solvers import PIController, find_event, make_integrator
+    from rastflow.solvers import PIController, make_integrator
 
     run = _Run(model, options, stats, log, state, progress, note)
     if options.log_rate is not None:
@@ -260,8 +263,8 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
                               h_min=options.min_step or 0.0,
                               h_max=options.max_step or math.inf)
     x0 = np.array(model.x0, dtype=float)
-    if ev.jit is not None and solver.name in ("dopri5", "ros34pw2") and not ev.has_events:
-        return _run_compiled_variable(run, x0, controller, options, solver.name)
+    if ev.jit is not None and solver.name in ("dopri5", "ros34pw2"):
+        return _run_compiled_variable(run, x0, controller, options, solver)
     sparsity = state_sparsity(model) if solver.implicit else None
     # outputs, log and updates at t = 0 first, so the integrator's first derivative sees
     # the discrete outputs of the hits at 0
@@ -291,54 +294,73 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
         next_ns = min(run.next_hit_ns(), run.t_end_ns,
                       breaks[bi] if bi < len(breaks) else run.t_end_ns)
         t_stop = next_ns / 1e9
-        while integ.t < t_stop:
-            t_prev_ns = round(integ.t * 1e9)
-            status = integ.step(t_stop)
-            if status is not Status.SUCCESS:
-                state["t"] = integ.t
-                if status is Status.NONFINITE:
-                    raise run.nonfinite(np.asarray(integ.x) * np.nan, integ.t)
-                raise integ.error(status)
-            state["t"] = integ.t
-            if g_old is not None:
-                g_new = ev.crossings(integ.t, np.asarray(integ.x))
-                ks = run.fired(g_old, g_new, located=True)
-                if ks.size:
-                    first = None
-                    for k in ks:
-                        hit = find_event(lambda t, x, k=k: ev.crossings(t, x)[k],
-                                         integ.interpolate, integ.t_prev, integ.t,
-                                         direction=int(ev.directions[k]))
-                        if hit is not None and (first is None or hit.t < first[0].t):
-                            first = (hit, [k])
-                        elif hit is not None and hit.t == first[0].t:
-                            first[1].append(k)
-                    if first is not None:
-                        hit, which = first
-                        events_here = events_here + 1 if hit.t == integ.t_prev else 1
-                        if events_here > MAX_EVENTS_AT_ONE_TIME:
-                            raise SolverError(
-                                f"event {ev.event_name(which[0])} fired more than "
-                                f"{MAX_EVENTS_AT_ONE_TIME} times at t = {hit.t:.9g} s "
-                                f"(the model chatters)", t=hit.t, step=stats.steps)
-                        run.log_between(t_prev_ns, hit.t, integ.interpolate)
-                        x_new = run.apply_events(which, hit.t, np.asarray(hit.x))
-                        integ.reset(hit.t, x_new, rhs_changed=True)
-                        g_old = ev.crossings(hit.t, x_new)
-                        continue
-                g_old = g_new
-            log_until = integ.t if integ.t < t_stop else np.nextafter(t_stop, -math.inf)
-            run.log_between(t_prev_ns, log_until, integ.interpolate)
-            run.tick_progress(round(integ.t * 1e9))
+        g_old, events_here = _python_stretch(run, integ, t_stop, g_old, events_here)
         t_ns = next_ns
 
 
-def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, method: str
-                           ) -> None:
+def _python_stretch(run: _Run, integ, t_stop: float, g_old, events_here: int):
+    """Accepted steps of ``integ`` up to ``t_stop`` with located events and dense-output
+    logging (the variable-step driver's inner loop; also the compiled loops' fallback for a
+    stretch in which an event function changed sign)."""
+    from rastflow.solvers import find_event
+
+    ev, stats, state = run.ev, run.stats, run.state
+    while integ.t < t_stop:
+        t_prev_ns = round(integ.t * 1e9)
+        status = integ.step(t_stop)
+        if status is not Status.SUCCESS:
+            state["t"] = integ.t
+            if status is Status.NONFINITE:
+                raise run.nonfinite(np.asarray(integ.x) * np.nan, integ.t)
+            raise integ.error(status)
+        state["t"] = integ.t
+        if g_old is not None:
+            g_new = ev.crossings(integ.t, np.asarray(integ.x))
+            ks = run.fired(g_old, g_new, located=True)
+            if ks.size:
+                first = None
+                for k in ks:
+                    hit = find_event(lambda t, x, k=k: ev.crossings(t, x)[k],
+                                     integ.interpolate, integ.t_prev, integ.t,
+                                     direction=int(ev.directions[k]))
+                    if hit is not None and (first is None or hit.t < first[0].t):
+                        first = (hit, [k])
+                    elif hit is not None and hit.t == first[0].t:
+                        first[1].append(k)
+                if first is not None:
+                    hit, which = first
+                    events_here = events_here + 1 if hit.t == integ.t_prev else 1
+                    if events_here > MAX_EVENTS_AT_ONE_TIME:
+                        raise SolverError(
+                            f"event {ev.event_name(which[0])} fired more than "
+                            f"{MAX_EVENTS_AT_ONE_TIME} times at t = {hit.t:.9g} s "
+                            f"(the model chatters)", t=hit.t, step=stats.steps)
+                    run.log_between(t_prev_ns, hit.t, integ.interpolate)
+                    x_new = run.apply_events(which, hit.t, np.asarray(hit.x))
+                    integ.reset(hit.t, x_new, rhs_changed=True)
+                    g_old = ev.crossings(hit.t, x_new)
+                    continue
+            g_old = g_new
+        log_until = integ.t if integ.t < t_stop else np.nextafter(t_stop, -math.inf)
+        run.log_between(t_prev_ns, log_until, integ.interpolate)
+        run.tick_progress(round(integ.t * 1e9))
+    return g_old, events_here
+
+
+def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver) -> None:
     """Dormand-Prince or Rosenbrock-W in a compiled segment loop: it lands exactly on every
     major time (sample hits, breakpoints, log ticks) and keeps its step size (and the
     Jacobian) across them; only a changed right-hand side (a discrete update) drops the
-    FSAL derivative."""
+    FSAL derivative.
+
+    Zero-crossing events are watched at the segment ends (every log tick and hit): when an
+    event function changed sign over a segment, the segment is discarded and done again by
+    the Python driver, which locates the event on dense output. A crossing that goes out and
+    comes back within one segment (one log period) is not seen.
+    """
+    from rastflow.solvers import make_integrator
+
+    method = solver.name
     ev, stats, state = run.ev, run.stats, run.state
     model = run.model
     n = x.shape[0]
@@ -356,18 +378,28 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, method
         have_J = False
         age = 0
     t_ns = 0
+    g_old = run.initial_side(ev.crossings(0.0, x)) if ev.has_events else None
+    events_here = 0
+    sparsity = state_sparsity(model) if solver.implicit and ev.has_events else None
+    env_at_stop = None
     while True:
         state["t"] = t_ns / 1e9
-        changed = run.major(t_ns, x)
+        changed = run.major(t_ns, x, env_at_stop)
+        env_at_stop = None
         at_break = bi < len(breaks) and breaks[bi] == t_ns
         if at_break:
             bi += 1
         if changed or at_break:
             have_f0 = False
+        if g_old is not None:
+            x, g_old, jumped = run.jump_events(t_ns / 1e9, x, g_old)
+            if jumped:
+                have_f0 = False
         if t_ns >= run.t_end_ns:
             break
         stop = min(run.next_hit_ns(), run.next_log, run.t_end_ns,
                    breaks[bi] if bi < len(breaks) else run.t_end_ns)
+        x_start, h_start = x, h
         if h == 0.0:
             h = _initial_step(ev.rhs, t_ns / 1e9, x, options.rtol, atol, stats,
                               5 if method == "dopri5" else 3)
@@ -392,6 +424,22 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, method
         stats.steps += steps
         stats.rejected += rejected
         stats.rhs_evals += nfev
+        if g_old is not None and not status:
+            env_at_stop = ev.continuous_env(stop / 1e9, x)  # also what the log tick needs
+            g_new = ev.crossings_from_env(env_at_stop)
+            if run.fired(g_old, g_new, located=True).size:
+                env_at_stop = None
+                # an event inside this stretch: redo it in Python, which locates it
+                integ = make_integrator(solver, controller, ev.rhs, t_ns / 1e9, x_start,
+                                        stats=stats, sparsity=sparsity)
+                if h_start > 0.0:
+                    integ.h = h_start
+                g_old, events_here = _python_stretch(run, integ, stop / 1e9, g_old,
+                                                     events_here)
+                x = np.array(integ.x, dtype=float)
+                have_f0 = False
+            else:
+                g_old = g_new
         if status:
             state["t"] = t_ns / 1e9
             if status == 2:

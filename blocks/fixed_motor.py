@@ -13,14 +13,11 @@ from dataclasses import dataclass
 from rastflow.block import Block, Params, Port, State, ZeroCrossing, param
 from rastflow.numerics import (
     FRICTION_CODES,
-    FRICTION_KARNOPP,
-    FRICTION_SIGN,
     FRICTION_TANH,
     friction_crossings,
     friction_derived,
-    friction_event,
+    friction_force,
     friction_initial,
-    friction_karnopp,
     friction_new_mode,
     friction_tanh,
     sign,
@@ -161,12 +158,8 @@ class FixedMotor(Block):
         if slip == 0.0:
             return 0.0, 0.0  # stuck (sign friction): the shaft holds still
         drive, m_c = _loads(omega, p_A, p_B, M_g, D_m, eta_hm, c_m, M_m)
-        if friction_code == FRICTION_SIGN:
-            fric = friction_event(slip, drive, m_c, breakaway_ratio * m_c)
-        elif friction_code == FRICTION_KARNOPP:
-            fric = friction_karnopp(omega, drive, m_c, breakaway_ratio * m_c, v_eps)
-        else:
-            fric = friction_tanh(omega, m_c, v_eps)
+        fric = friction_force(friction_code, omega, slip, drive, m_c,
+                              breakaway_ratio * m_c, v_eps)
         return omega, (drive - fric) / I_m
 
     @staticmethod

@@ -7,15 +7,11 @@ from dataclasses import dataclass
 
 from rastflow.block import Block, Params, Port, State, ZeroCrossing, param
 from rastflow.numerics import (
-    FRICTION_KARNOPP,
-    FRICTION_SIGN,
     friction_crossings,
     friction_derived,
-    friction_event,
+    friction_force,
     friction_initial,
-    friction_karnopp,
     friction_new_mode,
-    friction_tanh,
     sign,
 )
 from rastflow.registry import register
@@ -119,12 +115,8 @@ class VariableMotor(Block):
         if slip == 0.0:
             return 0.0, 0.0  # stuck (sign friction): the shaft holds still
         drive = V_phi * alpha * (p_s - p0) - M_g - c_m * omega
-        if friction_code == FRICTION_SIGN:
-            fric = friction_event(slip, drive, M_m, breakaway_ratio * M_m)
-        elif friction_code == FRICTION_KARNOPP:
-            fric = friction_karnopp(omega, drive, M_m, breakaway_ratio * M_m, v_eps)
-        else:
-            fric = friction_tanh(omega, M_m, v_eps)
+        fric = friction_force(friction_code, omega, slip, drive, M_m,
+                              breakaway_ratio * M_m, v_eps)
         return omega, (drive - fric) / I_m
 
     @staticmethod

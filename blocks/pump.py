@@ -13,15 +13,11 @@ from dataclasses import dataclass
 
 from rastflow.block import Block, Params, Port, State, ZeroCrossing, param
 from rastflow.numerics import (
-    FRICTION_KARNOPP,
-    FRICTION_SIGN,
     FRICTION_TANH,
     friction_crossings,
     friction_derived,
-    friction_event,
-    friction_karnopp,
+    friction_force,
     friction_new_mode,
-    friction_tanh,
     sign,
 )
 from rastflow.registry import register
@@ -206,12 +202,8 @@ class PressureCompensatedPump(Block):
         if stop != 0.0 or slip == 0.0:
             return 0.0, 0.0, dp_v  # resting on a stop, or stuck (sign friction)
         drive = A_s * p_s - A_v * p_v - d_s * p_s + f_c0 - k_c1 * x1 - c_c1 * v1
-        if friction_code == FRICTION_SIGN:
-            fric = friction_event(slip, drive, mu1, breakaway_ratio * mu1)
-        elif friction_code == FRICTION_KARNOPP:
-            fric = friction_karnopp(v1, drive, mu1, breakaway_ratio * mu1, v_eps)
-        else:
-            fric = friction_tanh(v1, mu1, v_eps)
+        fric = friction_force(friction_code, v1, slip, drive, mu1,
+                              breakaway_ratio * mu1, v_eps)
         return v1, (drive - fric) / m_c1, dp_v
 
     @staticmethod

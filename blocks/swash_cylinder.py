@@ -6,15 +6,11 @@ from dataclasses import dataclass
 
 from rastflow.block import Block, Params, Port, State, ZeroCrossing, param
 from rastflow.numerics import (
-    FRICTION_KARNOPP,
-    FRICTION_SIGN,
     FRICTION_TANH,
     friction_crossings,
     friction_derived,
-    friction_event,
-    friction_karnopp,
+    friction_force,
     friction_new_mode,
-    friction_tanh,
     sign,
 )
 from rastflow.registry import register
@@ -168,12 +164,8 @@ class SwashCylinder(Block):
         if stop != 0.0 or slip == 0.0:
             return 0.0, 0.0, dp_a, dp_b  # resting on a stop, or stuck (sign friction)
         drive = A * (p_a - p_b) - c_fg * (p_s - p0) * A * x2 / x2max - c_c2 * v2
-        if friction_code == FRICTION_SIGN:
-            fric = friction_event(slip, drive, mu2, breakaway_ratio * mu2)
-        elif friction_code == FRICTION_KARNOPP:
-            fric = friction_karnopp(v2, drive, mu2, breakaway_ratio * mu2, v_eps)
-        else:
-            fric = friction_tanh(v2, mu2, v_eps)
+        fric = friction_force(friction_code, v2, slip, drive, mu2,
+                              breakaway_ratio * mu2, v_eps)
         return v2, (drive - fric) / m_c2, dp_a, dp_b
 
     @staticmethod

@@ -118,3 +118,14 @@ def friction_derived(kind: str) -> dict[str, float]:
 def friction_initial(kind: str) -> dict[str, float]:
     """Initial values of the friction mode: stuck (0) for ``sign``, nothing otherwise."""
     return {"slip": 0.0} if kind == "sign" else {}
+
+
+def friction_force(code: float, v: float, slip: float, f_drive: float, f_c: float,
+                   f_s: float, v_eps: float) -> float:
+    """The friction opposing motion in the form a block's ``friction_code`` selects:
+    event-driven sign (with its ``slip`` mode), Karnopp band, or tanh."""
+    if code == FRICTION_SIGN:
+        return friction_event(slip, f_drive, f_c, f_s)
+    if code == FRICTION_KARNOPP:
+        return friction_karnopp(v, f_drive, f_c, f_s, v_eps)
+    return friction_tanh(v, f_c, v_eps)

@@ -660,11 +660,17 @@ def dopri5_loop_only(model, t_end: float) -> Callable[[], tuple[int, int]]:
     x0 = np.zeros(model.n_states)
     atol = np.full(model.n_states, ATOL)
     h0 = _initial_step(ev.rhs, 0.0, x0, RTOL, atol, SolverStats(), 5)
+    cols = np.zeros(0, dtype=np.int64)
+    y = np.empty(len(ev.jit.layout.signal_slots))
+    ybuf, tbuf = np.empty((1, 0)), np.empty(1, dtype=np.int64)
+    g, dirs = np.zeros(0), np.zeros(0, dtype=np.int64)
 
     def run() -> tuple[int, int]:
+        # no log columns, no event functions: the bare integration loop
         out = ev.jit.dopri5_segment(x0, 0.0, t_end, h0, RTOL, atol, 0.0, 1e300, ev.p, ev.d,
-                                    np.zeros(model.n_states), False, 1e-4, 10_000_000)
-        return int(out[4]), int(out[6]) + 2
+                                    np.zeros(model.n_states), False, 1e-4, 10_000_000, 0, 0,
+                                    round(t_end * 1e9), cols, y, ybuf, tbuf, g, dirs)
+        return int(out[5]), int(out[7]) + 2
 
     return run
 

@@ -131,6 +131,6 @@ aliases:
 # 2 kHz sample hits (about 2x faster than lsoda there).
 simulation:
   t_end: 38 s          # 6 heave periods: 3 s ramp + 3 settled + 2 measured full cycles
-  solver: lsoda
+  solver: rosenbrock
   rtol: 1e-6
   log: {rate: 2 kHz}   # the friction spikes last milliseconds: the metric needs >= 2 kHz

@@ -140,6 +140,40 @@ def _media_type(name: str) -> str:
     return "application/octet-stream"
 
 
+class _LogSink:
+    """Where the drivers send logged ticks: ``sink(t_ns, env)`` one tick from an env (rows
+    are buffered and written in blocks), ``sink.rows(t_ns, values)`` a block of ticks a
+    compiled loop computed itself (``slots``: the env slots of the columns)."""
+
+    def __init__(self, plan: LogPlan, recorder: Recorder):
+        self.plan = plan
+        self.recorder = recorder
+        self.slots = plan.slots if plan.scalar else None
+        self._t: list[int] = []
+        self._v: list = []
+
+    def __call__(self, t_ns: int, env: list) -> None:
+        self._t.append(t_ns)
+        self._v.append(self.plan.row(env))
+        if len(self._t) >= _LOG_BUFFER_TICKS:
+            self.flush()
+
+    def rows(self, t_ns: np.ndarray, values: np.ndarray) -> None:
+        self.flush()
+        if t_ns.shape[0]:
+            self.recorder.write_signals(t_ns, values)
+
+    def flush(self) -> None:
+        if self._t:
+            # take the block out of the buffer first: if the write raises (Ctrl-C), the
+            # error path's flush must not write the same ticks again
+            t_ns = np.array(self._t, dtype=np.int64)
+            values = np.array(self._v, dtype=np.float64).reshape(len(self._t), -1)
+            self._t.clear()
+            self._v.clear()
+            self.recorder.write_signals(t_ns, values)
+
+
 def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
         progress: Callable[[float], None] | None = None,
         extra_metadata: dict[str, str] | None = None) -> RunStatus:
@@ -164,25 +198,7 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
     wall0 = time.perf_counter()
     state = {"t": 0.0}
     recorder.open(info)
-    buffer_t: list[int] = []
-    buffer_v: list = []
-
-    def flush() -> None:
-        if buffer_t:
-            # take the block out of the buffer first: if the write raises (Ctrl-C), the
-            # error path's flush must not write the same ticks again
-            t_ns = np.array(buffer_t, dtype=np.int64)
-            values = np.array(buffer_v, dtype=np.float64).reshape(len(buffer_t), -1)
-            buffer_t.clear()
-            buffer_v.clear()
-            recorder.write_signals(t_ns, values)
-
-    def log(t_ns: int, env: list) -> None:
-        buffer_t.append(t_ns)
-        buffer_v.append(plan.row(env))
-        if len(buffer_t) >= _LOG_BUFFER_TICKS:
-            flush()
-
+    log = _LogSink(plan, recorder)
     def note(t_ns: int, message: str, level=LogLevel.INFO) -> None:
         recorder.write_aux("/_log", t_ns, foxglove_log_record(t_ns, level, message,
                                                               name="rastflow.engine"))
@@ -193,22 +209,22 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
     errstate.__enter__()  # non-finite states are detected and reported by the drivers
     try:
         driver(model, solver, options, stats, log, state, progress, note)
-        flush()
+        log.flush()
         status = RunStatus("completed", options.t_end, "", stats.as_dict(),
                            time.perf_counter() - wall0)
     except KeyboardInterrupt:
-        flush()
+        log.flush()
         status = RunStatus("interrupted", state["t"], "interrupted by the user (Ctrl-C)",
                            stats.as_dict(), time.perf_counter() - wall0)
         raise
     except RastflowError as exc:
-        flush()
+        log.flush()
         status = RunStatus("failed", state["t"], str(exc), stats.as_dict(),
                            time.perf_counter() - wall0)
         note(round(state["t"] * 1e9), f"run failed: {exc}", LogLevel.ERROR)
         raise
     except Exception as exc:
-        flush()
+        log.flush()
         status = RunStatus("failed", state["t"], f"{type(exc).__name__}: {exc}",
                            stats.as_dict(), time.perf_counter() - wall0)
         raise

@@ -8,9 +8,12 @@ machine code from disk instead of compiling. Block kernels are plain Python func
 (and the helpers they call, e.g. :mod:`rastflow.numerics`) are compiled as copies with their
 globals swapped for compiled versions, so no block is written twice.
 
-The loops run between major times (sample hits, log ticks, breakpoints); the engine keeps
-discrete blocks, events and logging in Python, so a block numba cannot compile (one wrapping
-filterpy, say) runs in Python at its sample hits while the continuous plant stays compiled.
+The loops run between major times (sample hits, breakpoints, t_end): the variable-step ones
+take the log ticks in between from their continuous extension (outputs computed in compiled
+code into a buffer the engine flushes) and watch the event functions after every step, so
+neither logging nor events make them stop. Discrete blocks, event resets and major-time
+logging stay in Python, so a block numba cannot compile (one wrapping filterpy, say) runs in
+Python at its sample hits while the continuous plant stays compiled.
 """
 
 from __future__ import annotations
@@ -56,11 +59,13 @@ def batch_run(X, dt_ns, steps_per_tick, n_ticks, P, D, out, cols, n_signals, met
 
 
 def fd_jacobian(t, x, f0, p, d, color, n_colors, pattern, x_typ, J):
-    """Forward-difference Jacobian into J, one f call per column group (colour)."""
+    """Forward-difference Jacobian into J, one f call per column group (colour); increments
+    sqrt(eps) max(|x_j|, x_typ_j), made exactly representable."""
     n = x.shape[0]
     dx = np.empty(n)
     for j in range(n):
         dx[j] = 1.4901161193847656e-08 * max(abs(x[j]), x_typ[j])
+        dx[j] = (x[j] + dx[j]) - x[j]
     for c in range(n_colors):
         xp = x.copy()
         for j in range(n):
@@ -74,16 +79,81 @@ def fd_jacobian(t, x, f0, p, d, color, n_colors, pattern, x_typ, J):
     return n_colors
 
 
-def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, have_J, age,
-                       color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma,
-                       max_steps):
-    """Rosenbrock-W ROS34PW2 (order 3, embedded 2) from t to exactly t_stop.
+def watch_events(t, x, p, d, g, g_new, dirs):
+    """Event functions at (t, x) into g_new; True if one crossed in its declared direction
+    since g (a function leaving exactly 0 counts: the Python driver's search decides)."""
+    if g.shape[0] == 0:
+        return False
+    crossings(t, x, p, d, g_new)
+    for i in range(g.shape[0]):
+        a = g[i]
+        b = g_new[i]
+        rising = a <= 0.0 and b >= 0.0 and (a < 0.0 or b > 0.0)
+        falling = a >= 0.0 and b <= 0.0 and (a > 0.0 or b < 0.0)
+        if (rising and dirs[i] >= 0) or (falling and dirs[i] <= 0):
+            return True
+    return False
 
-    The Jacobian J (n, n) is an argument and comes back: it is kept across calls (sample
-    hits) and recomputed only on the first step, after a rejection with an aged J, or every
-    60 accepted steps; a W-method keeps its order with a stale J. The stage matrix
-    I/(h gamma) - J is factored (here: inverted) once per step size. Returns
-    (x, h, J, have_J, age, steps, rejected, nfev, njev, nlu, status).
+
+def count_ticks(next_ns, period_ns, stop_ns, t_new):
+    """Log ticks from next_ns on that an accepted step ending at t_new covers (those at or
+    after stop_ns are the major time's)."""
+    k = 0
+    if period_ns <= 0:
+        return 0
+    q = next_ns
+    while q < stop_ns and q / 1e9 <= t_new:
+        k += 1
+        q += period_ns
+    return k
+
+
+def log_row(tq, xq, p, d, y, cols, ybuf, row):
+    outputs(tq, xq, p, d, y)
+    for j in range(cols.shape[0]):
+        ybuf[row, j] = y[cols[j]]
+
+
+def contraction(df, dx, W, J, weight):
+    """max|W (df - J dx)| weight / max|dx| weight: how well J predicted the change df of f
+    along dx, as the contraction rate a simplified Newton iteration with J would have."""
+    n = dx.shape[0]
+    denom = 0.0
+    for i in range(n):
+        denom = max(denom, abs(dx[i]) * weight[i])
+    if not denom > 0.0:
+        return 0.0
+    q = W @ (df - J @ dx)
+    num = 0.0
+    for i in range(n):
+        num = max(num, abs(q[i]) * weight[i])
+    return num / denom
+
+
+def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W, f0, cs,
+                       color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma_sum,
+                       gamma, tdense, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf,
+                       tbuf, g, dirs):
+    """Rosenbrock-W ROS34PW2 (order 3, embedded 2) from t towards t_stop: the compiled twin
+    of ``solvers.implicit.Ros34PW2`` driven by ``AdaptiveIntegrator`` with the PI
+    controller (alpha 0.7, beta 0.4, factors [0.2, 5], no growth right after a rejection,
+    short landing steps kept out of the PI memory), with the same Jacobian policy: J is
+    recomputed when the free contraction rate along the last stage exceeds 0.1, when every
+    4th error-limited step's probe along the error estimate exceeds 1e-3, or when a step
+    with a stale J is rejected and J measurably missed; so J (and W = (I/(h gamma) - J)^-1,
+    reused while h gamma is unchanged) survive sample hits.
+
+    Carried state, updated in place: J, ft (df/dt with J), W, f0 (f at (t, x) when
+    cs[8]), cs = [err_prev, rejected, jac_fresh, refresh, jac_age, checks, have_J, w_key,
+    f0_valid].
+
+    Log ticks ``next_ns, next_ns + period_ns, ...`` before ``stop_ns`` are taken from the
+    step's third-order continuous extension (``tdense`` @ stages) into ``ybuf``/``tbuf``;
+    event functions ``g`` are watched after every accepted step. Returns
+    (x, t, h, steps, rejected, nfev, njev, nlu, status, n_logged, next_ns, need, t_event)
+    with status 0 at t_stop, 1 step too small, 2 non-finite, 3 too many steps, 4 the log
+    buffer cannot take the next step's ``need`` ticks, 5 an event function crossed in the
+    step ending at ``t_event`` (x, t: the step's start; redo it located).
     """
     n = x.shape[0]
     steps = 0
@@ -91,80 +161,168 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, have_
     nfev = 0
     njev = 0
     nlu = 0
+    row = 0
     u = np.empty((4, n))
     eye = np.eye(n)
+    g_new = np.empty(g.shape[0])
+    xq = np.empty(n)
+    weight = np.empty(n)
+    eps = 2.220446049250313e-16
     while t < t_stop:
         if steps >= max_steps:
-            return x, h, J, have_J, age, steps, rejected, nfev, njev, nlu, 3
-        hh = min(h, h_max)
-        landing = t + hh * 1.01 >= t_stop
-        if landing:
-            hh = t_stop - t
-        f0 = rhs(t, x, p, d)
-        nfev += 1
-        if not have_J or age >= 60:
-            nfev += fd_jacobian(t, x, f0, p, d, color, n_colors, pattern, x_typ, J)
-            njev += 1
-            have_J = True
-            age = 0
-        W = np.linalg.inv(eye / (hh * gamma) - J)
-        nlu += 1
+            return x, t, h, steps, rejected, nfev, njev, nlu, 3, row, next_ns, 0, t
+        h_plan = min(h, h_max)
+        landing = t + h_plan * 1.01 >= t_stop
+        hh = t_stop - t if landing else h_plan
+        if cs[8] == 0.0:
+            f0[:] = rhs(t, x, p, d)
+            nfev += 1
+            cs[8] = 1.0
         finite = True
-        for i in range(4):
-            if i == 0:
-                r = f0.copy()
-            else:
-                xi = x.copy()
-                for j in range(i):
-                    xi += ta[i, j] * u[j]
-                fi = rhs(t + alpha_sum[i] * hh, xi, p, d)
-                nfev += 1
-                r = fi.copy()
-                for j in range(i):
-                    r += (tc[i, j] / hh) * u[j]
-            u[i] = W @ r
-        x_new = x.copy()
-        err = np.zeros(n)
-        for i in range(4):
-            x_new += tm[i] * u[i]
-            err += te[i] * u[i]
-        acc = 0.0
         for i in range(n):
-            if not np.isfinite(x_new[i]):
+            if not np.isfinite(f0[i]):
                 finite = False
-            sc = atol[i] + rtol * max(abs(x[i]), abs(x_new[i]))
-            q = err[i] / sc
-            acc += q * q
+        rate = 0.0
+        acc = 0.0
+        x_new = x
+        err = u[0]
+        if finite:
+            stale = cs[6] == 0.0 or cs[3] != 0.0
+            if (stale and cs[2] == 0.0) or cs[6] == 0.0:
+                nfev += fd_jacobian(t, x, f0, p, d, color, n_colors, pattern, x_typ, J)
+                dt = 1.4901161193847656e-08 * max(abs(t), abs(hh), 1e-300)
+                dt = (t + dt) - t
+                ft[:] = (rhs(t + dt, x, p, d) - f0) / dt
+                nfev += 1
+                njev += 1
+                cs[6] = 1.0
+                cs[2] = 1.0
+                cs[4] = 0.0
+                cs[7] = np.nan
+            cs[3] = 0.0
+            key = hh * gamma
+            if not abs(cs[7] - key) <= 1e-10 * abs(key):
+                W[:, :] = np.linalg.inv(eye / key - J)
+                nlu += 1
+                cs[7] = key
+            fi = f0
+            for i in range(4):
+                if i == 0:
+                    r = f0.copy()
+                else:
+                    xi = x.copy()
+                    for j in range(i):
+                        xi += ta[i, j] * u[j]
+                    fi = rhs(t + alpha_sum[i] * hh, xi, p, d)
+                    nfev += 1
+                    r = fi.copy()
+                    for j in range(i):
+                        r += (tc[i, j] / hh) * u[j]
+                if gamma_sum[i] != 0.0:
+                    r += (gamma_sum[i] * hh) * ft
+                u[i] = W @ r
+            x_new = x.copy()
+            err = np.zeros(n)
+            for i in range(4):
+                x_new += tm[i] * u[i]
+                err += te[i] * u[i]
+            acc = 0.0
+            for i in range(n):
+                if not np.isfinite(x_new[i]):
+                    finite = False
+                sc = atol[i] + rtol * max(abs(x[i]), abs(x_new[i]))
+                q = err[i] / sc
+                acc += q * q
+                weight[i] = 1.0 / max(abs(x[i]), x_typ[i])
+            if finite:
+                dxl = ta[3, 0] * u[0] + ta[3, 1] * u[1] + ta[3, 2] * u[2]
+                rate = contraction(fi - f0 - alpha_sum[3] * hh * ft, dxl, W, J, weight)
         err_norm = np.sqrt(acc / max(n, 1)) if finite else np.inf
-        if err_norm <= 1.0:
-            fac = 5.0 if err_norm == 0.0 else min(5.0, max(0.2, 0.9 * err_norm ** (-1.0 / 3.0)))
-            h_next = hh * fac
-            if landing:
-                h_next = max(h_next, h)
-            t = t_stop if landing else t + hh
+        if finite and err_norm <= 1.0:
+            t_new = t_stop if landing else t + hh
+            k = count_ticks(next_ns, period_ns, stop_ns, t_new)
+            if row + k > ybuf.shape[0]:
+                return x, t, h, steps, rejected, nfev, njev, nlu, 4, row, next_ns, k, t
+            if watch_events(t_new, x_new, p, d, g, g_new, dirs):
+                return x, t, hh, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
+            if k > 0:
+                C = tdense @ u
+                for _ in range(k):
+                    tq = next_ns / 1e9
+                    th = (tq - t) / hh
+                    for i in range(n):
+                        acc_i = C[C.shape[0] - 1, i]
+                        for m in range(C.shape[0] - 2, -1, -1):
+                            acc_i = C[m, i] + th * acc_i
+                        xq[i] = x[i] + th * acc_i
+                    log_row(tq, xq, p, d, y, cols, ybuf, row)
+                    tbuf[row] = next_ns
+                    row += 1
+                    next_ns += period_ns
+            g[:] = g_new
+            # PI control (k = error order + 1 = 3)
+            if err_norm == 0.0:
+                fac = 5.0
+            else:
+                fac = 0.9 * err_norm ** (-0.7 / 3.0) * cs[0] ** (0.4 / 3.0)
+                fac = min(5.0, max(0.2, fac))
+            if cs[1] != 0.0:
+                fac = min(fac, 1.0)
+            h_next = min(hh * fac, h_max)
+            if landing and hh < 0.5 * h_plan:
+                h = max(h_next, h_plan)
+            else:
+                h = max(h_next, h_plan) if landing else h_next
+                cs[0] = max(err_norm, 1e-4)
+            cs[1] = 0.0
+            # the Jacobian policy after an accepted step
+            cs[2] = 0.0
+            cs[4] += 1.0
+            if rate > 0.1:
+                cs[3] = 1.0
+            elif err_norm > 0.2 and cs[4] > 1.0:
+                cs[5] += 1.0
+                if cs[5] % 4.0 == 0.0:
+                    size = 0.0
+                    for i in range(n):
+                        size = max(size, abs(err[i]) * weight[i])
+                    if size > 0.0 and np.isfinite(size):
+                        dx = err * (np.sqrt(eps) / size)
+                        df = rhs(t, x + dx, p, d) - f0
+                        nfev += 1
+                        if contraction(df, dx, W, J, weight) > 1e-3:
+                            cs[3] = 1.0
+            t = t_new
             x = x_new
+            cs[8] = 0.0
             steps += 1
-            age += 1
-            h = h_next
         else:
             rejected += 1
-            if age > 0:
-                have_J = False
-            h = hh * (0.25 if not finite else max(0.2, 0.9 * err_norm ** (-1.0 / 3.0)))
-            if h < h_min or h < 1e-15 * max(abs(t), 1.0):
+            if finite:
+                h = hh * max(0.2, 0.9 * err_norm ** (-1.0 / 3.0))
+                cs[1] = 1.0
+            else:
+                h = hh * 0.25
+            # retry with the attempt's J and W; a stale J that missed is recomputed
+            missed = (not finite) or rate > 1e-3
+            cs[3] = 1.0 if (missed and cs[2] == 0.0) else 0.0
+            h_floor = max(h_min, 16.0 * eps * max(abs(t), abs(t_stop)))
+            if h < h_floor:
                 status = 2 if not finite else 1
-                return x, h, J, have_J, age, steps, rejected, nfev, njev, nlu, status
-    return x, h, J, have_J, age, steps, rejected, nfev, njev, nlu, 0
+                return x, t, h, steps, rejected, nfev, njev, nlu, status, row, next_ns, 0, t
+    return x, t, h, steps, rejected, nfev, njev, nlu, 0, row, next_ns, 0, t
 
 
 def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
-                   err_prev, max_steps):
-    """Adaptive Dormand-Prince 5(4) from t to exactly t_stop.
+                   err_prev, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf, tbuf,
+                   g, dirs):
+    """Adaptive Dormand-Prince 5(4) from t towards t_stop.
 
     PI step control (Hairer: alpha = 0.7/5, beta = 0.4/5), safety 0.9, factor in [0.2, 10];
-    RMS error norm with scale atol + rtol*max(|x|, |x_new|). Returns
-    (x, h, f_last, err_prev, steps, rejected, nfev, status) with status 0 ok, 1 step too
-    small, 2 non-finite, 3 too many steps.
+    RMS error norm with scale atol + rtol*max(|x|, |x_new|). Log ticks come from the
+    fourth-order continuous extension and events are watched after every accepted step, as
+    in :func:`rosenbrock_segment`. Returns (x, t, h, f_last, err_prev, steps, rejected,
+    nfev, status, n_logged, next_ns, need, t_event), status as there.
     """
     c2 = 1.0 / 5.0
     c3 = 3.0 / 10.0
@@ -196,10 +354,17 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
     e5 = -17253.0 / 339200.0
     e6 = 22.0 / 525.0
     e7 = -1.0 / 40.0
+    d1 = -12715105075.0 / 11282082432.0
+    d3 = 87487479700.0 / 32700410799.0
+    d4 = -10690763975.0 / 1880347072.0
+    d5 = 701980252875.0 / 199316789632.0
+    d6 = -1453857185.0 / 822651844.0
+    d7 = 69997945.0 / 29380423.0
     n = x.shape[0]
     steps = 0
     rejected = 0
     nfev = 0
+    row = 0
     # stage derivatives and work vectors allocated once per segment, filled in place
     k1 = np.empty(n)
     k2 = np.empty(n)
@@ -209,6 +374,8 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
     k6 = np.empty(n)
     k7 = np.empty(n)
     xs = np.empty(n)
+    xq = np.empty(n)
+    g_new = np.empty(g.shape[0])
     x = x.copy()
     x_new = np.empty(n)
     if have_f0:
@@ -218,7 +385,7 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
         nfev += 1
     while t < t_stop:
         if steps >= max_steps:
-            return x, h, k1, err_prev, steps, rejected, nfev, 3
+            return x, t, h, k1, err_prev, steps, rejected, nfev, 3, row, next_ns, 0, t
         hh = min(h, h_max)
         landing = t + hh * 1.01 >= t_stop
         if landing:
@@ -256,6 +423,28 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                 finite = False
         err_norm = np.sqrt(acc / max(n, 1)) if finite else np.inf
         if err_norm <= 1.0:
+            t_new = t_stop if landing else t + hh
+            k = count_ticks(next_ns, period_ns, stop_ns, t_new)
+            if row + k > ybuf.shape[0]:
+                return x, t, h, k1, err_prev, steps, rejected, nfev, 4, row, next_ns, k, t
+            if watch_events(t_new, x_new, p, d, g, g_new, dirs):
+                return x, t, hh, k1, err_prev, steps, rejected, nfev, 5, row, next_ns, 0, t_new
+            for _ in range(k):
+                tq = next_ns / 1e9
+                s = (tq - t) / hh
+                s1 = 1.0 - s
+                for i in range(n):
+                    r1 = x_new[i] - x[i]
+                    r2 = hh * k1[i] - r1
+                    r3 = r1 - hh * k7[i] - r2
+                    r4 = hh * (d1 * k1[i] + d3 * k3[i] + d4 * k4[i] + d5 * k5[i]
+                               + d6 * k6[i] + d7 * k7[i])
+                    xq[i] = x[i] + s * (r1 + s1 * (r2 + s * (r3 + s1 * r4)))
+                log_row(tq, xq, p, d, y, cols, ybuf, row)
+                tbuf[row] = next_ns
+                row += 1
+                next_ns += period_ns
+            g[:] = g_new
             if err_norm == 0.0:
                 fac = 10.0
             else:
@@ -264,7 +453,7 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
             h_next = hh * fac
             if landing:
                 h_next = max(h_next, h)
-            t = t_stop if landing else t + hh
+            t = t_new
             x[:] = x_new
             k1[:] = k7
             err_prev = max(err_norm, 1e-4)
@@ -278,14 +467,16 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                 h = hh * max(0.2, 0.9 * err_norm ** (-0.2))
             if h < h_min or h < 1e-15 * max(abs(t), 1.0):
                 status = 2 if not finite else 1
-                return x, h, k1, err_prev, steps, rejected, nfev, status
-    return x, h, k1, err_prev, steps, rejected, nfev, 0
+                return x, t, h, k1, err_prev, steps, rejected, nfev, status, row, next_ns, 0, t
+    return x, t, h, k1, err_prev, steps, rejected, nfev, 0, row, next_ns, 0, t
 '''
 
 
 _PRELUDE = "import numpy as np\nfrom numba import prange\n\n"
-_SERIAL = ("rhs_s", "rhs", "rhs_into", "outputs", "rk4_steps", "euler_steps", "dopri5_segment",
-           "fd_jacobian", "rosenbrock_segment")
+_SERIAL = ("rhs_s", "rhs", "rhs_into", "outputs", "crossings", "rk4_steps", "euler_steps",
+           "watch_events", "count_ticks", "log_row", "dopri5_segment", "fd_jacobian",
+           "contraction",
+           "rosenbrock_segment")
 _PARALLEL = ("batch_run",)
 
 

@@ -347,22 +347,28 @@ def _python_stretch(run: _Run, integ, t_stop: float, g_old, events_here: int):
     return g_old, events_here
 
 
-def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver) -> None:
-    """Dormand-Prince or Rosenbrock-W in a compiled segment loop: it lands exactly on every
-    major time (sample hits, breakpoints, log ticks) and keeps its step size (and the
-    Jacobian) across them; only a changed right-hand side (a discrete update) drops the
-    FSAL derivative.
+#: rows of the compiled loops' log buffer (grown when one step covers more ticks)
+_LOG_ROWS = 1024
 
-    Zero-crossing events are watched at the segment ends (every log tick and hit): when an
-    event function changed sign over a segment, the segment is discarded and done again by
-    the Python driver, which locates the event on dense output. A crossing that goes out and
-    comes back within one segment (one log period) is not seen.
+
+def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver) -> None:
+    """Dormand-Prince or Rosenbrock-W in a compiled segment loop between major times
+    (sample hits, breakpoints, t_end): it lands exactly on each and keeps its step size
+    (and the Jacobian) across them; only a changed right-hand side (a discrete update)
+    drops the FSAL derivative.
+
+    Log ticks between major times are computed inside the loop from the method's
+    continuous extension, outputs included, into a buffer flushed here; so the step
+    sequence does not depend on the log rate. Event functions are evaluated after every
+    accepted step; a step in which one crossed is handed back and redone by the Python
+    driver, which locates the event on dense output and applies its reset.
     """
     from rastflow.solvers import make_integrator
 
     method = solver.name
     ev, stats, state = run.ev, run.stats, run.state
     model = run.model
+    jit = ev.jit
     n = x.shape[0]
     atol = np.broadcast_to(np.asarray(controller.atol, dtype=float), (n,)).copy()
     h_max = controller.h_max if math.isfinite(controller.h_max) else 1e300
@@ -373,86 +379,116 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
     have_f0 = False
     err_prev = 1e-4
     if method == "ros34pw2":
-        ros = _rosenbrock_setup(model, atol)
+        ros = _rosenbrock_setup(model, atol, controller.typical_scale(n))
         J = np.zeros((n, n))
-        have_J = False
-        age = 0
+        ft = np.zeros(n)
+        W = np.zeros((n, n))
+        # [err_prev, rejected, jac_fresh, refresh, jac_age, checks, have_J, w_key, f0_valid]
+        cs = np.array([1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.nan, 0.0])
+    # compiled logging: the logged slots as columns of the generated outputs' y vector
+    y_index = {slot: i for i, slot in enumerate(jit.layout.signal_slots)}
+    slots = getattr(run.log, "slots", None)
+    inline_log = slots is not None and all(s in y_index for s in slots)
+    cols = np.array([y_index[s] for s in slots] if inline_log else [], dtype=np.int64)
+    y = np.empty(len(jit.layout.signal_slots))
+    ybuf = np.empty((_LOG_ROWS, cols.shape[0]))
+    tbuf = np.empty(_LOG_ROWS, dtype=np.int64)
+    period = run.log_period_ns if inline_log else 0
+    dirs = ev.directions.astype(np.int64)
     t_ns = 0
-    g_old = run.initial_side(ev.crossings(0.0, x)) if ev.has_events else None
+    g_old = run.initial_side(ev.crossings(0.0, x)) if ev.has_events else np.zeros(0)
     events_here = 0
     sparsity = state_sparsity(model) if solver.implicit and ev.has_events else None
-    env_at_stop = None
     while True:
         state["t"] = t_ns / 1e9
-        changed = run.major(t_ns, x, env_at_stop)
-        env_at_stop = None
+        changed = run.major(t_ns, x)
         at_break = bi < len(breaks) and breaks[bi] == t_ns
         if at_break:
             bi += 1
         if changed or at_break:
             have_f0 = False
-        if g_old is not None:
+            if method == "ros34pw2":
+                cs[2] = cs[8] = 0.0  # what held at (t, x) no longer does
+        if ev.has_events:
             x, g_old, jumped = run.jump_events(t_ns / 1e9, x, g_old)
             if jumped:
                 have_f0 = False
+                if method == "ros34pw2":
+                    cs[2] = cs[8] = 0.0
         if t_ns >= run.t_end_ns:
             break
-        stop = min(run.next_hit_ns(), run.next_log, run.t_end_ns,
+        stop = min(run.next_hit_ns(), run.t_end_ns,
                    breaks[bi] if bi < len(breaks) else run.t_end_ns)
-        x_start, h_start = x, h
+        if not inline_log:
+            stop = min(stop, run.next_log)
+        t = t_ns / 1e9
+        t_stop = stop / 1e9
         if h == 0.0:
-            h = _initial_step(ev.rhs, t_ns / 1e9, x, options.rtol, atol, stats,
+            h = _initial_step(ev.rhs, t, x, options.rtol, atol, stats,
                               5 if method == "dopri5" else 3)
-        try:
-            if method == "dopri5":
-                x, h, f0, err_prev, steps, rejected, nfev, status = ev.jit.dopri5_segment(
-                    x, t_ns / 1e9, stop / 1e9, h, options.rtol, atol, controller.h_min,
-                    h_max, ev.p, ev.d, f0, have_f0, err_prev, 10_000_000)
-                have_f0 = True
-            else:
-                (x, h, J, have_J, age, steps, rejected, nfev, njev, nlu,
-                 status) = ev.jit.rosenbrock_segment(
-                    x, t_ns / 1e9, stop / 1e9, h, options.rtol, atol, controller.h_min,
-                    h_max, ev.p, ev.d, J, have_J, age, *ros, 10_000_000)
-                stats.jac_evals += njev
-                stats.lu_decomps += nlu
-        except Exception as exc:
-            raise SolverError(f"the compiled {method} loop failed between t = "
-                              f"{t_ns / 1e9:.9g} s and {stop / 1e9:.9g} s "
-                              f"({type(exc).__name__}: {exc}); run with backend: python to "
-                              f"see which block", t=t_ns / 1e9, step=stats.steps) from exc
-        stats.steps += steps
-        stats.rejected += rejected
-        stats.rhs_evals += nfev
-        if g_old is not None and not status:
-            env_at_stop = ev.continuous_env(stop / 1e9, x)  # also what the log tick needs
-            g_new = ev.crossings_from_env(env_at_stop)
-            if run.fired(g_old, g_new, located=True).size:
-                env_at_stop = None
-                # an event inside this stretch: redo it in Python, which locates it
-                integ = make_integrator(solver, controller, ev.rhs, t_ns / 1e9, x_start,
-                                        stats=stats, sparsity=sparsity)
-                if h_start > 0.0:
-                    integ.h = h_start
-                g_old, events_here = _python_stretch(run, integ, stop / 1e9, g_old,
-                                                     events_here)
+        while t < t_stop:
+            g = np.array(g_old, dtype=float)
+            try:
+                if method == "dopri5":
+                    (x, t, h, f0, err_prev, steps, rejected, nfev, status, n_log, next_log,
+                     need, t_event) = jit.dopri5_segment(
+                        x, t, t_stop, h, options.rtol, atol, controller.h_min, h_max, ev.p,
+                        ev.d, f0, have_f0, err_prev, 10_000_000, run.next_log, period, stop,
+                        cols, y, ybuf, tbuf, g, dirs)
+                    have_f0 = True
+                else:
+                    (x, t, h, steps, rejected, nfev, njev, nlu, status, n_log, next_log,
+                     need, t_event) = jit.rosenbrock_segment(
+                        x, t, t_stop, h, options.rtol, atol, controller.h_min, h_max, ev.p,
+                        ev.d, J, ft, W, f0, cs, *ros, 10_000_000, run.next_log, period, stop,
+                        cols, y, ybuf, tbuf, g, dirs)
+                    stats.jac_evals += njev
+                    stats.lu_decomps += nlu
+            except Exception as exc:
+                raise SolverError(f"the compiled {method} loop failed between t = "
+                                  f"{t:.9g} s and {t_stop:.9g} s ({type(exc).__name__}: "
+                                  f"{exc}); run with backend: python to see which block",
+                                  t=t, step=stats.steps) from exc
+            stats.steps += steps
+            stats.rejected += rejected
+            stats.rhs_evals += nfev
+            if n_log:
+                run.log.rows(tbuf[:n_log].copy(), ybuf[:n_log].copy())
+            run.next_log = next_log
+            g_old = g
+            state["t"] = t
+            if status == 4:  # the next step covers more ticks than the buffer holds
+                if need > ybuf.shape[0]:
+                    ybuf = np.empty((need, cols.shape[0]))
+                    tbuf = np.empty(need, dtype=np.int64)
+            elif status == 5:
+                # an event function crossed in the step t -> t_event: the Python driver
+                # redoes that step, locates the event on dense output and applies it
+                integ = make_integrator(solver, controller, ev.rhs, t, x, stats=stats,
+                                        sparsity=sparsity)
+                integ.h = h
+                g_old, events_here = _python_stretch(run, integ, min(t_event, t_stop),
+                                                     g_old, events_here)
                 x = np.array(integ.x, dtype=float)
+                t = float(integ.t)
+                h = float(integ.h)
                 have_f0 = False
-            else:
-                g_old = g_new
-        if status:
-            state["t"] = t_ns / 1e9
-            if status == 2:
-                raise run.nonfinite(x * np.nan, t_ns / 1e9)
-            why = "step size fell below the minimum" if status == 1 else "too many steps"
-            raise SolverError(f"solver `{method}` stopped after t = {t_ns / 1e9:.9g} s: {why}",
-                              t=t_ns / 1e9, step=stats.steps)
+                if method == "ros34pw2":
+                    cs[3] = 1.0  # a reset changed the dynamics: a new Jacobian
+                    cs[8] = 0.0
+            elif status:
+                if status == 2:
+                    raise run.nonfinite(x * np.nan, t)
+                why = "step size fell below the minimum" if status == 1 else "too many steps"
+                raise SolverError(f"solver `{method}` stopped at t = {t:.9g} s: {why}",
+                                  t=t, step=stats.steps)
+            run.tick_progress(round(t * 1e9))
         t_ns = stop
-        run.tick_progress(t_ns)
 
 
-def _rosenbrock_setup(model: CompiledModel, atol: np.ndarray) -> tuple:
-    """Column colouring of the wiring's sparsity and the ROS34PW2 tableau, as arrays."""
+def _rosenbrock_setup(model: CompiledModel, atol: np.ndarray, x_typ: np.ndarray) -> tuple:
+    """Column colouring of the wiring's sparsity and the ROS34PW2 tableau (with its
+    continuous extension), as arrays."""
     from rastflow.solvers.implicit import Ros34PW2
     from rastflow.solvers.jacobian import color_columns
 
@@ -463,11 +499,11 @@ def _rosenbrock_setup(model: CompiledModel, atol: np.ndarray) -> tuple:
     for c, members in enumerate(groups):
         color[members] = c
     method = Ros34PW2()
-    x_typ = np.maximum(atol * 1e3, 1e-6)
     return (color, len(groups), pattern, x_typ, np.ascontiguousarray(method._a),
             np.ascontiguousarray(method._c), np.ascontiguousarray(method._m),
             np.ascontiguousarray(method._e), np.ascontiguousarray(method._alpha_sum),
-            float(method._gamma))
+            np.ascontiguousarray(method._gamma_sum), float(method._gamma),
+            np.ascontiguousarray(method._dense))
 
 
 def _initial_step(f, t, x, rtol, atol, stats, order: int = 5) -> float:

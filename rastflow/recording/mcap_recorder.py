@@ -108,7 +108,16 @@ class _FoxgloveWriter:
         self._channels[channel_id].log(data, log_time=log_time)
 
     def loggers(self) -> list:
-        return [ch.log for ch in self._channels]
+        """A ``log(data: bytes, log_time: int)`` per channel: the SDK's native channel
+        method where present (it skips the Python wrapper's type dispatch, about half the
+        cost per message), else the public ``Channel.log``."""
+        out = []
+        for ch in self._channels:
+            base = getattr(ch, "base", None)
+            native = getattr(base, "log", None)
+            out.append(native if callable(native) else
+                       (lambda data, t, _log=ch.log: _log(data, log_time=t)))
+        return out
 
     def finish(self) -> None:
         self._writer.close()
@@ -259,7 +268,7 @@ class McapRecorder:
                 logs = writer.loggers()
                 for t in ticks.tolist():
                     for cid, first, end in plan:
-                        logs[cid](raw[start + first:start + end], log_time=t)
+                        logs[cid](raw[start + first:start + end], t)
                     start += row_bytes
                 return
             add = writer.add_message

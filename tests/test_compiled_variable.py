@@ -1,0 +1,88 @@
+"""The compiled (numba) Dormand-Prince and Rosenbrock-W loops: logging from the continuous
+extension, events watched after every step, and agreement with the Python drivers."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+import rastflow
+from rastflow import stepping
+from rastflow.jit import numba_available
+
+pytestmark = pytest.mark.skipif(not numba_available(), reason="numba not installed")
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BALL = os.path.join(ROOT, "diagrams", "examples", "bouncing_ball.yaml")
+SERVO = os.path.join(ROOT, "diagrams", "benchmarks", "winch_servo.yaml")
+STIFF = os.path.join(ROOT, "diagrams", "benchmarks", "stiff_servo_pi.yaml")
+G, H0, E = 9.81, 10.0, 0.8
+
+
+def impacts(result) -> np.ndarray:
+    return np.array([t for t, rec in result.aux.get("/_log", [])
+                     if rec["message"].startswith("event ")]) / 1e9
+
+
+def closed_form_impacts(t_end: float) -> np.ndarray:
+    v1 = np.sqrt(2.0 * G * H0)
+    times = [np.sqrt(2.0 * H0 / G)]
+    k = 1
+    while times[-1] < t_end:
+        times.append(times[-1] + 2.0 * E**k * v1 / G)
+        k += 1
+    return np.array([t for t in times if t < t_end])
+
+
+@pytest.mark.parametrize("solver", ["dopri5", "rosenbrock"])
+def test_compiled_loops_locate_every_bounce(solver):
+    model = rastflow.load(BALL)
+    res = rastflow.simulate(model, solver=solver, backend="numba")
+    expected = closed_form_impacts(10.0)
+    got = impacts(res)
+    assert len(got) == len(expected) == 7
+    # dopri5 is exact on the parabolas (1e-8 s as in test_events); the third-order
+    # Rosenbrock-W at rtol 1e-9 lands within 1e-6 s
+    tol = 1e-8 if solver == "dopri5" else 1e-6
+    assert np.max(np.abs(got - expected)) < tol
+    assert np.all(res["ball.x"] >= 0.0)
+
+
+@pytest.mark.parametrize("solver", ["dopri5", "rosenbrock"])
+def test_the_step_sequence_does_not_depend_on_the_log_rate(solver):
+    # the loops no longer stop at log ticks: the same steps, so the same final state and
+    # the same values at the ticks both runs share, bit for bit
+    model = rastflow.load(SERVO, overrides=["simulation.t_end=2"])
+    fast = rastflow.simulate(model, solver=solver, backend="numba", log_rate=1000.0)
+    slow = rastflow.simulate(model, solver=solver, backend="numba", log_rate=10.0)
+    assert fast.stats["steps"] == slow.stats["steps"]
+    common = np.isin(fast.t_ns, slow.t_ns)
+    assert common.sum() == len(slow.t_ns) == 21
+    assert np.array_equal(fast.values[common], slow.values)
+
+
+def test_a_small_log_buffer_gives_the_same_file(monkeypatch):
+    # a step covering more ticks than the buffer holds is handed back, the buffer flushed
+    # (and grown if needed) and the same step taken again: nothing changes
+    model = rastflow.load(SERVO, overrides=["simulation.t_end=1"])
+    ref = rastflow.simulate(model, solver="rosenbrock", backend="numba", log_rate=2000.0)
+    monkeypatch.setattr(stepping, "_LOG_ROWS", 3)
+    small = rastflow.simulate(model, solver="rosenbrock", backend="numba", log_rate=2000.0)
+    assert np.array_equal(ref.t_ns, small.t_ns)
+    assert np.array_equal(ref.values, small.values)
+    assert np.all(np.diff(small.t_ns) == 500_000)
+
+
+@pytest.mark.parametrize("diagram", [SERVO, STIFF])
+def test_compiled_rosenbrock_is_the_twin_of_the_python_one(diagram):
+    # same method, controller and Jacobian policy: the step counts match closely and the
+    # signals agree to the tolerance (not bit for bit: numba's libm and op order differ)
+    model = rastflow.load(diagram, overrides=["simulation.t_end=1"])
+    py = rastflow.simulate(model, solver="rosenbrock", backend="python")
+    nb = rastflow.simulate(model, solver="rosenbrock", backend="numba")
+    assert abs(nb.stats["steps"] - py.stats["steps"]) <= 0.05 * py.stats["steps"] + 5
+    assert np.array_equal(nb.t_ns, py.t_ns)
+    scale = np.max(np.abs(py.values), axis=0) + 1e-12
+    assert np.max(np.abs(nb.values - py.values) / scale) < 1e-4

@@ -38,6 +38,7 @@ parameters:
   stop_time: {value: "6 s", chosen: "bounce: the stop begins 3 s after the ramp-in ends, at a steady 12 ft/s"}
   stop_duration: {value: "0.2 s", source: "paper section 3.2 (12 ft/s to 0 within 0.2 s)"}
   ramp_time: {value: "3 s", chosen: "raised-cosine ramp-in of the heave from rest"}
+  friction: {value: tanh, chosen: "smoothed tanh Coulomb friction in the swash cylinder, motor and drum (physics.md section 3); `sign` is exact with zero-crossing events, `karnopp` stick-slip (the paper's friction observation, rastflow report studies)"}
   controller_period: {value: "0 s", chosen: "continuous controller, as the paper's analog ACSL model; 0.5 ms runs every controller block discrete at 2 kHz"}
   # ---- the start: settled at rest holding tension_start -----------------------------------
   tension_start: {value: "850 lbf", chosen: "the default case's tension, so its run starts settled; other cases move the set point from here"}
@@ -65,7 +66,7 @@ subsystems:
   - id: secondary
     file: subsystems/secondary_unit.yaml
     parameters: {
-      controller_period: $controller_period, tension0: $tension_start,
+      friction: $friction, controller_period: $controller_period, tension0: $tension_start,
       gear_twist0: $gear_twist0, swash_x2_0: $swash_x2_0, E: $E, p0: $p0, dp_tr: $dp_tr,
       v_eps_piston: $v_eps_piston, V_phi: $V_phi, I_m: $I_m, c_m: $c_m, M_m: $M_m,
       v_eps_motor: $v_eps_motor, x2max: $x2max, A_cyl: $A_cyl, m_c2: $m_c2, c_c2: $c_c2,

@@ -650,10 +650,12 @@ _REPORT_EXIT = {"pass": 0, "fail": EXIT_DIFFERENT, "error": EXIT_FAILURE,
                 "invalid": EXIT_DIAGRAM}
 
 
-def _report_command(part, output, diagram, overrides, jobs) -> str:
+def _report_command(part, output, diagram, overrides, jobs, all_signals=False) -> str:
     import shlex
 
     words = ["rastflow", "report", part, "-o", output, "--diagram", diagram]
+    if all_signals:
+        words.append("--all-signals")
     for override in overrides:
         words += ["--set", override]
     if jobs is not None:
@@ -678,13 +680,23 @@ def _report_text(report: dict[str, Any], output: str) -> list[str]:
     pressure = report["pressure_bar"]
     if pressure["min"] is not None:
         lines.append(f"supply pressure {pressure['min']:.1f} to {pressure['max']:.1f} bar")
+    studies = report.get("studies") or {}
+    for study in ("sensitivity", "friction", "controller"):
+        for e in studies.get(study, []):
+            if "error" in e:
+                continue
+            change = (f", {e['change_pct']:+.1f}% vs as written"
+                      if e.get("change_pct") is not None and study != "friction" else "")
+            lines.append(f"{study}: {e['variant']}, {e['case']}: {e['kind']} "
+                         f"{e['value_lbf']:.1f} lbf{change}: "
+                         f"{'pass' if e['pass'] else 'FAIL'}")
     lines.append(f"wrote {os.path.join(output, 'report.md')} and report.json; total wall time "
                  f"{report['wall_s']:.1f} s on {report['jobs']} process(es)")
     return lines
 
 
 @main.command()
-@click.argument("part", type=click.Choice(["paper", "table1", "bounce"]))
+@click.argument("part", type=click.Choice(["paper", "table1", "bounce", "studies", "all"]))
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True,
               help="Folder for report.md, report.json, one MCAP and one PNG per case.")
 @click.option("--diagram", type=click.Path(exists=True, dir_okay=False),
@@ -694,30 +706,36 @@ def _report_text(report: dict[str, Any], output: str) -> list[str]:
               help="Override a parameter or simulation setting in every case (repeatable).")
 @click.option("--jobs", type=click.IntRange(min=1),
               help="Worker processes (default: one per case, at most one per core).")
+@click.option("--all-signals", is_flag=True,
+              help="Log every signal to the MCAPs (default: the signal aliases, at 2 kHz).")
 @click.option("-q", "--quiet", is_flag=True, help="Print only errors.")
 @click.option("--json", "as_json", is_flag=True, help="Print report.json to stdout.")
 @handles_errors
-def report(part, output, diagram, overrides, jobs, quiet, as_json):
+def report(part, output, diagram, overrides, jobs, all_signals, quiet, as_json):
     """Run the paper's cases (Table 1 and/or the landing bounce), compare, plot.
 
-    PART is `paper` (all cases), `table1` or `bounce`. Exit code 0: every case within its
-    limit; 4: a case exceeded its limit; 1: a run or a metric failed; 3: a scenario is invalid.
+    PART is `paper` (the seven cases), `table1`, `bounce`, `studies` (sensitivity +-20 %,
+    friction form, 2 kHz controller) or `all` (paper and studies). Exit code 0: every case
+    within its limit; 4: a case exceeded its limit; 1: a run or a metric failed; 3: a
+    scenario is invalid.
     """
     from rastflow.report import ReportError, run_report
 
     bar = _progress(quiet or as_json, 1.0)
     if bar:
         bar.bar.set_description(f"report {part}")
-    command = _report_command(part, output, diagram, overrides, jobs)
+    command = _report_command(part, output, diagram, overrides, jobs, all_signals)
     try:
         result = run_report(diagram, part, output, overrides, jobs=jobs,
-                            on_progress=bar.update if bar else None, command=command)
+                            on_progress=bar.update if bar else None, command=command,
+                            all_signals=all_signals)
     except ReportError as exc:
         _fail(f"error: {exc.message}", EXIT_USAGE)
     finally:
         if bar:
             bar.close()
-    for row in result["table1"] + ([result["bounce"]] if result["bounce"] else []):
+    study_rows = [e for v in (result.get("studies") or {}).values() for e in v]
+    for row in result["table1"] + ([result["bounce"]] if result["bounce"] else []) + study_rows:
         if "error" in row:
             click.echo(f"{row['error']['where']}: {row['error']['kind']} error: "
                        f"{row['error']['message']}", err=True)

@@ -42,7 +42,7 @@ import numpy as np
 from rastflow import metrics as mx
 from rastflow.errors import DiagramError, Location, RastflowError
 
-PARTS = ("paper", "table1", "bounce")
+PARTS = ("paper", "table1", "bounce", "studies", "all")
 REQUIRED_ALIASES = ("tension", "cable_speed", "supply_pressure", "q_pump", "q_motor")
 METRIC_KEYS = {"deviation": ("limit_lbf", "paper_lbf"), "bounce_peak": ("limit_lbf", "paper_lbf")}
 """Required numbers of a scenario's ``metric:``; ``nominal_lbf`` and ``peak_speed_ftps``
@@ -70,8 +70,14 @@ class Case:
     diagram: str
     scenario: str
     overrides: tuple[str, ...]
-    mcap: str
-    png: str
+    mcap: str | None
+    png: str | None
+    #: log every signal (default: the signal aliases, which is what metrics, plots and
+    #: compare read; every RA diagram exports the same ones)
+    all_signals: bool = False
+    #: for the studies (rastflow.studies): which study and variant this run is
+    study: str = ""
+    variant: str = ""
 
 
 def _nominal_key(path: str) -> tuple[float, str]:
@@ -79,12 +85,21 @@ def _nominal_key(path: str) -> tuple[float, str]:
     return (float(numbers[0]) if numbers else float("inf"), path)
 
 
-def find_cases(diagram: str, part: str, out_dir: str, overrides: Sequence[str] = ()
-               ) -> list[Case]:
-    """The cases of ``part`` (``paper``, ``table1`` or ``bounce``) for ``diagram``."""
+def find_cases(diagram: str, part: str, out_dir: str, overrides: Sequence[str] = (),
+               all_signals: bool = False) -> list[Case]:
+    """The cases of ``part`` (``paper``, ``table1``, ``bounce``, ``studies`` or ``all``)
+    for ``diagram``."""
     if part not in PARTS:
         raise ReportError(f"unknown report part `{part}`; use one of {', '.join(PARTS)}")
-    folder = os.path.join(os.path.dirname(os.path.abspath(diagram)), "scenarios")
+    cases: list[Case] = []
+    if part in ("studies", "all"):
+        from rastflow.studies import study_cases
+
+        cases = study_cases(diagram, scenario_folder(diagram), overrides)
+        if part == "studies":
+            return cases
+        part = "paper"
+    folder = scenario_folder(diagram)
     found: list[tuple[str, str]] = []
     if part in ("paper", "table1"):
         tables = sorted(glob.glob(os.path.join(folder, "table1_*.yaml")), key=_nominal_key)
@@ -96,14 +111,19 @@ def find_cases(diagram: str, part: str, out_dir: str, overrides: Sequence[str] =
         if not os.path.isfile(bounce):
             raise ReportError(f"no bounce scenario {bounce}")
         found.append(("bounce", bounce))
-    cases = []
+    paper = []
     for kind, path in found:
         stem = os.path.splitext(os.path.basename(path))[0]
-        cases.append(Case(name=stem, part=kind, diagram=diagram, scenario=path,
+        paper.append(Case(name=stem, part=kind, diagram=diagram, scenario=path,
                           overrides=tuple(overrides),
                           mcap=os.path.join(out_dir, f"{stem}.mcap"),
-                          png=os.path.join(out_dir, f"{stem}.png")))
-    return cases
+                          png=os.path.join(out_dir, f"{stem}.png"), all_signals=all_signals))
+    return paper + cases
+
+
+def scenario_folder(diagram: str) -> str:
+    """Where a diagram's scenarios live: ``scenarios/`` beside it."""
+    return os.path.join(os.path.dirname(os.path.abspath(diagram)), "scenarios")
 
 
 # -- one case (runs in a worker process) -----------------------------------------------------
@@ -335,6 +355,9 @@ def run_case(case: Case, progress: Callable[[float], None] | None = None) -> dic
 
     wall0 = time.perf_counter()
     row: dict[str, Any] = {"case": case.name, "scenario": case.scenario, "mcap": case.mcap}
+    if case.study:
+        row.update({"study": case.study, "variant": case.variant,
+                    "overrides": list(case.overrides)})
     metric: dict[str, Any] = {}
     try:
         model = load(case.diagram, case.overrides, case.scenario)
@@ -349,18 +372,23 @@ def run_case(case: Case, progress: Callable[[float], None] | None = None) -> dic
         row.update({"label": "calibrated" if calibrated else "predicted",
                     "calibrated_by": calibrated, "pressure_set_bar":
                     plan.p_set / mx.BAR if plan.p_set is not None else None})
-        result = simulate(model, out=case.mcap, progress=progress)
+        signals = None if case.all_signals or model.simulation.get("log_signals") else \
+            tuple(model.aliases)
+        result = simulate(model, out=case.mcap, progress=progress, log_signals=signals)
         row["status"] = result.status.state if result.status else "completed"
         row.update(_measure(result, model, plan, case))
-        plot_case(case.png, row.pop("_plot"), case, row)
-        row["plot"] = case.png
+        row["logged"] = "every signal" if signals is None else "the signal aliases"
+        if case.png is not None:
+            plot_case(case.png, row.pop("_plot"), case, row)
+            row["plot"] = case.png
     except DiagramError as exc:
         row["error"] = _error("diagram", exc, case)
     except mx.MetricError as exc:
         row["error"] = _error("metric", exc, case)
     except RastflowError as exc:
         row["error"] = _error("simulation", exc, case)
-        row["error"]["partial_mcap"] = case.mcap if os.path.exists(case.mcap) else None
+        row["error"]["partial_mcap"] = (case.mcap if case.mcap and os.path.exists(case.mcap)
+                                        else None)
     except Exception as exc:  # report it with the case rather than lose the other cases
         row["error"] = {"kind": "internal", "where": case.scenario,
                         "message": f"{type(exc).__name__}: {exc}",
@@ -448,7 +476,7 @@ def plot_case(out: str, series: tuple, case: Case, row: dict[str, Any]) -> str:
 
 def run_report(diagram: str, part: str, out_dir: str, overrides: Sequence[str] = (),
                jobs: int | None = None, on_progress: Callable[[float], None] | None = None,
-               command: str = "") -> dict[str, Any]:
+               command: str = "", all_signals: bool = False) -> dict[str, Any]:
     """Run the cases of ``part``, write ``report.json``, ``report.md``, MCAPs and PNGs.
 
     ``on_progress(fraction)`` gets the mean progress of all cases. Returns the report
@@ -464,7 +492,7 @@ def run_report(diagram: str, part: str, out_dir: str, overrides: Sequence[str] =
     except OSError as exc:
         raise ReportError(f"cannot create the output folder {out_dir}: {exc.strerror}") \
             from None
-    cases = find_cases(diagram, part, out_dir, overrides)
+    cases = find_cases(diagram, part, out_dir, overrides, all_signals)
     workers = default_workers(len(cases)) if jobs is None else max(1, min(jobs, len(cases)))
     done = [0.0] * len(cases)
 
@@ -474,14 +502,21 @@ def run_report(diagram: str, part: str, out_dir: str, overrides: Sequence[str] =
             on_progress(sum(done) / len(done))
 
     rows = run_jobs(run_case, cases, max_workers=workers, on_progress=progress)
-    table = [r for r, c in zip(rows, cases, strict=True) if c.part == "table1"]
-    bounce = next((r for r, c in zip(rows, cases, strict=True) if c.part == "bounce"), None)
+    from rastflow.studies import summarize
+
+    paper = [(r, c) for r, c in zip(rows, cases, strict=True) if not c.study]
+    table = [r for r, c in paper if c.part == "table1"]
+    bounce = next((r for r, c in paper if c.part == "bounce"), None)
+    studies = summarize([r for r, c in zip(rows, cases, strict=True) if c.study])
+    paper_rows = [r for r, _c in paper]
     report = {"table1": table, "bounce": bounce,
-              "pressure_bar": _pressure(rows),
+              "pressure_bar": _pressure(paper_rows),
               "wall_s": time.perf_counter() - wall0,
               "status": _status(rows), "part": part, "diagram": diagram,
               "overrides": list(overrides), "jobs": workers, "command": command}
-    report["run"] = _run_settings(rows)
+    if studies:
+        report["studies"] = studies
+    report["run"] = _run_settings(paper_rows or rows)
     with open(os.path.join(out_dir, "report.json"), "w", encoding="utf-8") as fh:
         json.dump(report, fh, indent=2, default=_json_default)
         fh.write("\n")
@@ -601,17 +636,18 @@ def markdown(report: dict[str, Any], out_dir: str = ".") -> str:
         errors += [(b["case"], _where(b["error"]))] if "error" in b else []
     rows = report["table1"] + ([b] if b is not None else [])
     pr = report["pressure_bar"]
-    lines += ["## Supply pressure", "",
-              f"set {_fmt(pr['set'])} bar; over every measured window {_fmt(pr['min'])} to "
-              f"{_fmt(pr['max'])} bar.", "",
-              "| case | min bar | max bar | peak pump L/min | peak motor L/min |",
-              "|---|---|---|---|---|"]
-    for r in rows:
-        if "pressure_bar" in r:
-            lines.append(f"| {r['case']} | {_fmt(r['pressure_bar']['min'])} | "
-                         f"{_fmt(r['pressure_bar']['max'])} | {_fmt(r['q_pump_peak_lpm'])} | "
-                         f"{_fmt(r['q_motor_peak_lpm'])} |")
-    lines.append("")
+    if rows:
+        lines += ["## Supply pressure", "",
+                  f"set {_fmt(pr['set'])} bar; over every measured window {_fmt(pr['min'])} to "
+                  f"{_fmt(pr['max'])} bar.", "",
+                  "| case | min bar | max bar | peak pump L/min | peak motor L/min |",
+                  "|---|---|---|---|---|"]
+        for r in rows:
+            if "pressure_bar" in r:
+                lines.append(f"| {r['case']} | {_fmt(r['pressure_bar']['min'])} | "
+                             f"{_fmt(r['pressure_bar']['max'])} | {_fmt(r['q_pump_peak_lpm'])} | "
+                             f"{_fmt(r['q_motor_peak_lpm'])} |")
+        lines.append("")
     energy = [r for r in report["table1"] if "energy_kj_per_cycle" in r]
     if energy:
         lines += ["## Hydraulic energy per heave cycle", "",
@@ -638,14 +674,20 @@ def markdown(report: dict[str, Any], out_dir: str = ".") -> str:
         lines += [f"- {case}: {msg}" for case, msg in errors]
         lines += [f"- {case}: {note}" for case, note in notes]
         lines.append("")
+    if report.get("studies"):
+        from rastflow.studies import markdown as studies_markdown
+
+        lines += studies_markdown(report["studies"])
     plots = [r for r in rows if r.get("plot")]
     if plots:
         lines += ["## Plots", ""]
         lines += [f"![{r['case']}]({os.path.relpath(r['plot'], out_dir)})" for r in plots]
         lines.append("")
+    n_study = sum(len(v) for k, v in report.get("studies", {}).items() if k != "friction")
     lines += ["## Wall time", "",
-              f"{report['wall_s']:.1f} s in all, {len(rows)} cases on {report['jobs']} "
-              f"process(es); per case: "
+              f"{report['wall_s']:.1f} s in all, {len(rows)} cases"
+              + (f" and {n_study} study runs" if n_study else "")
+              + f" on {report['jobs']} process(es); per case: "
               + ", ".join(f"{r['case']} {r['wall_s']:.1f} s" for r in rows) + ".", "",
               "Produced by:", "", f"    {report['command'] or '(python API)'}", ""]
     return "\n".join(lines)

@@ -129,6 +129,9 @@ def test_paper_report_passes_and_writes_everything(diagram, tmp_path):
     assert data["status"] == "pass" and data["run"]["solver"] == "rk4"
     result = rastflow.read_mcap(row["mcap"])
     assert result.status.state == "completed"
+    # the report logs what its metrics, plots and compare read: the signal aliases
+    assert row["logged"] == "the signal aliases"
+    assert sorted(result.names) == ["ps.y", "qm.y", "qp.y", "speed.y", "tension.y"]
     md = (out / "report.md").read_text()
     assert "| table1_850 | 850 | 18 | 225 | 108 | 100.0 |" in md
     assert "rastflow report paper -o" in md and "![bounce](bounce.png)" in md
@@ -174,3 +177,69 @@ def test_missing_scenarios_are_a_usage_error(tmp_path):
     res = report("paper", "-o", str(tmp_path / "out"), "--diagram", lone)
     assert res.exit_code == 2
     assert "no Table 1 scenarios" in res.stderr
+
+
+STUDY_PARAMETERS = """\
+      k_a: {value: 1, chosen: "the ripple's gain, so the k_a study scales the deviation"}
+      M_m: 2 N*m
+      M_w0: 20 N*m
+      v_eps_motor: 0.5 rad/s
+      v_eps_drum: 0.1 rad/s
+      v_eps_piston: 1 mm/s
+      friction: tanh
+      controller_period: 0 s
+"""
+
+
+@pytest.fixture
+def study_diagram(tmp_path):
+    text = DIAGRAM.replace("      bump: 0 lbf\n", "      bump: 0 lbf\n" + STUDY_PARAMETERS)
+    text = text.replace("  - {from: wave.y, to: tension.in2}",
+                        "  - {from: wave.y, to: ka.u}\n      - {from: ka.y, to: tension.in2}")
+    text = text.replace("      - {id: side,", "      - {id: ka, type: gain, params: {k: $k_a}}\n"
+                                               "      - {id: side,")
+    path = write(tmp_path / "ra" / "synth.yaml", text)
+    write(tmp_path / "ra" / "scenarios" / "table1_850.yaml", TABLE.format(nominal=850,
+                                                                          limit=225))
+    write(tmp_path / "ra" / "scenarios" / "bounce.yaml", BOUNCE.format(extra=""))
+    return path
+
+
+def test_study_cases_scale_the_diagram_values_by_20_percent():
+    from rastflow.studies import study_cases
+
+    ra = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                      "diagrams", "secondary_control.yaml")
+    cases = study_cases(ra, os.path.join(os.path.dirname(ra), "scenarios"))
+    by = {(c.study, c.variant, c.part): c for c in cases}
+    low = by[("sensitivity", "friction torques M_m, M_w0 x0.8", "table1")]
+    # params/ra_cable.yaml: M_m = 2.5 N*m, M_w0 = 19.9 N*m
+    assert low.overrides == (f"M_m={2.5 * 0.8!r} N*m", f"M_w0={19.9 * 0.8!r} N*m")
+    assert low.scenario.endswith("table1_850.yaml") and low.mcap is None and low.png is None
+    assert by[("controller", "discrete 2 kHz", "bounce")].overrides == (
+        "controller_period=0.5 ms",)
+    assert ("friction", "sign", "table1") in by and ("friction", "sign", "bounce") not in by
+    assert len(cases) == 2 + 3 * 2 * 2 + 2 + 2
+
+
+def test_studies_run_and_measure_each_change(study_diagram, tmp_path):
+    out = tmp_path / "out"
+    res = report("studies", "-o", str(out), "--diagram", study_diagram, "--jobs", "2")
+    assert res.exit_code == 0, res.output
+    data = json.loads((out / "report.json").read_text())
+    assert data["table1"] == [] and data["bounce"] is None
+    studies = data["studies"]
+    ka = {(e["variant"], e["case"]): e for e in studies["sensitivity"]}
+    low = ka[("acceleration feed-forward gain k_a x0.8", "table1_850")]
+    # deviation = k_a * 100 lbf here, so -20 % exactly; the bounce has no ripple
+    assert low["value_lbf"] == pytest.approx(80.0, rel=1e-9)
+    assert low["change_pct"] == pytest.approx(-20.0, abs=1e-6) and low["pass"] is True
+    assert ka[("acceleration feed-forward gain k_a x1.2", "bounce")]["change_pct"] == \
+        pytest.approx(0.0, abs=1e-9)
+    forms = [e["variant"] for e in studies["friction"]]
+    assert forms == ["tanh (as written)", "sign", "karnopp"]
+    assert [e["case"] for e in studies["controller"]] == ["table1_850", "bounce"]
+    md = (out / "report.md").read_text()
+    assert "### Sensitivity (+-20 %)" in md and "| discrete 2 kHz | bounce |" in md
+    assert "## Supply pressure" not in md
+    assert not list(out.glob("*.mcap"))  # the studies write no MCAP files

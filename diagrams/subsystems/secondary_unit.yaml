@@ -17,6 +17,7 @@ name: secondary_unit
 description: Variable motor, swash cylinder, servo valve, gearbox, winch drum and the five control loops.
 params: ../params/ra_cable.yaml
 parameters:
+  friction: {value: tanh, chosen: "smoothed tanh Coulomb friction (physics.md section 3); sign: exact with zero-crossing events; karnopp: stick-slip"}
   controller_period: {value: "0 s", chosen: "continuous controller (the paper's analog ACSL model); 0.5 ms for the 2 kHz discrete one"}
   # the state at t = 0: at rest, holding tension0 (the including diagram passes the first three)
   tension0: {value: "850 lbf", chosen: "tension at t = 0 (the measurement filter starts on it)"}
@@ -32,19 +33,21 @@ blocks:
   - id: cylinder
     type: swash_cylinder
     params: {x2max: $x2max, A: $A_cyl, m_c2: $m_c2, c_c2: $c_c2, mu2: $mu2,
-             v_eps: $v_eps_piston, V_a: $V_ab, V_b: $V_ab, zeta2: $zeta2, c_fg: $c_fg, E: $E,
+             v_eps: $v_eps_piston, friction: $friction, V_a: $V_ab, V_b: $V_ab, zeta2: $zeta2, c_fg: $c_fg, E: $E,
              p0: $p0}
     initial: {x2: $swash_x2_0, p_a: $swash_p0, p_b: $swash_p0}
   - id: motor
     type: variable_motor
-    params: {V_phi: $V_phi, I_m: $I_m, c_m: $c_m, M_m: $M_m, v_eps: $v_eps_motor, p0: $p0}
+    params: {V_phi: $V_phi, I_m: $I_m, c_m: $c_m, M_m: $M_m, v_eps: $v_eps_motor, p0: $p0,
+             friction: $friction}
   - id: gear
     type: gearbox
     params: {i: $i_gear, k_g: $k_g, c_g: $c_g}
     initial: {twist: $gear_twist0}
   - id: drum
     type: winch_drum
-    params: {I_w: $I_w, c_w: $c_w, R_w: $R_w, M_w0: $M_w0, mu_F: $mu_F, v_eps: $v_eps_drum}
+    params: {I_w: $I_w, c_w: $c_w, R_w: $R_w, M_w0: $M_w0, mu_F: $mu_F, v_eps: $v_eps_drum,
+             friction: $friction}
 
   # ---- controller -------------------------------------------------------------------------
   - id: measurement_filter

@@ -123,13 +123,12 @@ aliases:
   tension_command: tension_command.y
 
 # Solver: the model is stiff (rastflow check: eigenvalues to -6.7e4 1/s) and declares
-# zero-crossing events (end stops, cable slack, precharge), so today every solver is driven
-# step by step from Python and the 2 kHz log is half the cost. lsoda is the fastest there
-# (850 lbf case, CPU s on numba: lsoda 2.7, radau 5.1, rosenbrock 6.1, bdf 7.3, dopri5 about
-# 48, rk4 at 25 us about 150); all give the same deviation to 0.01 lbf. No max_step: the
-# bounce's stop is a declared breakpoint and the error control resolves the reversals. With
-# `controller_period: 0.5 ms` use `--solver rosenbrock`: it keeps its Jacobian across the
-# 2 kHz sample hits (about 2x faster than lsoda there).
+# zero-crossing events (end stops, cable slack, precharge). rosenbrock (ROS34PW2, a W-method
+# that keeps its Jacobian across steps and sample hits) runs compiled on the numba backend
+# with the 2 kHz log taken from its dense output: 850 lbf case 0.2 s of simulation (wall,
+# memory recorder); lsoda 2.2 s, dopri5 ~18 s. All give the same deviation to 0.1 lbf. On
+# the python backend (no numba) lsoda is the faster one (--solver lsoda). No max_step: the
+# bounce's stop is a declared breakpoint and the error control resolves the reversals.
 simulation:
   t_end: 38 s          # 6 heave periods: 3 s ramp + 3 settled + 2 measured full cycles
   solver: rosenbrock

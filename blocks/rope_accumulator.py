@@ -61,7 +61,7 @@ class RopeAccumulator(Block):
     port            unit    meaning
     ==============  ======  ====================================================
     ``tension``     N       cable tension F (in)
-    ``F_set``       N       tension set point (in, only with ``precharge: tension_set``)
+    ``F_set``       N       tension set point (in; read only with ``precharge: tension_set``)
     ``x_p``         m       piston position, > 0 releasing cable (out)
     ``x_s``         m       cable released, ``n x_p`` (out)
     ``v_s``         m/s     cable release rate ``n x_p'``; subtract from ``v_reel`` (out)
@@ -121,6 +121,10 @@ class RopeAccumulator(Block):
         precharge: str = param("1", "`fixed` (one unit, p_pre for every set point) or "
                                "`tension_set` (p_pre A_p = n F_set, physics.md's best case)",
                                "fixed", kind="choice", choices=tuple(PRECHARGE_CODES))
+        F_rest: float = param("N", "tension whose gas-spring equilibrium is the piston's "
+                              "start with the fixed precharge (0: start at x_p = 0; the "
+                              "scheduled precharge always rests at 0); a rest beyond a stop "
+                              "starts on that stop", 0.0, nonnegative=True)
 
         def validate(self):
             if not self.V_g > self.A_p * self.x_pmax:
@@ -131,21 +135,26 @@ class RopeAccumulator(Block):
 
     def __init__(self, params=None):
         super().__init__(params)
-        ports = [Port("tension", "N", doc="cable tension F")]
-        if self.params.precharge == "tension_set":
-            ports.append(Port("F_set", "N", doc="tension set point (scheduled precharge "
-                                                "p_pre A_p = n F_set)"))
-            self.feedthrough = ("F_set",)
-        self.inputs = tuple(ports)
+        # F_set is read only with the scheduled precharge; declared either way, so that one
+        # diagram switches the precharge by a parameter
+        self.inputs = (Port("tension", "N", doc="cable tension F"),
+                       Port("F_set", "N", doc="tension set point (read only by the "
+                                              "scheduled precharge p_pre A_p = n F_set)"))
+        self.feedthrough = ("F_set",)
 
     def derived(self):
-        values = {"precharge_code": PRECHARGE_CODES[self.params.precharge]}
-        if self.params.precharge == "fixed":
-            values["F_set"] = 0.0  # without the input (same kernels either way)
-        return values
+        return {"precharge_code": PRECHARGE_CODES[self.params.precharge]}
 
     def initial(self):
-        return {"stop": 0.0}
+        """At rest: x_p = 0, or with the fixed precharge and ``F_rest`` the equilibrium
+        ``p_pre A_p (V_g / (V_g - A_p x_p))^chi = n F_rest``, clipped to the stops."""
+        p = self.params
+        if p.precharge != "fixed" or p.F_rest <= 0.0:
+            return {"x_p": 0.0, "v_p": 0.0, "stop": 0.0}
+        volume = p.V_g * (p.p_pre * p.A_p / (p.n * p.F_rest)) ** (1.0 / p.chi)
+        x_p = (p.V_g - volume) / p.A_p
+        stop = 1.0 if x_p >= p.x_pmax else -1.0 if x_p <= -p.x_pmax else 0.0
+        return {"x_p": min(max(x_p, -p.x_pmax), p.x_pmax), "v_p": 0.0, "stop": stop}
 
     @staticmethod
     def output(x_p, v_p, stop, F_set, n, A_p, V_g, p_pre, chi, precharge_code):

@@ -22,15 +22,18 @@
 # the accumulator, physics.md's K_Fr = 2 limit-cycles on the bare cable; set a lower K_Fr
 # (physics.md's no-accumulator grid: 0.01-1):
 #   rastflow run diagrams/legacy_pump_control.yaml --scenario diagrams/scenarios/table1_850.yaml
-#   rastflow run diagrams/legacy_pump_control.yaml --scenario diagrams/scenarios/table1_850.yaml \
-#       --set rope_accumulator=0 --set K_Fr=0.1
+#   rastflow run diagrams/legacy_no_accumulator.yaml --scenario diagrams/scenarios/table1_850.yaml
 #
 # Regulator: fixed gains K_Fr, K_v for every case; by default also a fixed normalisation
 # (`gain_schedule: none`: the tension gain is K_Fr / F_ref per newton at every set point,
 # a fielded regulator). `gain_schedule: tension_set` is physics.md's best case (K_Fr / F_set).
-# Accumulator precharge: `accumulator_precharge: tension_set` (default, physics.md's
-# assumption p_pre A_p = n F_set, the piston centred at every set point) or `fixed` (one
-# fielded unit at p_pre; with 42 bar the piston rests on its lower stop at 850 lbf).
+# Accumulator precharge: `accumulator_precharge: fixed` (default: one fielded unit, p_pre
+# for every set point, so the piston's rest moves with the set point: sized in
+# params/legacy.yaml for all six Table 1 cases) or `tension_set` (physics.md's assumption
+# p_pre A_p = n F_set, the piston centred at every set point). The variants are files:
+#   diagrams/legacy_no_accumulator.yaml  the bare-cable drive (accumulator cut, K_Fr 0.1)
+#   diagrams/legacy_scheduled.yaml       the labelled extra: precharge and gain scheduled
+#                                        with the set point, physics.md's 20 L unit
 #
 # Start: at rest holding tension_start, as the secondary diagram: cable stretch and gear
 # twist as there, the loop pressurised to carry the drum torque, the piston centred; the
@@ -60,7 +63,7 @@ parameters:
   # ---- the legacy switches ------------------------------------------------------------------
   rope_accumulator: {value: 1, chosen: "1: accumulator in (physics.md section 7's design); 0: its cable release is cut (the bare-cable legacy drive)"}
   gain_schedule: {value: none, chosen: "none: fixed gains and a fixed normalisation F_ref (a fielded hydromechanical regulator); tension_set for physics.md's scheduled best case"}
-  accumulator_precharge: {value: tension_set, chosen: "physics.md section 7's assumption p_pre A_p = n F_set (its results table); fixed for one fielded unit at p_pre"}
+  accumulator_precharge: {value: fixed, chosen: "one fielded unit: the precharge p_pre for every set point (the piston rests where the gas balances n F_set); tension_set is physics.md section 7's scheduled precharge p_pre A_p = n F_set (diagrams/legacy_scheduled.yaml)"}
   # ---- the start: settled at rest holding tension_start -----------------------------------
   tension_start: {value: "850 lbf", chosen: "the default case's tension, so its run starts settled; other cases move the set point from here"}
   setpoint_omega: {value: "6 rad/s", chosen: "as secondary_control.yaml: critically damped set-point transition, 99 % within 1.1 s"}
@@ -118,7 +121,7 @@ blocks:
     type: rope_accumulator
     params: {n: $n_reeve, A_p: $A_p, V_g: $V_g, p_pre: $p_pre, chi: $chi, m_p: $m_p,
              c_p: $c_p, F_cp: $F_cp, v_eps: $v_eps_acc, x_pmax: $x_pmax,
-             precharge: $accumulator_precharge}
+             precharge: $accumulator_precharge, F_rest: $tension_start}
   - id: acc_switch
     type: gain
     params: {k: $rope_accumulator, unit: m/s}

@@ -39,6 +39,7 @@ parameters:
   stop_duration: {value: "0.2 s", source: "paper section 3.2 (12 ft/s to 0 within 0.2 s)"}
   ramp_time: {value: "3 s", chosen: "raised-cosine ramp-in of the heave from rest"}
   friction: {value: tanh, chosen: "smoothed tanh Coulomb friction in the swash cylinder, motor and drum (physics.md section 3); `sign` is exact with zero-crossing events, `karnopp` stick-slip (the paper's friction observation, rastflow report studies)"}
+  tension_sensing: {value: subsystems/sensing_filter.yaml, chosen: "the paper's model: the measurement filter on the true tension; subsystems/sensing_load_cell.yaml puts a 1 kHz noisy load cell before it, subsystems/sensing_kalman.yaml the load cell and the Kalman tension estimator (one edit here, or --set tension_sensing=...)"}
   controller_period: {value: "0 s", chosen: "continuous controller, as the paper's analog ACSL model; 0.5 ms runs every controller block discrete at 2 kHz"}
   # ---- the start: settled at rest holding tension_start -----------------------------------
   tension_start: {value: "850 lbf", chosen: "the default case's tension, so its run starts settled; other cases move the set point from here"}
@@ -63,17 +64,22 @@ subsystems:
       c_v1: $c_v1, k_v1: $k_v1, A_pv: $A_pv, f_v0: $f_v0, R_port: $R_port, y0: $y0,
       theta_jet: $theta_jet, A0: $A0, V1: $V1, V_ao: $V_ao, p_ao: $p_ao, chi: $chi,
       k_leak: $k_leak}
+  - id: sensing
+    file: $tension_sensing
+    parameters: {controller_period: $controller_period, tension0: $tension_start, tau_F: $tau_F,
+                 lc_bandwidth: $lc_bandwidth, lc_noise: $lc_noise, lc_period: $lc_period,
+                 kf_q_jerk: $kf_q_jerk}
   - id: secondary
     file: subsystems/secondary_unit.yaml
     parameters: {
-      friction: $friction, controller_period: $controller_period, tension0: $tension_start,
+      friction: $friction, controller_period: $controller_period,
       gear_twist0: $gear_twist0, swash_x2_0: $swash_x2_0, E: $E, p0: $p0, dp_tr: $dp_tr,
       v_eps_piston: $v_eps_piston, V_phi: $V_phi, I_m: $I_m, c_m: $c_m, M_m: $M_m,
       v_eps_motor: $v_eps_motor, x2max: $x2max, A_cyl: $A_cyl, m_c2: $m_c2, c_c2: $c_c2,
       mu2: $mu2, V_ab: $V_ab, zeta2: $zeta2, c_fg: $c_fg, Q_n: $Q_n, p_n: $p_n,
       omega_sv: $omega_sv, xi2: $xi2, i_gear: $i_gear, k_g: $k_g, c_g: $c_g, R_w: $R_w,
       I_w: $I_w, c_w: $c_w, M_w0: $M_w0, mu_F: $mu_F, v_eps_drum: $v_eps_drum, K_p: $K_p,
-      K_i: $K_i, k_v: $k_v, k_a: $k_a, K_x: $K_x, tau_F: $tau_F, tau_a: $tau_a,
+      K_i: $K_i, k_v: $k_v, k_a: $k_a, K_x: $K_x, tau_a: $tau_a,
       dp_min: $dp_min}
 
 blocks:
@@ -105,7 +111,8 @@ connections:
   - {from: secondary.q_servo, to: primary.q_servo}
   - {from: tension_setpoint.y, to: tension_command.u}
   - {from: tension_command.y, to: secondary.F_set}
-  - {from: cable.tension, to: secondary.tension}
+  - {from: cable.tension, to: [secondary.tension, sensing.tension]}
+  - {from: sensing.F_m, to: secondary.F_m}
   - {from: secondary.v_reel, to: cable.v_reel}
   - {from: heave.v_e, to: cable_end.u}
   - {from: cable_end.y, to: cable.v_e}

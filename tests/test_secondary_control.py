@@ -96,7 +96,7 @@ def test_discrete_controller_runs_at_2_khz():
     periods = {r.period_ns for r in model.rates}
     assert periods == {500_000}
     controllers = {p for r in model.rates for p in (model.blocks[i].path for i in r.blocks)}
-    assert {"secondary/tension_pi", "secondary/measurement_filter",
+    assert {"secondary/tension_pi", "sensing/measurement_filter",
             "secondary/swash_position_loop"} <= controllers
     result = rastflow.simulate(model, t_end=0.02, backend="python")
     assert result.status.state == "completed"
@@ -123,12 +123,16 @@ def test_a_top_level_override_reaches_every_block_that_uses_the_name():
              if p.value.loc.file.endswith(os.path.join("params", "ra_cable.yaml"))}
     assert len(names) > 50
     overrides = tuple(f"{name}=({raw})*1" for name, raw in names.items())
-    changed = load_diagram(RA, overrides)
-    missed = [(b.path, pname, v.via) for b in changed.blocks for pname, v in b.params.items()
-              if v.via[1:] in names and v.raw != f"({names[v.via[1:]]})*1"]
-    assert missed == []
-    used = {v.via[1:] for b in changed.blocks for v in b.params.values()}
-    used |= {v.via[1:] for b in changed.blocks for v in b.initial.values()}
+    used: set[str] = set()
+    # the tension sensing alternatives read the load-cell values; together they use all
+    for sensing in ("sensing_filter", "sensing_load_cell", "sensing_kalman"):
+        changed = load_diagram(RA, overrides + (f"tension_sensing=subsystems/{sensing}.yaml",))
+        missed = [(b.path, pname, v.via) for b in changed.blocks
+                  for pname, v in b.params.items()
+                  if v.via[1:] in names and v.raw != f"({names[v.via[1:]]})*1"]
+        assert missed == [], sensing
+        used |= {v.via[1:] for b in changed.blocks for v in b.params.values()}
+        used |= {v.via[1:] for b in changed.blocks for v in b.initial.values()}
     assert sorted(set(names) - used) == []  # no dead values in the params file
 
 

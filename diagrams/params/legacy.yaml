@@ -24,7 +24,7 @@ parameters:
   # ---- hydromechanical regulator (legacy_regulator) ---------------------------------------
   K_Fr: {value: 2.0, source: "physics.md section 7: tension gain tuned with the accumulator (K_Fr = 2, K_v = 0.9); without the accumulator K_Fr = 2 limit-cycles on the bare cable (physics.md pitfalls): lower it (physics.md's grid 0.01-1) with rope_accumulator 0"}
   K_v: {value: 0.9, source: "physics.md section 7: speed gain, < 1 keeps the loop type-1 and stable"}
-  F_ref: {value: "1844 lbf", chosen: "the legacy_regulator default: the fixed gain is normalised by the geometric mean of 850-4000 lbf, within 2.2x of physics.md's scheduled gain at every Table 1 set point"}
+  F_ref: {value: "1300 lbf", chosen: "the fixed normalisation of the tension gain (K_Fr / F_ref per newton at every set point): tuned for margin on the fixed design, 850-2000 lbf deviations 134-147 lbf against 214 with 1844 lbf (rastflow report table1 --diagram diagrams/legacy_pump_control.yaml); 4000 lbf stays stable"}
   tau_lc: {value: "20 ms", source: "physics.md section 7: hydraulic load-cell lag"}
   T_d: {value: "30 ms", source: "physics.md section 7: transport delay (2nd-order Pade)"}
   tau_servo: {value: "0.15 s", source: "physics.md section 7: stroke servo time constant (0.1-0.25 s class)"}
@@ -32,10 +32,10 @@ parameters:
   # ---- rope accumulator (rope_accumulator) -------------------------------------------------
   n_reeve: {value: 4, source: "physics.md section 7: two-sheave moving block, reeving 4"}
   A_p: {value: "7.853982e-3 m^2", source: "physics.md section 7: 100 mm bore gas piston"}
-  V_g: {value: "20 L", source: "physics.md section 7: design gas volume (2-80 L swept there); NOT sized here"}
-  p_pre: {value: "42 bar", chosen: "the rope_accumulator default, used only with accumulator_precharge fixed: centres the piston at 1844 lbf (n 4, 100 mm bore); at 850 lbf the piston then rests on its lower stop"}
+  V_g: {value: "29.6 L", chosen: "sized for one fixed precharge over 850-4000 lbf: the gas volume at mid-stroke; the rests of 850 and 4000 lbf lie symmetric about it (44.5 and 14.7 L, the 4000 lbf rest as stiff as physics.md's 20 L unit at 3000 lbf); README, legacy sizing"}
+  p_pre: {value: "34.1 bar", chosen: "fixed precharge at mid-stroke: n F_c / A_p with F_c = 1505 lbf, the tension whose rest is mid-stroke when 850 and 4000 lbf rest symmetric about it"}
   m_p: {value: "80 kg", source: "physics.md section 7: sheave block, piston and rod (a guess there)"}
   c_p: {value: "2000 N*s/m", source: "physics.md section 7: orifice plus seals"}
   F_cp: {value: "800 N", source: "physics.md section 7: piston seal Coulomb friction (45 lbf cable side)"}
   v_eps_acc: {value: "0.01 m/s", source: "physics.md section 7: tanh speed of the seal friction"}
-  x_pmax: {value: "0.6 m", source: "physics.md section 7: half stroke, +-2.4 m of cable"}
+  x_pmax: {value: "2.6 m", chosen: "half stroke: the rests at +-1.89 m (850 / 4000 lbf) plus the heave excursion about them (to -2.29 m at 850 lbf, +2.13 m at 4000 lbf), +-10.4 m of cable"}

@@ -92,5 +92,10 @@ parameters:
   k_a: {value: 0.3, chosen: "acceleration feed-forward gain; k_a >= 0.8 destabilises the cable-drum mode (physics.md section 4)"}
   K_x: {value: 10, chosen: "swash position loop gain; physics.md"}
   tau_F: {value: "2 ms", chosen: "tension measurement filter; physics.md"}
+  # ---- tension sensing alternatives (subsystems/sensing_load_cell.yaml, sensing_kalman.yaml)
+  lc_bandwidth: {value: "200 Hz", chosen: "strain-gauge load pin with its conditioning amplifier (100-1000 Hz class), above the 2 ms filter's 80 Hz"}
+  lc_noise: {value: "100 N", chosen: "0.1 % of a 100 kN (22 000 lbf) full scale, white at the sample rate"}
+  lc_period: {value: "1 ms", chosen: "1 kHz ADC: well above the heave and the 10-20 ms reversal spikes"}
+  kf_q_jerk: {value: "1e9 N^2/s^3", chosen: "the estimator block's default: tension-jerk spectral density for reversal spikes of ~500 N in ~10 ms"}
   tau_a: {value: "2 ms", chosen: "filtered derivative of the motor speed; physics.md"}
   dp_min: {value: "1 bar", chosen: "floor of p_s - p0 in the torque-to-stroke division (start-up only)"}

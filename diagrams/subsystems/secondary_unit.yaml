@@ -8,6 +8,9 @@
 #   4 accel. feed-forward  T_a  = k_a (I_m + I_w / i^2) phi_ddot_est
 #   5 swash position loop  u    = K_x (T_req / (V_phi (p_s - p0)) - x2 / x2max)
 #
+# The tension the controller sees, `F_m`, comes from the including diagram's sensing
+# subsystem (sensing_filter.yaml: the paper's measurement filter; or a load cell, raw or
+# through the Kalman estimator).
 # `controller_period` is every controller's sample period: 0 runs them continuous (analog,
 # as the paper's ACSL model), 0.5 ms runs them discrete at 2 kHz.
 # Values come from ../params/ra_cable.yaml (the including diagram passes every one of them
@@ -19,8 +22,7 @@ params: ../params/ra_cable.yaml
 parameters:
   friction: {value: tanh, chosen: "smoothed tanh Coulomb friction (physics.md section 3); sign: exact with zero-crossing events; karnopp: stick-slip"}
   controller_period: {value: "0 s", chosen: "continuous controller (the paper's analog ACSL model); 0.5 ms for the 2 kHz discrete one"}
-  # the state at t = 0: at rest, holding tension0 (the including diagram passes the first three)
-  tension0: {value: "850 lbf", chosen: "tension at t = 0 (the measurement filter starts on it)"}
+  # the state at t = 0: at rest, holding tension0 (the including diagram passes these two)
   gear_twist0: {value: "1.1343 mrad", chosen: "tension0 R_w / (i k_g): the gear twist that holds tension0"}
   swash_x2_0: {value: "3.481 mm", chosen: "x2max tension0 R_w / (i V_phi (p_s - p0)): the swash stroke that holds tension0"}
   swash_p0: {value: "104.5 bar", chosen: "(p_s + p0) / 2: the chamber pressures of a critically centred valve at null"}
@@ -50,10 +52,6 @@ blocks:
              friction: $friction}
 
   # ---- controller -------------------------------------------------------------------------
-  - id: measurement_filter
-    type: measurement_filter
-    params: {tau: $tau_F, unit: N, period: $controller_period}
-    initial: {y: $tension0}
   - id: tension_forward
     type: tension_forward
     params: {R_w: $R_w, i: $i_gear, period: $controller_period}
@@ -87,7 +85,6 @@ connections:
   - {from: gear.M_g, to: motor.M_g}
   - {from: gear.M_drum, to: drum.M_drum}
   - {from: drum.theta_dot, to: gear.theta_dot}
-  - {from: measurement_filter.y, to: tension_pi.F_m}
   - {from: tension_forward.T_ff, to: torque_request.in1}
   - {from: tension_pi.T_pi, to: torque_request.in2}
   - {from: speed_feedforward.T_v, to: torque_request.in3}
@@ -100,7 +97,8 @@ ports:
   inputs:
     p_s: [servo.p_s, cylinder.p_s, motor.p_s, swash_position_loop.p_s]
     F_set: [tension_forward.F_set, tension_pi.F_set]
-    tension: [drum.tension, measurement_filter.u]
+    tension: [drum.tension]
+    F_m: [tension_pi.F_m]
   outputs:
     q_motor: motor.q_m
     q_servo: servo.q_p

@@ -38,6 +38,8 @@ CONNECTION_KEYS = {"from", "to"}
 PARAMS_FILE_KEYS = {"version", "description", "parameters", "blocks"}
 PARAMETER_KEYS = {"value", "source", "chosen", "calibrated", "doc", "unit"}
 SCENARIO_KEYS = {"version", "name", "description", "set", "simulation", "metric"}
+#: a variant diagram: another diagram with ``set:`` overrides under its own name
+VARIANT_KEYS = {"version", "name", "description", "variant_of", "set"}
 
 #: simulation keys -> (kind, SI unit). Kinds: time, float, int, str, rate, list.
 SIMULATION_KEYS: dict[str, tuple[str, str]] = {
@@ -95,6 +97,28 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
     doc = ctx.read(path, kind="diagram")
     ovs: list[Override] = []
     metric: dict[str, Any] = {}
+    variant: LocDict | None = None
+    base_path = path
+    seen = [os.path.abspath(path)]
+    while "variant_of" in doc:
+        # `variant_of: base.yaml` + `set:`: the base diagram with these overrides (the
+        # variant's own come first, so a scenario and --set still win), under its own name
+        _check_keys(doc, VARIANT_KEYS, "variant diagram")
+        variant = variant or doc
+        ref = doc.get("variant_of")
+        if not isinstance(ref, str) or not ref.strip():
+            raise DiagramError("`variant_of` must name a diagram file", doc.loc_of("variant_of"))
+        base_path = os.path.join(os.path.dirname(base_path), ref)
+        if not os.path.isfile(base_path):
+            raise DiagramError(f"`variant_of`: no diagram file {ref}", doc.loc_of("variant_of"))
+        if os.path.abspath(base_path) in seen:
+            raise DiagramError(f"`variant_of` cycle through {ref}", doc.loc_of("variant_of"))
+        seen.append(os.path.abspath(base_path))
+        sets = _need_mapping(doc.get("set"), doc.loc_of("set"), "variant `set`")
+        ovs = [Override(tuple(p for p in re.split(r"[./]", str(key)) if p),
+                        Value(raw, sets.loc_of(key)), f"{key}={raw}")
+               for key, raw in sets.items()] + ovs
+        doc = ctx.read(base_path, kind="diagram")
     if scenario is not None:
         scen = ctx.read(scenario, kind="scenario")
         _check_keys(scen, SCENARIO_KEYS, "scenario")
@@ -114,13 +138,15 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
     ovs.extend(cli)
     sim_overrides = [o for o in ovs if o.target[0] == "simulation"]
     other = [o for o in ovs if o.target[0] != "simulation"]
-    flat = _Flattener(ctx).flatten(doc, path, prefix="", overrides=other, stack=(path,))
+    flat = _Flattener(ctx).flatten(doc, base_path, prefix="", overrides=other,
+                                   stack=(base_path,))
     simulation, sim_locs = _simulation(doc, sim_overrides)
     top_params = tuple(ParameterSpec(name, value, value.note)
                        for name, value in flat.parameters.items())
+    named = variant if variant is not None else doc
     return DiagramSpec(
         path=path,
-        name=str(doc.get("name") or os.path.splitext(os.path.basename(path))[0]),
+        name=str(named.get("name") or os.path.splitext(os.path.basename(path))[0]),
         blocks=tuple(flat.blocks),
         connections=tuple(flat.connections),
         simulation=simulation,
@@ -132,7 +158,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
         overrides=tuple(overrides),
         scenario=scenario,
         metric=metric,
-        description=str(doc.get("description") or ""),
+        description=str(named.get("description") or doc.get("description") or ""),
     )
 
 
@@ -515,9 +541,18 @@ class _Flattener:
         if "file" not in entry or not isinstance(entry["file"], str):
             raise DiagramError(f"subsystem `{sid}` needs `file: path.yaml`", entry.loc,
                                key="file")
-        fpath = os.path.normpath(os.path.join(base_dir, entry["file"]))
+        fname = entry["file"]
+        if fname.startswith("$"):
+            # `file: $name`: a diagram parameter picks the subsystem (one edit or one --set
+            # swaps, e.g., the tension sensing); the name must be a string parameter
+            chosen = self._value(fname, entry.loc_of("file"), parameters)
+            if not isinstance(chosen.raw, str):
+                raise DiagramError(f"subsystem `{sid}`: `file: {fname}` must name a file, "
+                                   f"not {chosen.raw!r}", chosen.loc, key="file")
+            fname = chosen.raw
+        fpath = os.path.normpath(os.path.join(base_dir, fname))
         if not os.path.exists(fpath):
-            raise DiagramError(f"subsystem file `{entry['file']}` not found",
+            raise DiagramError(f"subsystem file `{fname}` not found",
                                entry.loc_of("file"), key="file")
         if os.path.abspath(fpath) in map(os.path.abspath, stack):
             raise DiagramError(f"subsystem `{sid}` includes itself ({' -> '.join(stack)})",

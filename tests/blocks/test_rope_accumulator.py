@@ -133,7 +133,7 @@ def test_end_stops_are_logged_events_and_hold_the_piston(files):
             params: {{V_g: 1000 m^3, p_pre: {12000 / a_p!r} Pa, c_p: 0, F_cp: 0}}
           - {{id: f, type: step, params: {{time: 0.5 s, before: 5000, after: 2000, unit: N}}}}
         connections:
-          - {{from: f.y, to: acc.tension}}
+          - {{from: f.y, to: [acc.tension, acc.F_set]}}
         simulation: {{t_end: 1 s, solver: dopri5, rtol: 1e-10, log: {{rate: 1 kHz}}}}
     """)
     result = rastflow.simulate(rastflow.load(doc.path))

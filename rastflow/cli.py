@@ -748,6 +748,75 @@ def report(part, output, diagram, overrides, jobs, all_signals, quiet, as_json):
         raise SystemExit(code)
 
 
+@main.command()
+@click.argument("diagrams", nargs=-1, required=True,
+                type=click.Path(exists=True, dir_okay=False))
+@click.option("--scenario", "scenarios", multiple=True, metavar="table1|bounce|paper|FILE",
+              help="What to run on every diagram (repeatable; default: paper, i.e. the six "
+                   "Table 1 cases and the bounce, from scenarios/ beside the first diagram).")
+@click.option("-o", "--output", type=click.Path(file_okay=False), required=True,
+              help="Folder for compare.md, compare.json, overlay PNGs and one MCAP per run.")
+@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
+              help="Override a parameter or simulation setting in every run (repeatable).")
+@click.option("--jobs", type=click.IntRange(min=1),
+              help="Worker processes (default: one per run, at most one per core).")
+@click.option("--all-signals", is_flag=True,
+              help="Log every signal to the MCAPs (default: the signal aliases, at 2 kHz).")
+@click.option("-q", "--quiet", is_flag=True, help="Print only errors.")
+@click.option("--json", "as_json", is_flag=True, help="Print compare.json to stdout.")
+@handles_errors
+def compare(diagrams, scenarios, output, overrides, jobs, all_signals, quiet, as_json):
+    """Run several RA diagrams on the same scenarios and compare them side by side.
+
+    Exit code 0: every run within its limit; 4: a run exceeded its limit; 1: a run or a
+    metric failed; 3: a diagram or scenario is invalid.
+    """
+    import shlex
+
+    from rastflow.compare import run_compare
+    from rastflow.report import ReportError
+
+    words = ["rastflow", "compare", *diagrams]
+    for spec in scenarios:
+        words += ["--scenario", spec]
+    words += ["-o", output] + [w for o in overrides for w in ("--set", o)]
+    if all_signals:
+        words.append("--all-signals")
+    bar = _progress(quiet or as_json, 1.0)
+    if bar:
+        bar.bar.set_description("compare")
+    try:
+        result = run_compare(diagrams, scenarios, output, overrides, jobs=jobs,
+                             on_progress=bar.update if bar else None,
+                             command=" ".join(shlex.quote(w) for w in words),
+                             all_signals=all_signals)
+    except ReportError as exc:
+        _fail(f"error: {exc.message}", EXIT_USAGE)
+    finally:
+        if bar:
+            bar.close()
+    for row in result["rows"]:
+        if "error" in row:
+            click.echo(f"{row['error']['where']}: {row['error']['kind']} error: "
+                       f"{row['error']['message']}", err=True)
+    if as_json:
+        click.echo(json.dumps(result["rows"], indent=2, default=float))
+    elif not quiet:
+        for row in result["rows"]:
+            if "error" in row:
+                continue
+            what = (f"deviation \u00b1{row['deviation_lbf']:.1f} lbf (limit "
+                    f"\u00b1{row['limit_lbf']:g})" if row["kind"] == "deviation" else
+                    f"peak {row['peak_lbf']:.0f} lbf (limit {row['limit_lbf']:g})")
+            click.echo(f"{row['scenario']:<12} {row['diagram_name']:<24} {what}: "
+                       f"{'pass' if row['pass'] else 'FAIL'}")
+        click.echo(f"wrote {os.path.join(output, 'compare.md')} and compare.json; total wall "
+                   f"time {result['wall_s']:.1f} s on {result['jobs']} process(es)")
+    code = _REPORT_EXIT[result["status"]]
+    if code:
+        raise SystemExit(code)
+
+
 def entry() -> None:  # pragma: no cover - console script shim
     main(prog_name=os.path.basename(sys.argv[0]) or "rastflow")
 

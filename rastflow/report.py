@@ -78,6 +78,8 @@ class Case:
     #: for the studies (rastflow.studies): which study and variant this run is
     study: str = ""
     variant: str = ""
+    #: return the plotted series in ``row["series"]`` (rastflow compare overlays them)
+    keep_series: bool = False
 
 
 def _nominal_key(path: str) -> tuple[float, str]:
@@ -320,6 +322,17 @@ def _measure(result, model, plan: _Plan, case: Case) -> dict[str, Any]:
         mask = t >= plan.ramp_time
     p_min, p_max = mx.value_range(p_s, mask)
     row["pressure_bar"] = {"min": p_min / mx.BAR, "max": p_max / mx.BAR}
+    pump_power = (_signal(result, model, "pump_power") if "pump_power" in model.aliases
+                  else mx.hydraulic_power(p_s, q_pump, plan.p0))
+    row["pump_power_peak_kw"] = mx.peak_abs(pump_power, mask) / 1e3
+    # tension sensing, where the diagram exports it (a sensing subsystem's aliases end in
+    # these names): RMS error of the raw reading and of the estimate against the tension
+    for key, name in (("rmse_measured_lbf", "tension_measured"),
+                      ("rmse_estimate_lbf", "tension_estimate")):
+        alias = next((a for a in model.aliases if a == name or a.endswith("/" + name)), None)
+        if alias is not None:
+            err = (result[model.aliases[alias]] - tension)[mask]
+            row[key] = float(np.sqrt(np.mean(err * err))) / mx.LBF if err.size else None
     row["q_pump_peak_lpm"] = mx.peak_abs(q_pump, mask) / mx.L_PER_MIN
     row["q_motor_peak_lpm"] = mx.peak_abs(q_motor, mask) / mx.L_PER_MIN
     row["measured_cable_speed_peak_ftps"] = mx.peak_abs(speed, mask) / mx.FT
@@ -379,7 +392,7 @@ def run_case(case: Case, progress: Callable[[float], None] | None = None) -> dic
         row.update(_measure(result, model, plan, case))
         row["logged"] = "every signal" if signals is None else "the signal aliases"
         if case.png is not None:
-            plot_case(case.png, row.pop("_plot"), case, row)
+            plot_case(case.png, row["_plot"], case, row)
             row["plot"] = case.png
     except DiagramError as exc:
         row["error"] = _error("diagram", exc, case)
@@ -393,7 +406,9 @@ def run_case(case: Case, progress: Callable[[float], None] | None = None) -> dic
         row["error"] = {"kind": "internal", "where": case.scenario,
                         "message": f"{type(exc).__name__}: {exc}",
                         "traceback": traceback.format_exc()}
-    row.pop("_plot", None)
+    series = row.pop("_plot", None)
+    if case.keep_series and series is not None:
+        row["series"] = series
     row.setdefault("pass", None)
     row["wall_s"] = time.perf_counter() - wall0
     return row

@@ -1,4 +1,5 @@
-"""Every command of docs/tutorial.md runs and exits 0.
+"""Every command of docs/tutorial.md runs and exits as the tutorial says (0; 4 for the
+compare step, which shows a failing drive).
 
 The commands are the lines of the fenced ```sh blocks, in document order; each must start
 with ``rastflow `` (so nothing in a runnable block escapes the test) and runs in-process
@@ -57,7 +58,7 @@ def test_tutorial_blocks_are_rastflow_commands():
     text = TUTORIAL.read_text(encoding="utf-8")
     assert EDIT_BEFORE in text, "the tutorial no longer shows the K_p line it edits"
     assert EDIT_BEFORE in (ROOT / PARAMS).read_text(encoding="utf-8")
-    assert "(coming)" in text
+    assert "(coming)" not in text
 
 
 def test_tutorial_commands_run(tmp_path, monkeypatch):
@@ -76,13 +77,20 @@ def test_tutorial_commands_run(tmp_path, monkeypatch):
             assert EDIT_BEFORE in text
             params.write_text(text.replace(EDIT_BEFORE, EDIT_AFTER), encoding="utf-8")
         res = invoke(args)
-        assert res.exit_code == 0, f"`{line}` exited {res.exit_code}:\n{res.output}"
+        # compare exits 4 when a diagram fails its limit, as the tutorial says it does
+        expected = 4 if args[0] == "compare" else 0
+        assert res.exit_code == expected, f"`{line}` exited {res.exit_code}:\n{res.output}"
         ran.append(line)
     assert ran
 
     # what the text says about the outputs
-    for name in ("run.mcap", "run_kp.mcap", EDIT_OUTPUT, "compare.png", "diagram.dot"):
+    for name in ("run.mcap", "run_kp.mcap", EDIT_OUTPUT, "compare.png", "diagram.dot",
+                 "compare/compare.md", "compare/bounce.png"):
         assert (tmp_path / name).is_file(), name
+    rows = json.loads((tmp_path / "compare" / "compare.json").read_text())
+    peaks = {r["diagram_name"]: r["peak_lbf"] for r in rows}
+    assert peaks["legacy_no_accumulator"] > 5500 > peaks["legacy_pump_control"]
+    assert peaks["secondary_control"] < 5500
 
     def described(run: str) -> dict:
         res = invoke(["inspect", run, "--json"])

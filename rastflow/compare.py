@@ -1,0 +1,289 @@
+"""``rastflow compare``: several RA diagrams on the same scenarios, side by side.
+
+Every diagram runs every scenario (``table1``: the ``table1_*.yaml`` files, ``bounce``,
+``paper``: both, or scenario files), each run a :class:`rastflow.report.Case` measured with
+the report's metrics, in a process pool with progress. Writes ``compare.md`` (one table per
+scenario kind), ``compare.json`` (a list of rows, one per diagram and scenario), one overlay
+PNG per scenario (tension with the MIL limit band, cable speed, supply pressure, pump and
+motor flow; one colour per diagram) and one MCAP per run.
+
+The diagrams need only what every RA diagram has: the parameters the scenarios set and the
+signal aliases the metrics read (``tension``, ``cable_speed``, ``supply_pressure``,
+``q_pump``, ``q_motor``).
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import re
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from rastflow import metrics as mx
+from rastflow.report import Case, ReportError, _json_default, _nominal_key, _status, run_case
+
+KIND_PART = {"deviation": "table1", "bounce_peak": "bounce"}
+
+
+def _scenario_files(spec: str, folder: str) -> list[str]:
+    if spec in ("table1", "paper"):
+        tables = sorted(glob.glob(os.path.join(folder, "table1_*.yaml")), key=_nominal_key)
+        if not tables:
+            raise ReportError(f"no Table 1 scenarios (table1_*.yaml) in {folder}")
+        if spec == "table1":
+            return tables
+        return tables + _scenario_files("bounce", folder)
+    if spec == "bounce":
+        path = os.path.join(folder, "bounce.yaml")
+        if not os.path.isfile(path):
+            raise ReportError(f"no bounce scenario {path}")
+        return [path]
+    if not os.path.isfile(spec):
+        raise ReportError(f"--scenario {spec}: not table1, bounce, paper or a scenario file")
+    return [spec]
+
+
+def _part(scenario: str) -> str:
+    """table1 or bounce, from the scenario's ``metric: {kind: ...}``."""
+    from rastflow.diagram.yamlio import load_yaml_file
+
+    try:
+        doc, _text = load_yaml_file(scenario)
+    except Exception as exc:  # noqa: BLE001 - reported as a usage error with the file
+        raise ReportError(f"{scenario}: cannot read the scenario ({exc})") from None
+    kind = (doc.get("metric") or {}).get("kind") if isinstance(doc, dict) else None
+    if kind not in KIND_PART:
+        raise ReportError(f"{scenario}: a compared scenario needs `metric: {{kind: deviation "
+                          f"| bounce_peak, ...}}` (it has {kind!r})")
+    return KIND_PART[kind]
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text)
+
+
+def find_runs(diagrams: Sequence[str], scenarios: Sequence[str], out_dir: str,
+              overrides: Sequence[str] = (), all_signals: bool = False) -> list[Case]:
+    """One case per (scenario, diagram); scenarios resolve beside the first diagram."""
+    if len(diagrams) < 1:
+        raise ReportError("compare needs at least one diagram")
+    folder = os.path.join(os.path.dirname(os.path.abspath(diagrams[0])), "scenarios")
+    files: list[str] = []
+    for spec in scenarios or ("paper",):
+        files += [f for f in _scenario_files(spec, folder) if f not in files]
+    names = [os.path.splitext(os.path.basename(d))[0] for d in diagrams]
+    if len(set(names)) != len(names):
+        raise ReportError("two compared diagrams have the same file name; the runs' files "
+                          "would collide")
+    cases = []
+    for scenario in files:
+        part = _part(scenario)
+        stem = os.path.splitext(os.path.basename(scenario))[0]
+        for diagram, name in zip(diagrams, names, strict=True):
+            cases.append(Case(name=f"{name}/{stem}", part=part, diagram=diagram,
+                              scenario=scenario, overrides=tuple(overrides),
+                              mcap=os.path.join(out_dir, f"{_slug(name)}__{_slug(stem)}.mcap"),
+                              png=None, all_signals=all_signals, keep_series=True))
+    return cases
+
+
+def _row(case: Case, r: dict[str, Any]) -> dict[str, Any]:
+    """The compare.json row of one run."""
+    diagram_name, scenario = case.name.split("/", 1)
+    out: dict[str, Any] = {"diagram": case.diagram, "diagram_name": diagram_name,
+                           "scenario": scenario, "scenario_file": case.scenario,
+                           "kind": "deviation" if case.part == "table1" else "bounce_peak"}
+    if case.part == "table1":
+        out["deviation_lbf"] = r.get("deviation_lbf")
+        out["deviation_no_reversal_lbf"] = r.get("deviation_no_reversal_lbf")
+        out["nominal_lbf"] = r.get("nominal_lbf")
+        out["peak_speed_ftps"] = r.get("peak_speed_ftps")
+    else:
+        out["peak_lbf"] = r.get("peak_lbf")
+    out.update({"limit_lbf": r.get("limit_lbf"), "pass": r.get("pass"),
+                "pressure_bar": r.get("pressure_bar"),
+                "q_pump_peak_lpm": r.get("q_pump_peak_lpm"),
+                "q_motor_peak_lpm": r.get("q_motor_peak_lpm"),
+                "installed_power_kw": r.get("pump_power_peak_kw")})
+    energy = r.get("energy_kj_per_cycle")
+    if energy:
+        out["energy_drawn_kj_per_cycle"] = energy["pump_delivered_kj"]
+        out["energy_recovered_kj_per_cycle"] = energy["recoverable_kj"]
+    for key in ("rmse_measured_lbf", "rmse_estimate_lbf"):
+        if key in r:
+            out[key] = r[key]
+    out.update({"mcap": case.mcap, "wall_s": r.get("wall_s"), "notes": r.get("notes", [])})
+    if "error" in r:
+        out["error"] = r["error"]
+    return out
+
+
+def run_compare(diagrams: Sequence[str], scenarios: Sequence[str], out_dir: str,
+                overrides: Sequence[str] = (), jobs: int | None = None,
+                on_progress: Callable[[float], None] | None = None, command: str = "",
+                all_signals: bool = False) -> dict[str, Any]:
+    """Run, measure, write ``compare.json``/``compare.md``/PNGs; returns the summary."""
+    from rastflow.parallel import default_workers, run_jobs
+
+    wall0 = time.perf_counter()
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as exc:
+        raise ReportError(f"cannot create the output folder {out_dir}: {exc.strerror}") \
+            from None
+    cases = find_runs(diagrams, scenarios, out_dir, overrides, all_signals)
+    workers = default_workers(len(cases)) if jobs is None else max(1, min(jobs, len(cases)))
+    done = [0.0] * len(cases)
+
+    def progress(index: int, fraction: float) -> None:
+        done[index] = fraction
+        if on_progress is not None:
+            on_progress(sum(done) / len(done))
+
+    results = run_jobs(run_case, cases, max_workers=workers, on_progress=progress)
+    rows = [_row(c, r) for c, r in zip(cases, results, strict=True)]
+    plots = _overlays(cases, results, out_dir)
+    summary = {"rows": rows, "plots": plots, "status": _status(results),
+               "wall_s": time.perf_counter() - wall0, "jobs": workers,
+               "diagrams": list(diagrams), "command": command}
+    with open(os.path.join(out_dir, "compare.json"), "w", encoding="utf-8") as fh:
+        json.dump(rows, fh, indent=2, default=_json_default)
+        fh.write("\n")
+    with open(os.path.join(out_dir, "compare.md"), "w", encoding="utf-8") as fh:
+        fh.write(markdown(summary, out_dir))
+    return summary
+
+
+# -- plots -------------------------------------------------------------------------------
+
+def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str) -> list[str]:
+    """One PNG per scenario: every diagram's run overlaid."""
+    from matplotlib.figure import Figure
+
+    from rastflow.plotting import BAND_COLOUR, PNG_DPI
+
+    by_scenario: dict[str, list[tuple[Case, dict[str, Any]]]] = {}
+    for case, r in zip(cases, results, strict=True):
+        by_scenario.setdefault(case.scenario, []).append((case, r))
+    written = []
+    for scenario, runs in by_scenario.items():
+        runs = [(c, r) for c, r in runs if r.get("series") is not None]
+        if not runs:
+            continue
+        stem = os.path.splitext(os.path.basename(scenario))[0]
+        fig = Figure(figsize=(9.0, 10.0), layout="constrained")
+        axes = fig.subplots(5, 1, sharex=True)
+        first = runs[0][1]
+        if first.get("limit_lbf") is not None and first.get("tension_set_lbf") is not None:
+            f_set, limit = first["tension_set_lbf"], float(first["limit_lbf"])
+            if runs[0][0].part == "table1":
+                axes[0].axhspan(f_set - limit, f_set + limit, color=BAND_COLOUR, alpha=0.12,
+                                linewidth=0, label=f"MIL limit \u00b1{limit:g} lbf")
+            else:
+                axes[0].axhline(limit, color=BAND_COLOUR, linestyle="--", linewidth=1.0,
+                                label=f"MIL limit {limit:g} lbf")
+        for k, (case, r) in enumerate(runs):
+            t, tension, speed, q_pump, q_motor, p_s = r["series"]
+            label = case.name.split("/", 1)[0]
+            metric = r.get("deviation_lbf", r.get("peak_lbf"))
+            prefix = "\u00b1" if case.part == "table1" else "peak "
+            shown = f"{label} ({prefix}{metric:.0f} lbf)" if metric is not None else label
+            colour = f"C{k}"
+            axes[0].plot(t, tension / mx.LBF, color=colour, linewidth=0.8, label=shown)
+            axes[1].plot(t, speed / mx.FT, color=colour, linewidth=0.8)
+            axes[2].plot(t, p_s / mx.BAR, color=colour, linewidth=0.8)
+            axes[3].plot(t, q_pump / mx.L_PER_MIN, color=colour, linewidth=0.8)
+            axes[4].plot(t, q_motor / mx.L_PER_MIN, color=colour, linewidth=0.8)
+        for ax, ylabel in zip(axes, ("tension [lbf]", "cable speed [ft/s]",
+                                     "supply / loop pressure [bar]", "pump flow [L/min]",
+                                     "motor flow [L/min]"), strict=True):
+            ax.set_ylabel(ylabel)
+            ax.grid(True, linewidth=0.4, alpha=0.5)
+        axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=2, fontsize=8,
+                       frameon=False, borderaxespad=0.1)
+        axes[-1].set_xlabel("t [s]")
+        fig.suptitle(f"compare: {stem}", fontsize=10)
+        path = os.path.join(out_dir, f"{_slug(stem)}.png")
+        fig.savefig(path, dpi=PNG_DPI)
+        written.append(path)
+    return written
+
+
+# -- compare.md --------------------------------------------------------------------------
+
+def _fmt(value: Any, spec: str = ".1f") -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def _verdict(row: dict[str, Any]) -> str:
+    if "error" in row:
+        return f"**{row['error']['kind']} error**: {row['error']['message']}"
+    return "pass" if row["pass"] else "**FAIL**"
+
+
+def markdown(summary: dict[str, Any], out_dir: str = ".") -> str:
+    rows = summary["rows"]
+    lines = ["# rastflow compare", "",
+             "- diagrams: " + ", ".join(f"`{d}`" for d in summary["diagrams"]),
+             f"- result: **{summary['status']}**", ""]
+    table = [r for r in rows if r["kind"] == "deviation"]
+    if table:
+        lines += ["## Table 1: tension deviation (MIL-R-85111A)", "",
+                  "max |F - F_set| over the last two full heave cycles; pressures over the "
+                  "measured cycles (the legacy drive's is its high loop pressure p_A); energy "
+                  "per heave cycle; installed power = peak hydraulic power at the pump.", "",
+                  "| scenario | diagram | deviation ±lbf | limit ±lbf | no reversal ±lbf | "
+                  "pressure bar | peak pump L/min | peak motor L/min | drawn kJ | recovered "
+                  "kJ | installed kW | pass |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in table:
+            pr = r.get("pressure_bar") or {}
+            lines.append(f"| {r['scenario']} | {r['diagram_name']} | "
+                         f"{_fmt(r.get('deviation_lbf'))} | {_fmt(r.get('limit_lbf'), 'g')} | "
+                         f"{_fmt(r.get('deviation_no_reversal_lbf'))} | "
+                         f"{_fmt(pr.get('min'))}-{_fmt(pr.get('max'))} | "
+                         f"{_fmt(r.get('q_pump_peak_lpm'), '.0f')} | "
+                         f"{_fmt(r.get('q_motor_peak_lpm'), '.0f')} | "
+                         f"{_fmt(r.get('energy_drawn_kj_per_cycle'))} | "
+                         f"{_fmt(r.get('energy_recovered_kj_per_cycle'))} | "
+                         f"{_fmt(r.get('installed_power_kw'), '.0f')} | {_verdict(r)} |")
+        lines.append("")
+    bounce = [r for r in rows if r["kind"] == "bounce_peak"]
+    if bounce:
+        lines += ["## Landing bounce: peak tension after the stop", "",
+                  "| scenario | diagram | peak lbf | limit lbf | pressure bar | peak pump "
+                  "L/min | installed kW | pass |", "|---|---|---|---|---|---|---|---|"]
+        for r in bounce:
+            pr = r.get("pressure_bar") or {}
+            lines.append(f"| {r['scenario']} | {r['diagram_name']} | "
+                         f"{_fmt(r.get('peak_lbf'), '.0f')} | {_fmt(r.get('limit_lbf'), 'g')} | "
+                         f"{_fmt(pr.get('min'))}-{_fmt(pr.get('max'))} | "
+                         f"{_fmt(r.get('q_pump_peak_lpm'), '.0f')} | "
+                         f"{_fmt(r.get('installed_power_kw'), '.0f')} | {_verdict(r)} |")
+        lines.append("")
+    sensing = [r for r in rows if "rmse_measured_lbf" in r]
+    if sensing:
+        lines += ["## Tension sensing", "",
+                  "RMS error against the true cable tension over the measured window: the raw "
+                  "load-cell reading and, where the diagram has one, the estimate the "
+                  "controller uses.", "",
+                  "| scenario | diagram | raw reading RMSE lbf | estimate RMSE lbf | "
+                  "deviation or peak lbf |", "|---|---|---|---|---|"]
+        for r in sensing:
+            value = r.get("deviation_lbf", r.get("peak_lbf"))
+            lines.append(f"| {r['scenario']} | {r['diagram_name']} | "
+                         f"{_fmt(r.get('rmse_measured_lbf'))} | "
+                         f"{_fmt(r.get('rmse_estimate_lbf'))} | {_fmt(value)} |")
+        lines.append("")
+    if summary["plots"]:
+        lines += ["## Plots", ""]
+        lines += [f"![{os.path.basename(p)}]({os.path.relpath(p, out_dir)})"
+                  for p in summary["plots"]]
+        lines.append("")
+    lines += ["## Wall time", "",
+              f"{summary['wall_s']:.1f} s for {len(rows)} runs on {summary['jobs']} "
+              f"process(es).", "", "Produced by:", "",
+              f"    {summary['command'] or '(python API)'}", ""]
+    return "\n".join(lines)

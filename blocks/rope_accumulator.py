@@ -140,7 +140,14 @@ class RopeAccumulator(Block):
         self.inputs = (Port("tension", "N", doc="cable tension F"),
                        Port("F_set", "N", doc="tension set point (read only by the "
                                               "scheduled precharge p_pre A_p = n F_set)"))
-        self.feedthrough = ("F_set",)
+        # only the scheduled precharge's outputs depend on F_set: the fixed unit's do not,
+        # so it closes no algebraic loop when F_set is wired from the tension itself
+        self.feedthrough = ("F_set",) if self.params.precharge == "tension_set" else ()
+
+    def kernel(self, name):
+        if name == "output" and self.params.precharge == "fixed":
+            return RopeAccumulator.output_fixed
+        return super().kernel(name)
 
     def derived(self):
         return {"precharge_code": PRECHARGE_CODES[self.params.precharge]}
@@ -155,6 +162,12 @@ class RopeAccumulator(Block):
         x_p = (p.V_g - volume) / p.A_p
         stop = 1.0 if x_p >= p.x_pmax else -1.0 if x_p <= -p.x_pmax else 0.0
         return {"x_p": min(max(x_p, -p.x_pmax), p.x_pmax), "v_p": 0.0, "stop": stop}
+
+    @staticmethod
+    def output_fixed(x_p, v_p, stop, n, A_p, V_g, p_pre, chi):
+        """The outputs with the fixed precharge (no F_set: no feedthrough)."""
+        _, pressure, volume = _gas_force(x_p, 0.0, n, A_p, V_g, p_pre, chi, 0.0)
+        return x_p, n * x_p, n * v_p, pressure, volume, stop
 
     @staticmethod
     def output(x_p, v_p, stop, F_set, n, A_p, V_g, p_pre, chi, precharge_code):

@@ -40,6 +40,7 @@ from rastflow.diagram.parse import (
     SIMULATION_KEYS,
     SUBSYSTEM_KEYS,
     TOP_KEYS,
+    VARIANT_KEYS,
 )
 from rastflow.registry import block_types
 
@@ -84,6 +85,9 @@ _TOP = {
                "top-level file only)",
     "simulation": "run settings (t_end, dt, solver, tolerances, seed, log); quantities are "
                   "converted to SI",
+    "variant_of": "a variant diagram: the diagram file (relative to this one) it changes; "
+                  "with `set:` and, besides, only version, name and description",
+    "set": "a variant's overrides, as --set: NAME, block.param or sub.block.param -> value",
 }
 _BLOCK = {
     "id": "block name, unique in this file; inside subsystem `sub` its path is `sub/id` "
@@ -245,10 +249,12 @@ def diagram_schema() -> dict[str, Any]:
         "aliases": {"type": "object", "propertyNames": {"pattern": _ID.pattern},
                     "additionalProperties": endpoint},
         "simulation": {"$ref": "#/$defs/simulation"},
+        "variant_of": {"type": "string"},
+        "set": {"type": "object", "additionalProperties": {"$ref": "#/$defs/value"}},
     }
     return _document("rastflow diagram", "A rastflow block diagram (or subsystem) file, "
                      "version 1; see docs/diagram-format.md.",
-                     _properties(TOP_KEYS, _TOP, top), ["version"], defs)
+                     _properties(TOP_KEYS | VARIANT_KEYS, _TOP, top), ["version"], defs)
 
 
 def params_file_schema() -> dict[str, Any]:

@@ -28,6 +28,7 @@ from rastflow.diagram.parse import (
     SIMULATION_KEYS,
     SUBSYSTEM_KEYS,
     TOP_KEYS,
+    VARIANT_KEYS,
 )
 from rastflow.diagram.yamlio import load_yaml_file, load_yaml_text
 from rastflow.errors import DiagramError
@@ -221,7 +222,7 @@ def test_every_key_has_a_meaning(kind):
 def test_keys_are_the_loaders():
     d = diagram_schema()
     defs = d["$defs"]
-    assert set(d["properties"]) == TOP_KEYS
+    assert set(d["properties"]) == TOP_KEYS | VARIANT_KEYS  # a diagram or a variant of one
     assert set(defs["block"]["properties"]) == BLOCK_KEYS
     assert set(defs["subsystem"]["properties"]) == SUBSYSTEM_KEYS
     assert set(defs["connection"]["properties"]) == CONNECTION_KEYS

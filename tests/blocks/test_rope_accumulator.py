@@ -175,3 +175,25 @@ def test_bad_parameter_is_one_located_line(files, param, value, error, word):
                                 f"{value}}}}}\n")
     with raises_at(error, doc.at(value), "`a`", word):
         rastflow.load(doc.path)
+
+
+@pytest.mark.parametrize("f_lbf", [850.0, 1844.0, 4000.0])
+def test_F_rest_starts_the_piston_at_its_gas_spring_equilibrium(f_lbf):
+    # fixed precharge 42 bar, V_g 20 L, x_pmax raised so every rest lies inside the stroke
+    acc = Acc(Acc.Params(F_rest=f_lbf * LBF, x_pmax=2.5))
+    start = acc.initial()
+    assert start["stop"] == 0.0 and start["v_p"] == 0.0
+    # the gas force balances n F_rest there: no acceleration at rest
+    assert _accel(start["x_p"], 0.0, f_lbf * LBF) == pytest.approx(0.0, abs=1e-6)
+    # 42 bar is about the pressure that balances 1844 lbf at x_p = 0 (rounded to a bar:
+    # 1 % of the pressure is 0.7 % of the 20 L, 1 cm of stroke)
+    if f_lbf == 1844.0:
+        assert abs(start["x_p"]) < 0.02
+
+
+def test_F_rest_beyond_a_stop_starts_on_that_stop():
+    acc = Acc(Acc.Params(F_rest=850 * LBF))  # rest at -2.3 m, the stop at -0.6 m
+    start = acc.initial()
+    assert start["x_p"] == -P.x_pmax and start["stop"] == -1.0
+    # the scheduled precharge always starts centred
+    assert Acc(Acc.Params(F_rest=850 * LBF, precharge="tension_set")).initial()["x_p"] == 0.0

@@ -156,7 +156,7 @@ LEGACY = """
       - {id: cable, type: cable, initial: {stretch: 0.0443}}
     connections:
       - {from: f_set.y, to: reg.F_set}
-      - {from: cable.tension, to: [reg.tension, drum.tension, acc.tension]}
+      - {from: cable.tension, to: [reg.tension, drum.tension, acc.tension, acc.F_set]}
       - {from: drum.theta_dot, to: [reg.theta_dot, gear.theta_dot]}
       - {from: reg.eps, to: loop.eps}
       - {from: motor.q_m, to: loop.q_m}

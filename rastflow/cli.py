@@ -51,7 +51,7 @@ def handles_errors(fn):
         except DiagramError as exc:
             if debug:
                 raise
-            _fail(_format_error(exc), EXIT_DIAGRAM)
+            _fail(_format_error(exc), getattr(exc, "exit_code", EXIT_DIAGRAM))
         except RastflowError as exc:
             if debug:
                 raise
@@ -62,6 +62,18 @@ def handles_errors(fn):
             _fail(f"error: {exc.filename or ''}: {exc.strerror}", EXIT_FAILURE)
 
     return wrapper
+
+
+def _scenario_path(diagram: str, scenario: str | None) -> str | None:
+    """``--scenario``: a file, or a name in ``scenarios/`` beside the diagram."""
+    if scenario is None or os.path.isfile(scenario):
+        return scenario
+    named = os.path.join(os.path.dirname(os.path.abspath(diagram)), "scenarios",
+                         scenario if scenario.endswith((".yaml", ".yml")) else scenario + ".yaml")
+    if os.sep not in scenario and "/" not in scenario and os.path.isfile(named):
+        return os.path.relpath(named)
+    raise click.BadParameter(f"no scenario file {scenario!r} (nor {os.path.relpath(named)})",
+                             param_hint="'--scenario'")
 
 
 def _quantity(value: str | None, unit: str, what: str) -> float | None:
@@ -76,7 +88,26 @@ def _quantity(value: str | None, unit: str, what: str) -> float | None:
         raise click.BadParameter(exc.message) from None
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _UsageLine(click.ClickException):
+    """A usage error as one line (click's own prints the usage block and a hint too)."""
+
+    exit_code = EXIT_USAGE
+
+    def show(self, file=None) -> None:
+        click.echo(f"error: {self.format_message()}", err=True)
+
+
+class _Main(click.Group):
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except click.UsageError as exc:
+            where = exc.ctx.command_path if exc.ctx is not None else ctx.command_path
+            raise _UsageLine(f"{where}: {exc.format_message()} (see `{where} --help`)") \
+                from None
+
+
+@click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--debug", is_flag=True, help="Show tracebacks for errors.")
 @click.version_option(package_name="rastflow")
 def main(debug: bool) -> None:
@@ -92,8 +123,9 @@ def _common_run_options(fn):
         click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
                      help="Override a diagram parameter, block.param, sub.block.param or "
                           "simulation.key (repeatable)."),
-        click.option("--scenario", type=click.Path(exists=True, dir_okay=False),
-                     help="Scenario YAML file (set:, simulation:, metric:)."),
+        click.option("--scenario", metavar="FILE|NAME",
+                     help="Scenario YAML file (set:, simulation:, metric:), or the name of "
+                          "one in scenarios/ beside the diagram (e.g. bounce, table1_850)."),
     ]
     for opt in reversed(options):
         fn = opt(fn)
@@ -123,7 +155,7 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
     from rastflow.errors import RastflowError
     from rastflow.recording import McapRecorder
 
-    model = load(diagram, overrides, scenario)
+    model = load(diagram, overrides, _scenario_path(diagram, scenario))
     options = RunOptions.from_model(model, t_end=_quantity(t_end, "s", "--t-end"),
                                     solver=solver, dt=_quantity(dt, "s", "--dt"), seed=seed,
                                     backend=backend)
@@ -234,7 +266,7 @@ def check(diagram, overrides, scenario, as_json, show_code, backend):
     """Load and compile DIAGRAM; list blocks, states, rates and where each block runs."""
     from rastflow.api import load
 
-    model = load(diagram, overrides, scenario)
+    model = load(diagram, overrides, _scenario_path(diagram, scenario))
     if show_code:
         from rastflow.codegen import generate
 
@@ -460,13 +492,14 @@ def _inspect_text(info: dict[str, Any]) -> list[str]:
                 unit = units.get(block, {}).get(name, "")
                 lines.append(f"  {block}.{name} = {value}" + (f" {unit}" if unit else ""))
     lines += ["", f"signals ({info['signals']} in {len(info['channels'])} channels):"]
-    head = (f"  {'signal':<30} {'unit':<10} {'samples':>8} {'min':>12} {'max':>12} "
+    width = max([30] + [len(f["signal"]) for ch in info["channels"] for f in ch["fields"]])
+    head = (f"  {'signal':<{width}} {'unit':<10} {'samples':>8} {'min':>12} {'max':>12} "
             f"{'mean':>12} {'rms':>12}")
     lines.append(head)
     for ch in info["channels"]:
         for f in ch["fields"]:
             bad = f" ({f['non_finite']} non-finite)" if f["non_finite"] else ""
-            lines.append(f"  {f['signal']:<30} {f['unit'] or '1':<10} {f['samples']:>8} "
+            lines.append(f"  {f['signal']:<{width}} {f['unit'] or '1':<10} {f['samples']:>8} "
                          f"{_num(f['min']):>12} {_num(f['max']):>12} {_num(f['mean']):>12} "
                          f"{_num(f['rms']):>12}{bad}")
     return lines
@@ -565,7 +598,7 @@ def graph(diagram, output, overrides, scenario, quiet, as_json):
             output_format(output)
         except ValueError as exc:
             raise click.BadParameter(str(exc), param_hint="'-o'") from None
-    model = load(diagram, overrides, scenario)
+    model = load(diagram, overrides, _scenario_path(diagram, scenario))
     if output is None:
         if as_json:
             click.echo(json.dumps(describe_graph(model), indent=2))

@@ -237,7 +237,8 @@ def _default_title(results: Sequence[Result], labels: Sequence[str]) -> str:
         state = r.status.state if r.status else "unknown"
         tail = f" ({state} at t = {r.status.t_stop:g} s)" if r.status and state != \
             "completed" else ""
-        return f"{head}: {labels[0]}{tail}"
+        label = labels[0]
+        return f"{head}{tail}" if label in (head, "") else f"{head}: {label}{tail}"
     return head
 
 

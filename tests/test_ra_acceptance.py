@@ -56,14 +56,15 @@ def test_secondary_control_passes_every_case_without_an_accumulator(nominal):
 
 
 def test_kalman_estimate_beats_the_raw_load_cell_and_keeps_the_limit():
-    # 850 lbf case, one settled cycle: the load cell reads with 100 N white noise at 1 kHz
+    # 850 lbf case after the 3 s ramp-in, through the first two speed reversals (the full
+    # runs: rastflow compare, README): the load cell reads with 100 N white noise at 1 kHz
     # through a 200 Hz bandwidth; the estimate is what the controller sees
     model = rastflow.load(os.path.join(DIAGRAMS, "secondary_kalman.yaml"),
                           scenario=os.path.join(DIAGRAMS, "scenarios", "table1_850.yaml"))
-    res = rastflow.simulate(model, t_end=2 * T + 0.01, solver="lsoda",
+    res = rastflow.simulate(model, t_end=0.75 * T + 3.0, solver="lsoda",
                             log_signals=["tension", "sensing/tension_measured",
                                          "sensing/tension_estimate"])
-    window = (res.t >= T) & (res.t <= 2 * T)
+    window = res.t >= 3.0
     true = res["tension"][window]
 
     def rmse(name):

@@ -72,11 +72,17 @@ class Override:
     text: str
 
 
+class OverrideSyntaxError(DiagramError):
+    """A ``--set`` that is not ``NAME=value``: a usage error (exit 2), not a bad diagram."""
+
+    exit_code = 2
+
+
 def parse_override(text: str, source: str = COMMAND_LINE) -> Override:
     """Parse ``NAME=value`` as given to ``--set`` (the value is read as a YAML scalar)."""
     loc = Location(f"{source} (--set {text})")
     if "=" not in text:
-        raise DiagramError(f"override `{text}` must look like NAME=value", loc)
+        raise OverrideSyntaxError(f"override `{text}` must look like NAME=value", loc)
     target, _, raw = text.partition("=")
     target = target.strip()
     parts = tuple(p for p in re.split(r"[./]", target) if p)
@@ -110,7 +116,9 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
             raise DiagramError("`variant_of` must name a diagram file", doc.loc_of("variant_of"))
         base_path = os.path.join(os.path.dirname(base_path), ref)
         if not os.path.isfile(base_path):
-            raise DiagramError(f"`variant_of`: no diagram file {ref}", doc.loc_of("variant_of"))
+            raise DiagramError(f"`variant_of`: no diagram file {ref} (looked for "
+                               f"{os.path.normpath(base_path)}, relative to this file)",
+                               doc.loc_of("variant_of"))
         if os.path.abspath(base_path) in seen:
             raise DiagramError(f"`variant_of` cycle through {ref}", doc.loc_of("variant_of"))
         seen.append(os.path.abspath(base_path))

@@ -130,6 +130,12 @@ def load_yaml_text(text: str, filename: str):
         mark = exc.problem_mark or exc.context_mark
         loc = Location(filename, mark.line + 1, mark.column + 1) if mark else Location(filename)
         problem = exc.problem or exc.context or "invalid YAML"
+        ctx = exc.context_mark
+        if exc.context and ctx is not None and exc.problem_mark is not None and \
+                (ctx.line, ctx.column) != (exc.problem_mark.line, exc.problem_mark.column):
+            # e.g. an unclosed quote: the problem is found at the end, the cause is where
+            # the scalar started
+            problem += f" ({exc.context} at line {ctx.line + 1}, column {ctx.column + 1})"
         raise DiagramError(f"invalid YAML: {problem}", loc) from None
     except yaml.YAMLError as exc:
         raise DiagramError(f"invalid YAML: {exc}", Location(filename)) from None

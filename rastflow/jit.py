@@ -244,7 +244,7 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
             if row + k > ybuf.shape[0]:
                 return x, t, h, steps, rejected, nfev, njev, nlu, 4, row, next_ns, k, t
             if watch_events(t_new, x_new, p, d, g, g_new, dirs):
-                return x, t, hh, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
+                return x, t, h, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
             if k > 0:
                 C = tdense @ u
                 for _ in range(k):
@@ -428,7 +428,7 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
             if row + k > ybuf.shape[0]:
                 return x, t, h, k1, err_prev, steps, rejected, nfev, 4, row, next_ns, k, t
             if watch_events(t_new, x_new, p, d, g, g_new, dirs):
-                return x, t, hh, k1, err_prev, steps, rejected, nfev, 5, row, next_ns, 0, t_new
+                return x, t, h, k1, err_prev, steps, rejected, nfev, 5, row, next_ns, 0, t_new
             for _ in range(k):
                 tq = next_ns / 1e9
                 s = (tq - t) / hh

@@ -264,7 +264,10 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
                               h_max=options.max_step or math.inf)
     x0 = np.array(model.x0, dtype=float)
     if ev.jit is not None and solver.name in ("dopri5", "ros34pw2"):
-        return _run_compiled_variable(run, x0, controller, options, solver)
+        if _compiled_events_ok(ev, x0):
+            return _run_compiled_variable(run, x0, controller, options, solver)
+        note(0, "the event functions do not compile with numba: the variable-step run is "
+                "driven from Python (the model itself still runs compiled)")
     sparsity = state_sparsity(model) if solver.implicit else None
     # outputs, log and updates at t = 0 first, so the integrator's first derivative sees
     # the discrete outputs of the hits at 0
@@ -296,6 +299,18 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
         t_stop = next_ns / 1e9
         g_old, events_here = _python_stretch(run, integ, t_stop, g_old, events_here)
         t_ns = next_ns
+
+
+def _compiled_events_ok(ev, x0: np.ndarray) -> bool:
+    """Whether the generated ``crossings`` compiles (a block's event kernel may use what
+    numba cannot); the compiled loops call it after every step."""
+    if not ev.has_events:
+        return True
+    try:
+        ev.jit.crossings(0.0, x0, ev.p, ev.d, np.zeros(len(ev.directions)))
+    except Exception:  # noqa: BLE001 - numba typing errors have no common public base
+        return False
+    return True
 
 
 def _python_stretch(run: _Run, integ, t_stop: float, g_old, events_here: int):
@@ -347,8 +362,10 @@ def _python_stretch(run: _Run, integ, t_stop: float, g_old, events_here: int):
     return g_old, events_here
 
 
-#: rows of the compiled loops' log buffer (grown when one step covers more ticks)
+#: rows of the compiled loops' log buffer (grown when one step covers more ticks, up to
+#: _LOG_ROWS_MAX: steps are capped to that many log periods, so memory stays bounded)
 _LOG_ROWS = 1024
+_LOG_ROWS_MAX = 65536
 
 
 def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver) -> None:
@@ -377,14 +394,14 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
     h = 0.0
     f0 = np.zeros(n)
     have_f0 = False
-    err_prev = 1e-4
+    err_prev = 1.0  # the PI memory starts neutral, as ControllerState's
     if method == "ros34pw2":
         ros = _rosenbrock_setup(model, atol, controller.typical_scale(n))
         J = np.zeros((n, n))
         ft = np.zeros(n)
         W = np.zeros((n, n))
         # [err_prev, rejected, jac_fresh, refresh, jac_age, checks, have_J, w_key, f0_valid]
-        cs = np.array([1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.nan, 0.0])
+        cs = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.nan, 0.0])
     # compiled logging: the logged slots as columns of the generated outputs' y vector
     y_index = {slot: i for i, slot in enumerate(jit.layout.signal_slots)}
     slots = getattr(run.log, "slots", None)
@@ -394,6 +411,10 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
     ybuf = np.empty((_LOG_ROWS, cols.shape[0]))
     tbuf = np.empty(_LOG_ROWS, dtype=np.int64)
     period = run.log_period_ns if inline_log else 0
+    if period:
+        # a step covers at most _LOG_ROWS_MAX ticks (only ever binding for steps of
+        # thousands of log periods)
+        h_max = min(h_max, _LOG_ROWS_MAX * period / 1e9)
     dirs = ev.directions.astype(np.int64)
     t_ns = 0
     g_old = run.initial_side(ev.crossings(0.0, x)) if ev.has_events else np.zeros(0)
@@ -474,8 +495,9 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
                 h = float(integ.h)
                 have_f0 = False
                 if method == "ros34pw2":
-                    cs[3] = 1.0  # a reset changed the dynamics: a new Jacobian
-                    cs[8] = 0.0
+                    # a reset changed the dynamics: a new Jacobian at the new point
+                    cs[3] = 1.0
+                    cs[2] = cs[8] = 0.0
             elif status:
                 if status == 2:
                     raise run.nonfinite(x * np.nan, t)
@@ -516,6 +538,8 @@ def _initial_step(f, t, x, rtol, atol, stats, order: int = 5) -> float:
     h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
     f1 = f(t + h0, x + h0 * f0)
     d2 = float(np.sqrt(np.mean(((f1 - f0) / scale) ** 2))) / h0 if x.size else 0.0
+    if not math.isfinite(max(d1, d2)):
+        return h0 * 1e-3  # the probe overflowed: start small (as control.initial_step)
     h1 = max(1e-6, h0 * 1e-3) if max(d1, d2) <= 1e-15 else \
         (0.01 / max(d1, d2)) ** (1 / order)
     return min(100 * h0, h1)

@@ -4,7 +4,8 @@
   compute the ``path:line:col:`` prefix an error about some piece of their text must start
   with, so tests state *what* is blamed instead of hard-coding line numbers.
 * Test-only blocks, used from diagrams as ``type: "rftest_kit:<Class>"``: a vector source, a
-  vector sink and a block whose output kernel raises.
+  vector sink, a block whose output kernel raises and a ball whose event function numba
+  cannot compile.
 """
 
 from __future__ import annotations
@@ -125,6 +126,26 @@ class Exploding(rastflow.Block):
     @staticmethod
     def output(t, t_zero):
         return 1.0 / (t_zero - t)
+
+
+from rastflow.blocks.contact import StopMass  # noqa: E402 - after the helpers above
+
+
+class PyOnlyEventsBall(StopMass):
+    """StopMass whose event function numba cannot compile (it looks a function up with
+    ``getattr``): the compiled variable-step loops must fall back to Python events."""
+
+    type_name = "rftest_pyonly_events_ball"
+
+    @staticmethod
+    def crossings(x, resting, force, x_min, x_max):
+        import math
+
+        if resting > 0.5:
+            away = force if x <= x_min else -force
+            return -1.0, 1.0, away
+        fabs = getattr(math, "fabs")  # noqa: B009 - the point: numba cannot type this
+        return x - x_max, (x - x_min) * fabs(1.0), -1.0
 
 
 class NotABlock:

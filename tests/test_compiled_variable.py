@@ -86,3 +86,25 @@ def test_compiled_rosenbrock_is_the_twin_of_the_python_one(diagram):
     assert np.array_equal(nb.t_ns, py.t_ns)
     scale = np.max(np.abs(py.values), axis=0) + 1e-12
     assert np.max(np.abs(nb.values - py.values) / scale) < 1e-4
+
+
+def test_event_functions_numba_cannot_compile_fall_back_to_python_events(tmp_path):
+    text = open(BALL, encoding="utf-8").read().replace(
+        "type: stop_mass", 'type: "rftest_kit:PyOnlyEventsBall"')
+    path = tmp_path / "ball.yaml"
+    path.write_text(text)
+    res = rastflow.simulate(rastflow.load(str(path)), solver="rosenbrock", backend="numba")
+    got = impacts(res)
+    assert len(got) == 7 and np.max(np.abs(got - closed_form_impacts(10.0))) < 1e-6
+    notes = [rec["message"] for _t, rec in res.aux["/_log"]]
+    assert any("do not compile with numba" in m for m in notes)
+
+
+@pytest.mark.parametrize("solver", ["dopri5", "rosenbrock"])
+def test_the_compiled_event_hand_off_matches_the_python_driver(solver):
+    model = rastflow.load(BALL)
+    nb = rastflow.simulate(model, solver=solver, backend="numba")
+    py = rastflow.simulate(model, solver=solver, backend="python")
+    assert nb.stats["events"] == py.stats["events"] == 7
+    assert np.array_equal(nb.t_ns, py.t_ns)
+    np.testing.assert_allclose(nb["ball.x"], py["ball.x"], atol=1e-6)

@@ -679,6 +679,46 @@ def replay(run_file, output, quiet, as_json):
 
 # -- report: the paper's Table 1 and landing bounce ------------------------------------
 
+def _with_progress(label: str, silent: bool, job):
+    """``job(on_progress)`` under a progress bar (on a terminal, unless ``silent``); a
+    :class:`ReportError` (cannot start) is a one-line usage error."""
+    from rastflow.report import ReportError
+
+    bar = _progress(silent, 1.0)
+    if bar:
+        bar.bar.set_description(label)
+    try:
+        return job(bar.update if bar else None)
+    except ReportError as exc:
+        _fail(f"error: {exc.message}", EXIT_USAGE)
+    finally:
+        if bar:
+            bar.close()
+
+
+def _batch_options(json_name: str):
+    """The options `report` and `compare` share: --set, --jobs, --all-signals, -q, --json."""
+    options = [
+        click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
+                     help="Override a parameter or simulation setting in every run "
+                          "(repeatable)."),
+        click.option("--jobs", type=click.IntRange(min=1),
+                     help="Worker processes (default: one per run, at most one per core)."),
+        click.option("--all-signals", is_flag=True,
+                     help="Log every signal to the MCAPs (default: the signal aliases, at "
+                          "2 kHz)."),
+        click.option("-q", "--quiet", is_flag=True, help="Print only errors."),
+        click.option("--json", "as_json", is_flag=True, help=f"Print {json_name} to stdout."),
+    ]
+
+    def decorate(fn):
+        for opt in reversed(options):
+            fn = opt(fn)
+        return fn
+
+    return decorate
+
+
 _REPORT_EXIT = {"pass": 0, "fail": EXIT_DIFFERENT, "error": EXIT_FAILURE,
                 "invalid": EXIT_DIAGRAM}
 
@@ -735,14 +775,7 @@ def _report_text(report: dict[str, Any], output: str) -> list[str]:
 @click.option("--diagram", type=click.Path(exists=True, dir_okay=False),
               default="diagrams/secondary_control.yaml", show_default=True,
               help="The RA diagram; its scenarios/ folder holds table1_*.yaml and bounce.yaml.")
-@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
-              help="Override a parameter or simulation setting in every case (repeatable).")
-@click.option("--jobs", type=click.IntRange(min=1),
-              help="Worker processes (default: one per case, at most one per core).")
-@click.option("--all-signals", is_flag=True,
-              help="Log every signal to the MCAPs (default: the signal aliases, at 2 kHz).")
-@click.option("-q", "--quiet", is_flag=True, help="Print only errors.")
-@click.option("--json", "as_json", is_flag=True, help="Print report.json to stdout.")
+@_batch_options("report.json")
 @handles_errors
 def report(part, output, diagram, overrides, jobs, all_signals, quiet, as_json):
     """Run the paper's cases (Table 1 and/or the landing bounce), compare, plot.
@@ -752,21 +785,12 @@ def report(part, output, diagram, overrides, jobs, all_signals, quiet, as_json):
     within its limit; 4: a case exceeded its limit; 1: a run or a metric failed; 3: a
     scenario is invalid.
     """
-    from rastflow.report import ReportError, run_report
+    from rastflow.report import run_report
 
-    bar = _progress(quiet or as_json, 1.0)
-    if bar:
-        bar.bar.set_description(f"report {part}")
     command = _report_command(part, output, diagram, overrides, jobs, all_signals)
-    try:
-        result = run_report(diagram, part, output, overrides, jobs=jobs,
-                            on_progress=bar.update if bar else None, command=command,
-                            all_signals=all_signals)
-    except ReportError as exc:
-        _fail(f"error: {exc.message}", EXIT_USAGE)
-    finally:
-        if bar:
-            bar.close()
+    result = _with_progress(f"report {part}", quiet or as_json, lambda progress: run_report(
+        diagram, part, output, overrides, jobs=jobs, on_progress=progress, command=command,
+        all_signals=all_signals))
     study_rows = [e for v in (result.get("studies") or {}).values() for e in v]
     for row in result["table1"] + ([result["bounce"]] if result["bounce"] else []) + study_rows:
         if "error" in row:
@@ -789,14 +813,7 @@ def report(part, output, diagram, overrides, jobs, all_signals, quiet, as_json):
                    "Table 1 cases and the bounce, from scenarios/ beside the first diagram).")
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True,
               help="Folder for compare.md, compare.json, overlay PNGs and one MCAP per run.")
-@click.option("--set", "overrides", multiple=True, metavar="NAME=VALUE",
-              help="Override a parameter or simulation setting in every run (repeatable).")
-@click.option("--jobs", type=click.IntRange(min=1),
-              help="Worker processes (default: one per run, at most one per core).")
-@click.option("--all-signals", is_flag=True,
-              help="Log every signal to the MCAPs (default: the signal aliases, at 2 kHz).")
-@click.option("-q", "--quiet", is_flag=True, help="Print only errors.")
-@click.option("--json", "as_json", is_flag=True, help="Print compare.json to stdout.")
+@_batch_options("compare.json")
 @handles_errors
 def compare(diagrams, scenarios, output, overrides, jobs, all_signals, quiet, as_json):
     """Run several RA diagrams on the same scenarios and compare them side by side.
@@ -807,7 +824,6 @@ def compare(diagrams, scenarios, output, overrides, jobs, all_signals, quiet, as
     import shlex
 
     from rastflow.compare import run_compare
-    from rastflow.report import ReportError
 
     words = ["rastflow", "compare", *diagrams]
     for spec in scenarios:
@@ -815,19 +831,10 @@ def compare(diagrams, scenarios, output, overrides, jobs, all_signals, quiet, as
     words += ["-o", output] + [w for o in overrides for w in ("--set", o)]
     if all_signals:
         words.append("--all-signals")
-    bar = _progress(quiet or as_json, 1.0)
-    if bar:
-        bar.bar.set_description("compare")
-    try:
-        result = run_compare(diagrams, scenarios, output, overrides, jobs=jobs,
-                             on_progress=bar.update if bar else None,
-                             command=" ".join(shlex.quote(w) for w in words),
-                             all_signals=all_signals)
-    except ReportError as exc:
-        _fail(f"error: {exc.message}", EXIT_USAGE)
-    finally:
-        if bar:
-            bar.close()
+    command = " ".join(shlex.quote(w) for w in words)
+    result = _with_progress("compare", quiet or as_json, lambda progress: run_compare(
+        diagrams, scenarios, output, overrides, jobs=jobs, on_progress=progress,
+        command=command, all_signals=all_signals))
     for row in result["rows"]:
         if "error" in row:
             click.echo(f"{row['error']['where']}: {row['error']['kind']} error: "

@@ -15,7 +15,6 @@ signal aliases the metrics read (``tension``, ``cable_speed``, ``supply_pressure
 from __future__ import annotations
 
 import glob
-import json
 import os
 import re
 import time
@@ -23,7 +22,15 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from rastflow import metrics as mx
-from rastflow.report import Case, ReportError, _json_default, _nominal_key, _status, run_case
+from rastflow.report import (
+    Case,
+    ReportError,
+    _nominal_key,
+    _status,
+    make_output_folder,
+    run_cases,
+    write_outputs,
+)
 
 KIND_PART = {"deviation": "table1", "bounce_peak": "bounce"}
 
@@ -126,34 +133,16 @@ def run_compare(diagrams: Sequence[str], scenarios: Sequence[str], out_dir: str,
                 on_progress: Callable[[float], None] | None = None, command: str = "",
                 all_signals: bool = False) -> dict[str, Any]:
     """Run, measure, write ``compare.json``/``compare.md``/PNGs; returns the summary."""
-    from rastflow.parallel import default_workers, run_jobs
-
     wall0 = time.perf_counter()
-    try:
-        os.makedirs(out_dir, exist_ok=True)
-    except OSError as exc:
-        raise ReportError(f"cannot create the output folder {out_dir}: {exc.strerror}") \
-            from None
+    make_output_folder(out_dir)
     cases = find_runs(diagrams, scenarios, out_dir, overrides, all_signals)
-    workers = default_workers(len(cases)) if jobs is None else max(1, min(jobs, len(cases)))
-    done = [0.0] * len(cases)
-
-    def progress(index: int, fraction: float) -> None:
-        done[index] = fraction
-        if on_progress is not None:
-            on_progress(sum(done) / len(done))
-
-    results = run_jobs(run_case, cases, max_workers=workers, on_progress=progress)
+    results, workers = run_cases(cases, jobs, on_progress)
     rows = [_row(c, r) for c, r in zip(cases, results, strict=True)]
     plots = _overlays(cases, results, out_dir)
     summary = {"rows": rows, "plots": plots, "status": _status(results),
                "wall_s": time.perf_counter() - wall0, "jobs": workers,
                "diagrams": list(diagrams), "command": command}
-    with open(os.path.join(out_dir, "compare.json"), "w", encoding="utf-8") as fh:
-        json.dump(rows, fh, indent=2, default=_json_default)
-        fh.write("\n")
-    with open(os.path.join(out_dir, "compare.md"), "w", encoding="utf-8") as fh:
-        fh.write(markdown(summary, out_dir))
+    write_outputs(out_dir, "compare", rows, markdown(summary, out_dir))
     return summary
 
 

@@ -499,25 +499,12 @@ def run_report(diagram: str, part: str, out_dir: str, overrides: Sequence[str] =
     exceeded its limit), ``error`` (a run or a metric failed) or ``invalid`` (a scenario
     or the diagram is invalid).
     """
-    from rastflow.parallel import default_workers, run_jobs
+    from rastflow.studies import summarize
 
     wall0 = time.perf_counter()
-    try:
-        os.makedirs(out_dir, exist_ok=True)
-    except OSError as exc:
-        raise ReportError(f"cannot create the output folder {out_dir}: {exc.strerror}") \
-            from None
+    make_output_folder(out_dir)
     cases = find_cases(diagram, part, out_dir, overrides, all_signals)
-    workers = default_workers(len(cases)) if jobs is None else max(1, min(jobs, len(cases)))
-    done = [0.0] * len(cases)
-
-    def progress(index: int, fraction: float) -> None:
-        done[index] = fraction
-        if on_progress is not None:
-            on_progress(sum(done) / len(done))
-
-    rows = run_jobs(run_case, cases, max_workers=workers, on_progress=progress)
-    from rastflow.studies import summarize
+    rows, workers = run_cases(cases, jobs, on_progress)
 
     paper = [(r, c) for r, c in zip(rows, cases, strict=True) if not c.study]
     table = [r for r, c in paper if c.part == "table1"]
@@ -532,12 +519,43 @@ def run_report(diagram: str, part: str, out_dir: str, overrides: Sequence[str] =
     if studies:
         report["studies"] = studies
     report["run"] = _run_settings(paper_rows or rows)
-    with open(os.path.join(out_dir, "report.json"), "w", encoding="utf-8") as fh:
-        json.dump(report, fh, indent=2, default=_json_default)
-        fh.write("\n")
-    with open(os.path.join(out_dir, "report.md"), "w", encoding="utf-8") as fh:
-        fh.write(markdown(report, out_dir))
+    write_outputs(out_dir, "report", report, markdown(report, out_dir))
     return report
+
+
+def write_outputs(out_dir: str, stem: str, data: Any, md: str) -> None:
+    """``OUT/<stem>.json`` and ``OUT/<stem>.md``."""
+    with open(os.path.join(out_dir, f"{stem}.json"), "w", encoding="utf-8") as fh:
+        json.dump(data, fh, indent=2, default=_json_default)
+        fh.write("\n")
+    with open(os.path.join(out_dir, f"{stem}.md"), "w", encoding="utf-8") as fh:
+        fh.write(md)
+
+
+def make_output_folder(out_dir: str) -> None:
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as exc:
+        raise ReportError(f"cannot create the output folder {out_dir}: {exc.strerror}") \
+            from None
+
+
+def run_cases(cases: Sequence[Case], jobs: int | None,
+              on_progress: Callable[[float], None] | None) -> tuple[list[dict[str, Any]], int]:
+    """:func:`run_case` over ``cases`` in a process pool (``jobs`` workers, default one per
+    case up to one per core); ``on_progress`` gets the mean progress. Returns the rows and
+    the number of workers."""
+    from rastflow.parallel import default_workers, run_jobs
+
+    workers = default_workers(len(cases)) if jobs is None else max(1, min(jobs, len(cases)))
+    done = [0.0] * len(cases)
+
+    def progress(index: int, fraction: float) -> None:
+        done[index] = fraction
+        if on_progress is not None:
+            on_progress(sum(done) / len(done))
+
+    return run_jobs(run_case, cases, max_workers=workers, on_progress=progress), workers
 
 
 def _json_default(value: Any) -> Any:

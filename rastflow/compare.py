@@ -152,7 +152,7 @@ def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str) ->
     """One PNG per scenario: every diagram's run overlaid."""
     from matplotlib.figure import Figure
 
-    from rastflow.plotting import BAND_COLOUR, PNG_DPI
+    from rastflow.plotting import BAND_COLOUR, PNG_DPI, envelope
 
     by_scenario: dict[str, list[tuple[Case, dict[str, Any]]]] = {}
     for case, r in zip(cases, results, strict=True):
@@ -175,7 +175,7 @@ def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str) ->
                 axes[0].axhline(limit, color=BAND_COLOUR, linestyle="--", linewidth=1.0,
                                 label=f"MIL limit {limit:g} lbf")
         for k, (case, r) in enumerate(runs):
-            t, tension, speed, q_pump, q_motor, p_s = r["series"]
+            t, tension, speed, q_pump, q_motor, p_s = envelope(*r["series"])
             label = case.name.split("/", 1)[0]
             metric = r.get("deviation_lbf", r.get("peak_lbf"))
             prefix = "\u00b1" if case.part == "table1" else "peak "

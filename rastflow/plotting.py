@@ -41,6 +41,28 @@ class Limit:
     hi: Bound
 
 
+def envelope(t: np.ndarray, *series: np.ndarray, bins: int = 3000) -> tuple[np.ndarray, ...]:
+    """``(t, *series)`` thinned for drawing: in each of ``bins`` equal runs of samples keep
+    the first sample and the samples of each series' minimum and maximum, in time order, so
+    a millisecond spike stays on a 38 s plot (a figure is ~1400 pixels wide; 76 000 points a
+    line only cost drawing time). Short series come back unchanged."""
+    n = t.shape[0]
+    if n <= 4 * bins:
+        return (t, *series)
+    edges = np.linspace(0, n, bins + 1).astype(np.int64)
+    keep = [edges[:-1], [n - 1]]
+    for y in series:
+        for fn in (np.minimum, np.maximum):
+            # index of each bin's extreme: reduceat on the values, then locate it
+            ext = fn.reduceat(y, edges[:-1])
+            hit = y == np.repeat(ext, np.diff(edges))
+            first = np.flatnonzero(hit)
+            bin_of = np.searchsorted(edges, first, side="right") - 1
+            keep.append(first[np.unique(bin_of, return_index=True)[1]])
+    idx = np.unique(np.concatenate(keep))
+    return (t[idx], *(y[idx] for y in series))
+
+
 def parse_limit(spec: str) -> Limit:
     """``"cable.tension=3558:4448"`` or ``"tension=800 lbf:1000 lbf"`` -> :class:`Limit`.
 
@@ -202,7 +224,7 @@ def plot_runs(runs: Sequence[str | os.PathLike[str] | Result], signals: Sequence
             t = result.t
             if t.size:
                 t_lo, t_hi = min(t_lo, t[0]), max(t_hi, t[-1])
-            ax.plot(t, values, color=colour, linewidth=1.1, label=label)
+            ax.plot(*envelope(t, values), color=colour, linewidth=1.1, label=label)
         heading = name if _normalize(asked) == name else f"{asked} ({name})"
         ax.set_title(heading, loc="left", fontsize=10)
         ax.set_ylabel(f"[{shown or '1'}]")

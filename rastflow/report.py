@@ -434,7 +434,9 @@ def plot_case(out: str, series: tuple, case: Case, row: dict[str, Any]) -> str:
 
     from rastflow.plotting import BAND_COLOUR, PNG_DPI
 
-    t, tension, speed, q_pump, q_motor, p_s = series
+    from rastflow.plotting import envelope
+
+    t, tension, speed, q_pump, q_motor, p_s = envelope(*series)
     fig = Figure(figsize=(9.0, 9.0), layout="constrained")
     axes = fig.subplots(4, 1, sharex=True)
     limit, paper = float(row["limit_lbf"]), float(row["paper_lbf"])

@@ -182,3 +182,20 @@ def test_foxglove_layout_is_valid_and_names_the_ra_topics():
                for cfg in panels.values() for p in cfg.get("paths", []))
     logs = [cfg for pid, cfg in panels.items() if pid.startswith("RosOut!")]
     assert [cfg["topicToRender"] for cfg in logs] == ["/_log"]
+
+
+def test_the_drawing_envelope_keeps_every_spike_and_the_ends():
+    import numpy as np
+
+    from rastflow.plotting import envelope
+
+    t = np.linspace(0.0, 38.0, 76_001)
+    y = np.sin(t)
+    y[40_000], y[123] = 5.0, -7.0  # one-sample spikes
+    z = np.cos(t)
+    tt, yy, zz = envelope(t, y, z)
+    assert len(tt) < 10_000 and np.all(np.diff(tt) > 0)
+    assert yy.max() == 5.0 and yy.min() == -7.0 and zz.min() == z.min()
+    assert tt[0] == 0.0 and tt[-1] == 38.0
+    short = np.arange(10.0)
+    assert envelope(short, short)[0] is short  # short series are drawn as they are

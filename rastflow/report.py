@@ -432,9 +432,7 @@ def plot_case(out: str, series: tuple, case: Case, row: dict[str, Any]) -> str:
     """Figure 8/9 style: tension with the MIL limit, cable speed, flows, pressure vs time."""
     from matplotlib.figure import Figure
 
-    from rastflow.plotting import BAND_COLOUR, PNG_DPI
-
-    from rastflow.plotting import envelope
+    from rastflow.plotting import BAND_COLOUR, PNG_DPI, envelope
 
     t, tension, speed, q_pump, q_motor, p_s = envelope(*series)
     fig = Figure(figsize=(9.0, 9.0), layout="constrained")

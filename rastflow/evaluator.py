@@ -87,6 +87,13 @@ class Evaluator:
         self.rngs = {bi: np.random.Generator(np.random.PCG64(stream_seed(seed, blk.path)))
                      for bi, blk in enumerate(model.blocks) if blk.block.noise}
         self._gen_outputs = None
+        self._gen_major = None
+        self._writable: list[tuple[int, int]] | None = None
+        self._hit_sync: dict[tuple[frozenset[int], str], list[tuple[int, int]]] = {}
+        self._update_getters = {bi: _getter(blk.update.arg_slots)
+                                for bi, blk in enumerate(model.blocks) if blk.update is not None}
+        self._hit_masks: dict[frozenset[int], list[bool]] = {}
+        self._hit_plans: dict[frozenset[int], list] = {}
         self.jit = None
         #: compiled or generated fixed-step loops by solver name: f(x, t0_ns, dt_ns, n, p, d)
         self.steps: dict = {}
@@ -94,7 +101,9 @@ class Evaluator:
         if backend in ("python", "numba"):
             from rastflow.codegen import generate
 
-            gen_rhs, self._gen_outputs, rk4, euler = generate(model, "python").functions()
+            code = generate(model, "python")
+            gen_rhs, self._gen_outputs, rk4, euler = code.functions()
+            self._gen_major = code.namespace().get("major")
             held = self.held
             if rk4 is not None:
                 self.steps = {"rk4": lambda x, t0, dt, n, p, d: rk4(x, t0, dt, n, held),
@@ -128,9 +137,60 @@ class Evaluator:
             self.rhs = rhs_jit
 
     def sync_held(self) -> None:
-        """Copy changed held values into the jitted code's array (after hits and events)."""
-        if self.jit is not None:
-            self.d[:] = self.jit.held(self.held)
+        """Copy the held values that discrete updates, outputs and event resets write into
+        the jitted code's array (after hits and events); the others never change."""
+        if self.jit is None:
+            return
+        if self._writable is None:
+            d_index = {slot: i for i, slot in enumerate(self.jit.layout.d_slots)}
+            slots = set()
+            for blk in self.model.blocks:
+                if blk.discrete:
+                    slots.update(blk.output_slots)
+                for kernel in (blk.update, blk.reset):
+                    if kernel is not None:
+                        slots.update(kernel.out_slots)
+                slots.update(blk.mode_slots)
+            self._writable = [(d_index[s], s) for s in sorted(slots) if s in d_index]
+        self._sync(self._writable)
+
+    def _sync(self, pairs: list[tuple[int, int]]) -> None:
+        d, held = self.d, self.held
+        for i, slot in pairs:
+            value = held[slot]
+            d[i] = float(value) if not isinstance(value, np.ndarray) else np.nan
+
+    def _sync_hits(self, hits: frozenset[int], kind: str) -> None:
+        """:meth:`sync_held` for what the blocks in ``hits`` just wrote (``output`` or
+        ``update``)."""
+        if self.jit is None:
+            return
+        key = (hits, kind)
+        pairs = self._hit_sync.get(key)
+        if pairs is None:
+            d_index = {slot: i for i, slot in enumerate(self.jit.layout.d_slots)}
+            slots = set()
+            for bi in hits:
+                blk = self.model.blocks[bi]
+                if kind == "output":
+                    slots.update(blk.output_slots)
+                elif blk.update is not None:
+                    slots.update(blk.update.out_slots)
+            pairs = self._hit_sync[key] = [(d_index[s], s) for s in sorted(slots)
+                                           if s in d_index]
+        self._sync(pairs)
+
+    def use_compiled_crossings(self) -> None:
+        """Evaluate event functions with the compiled ``crossings`` (checked to compile)."""
+        jit, p, d = self.jit, self.p, self.d
+        n = len(self.event_index)
+
+        def crossings(t, x):
+            g = np.empty(n)
+            jit.crossings(t, x, p, d, g)
+            return g
+
+        self.crossings = crossings
 
     @property
     def has_events(self) -> bool:
@@ -261,12 +321,26 @@ class Evaluator:
                 draws = self.rngs[bi].standard_normal(len(blocks[bi].noise_slots))
                 for slot, w in zip(blocks[bi].noise_slots, draws, strict=True):
                     env[slot] = float(w)
-        plan = [e for e in self.all_out if not blocks[e[0]].discrete or e[0] in hits]
-        self._outputs(env, plan)
+        done = False
+        if self._gen_major is not None:
+            mask = self._hit_masks.get(hits)
+            if mask is None:
+                mask = self._hit_masks[hits] = [bi in hits for bi in range(len(blocks))]
+            try:
+                self._gen_major(t, x, env, mask)
+                done = True
+            except Exception:  # redo on the reference path, which names the block
+                pass
+        if not done:
+            plan = self._hit_plans.get(hits)
+            if plan is None:
+                plan = self._hit_plans[hits] = [e for e in self.all_out
+                                                if not blocks[e[0]].discrete or e[0] in hits]
+            self._outputs(env, plan)
         for bi in hits:
             for slot in blocks[bi].output_slots:
                 self.held[slot] = env[slot]
-        self.sync_held()
+        self._sync_hits(hits, "output")
         return env
 
     def update(self, env: list, hits: frozenset[int]) -> None:
@@ -276,7 +350,7 @@ class Evaluator:
             if blk.update is None:
                 continue
             try:
-                result = blk.update.spec.fn(*_getter(blk.update.arg_slots)(env))
+                result = blk.update.spec.fn(*self._update_getters[bi](env))
             except Exception as exc:
                 raise self._block_error(bi, "update", env, exc) from exc
             outs = blk.update.out_slots
@@ -284,7 +358,7 @@ class Evaluator:
                 result = (result,)
             for slot, value in zip(outs, result, strict=True):
                 self.held[slot] = value if not isinstance(value, np.ndarray) else value.copy()
-        self.sync_held()
+        self._sync_hits(hits, "update")
 
     def xd(self) -> np.ndarray:
         return _flat([self.held[s.slot] for s in self.model.dstates])

@@ -145,6 +145,8 @@ class _Run:
         """Events fired by a jump at a major time (a discrete update, a source step): compare
         the functions just before and just after it; apply those that crossed."""
         g_after = self.ev.crossings(t, x)
+        if np.array_equal(g_after, g_before):
+            return x, g_after, False  # nothing moved (the usual sample hit)
         ks = self.fired(g_before, g_after, located=False)
         if not ks.size:
             return x, g_after, False
@@ -265,6 +267,8 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
     x0 = np.array(model.x0, dtype=float)
     if ev.jit is not None and solver.name in ("dopri5", "ros34pw2"):
         if _compiled_events_ok(ev, x0):
+            if ev.has_events:
+                ev.use_compiled_crossings()
             return _run_compiled_variable(run, x0, controller, options, solver)
         note(0, "the event functions do not compile with numba: the variable-step run is "
                 "driven from Python (the model itself still runs compiled)")

@@ -10,6 +10,7 @@ plant stays compiled and only this block runs in Python at its sample hits.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -54,6 +55,16 @@ def _filter_rate(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std)
     return x, 0.5 * (P + P.T)
 
 
+@functools.lru_cache(maxsize=8)
+def _cycle_rate(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std):
+    """:func:`_filter_rate` as floats (x0, x1, P00, P01, P11). At a sample hit the block's
+    output and its update run the same filter cycle on the same arguments; the memo (a
+    pure function of its arguments, so runs stay independent and deterministic) makes the
+    second a look-up."""
+    x, P = _filter_rate(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std)
+    return float(x[0]), float(x[1]), float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
+
+
 def _filter_rate_v_e(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas, v_reel,
                      period, q_jerk, q_v, k_f, noise_std, rate_law_std):
     """One filter cycle of the three-state model: the constant-rate model plus ``v_e`` as a
@@ -73,6 +84,15 @@ def _filter_rate_v_e(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas,
     R = np.diag([noise_std * noise_std, rate_law_std * rate_law_std])
     x, P = update(x, P, np.array([F_meas, k_f * v_reel]), R, H)
     return x, 0.5 * (P + P.T)
+
+
+@functools.lru_cache(maxsize=8)
+def _cycle_rate_v_e(*args):
+    """:func:`_filter_rate_v_e` as floats (x0, x1, x2, P00, P01, P02, P11, P12, P22),
+    memoized as :func:`_cycle_rate`."""
+    x, P = _filter_rate_v_e(*args)
+    return (float(x[0]), float(x[1]), float(x[2]), float(P[0, 0]), float(P[0, 1]),
+            float(P[0, 2]), float(P[1, 1]), float(P[1, 2]), float(P[2, 2]))
 
 
 @register
@@ -228,26 +248,24 @@ class KalmanTensionEstimator(Block):
     # -- x = [F, dF/dt] -------------------------------------------------------------------
     @staticmethod
     def output(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std):
-        x, P = _filter_rate(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std)
-        return float(x[0]), float(x[1]), math.sqrt(P[0, 0])
+        x0, x1, p00, _p01, _p11 = _cycle_rate(F, F_rate, P_FF, P_FR, P_RR, F_meas, period,
+                                              q_jerk, noise_std)
+        return x0, x1, math.sqrt(p00)
 
     @staticmethod
     def update(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std):
-        x, P = _filter_rate(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std)
-        return float(x[0]), float(x[1]), float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
+        return _cycle_rate(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std)
 
     # -- x = [F, dF/dt, v_e] --------------------------------------------------------------
     @staticmethod
     def output_v_e(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas, v_reel,
                    period, q_jerk, q_v, k_f, noise_std, rate_law_std):
-        x, P = _filter_rate_v_e(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas,
-                                v_reel, period, q_jerk, q_v, k_f, noise_std, rate_law_std)
-        return float(x[0]), float(x[1]), math.sqrt(P[0, 0]), float(x[2])
+        post = _cycle_rate_v_e(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas,
+                               v_reel, period, q_jerk, q_v, k_f, noise_std, rate_law_std)
+        return post[0], post[1], math.sqrt(post[3]), post[2]
 
     @staticmethod
     def update_v_e(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas, v_reel,
                    period, q_jerk, q_v, k_f, noise_std, rate_law_std):
-        x, P = _filter_rate_v_e(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas,
-                                v_reel, period, q_jerk, q_v, k_f, noise_std, rate_law_std)
-        return (float(x[0]), float(x[1]), float(x[2]), float(P[0, 0]), float(P[0, 1]),
-                float(P[0, 2]), float(P[1, 1]), float(P[1, 2]), float(P[2, 2]))
+        return _cycle_rate_v_e(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas,
+                               v_reel, period, q_jerk, q_v, k_f, noise_std, rate_law_std)

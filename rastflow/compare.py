@@ -31,6 +31,7 @@ from rastflow.report import (
     run_cases,
     write_outputs,
 )
+from rastflow.report_md import fmt, verdict
 
 KIND_PART = {"deviation": "table1", "bounce_peak": "bounce"}
 
@@ -203,14 +204,6 @@ def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str) ->
 
 # -- compare.md --------------------------------------------------------------------------
 
-def _fmt(value: Any, spec: str = ".1f") -> str:
-    return "-" if value is None else format(value, spec)
-
-
-def _verdict(row: dict[str, Any]) -> str:
-    if "error" in row:
-        return f"**{row['error']['kind']} error**: {row['error']['message']}"
-    return "pass" if row["pass"] else "**FAIL**"
 
 
 def markdown(summary: dict[str, Any], out_dir: str = ".") -> str:
@@ -230,14 +223,14 @@ def markdown(summary: dict[str, Any], out_dir: str = ".") -> str:
         for r in table:
             pr = r.get("pressure_bar") or {}
             lines.append(f"| {r['scenario']} | {r['diagram_name']} | "
-                         f"{_fmt(r.get('deviation_lbf'))} | {_fmt(r.get('limit_lbf'), 'g')} | "
-                         f"{_fmt(r.get('deviation_no_reversal_lbf'))} | "
-                         f"{_fmt(pr.get('min'))}-{_fmt(pr.get('max'))} | "
-                         f"{_fmt(r.get('q_pump_peak_lpm'), '.0f')} | "
-                         f"{_fmt(r.get('q_motor_peak_lpm'), '.0f')} | "
-                         f"{_fmt(r.get('energy_drawn_kj_per_cycle'))} | "
-                         f"{_fmt(r.get('energy_recovered_kj_per_cycle'))} | "
-                         f"{_fmt(r.get('installed_power_kw'), '.0f')} | {_verdict(r)} |")
+                         f"{fmt(r.get('deviation_lbf'))} | {fmt(r.get('limit_lbf'), 'g')} | "
+                         f"{fmt(r.get('deviation_no_reversal_lbf'))} | "
+                         f"{fmt(pr.get('min'))}-{fmt(pr.get('max'))} | "
+                         f"{fmt(r.get('q_pump_peak_lpm'), '.0f')} | "
+                         f"{fmt(r.get('q_motor_peak_lpm'), '.0f')} | "
+                         f"{fmt(r.get('energy_drawn_kj_per_cycle'))} | "
+                         f"{fmt(r.get('energy_recovered_kj_per_cycle'))} | "
+                         f"{fmt(r.get('installed_power_kw'), '.0f')} | {verdict(r, True)} |")
         lines.append("")
     bounce = [r for r in rows if r["kind"] == "bounce_peak"]
     if bounce:
@@ -247,10 +240,10 @@ def markdown(summary: dict[str, Any], out_dir: str = ".") -> str:
         for r in bounce:
             pr = r.get("pressure_bar") or {}
             lines.append(f"| {r['scenario']} | {r['diagram_name']} | "
-                         f"{_fmt(r.get('peak_lbf'), '.0f')} | {_fmt(r.get('limit_lbf'), 'g')} | "
-                         f"{_fmt(pr.get('min'))}-{_fmt(pr.get('max'))} | "
-                         f"{_fmt(r.get('q_pump_peak_lpm'), '.0f')} | "
-                         f"{_fmt(r.get('installed_power_kw'), '.0f')} | {_verdict(r)} |")
+                         f"{fmt(r.get('peak_lbf'), '.0f')} | {fmt(r.get('limit_lbf'), 'g')} | "
+                         f"{fmt(pr.get('min'))}-{fmt(pr.get('max'))} | "
+                         f"{fmt(r.get('q_pump_peak_lpm'), '.0f')} | "
+                         f"{fmt(r.get('installed_power_kw'), '.0f')} | {verdict(r, True)} |")
         lines.append("")
     sensing = [r for r in rows if "rmse_measured_lbf" in r]
     if sensing:
@@ -263,8 +256,8 @@ def markdown(summary: dict[str, Any], out_dir: str = ".") -> str:
         for r in sensing:
             value = r.get("deviation_lbf", r.get("peak_lbf"))
             lines.append(f"| {r['scenario']} | {r['diagram_name']} | "
-                         f"{_fmt(r.get('rmse_measured_lbf'))} | "
-                         f"{_fmt(r.get('rmse_estimate_lbf'))} | {_fmt(value)} |")
+                         f"{fmt(r.get('rmse_measured_lbf'))} | "
+                         f"{fmt(r.get('rmse_estimate_lbf'))} | {fmt(value)} |")
         lines.append("")
     if summary["plots"]:
         lines += ["## Plots", ""]

@@ -27,6 +27,8 @@ import os
 from collections.abc import Sequence
 from typing import Any
 
+from rastflow.report_md import fmt, verdict
+
 #: (label, ((parameter, SI unit), ...)) varied together by +-20 %
 SENSITIVITY: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = (
     ("friction torques M_m, M_w0", (("M_m", "N*m"), ("M_w0", "N*m"))),
@@ -130,14 +132,6 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _fmt(value: Any, spec: str = ".1f") -> str:
-    return "-" if value is None else format(value, spec)
-
-
-def _verdict(e: dict[str, Any]) -> str:
-    if "error" in e:
-        return f"**{e['error']['kind']} error**: {e['error']['message']}"
-    return "pass" if e["pass"] else "**FAIL**"
 
 
 def markdown(studies: dict[str, Any]) -> list[str]:
@@ -150,8 +144,8 @@ def markdown(studies: dict[str, Any]) -> list[str]:
               "|---|---|---|---|---|---|---|"]
     for e in studies.get("sensitivity", []):
         lines.append(f"| {e['variant']} | {e['case']} | {e['kind']} | "
-                     f"{_fmt(e['value_lbf'])} | {_fmt(e['baseline_lbf'])} | "
-                     f"{_fmt(e['change_pct'], '+.1f')}% | {_verdict(e)} |")
+                     f"{fmt(e['value_lbf'])} | {fmt(e['baseline_lbf'])} | "
+                     f"{fmt(e['change_pct'], '+.1f')}% | {verdict(e, True)} |")
     lines += ["", "### Friction form (the paper's spikes at speed reversals)", "",
               "`no reversal` leaves out the samples with |cable speed| <= 10 % of its peak "
               "(the paper: about 5 % of nominal without the spikes).", "",
@@ -161,14 +155,14 @@ def markdown(studies: dict[str, Any]) -> list[str]:
         dev, nr, nominal = e["value_lbf"], e["deviation_no_reversal_lbf"], e["tension_set_lbf"]
         pct = 100.0 * nr / nominal if nr is not None and nominal else None
         spike = 100.0 * (1.0 - nr / dev) if nr is not None and dev else None
-        lines.append(f"| {e['variant']} | {e['case']} | {_fmt(dev)} | {_fmt(nr)} | "
-                     f"{_fmt(pct)}% | {_fmt(spike, '.0f')}% | {_verdict(e)} |")
+        lines.append(f"| {e['variant']} | {e['case']} | {fmt(dev)} | {fmt(nr)} | "
+                     f"{fmt(pct)}% | {fmt(spike, '.0f')}% | {verdict(e, True)} |")
     lines += ["", "### Controller rate", "",
               "| controller | case | metric | lbf | limit lbf | continuous lbf | pass |",
               "|---|---|---|---|---|---|---|"]
     for e in studies.get("controller", []):
-        lines.append(f"| {e['variant']} | {e['case']} | {e['kind']} | {_fmt(e['value_lbf'])} "
-                     f"| {_fmt(e['limit_lbf'], 'g')} | {_fmt(e['baseline_lbf'])} | "
-                     f"{_verdict(e)} |")
+        lines.append(f"| {e['variant']} | {e['case']} | {e['kind']} | {fmt(e['value_lbf'])} "
+                     f"| {fmt(e['limit_lbf'], 'g')} | {fmt(e['baseline_lbf'])} | "
+                     f"{verdict(e, True)} |")
     lines.append("")
     return lines

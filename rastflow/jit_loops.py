@@ -1,0 +1,447 @@
+"""Numba source of the stepping loops compiled with each model (see :mod:`rastflow.jit`).
+
+The text is appended to the generated model code (``rhs``, ``rhs_into``, ``outputs``,
+``crossings``) and compiled with it, so the loops call the model's functions directly:
+``batch_run`` (RK4/Euler over many variants, parallel), ``rosenbrock_segment`` (ROS34PW2
+with the Python solver's step control and Jacobian policy) and ``dopri5_segment``, both
+logging from their continuous extensions and watching events after each step.
+"""
+
+LOOPS = '''
+
+def batch_run(X, dt_ns, steps_per_tick, n_ticks, P, D, out, cols, n_signals, method):
+    """Whole runs of every variant (row of X), parallel over variants: each thread takes
+    variants and integrates them from 0 to the last log tick, logging the selected output
+    columns at every tick. method 0 = RK4, 1 = Euler. Returns the final states."""
+    for b in prange(X.shape[0]):
+        x = X[b].copy()
+        y = np.empty(n_signals)
+        t_ns = 0
+        outputs(0.0, x, P[b], D[b], y)
+        for j in range(cols.shape[0]):
+            out[b, 0, j] = y[cols[j]]
+        for k in range(1, n_ticks):
+            if method == 0:
+                x = rk4_steps(x, t_ns, dt_ns, steps_per_tick, P[b], D[b])
+            else:
+                x = euler_steps(x, t_ns, dt_ns, steps_per_tick, P[b], D[b])
+            t_ns += steps_per_tick * dt_ns
+            outputs(t_ns / 1e9, x, P[b], D[b], y)
+            for j in range(cols.shape[0]):
+                out[b, k, j] = y[cols[j]]
+        X[b] = x
+    return X
+
+
+def fd_jacobian(t, x, f0, p, d, color, n_colors, pattern, x_typ, J):
+    """Forward-difference Jacobian into J, one f call per column group (colour); increments
+    sqrt(eps) max(|x_j|, x_typ_j), made exactly representable."""
+    n = x.shape[0]
+    dx = np.empty(n)
+    for j in range(n):
+        dx[j] = 1.4901161193847656e-08 * max(abs(x[j]), x_typ[j])
+        dx[j] = (x[j] + dx[j]) - x[j]
+    for c in range(n_colors):
+        xp = x.copy()
+        for j in range(n):
+            if color[j] == c:
+                xp[j] = x[j] + dx[j]
+        fp = rhs(t, xp, p, d)
+        for j in range(n):
+            if color[j] == c:
+                for i in range(n):
+                    J[i, j] = (fp[i] - f0[i]) / dx[j] if pattern[i, j] else 0.0
+    return n_colors
+
+
+def watch_events(t, x, p, d, g, g_new, dirs):
+    """Event functions at (t, x) into g_new; True if one crossed in its declared direction
+    since g (a function leaving exactly 0 counts: the Python driver's search decides)."""
+    if g.shape[0] == 0:
+        return False
+    crossings(t, x, p, d, g_new)
+    for i in range(g.shape[0]):
+        a = g[i]
+        b = g_new[i]
+        rising = a <= 0.0 and b >= 0.0 and (a < 0.0 or b > 0.0)
+        falling = a >= 0.0 and b <= 0.0 and (a > 0.0 or b < 0.0)
+        if (rising and dirs[i] >= 0) or (falling and dirs[i] <= 0):
+            return True
+    return False
+
+
+def count_ticks(next_ns, period_ns, stop_ns, t_new):
+    """Log ticks from next_ns on that an accepted step ending at t_new covers (those at or
+    after stop_ns are the major time's)."""
+    k = 0
+    if period_ns <= 0:
+        return 0
+    q = next_ns
+    while q < stop_ns and q / 1e9 <= t_new:
+        k += 1
+        q += period_ns
+    return k
+
+
+def log_row(tq, xq, p, d, y, cols, ybuf, row):
+    outputs(tq, xq, p, d, y)
+    for j in range(cols.shape[0]):
+        ybuf[row, j] = y[cols[j]]
+
+
+def contraction(df, dx, W, J, weight):
+    """max|W (df - J dx)| weight / max|dx| weight: how well J predicted the change df of f
+    along dx, as the contraction rate a simplified Newton iteration with J would have."""
+    n = dx.shape[0]
+    denom = 0.0
+    for i in range(n):
+        denom = max(denom, abs(dx[i]) * weight[i])
+    if not denom > 0.0:
+        return 0.0
+    q = W @ (df - J @ dx)
+    num = 0.0
+    for i in range(n):
+        num = max(num, abs(q[i]) * weight[i])
+    return num / denom
+
+
+def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W, f0, cs,
+                       color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma_sum,
+                       gamma, tdense, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf,
+                       tbuf, g, dirs):
+    """Rosenbrock-W ROS34PW2 (order 3, embedded 2) from t towards t_stop: the compiled twin
+    of ``solvers.implicit.Ros34PW2`` driven by ``AdaptiveIntegrator`` with the PI
+    controller (alpha 0.7, beta 0.4, factors [0.2, 5], no growth right after a rejection,
+    short landing steps kept out of the PI memory), with the same Jacobian policy: J is
+    recomputed when the free contraction rate along the last stage exceeds 0.1, when every
+    4th error-limited step's probe along the error estimate exceeds 1e-3, or when a step
+    with a stale J is rejected and J measurably missed; so J (and W = (I/(h gamma) - J)^-1,
+    reused while h gamma is unchanged) survive sample hits.
+
+    Carried state, updated in place: J, ft (df/dt with J), W, f0 (f at (t, x) when
+    cs[8]), cs = [err_prev, rejected, jac_fresh, refresh, jac_age, checks, have_J, w_key,
+    f0_valid].
+
+    Log ticks ``next_ns, next_ns + period_ns, ...`` before ``stop_ns`` are taken from the
+    step's third-order continuous extension (``tdense`` @ stages) into ``ybuf``/``tbuf``;
+    event functions ``g`` are watched after every accepted step. Returns
+    (x, t, h, steps, rejected, nfev, njev, nlu, status, n_logged, next_ns, need, t_event)
+    with status 0 at t_stop, 1 step too small, 2 non-finite, 3 too many steps, 4 the log
+    buffer cannot take the next step's ``need`` ticks, 5 an event function crossed in the
+    step ending at ``t_event`` (x, t: the step's start; redo it located).
+    """
+    n = x.shape[0]
+    steps = 0
+    rejected = 0
+    nfev = 0
+    njev = 0
+    nlu = 0
+    row = 0
+    u = np.empty((4, n))
+    eye = np.eye(n)
+    g_new = np.empty(g.shape[0])
+    xq = np.empty(n)
+    weight = np.empty(n)
+    eps = 2.220446049250313e-16
+    while t < t_stop:
+        if steps >= max_steps:
+            return x, t, h, steps, rejected, nfev, njev, nlu, 3, row, next_ns, 0, t
+        h_plan = min(h, h_max)
+        landing = t + h_plan * 1.01 >= t_stop
+        hh = t_stop - t if landing else h_plan
+        if cs[8] == 0.0:
+            f0[:] = rhs(t, x, p, d)
+            nfev += 1
+            cs[8] = 1.0
+        finite = True
+        for i in range(n):
+            if not np.isfinite(f0[i]):
+                finite = False
+        rate = 0.0
+        acc = 0.0
+        x_new = x
+        err = u[0]
+        if finite:
+            stale = cs[6] == 0.0 or cs[3] != 0.0
+            if (stale and cs[2] == 0.0) or cs[6] == 0.0:
+                nfev += fd_jacobian(t, x, f0, p, d, color, n_colors, pattern, x_typ, J)
+                dt = 1.4901161193847656e-08 * max(abs(t), abs(hh), 1e-300)
+                dt = (t + dt) - t
+                ft[:] = (rhs(t + dt, x, p, d) - f0) / dt
+                nfev += 1
+                njev += 1
+                cs[6] = 1.0
+                cs[2] = 1.0
+                cs[4] = 0.0
+                cs[7] = np.nan
+            cs[3] = 0.0
+            key = hh * gamma
+            if not abs(cs[7] - key) <= 1e-10 * abs(key):
+                W[:, :] = np.linalg.inv(eye / key - J)
+                nlu += 1
+                cs[7] = key
+            fi = f0
+            for i in range(4):
+                if i == 0:
+                    r = f0.copy()
+                else:
+                    xi = x.copy()
+                    for j in range(i):
+                        xi += ta[i, j] * u[j]
+                    fi = rhs(t + alpha_sum[i] * hh, xi, p, d)
+                    nfev += 1
+                    r = fi.copy()
+                    for j in range(i):
+                        r += (tc[i, j] / hh) * u[j]
+                if gamma_sum[i] != 0.0:
+                    r += (gamma_sum[i] * hh) * ft
+                u[i] = W @ r
+            x_new = x.copy()
+            err = np.zeros(n)
+            for i in range(4):
+                x_new += tm[i] * u[i]
+                err += te[i] * u[i]
+            acc = 0.0
+            for i in range(n):
+                if not np.isfinite(x_new[i]):
+                    finite = False
+                sc = atol[i] + rtol * max(abs(x[i]), abs(x_new[i]))
+                q = err[i] / sc
+                acc += q * q
+                weight[i] = 1.0 / max(abs(x[i]), x_typ[i])
+            if finite:
+                dxl = ta[3, 0] * u[0] + ta[3, 1] * u[1] + ta[3, 2] * u[2]
+                rate = contraction(fi - f0 - alpha_sum[3] * hh * ft, dxl, W, J, weight)
+        err_norm = np.sqrt(acc / max(n, 1)) if finite else np.inf
+        if finite and err_norm <= 1.0:
+            t_new = t_stop if landing else t + hh
+            k = count_ticks(next_ns, period_ns, stop_ns, t_new)
+            if row + k > ybuf.shape[0]:
+                return x, t, h, steps, rejected, nfev, njev, nlu, 4, row, next_ns, k, t
+            if watch_events(t_new, x_new, p, d, g, g_new, dirs):
+                return x, t, h, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
+            if k > 0:
+                C = tdense @ u
+                for _ in range(k):
+                    tq = next_ns / 1e9
+                    th = (tq - t) / hh
+                    for i in range(n):
+                        acc_i = C[C.shape[0] - 1, i]
+                        for m in range(C.shape[0] - 2, -1, -1):
+                            acc_i = C[m, i] + th * acc_i
+                        xq[i] = x[i] + th * acc_i
+                    log_row(tq, xq, p, d, y, cols, ybuf, row)
+                    tbuf[row] = next_ns
+                    row += 1
+                    next_ns += period_ns
+            g[:] = g_new
+            # PI control (k = error order + 1 = 3)
+            if err_norm == 0.0:
+                fac = 5.0
+            else:
+                fac = 0.9 * err_norm ** (-0.7 / 3.0) * cs[0] ** (0.4 / 3.0)
+                fac = min(5.0, max(0.2, fac))
+            if cs[1] != 0.0:
+                fac = min(fac, 1.0)
+            h_next = min(hh * fac, h_max)
+            if landing and hh < 0.5 * h_plan:
+                h = max(h_next, h_plan)
+            else:
+                h = max(h_next, h_plan) if landing else h_next
+                cs[0] = max(err_norm, 1e-4)
+            cs[1] = 0.0
+            # the Jacobian policy after an accepted step
+            cs[2] = 0.0
+            cs[4] += 1.0
+            if rate > 0.1:
+                cs[3] = 1.0
+            elif err_norm > 0.2 and cs[4] > 1.0:
+                cs[5] += 1.0
+                if cs[5] % 4.0 == 0.0:
+                    size = 0.0
+                    for i in range(n):
+                        size = max(size, abs(err[i]) * weight[i])
+                    if size > 0.0 and np.isfinite(size):
+                        dx = err * (np.sqrt(eps) / size)
+                        df = rhs(t, x + dx, p, d) - f0
+                        nfev += 1
+                        if contraction(df, dx, W, J, weight) > 1e-3:
+                            cs[3] = 1.0
+            t = t_new
+            x = x_new
+            cs[8] = 0.0
+            steps += 1
+        else:
+            rejected += 1
+            if finite:
+                h = hh * max(0.2, 0.9 * err_norm ** (-1.0 / 3.0))
+                cs[1] = 1.0
+            else:
+                h = hh * 0.25
+            # retry with the attempt's J and W; a stale J that missed is recomputed
+            missed = (not finite) or rate > 1e-3
+            cs[3] = 1.0 if (missed and cs[2] == 0.0) else 0.0
+            h_floor = max(h_min, 16.0 * eps * max(abs(t), abs(t_stop)))
+            if h < h_floor:
+                status = 2 if not finite else 1
+                return x, t, h, steps, rejected, nfev, njev, nlu, status, row, next_ns, 0, t
+    return x, t, h, steps, rejected, nfev, njev, nlu, 0, row, next_ns, 0, t
+
+
+def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
+                   err_prev, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf, tbuf,
+                   g, dirs):
+    """Adaptive Dormand-Prince 5(4) from t towards t_stop.
+
+    PI step control (Hairer: alpha = 0.7/5, beta = 0.4/5), safety 0.9, factor in [0.2, 10];
+    RMS error norm with scale atol + rtol*max(|x|, |x_new|). Log ticks come from the
+    fourth-order continuous extension and events are watched after every accepted step, as
+    in :func:`rosenbrock_segment`. Returns (x, t, h, f_last, err_prev, steps, rejected,
+    nfev, status, n_logged, next_ns, need, t_event), status as there.
+    """
+    c2 = 1.0 / 5.0
+    c3 = 3.0 / 10.0
+    c4 = 4.0 / 5.0
+    c5 = 8.0 / 9.0
+    a21 = 1.0 / 5.0
+    a31 = 3.0 / 40.0
+    a32 = 9.0 / 40.0
+    a41 = 44.0 / 45.0
+    a42 = -56.0 / 15.0
+    a43 = 32.0 / 9.0
+    a51 = 19372.0 / 6561.0
+    a52 = -25360.0 / 2187.0
+    a53 = 64448.0 / 6561.0
+    a54 = -212.0 / 729.0
+    a61 = 9017.0 / 3168.0
+    a62 = -355.0 / 33.0
+    a63 = 46732.0 / 5247.0
+    a64 = 49.0 / 176.0
+    a65 = -5103.0 / 18656.0
+    b1 = 35.0 / 384.0
+    b3 = 500.0 / 1113.0
+    b4 = 125.0 / 192.0
+    b5 = -2187.0 / 6784.0
+    b6 = 11.0 / 84.0
+    e1 = 71.0 / 57600.0
+    e3 = -71.0 / 16695.0
+    e4 = 71.0 / 1920.0
+    e5 = -17253.0 / 339200.0
+    e6 = 22.0 / 525.0
+    e7 = -1.0 / 40.0
+    d1 = -12715105075.0 / 11282082432.0
+    d3 = 87487479700.0 / 32700410799.0
+    d4 = -10690763975.0 / 1880347072.0
+    d5 = 701980252875.0 / 199316789632.0
+    d6 = -1453857185.0 / 822651844.0
+    d7 = 69997945.0 / 29380423.0
+    n = x.shape[0]
+    steps = 0
+    rejected = 0
+    nfev = 0
+    row = 0
+    # stage derivatives and work vectors allocated once per segment, filled in place
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    k5 = np.empty(n)
+    k6 = np.empty(n)
+    k7 = np.empty(n)
+    xs = np.empty(n)
+    xq = np.empty(n)
+    g_new = np.empty(g.shape[0])
+    x = x.copy()
+    x_new = np.empty(n)
+    if have_f0:
+        k1[:] = f0
+    else:
+        rhs_into(t, x, p, d, k1)
+        nfev += 1
+    while t < t_stop:
+        if steps >= max_steps:
+            return x, t, h, k1, err_prev, steps, rejected, nfev, 3, row, next_ns, 0, t
+        hh = min(h, h_max)
+        landing = t + hh * 1.01 >= t_stop
+        if landing:
+            hh = t_stop - t
+        for i in range(n):
+            xs[i] = x[i] + hh * (a21 * k1[i])
+        rhs_into(t + c2 * hh, xs, p, d, k2)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a31 * k1[i] + a32 * k2[i])
+        rhs_into(t + c3 * hh, xs, p, d, k3)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a41 * k1[i] + a42 * k2[i] + a43 * k3[i])
+        rhs_into(t + c4 * hh, xs, p, d, k4)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a51 * k1[i] + a52 * k2[i] + a53 * k3[i] + a54 * k4[i])
+        rhs_into(t + c5 * hh, xs, p, d, k5)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a61 * k1[i] + a62 * k2[i] + a63 * k3[i] + a64 * k4[i]
+                                 + a65 * k5[i])
+        rhs_into(t + hh, xs, p, d, k6)
+        for i in range(n):
+            x_new[i] = x[i] + hh * (b1 * k1[i] + b3 * k3[i] + b4 * k4[i] + b5 * k5[i]
+                                    + b6 * k6[i])
+        rhs_into(t + hh, x_new, p, d, k7)
+        nfev += 6
+        acc = 0.0
+        finite = True
+        for i in range(n):
+            err_i = hh * (e1 * k1[i] + e3 * k3[i] + e4 * k4[i] + e5 * k5[i] + e6 * k6[i]
+                          + e7 * k7[i])
+            sc = atol[i] + rtol * max(abs(x[i]), abs(x_new[i]))
+            q = err_i / sc
+            acc += q * q
+            if not np.isfinite(x_new[i]):
+                finite = False
+        err_norm = np.sqrt(acc / max(n, 1)) if finite else np.inf
+        if err_norm <= 1.0:
+            t_new = t_stop if landing else t + hh
+            k = count_ticks(next_ns, period_ns, stop_ns, t_new)
+            if row + k > ybuf.shape[0]:
+                return x, t, h, k1, err_prev, steps, rejected, nfev, 4, row, next_ns, k, t
+            if watch_events(t_new, x_new, p, d, g, g_new, dirs):
+                return x, t, h, k1, err_prev, steps, rejected, nfev, 5, row, next_ns, 0, t_new
+            for _ in range(k):
+                tq = next_ns / 1e9
+                s = (tq - t) / hh
+                s1 = 1.0 - s
+                for i in range(n):
+                    r1 = x_new[i] - x[i]
+                    r2 = hh * k1[i] - r1
+                    r3 = r1 - hh * k7[i] - r2
+                    r4 = hh * (d1 * k1[i] + d3 * k3[i] + d4 * k4[i] + d5 * k5[i]
+                               + d6 * k6[i] + d7 * k7[i])
+                    xq[i] = x[i] + s * (r1 + s1 * (r2 + s * (r3 + s1 * r4)))
+                log_row(tq, xq, p, d, y, cols, ybuf, row)
+                tbuf[row] = next_ns
+                row += 1
+                next_ns += period_ns
+            g[:] = g_new
+            if err_norm == 0.0:
+                fac = 10.0
+            else:
+                fac = 0.9 * err_norm ** (-0.7 / 5.0) * max(err_prev, 1e-4) ** (0.4 / 5.0)
+                fac = min(10.0, max(0.2, fac))
+            h_next = hh * fac
+            if landing:
+                h_next = max(h_next, h)
+            t = t_new
+            x[:] = x_new
+            k1[:] = k7
+            err_prev = max(err_norm, 1e-4)
+            steps += 1
+            h = h_next
+        else:
+            rejected += 1
+            if not finite:
+                h = hh * 0.25
+            else:
+                h = hh * max(0.2, 0.9 * err_norm ** (-0.2))
+            if h < h_min or h < 1e-15 * max(abs(t), 1.0):
+                status = 2 if not finite else 1
+                return x, t, h, k1, err_prev, steps, rejected, nfev, status, row, next_ns, 0, t
+    return x, t, h, k1, err_prev, steps, rejected, nfev, 0, row, next_ns, 0, t
+'''

@@ -114,28 +114,19 @@ def test_the_compiled_event_hand_off_matches_the_python_driver(solver):
 def test_compiled_runs_with_noise_hits_and_events_are_bit_for_bit_repeatable(solver, tmp_path):
     # seeded white noise at 1 kHz into a discrete PI over a continuous plant, and a
     # bouncing ball beside it: the same diagram and seed give the same signals, bit for bit
-    text = """
-version: 1
-blocks:
-  - {id: ref, type: constant, params: {value: 1.0}}
-  - {id: noise, type: white_noise, params: {std: 0.01, period: 1 ms}}
-  - {id: meas, type: sum, params: {signs: "++"}}
-  - {id: ctrl, type: pi, params: {Kp: 2.0, Ki: 50.0, period: 1 ms}}
-  - {id: plant, type: first_order_lag, params: {tau: 20 ms}}
-  - {id: weight, type: constant, params: {value: -9.81, unit: N}}
+    from test_backends import DPI
+
+    ball = """  - {id: weight, type: constant, params: {value: -9.81, unit: N}}
   - id: ball
     type: stop_mass
     params: {m: 1 kg, x_min: 0, e: 0.8, v_rest: 1 mm/s}
     initial: {x: 0.05 m, v: 0}
 connections:
-  - {from: ref.y, to: ctrl.ref}
-  - {from: plant.y, to: meas.in1}
-  - {from: noise.y, to: meas.in2}
-  - {from: meas.y, to: ctrl.meas}
-  - {from: ctrl.u, to: plant.u}
   - {from: weight.y, to: ball.force}
-simulation: {t_end: 0.3, seed: 7}
 """
+    text = DPI.replace("connections:\n", ball, 1).replace(
+        "simulation: {t_end: 0.2, solver: rk4, dt: 1e-4, seed: 7}",
+        "simulation: {t_end: 0.3, seed: 7}")
     path = tmp_path / "mix.yaml"
     path.write_text(text)
     model = rastflow.load(str(path))

@@ -153,7 +153,7 @@ def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str) ->
     """One PNG per scenario: every diagram's run overlaid."""
     from matplotlib.figure import Figure
 
-    from rastflow.plotting import BAND_COLOUR, PNG_DPI, envelope
+    from rastflow.plotting import BAND_COLOUR, envelope, save_figure
 
     by_scenario: dict[str, list[tuple[Case, dict[str, Any]]]] = {}
     for case, r in zip(cases, results, strict=True):
@@ -197,7 +197,7 @@ def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str) ->
         axes[-1].set_xlabel("t [s]")
         fig.suptitle(f"compare: {stem}", fontsize=10)
         path = os.path.join(out_dir, f"{_slug(stem)}.png")
-        fig.savefig(path, dpi=PNG_DPI)
+        save_figure(fig, path)
         written.append(path)
     return written
 

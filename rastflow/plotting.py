@@ -41,6 +41,21 @@ class Limit:
     hi: Bound
 
 
+def save_figure(fig: Any, path: str | os.PathLike[str]) -> str:
+    """Save ``fig`` whole or not at all: to a temporary name, then renamed (the format from
+    the file's extension, .png when it has none)."""
+    path = os.fspath(path)
+    fmt = os.path.splitext(path)[1].lstrip(".").lower() or "png"
+    tmp = f"{path}.{os.getpid()}.tmp"
+    try:
+        fig.savefig(tmp, dpi=PNG_DPI, format=fmt)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return path
+
+
 def envelope(t: np.ndarray, *series: np.ndarray, bins: int = 3000) -> tuple[np.ndarray, ...]:
     """``(t, *series)`` thinned for drawing: in each of ``bins`` equal runs of samples keep
     the first sample and the samples of each series' minimum and maximum, in time order, so
@@ -241,7 +256,7 @@ def plot_runs(runs: Sequence[str | os.PathLike[str] | Result], signals: Sequence
                    loc="outside lower center", ncols=min(len(results), 4), frameon=False)
     fig.suptitle(title if title is not None else _default_title(results, labels),
                  fontsize=11)
-    fig.savefig(out, dpi=PNG_DPI)
+    save_figure(fig, out)
     return out
 
 

@@ -467,12 +467,19 @@ def run_report(diagram: str, part: str, out_dir: str, overrides: Sequence[str] =
 
 
 def write_outputs(out_dir: str, stem: str, data: Any, md: str) -> None:
-    """``OUT/<stem>.json`` and ``OUT/<stem>.md``."""
-    with open(os.path.join(out_dir, f"{stem}.json"), "w", encoding="utf-8") as fh:
-        json.dump(data, fh, indent=2, default=_json_default)
-        fh.write("\n")
-    with open(os.path.join(out_dir, f"{stem}.md"), "w", encoding="utf-8") as fh:
-        fh.write(md)
+    """``OUT/<stem>.json`` and ``OUT/<stem>.md``, each written whole or not at all (to a
+    temporary name, then renamed), so an interrupted report leaves no half file."""
+    text = json.dumps(data, indent=2, default=_json_default) + "\n"
+    for name, content in ((f"{stem}.json", text), (f"{stem}.md", md)):
+        path = os.path.join(out_dir, name)
+        tmp = f"{path}.{os.getpid()}.tmp"
+        try:
+            with open(tmp, "w", encoding="utf-8") as fh:
+                fh.write(content)
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
 
 
 def make_output_folder(out_dir: str) -> None:

@@ -19,7 +19,7 @@ def plot_case(out: str, series: tuple, case: Case, row: dict[str, Any]) -> str:
     """Figure 8/9 style: tension with the MIL limit, cable speed, flows, pressure vs time."""
     from matplotlib.figure import Figure
 
-    from rastflow.plotting import BAND_COLOUR, PNG_DPI, envelope
+    from rastflow.plotting import BAND_COLOUR, envelope, save_figure
 
     t, tension, speed, q_pump, q_motor, p_s = envelope(*series)
     fig = Figure(figsize=(9.0, 9.0), layout="constrained")
@@ -70,7 +70,7 @@ def plot_case(out: str, series: tuple, case: Case, row: dict[str, Any]) -> str:
     if len(t):
         axes[3].set_xlim(float(t[0]), float(t[-1]))
     fig.suptitle(title, fontsize=10)
-    fig.savefig(out, dpi=PNG_DPI)
+    save_figure(fig, out)
     return out
 
 

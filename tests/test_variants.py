@@ -73,3 +73,15 @@ def test_bad_variants_are_located_errors(base, tmp_path, text, message):
     with pytest.raises(DiagramError, match=message) as info:
         rastflow.load(v)
     assert info.value.loc is not None and info.value.loc.file.endswith(".yaml")
+
+
+def test_a_variant_run_replays_bit_for_bit_from_its_file(base, tmp_path):
+    from rastflow.replay import replay
+
+    v = _write(tmp_path / "v.yaml", "version: 1\nname: v\nvariant_of: base.yaml\n"
+                                    "set: {k: 5, part: sub_b.yaml}\n")
+    run = tmp_path / "v.mcap"
+    rastflow.simulate(rastflow.load(v), out=str(run))
+    # the variant, its base and the subsystem its parameter picked are in the file
+    report = replay(str(run), str(tmp_path / "again.mcap"))
+    assert report.identical

@@ -381,6 +381,8 @@ def _generate(model: CompiledModel, dialect: str) -> GeneratedCode:
     if dialect == "numba":
         out_src += "\n\n\n" + _crossings_source(model, output_lines, call, unpack_states,
                                                  computed)
+        out_src += "\n\n\n" + _hit_source(model, output_lines, call, unpack_states,
+                                           computed, d_index, slot_to_y)
     elif any(b.discrete and b.output is not None for b in model.blocks):
         out_src += "\n\n\n" + _major_source(model, output_lines, unpack_states, computed)
 
@@ -390,6 +392,50 @@ def _generate(model: CompiledModel, dialect: str) -> GeneratedCode:
     specs = tuple((name, fn.__module__, fn.__qualname__) for fn, name in kernels.items())
     return GeneratedCode(dialect, source, specs, layout, key, jittable=not reasons,
                          reasons=tuple(dict.fromkeys(reasons)))
+
+
+def _hit_source(model: CompiledModel, output_lines, call, unpack_states, computed: set[int],
+                d_index: dict[int, int], slot_to_y: dict[int, int]) -> str:
+    """``hit(t, x, p, d, h, y)`` (numba dialect): a sample hit in compiled code. Outputs in
+    schedule order, a discrete block recomputing its outputs where ``h[block index]`` (and
+    storing them in ``d``, its held values) and holding them otherwise; every signal into
+    ``y`` (what a log tick at the hit records); then the updates of the hit blocks, in
+    order, into their discrete states in ``d``. The Python evaluator's ``major_outputs``
+    and ``update``, for models whose discrete kernels numba compiles."""
+    computed.clear()
+    lines = ["def hit(t, x, p, d, h, y):"]
+    unpack_states(lines)
+    for bi, blk in enumerate(model.blocks):
+        if blk.output is None:
+            continue
+        if not blk.discrete:
+            output_lines([blk], lines)
+            continue
+        body: list[str] = []
+        output_lines([blk], body)
+        lines.append(f"    if h[{bi}]:")
+        lines.extend("    " + line for line in body)
+        lines.extend(f"        d[{d_index[slot]}] = s{slot}" for slot in blk.output_slots)
+        lines.append("    else:")
+        lines.extend(f"        s{slot} = d[{d_index[slot]}]" for slot in blk.output_slots)
+    for blk in model.blocks:
+        if blk.output is not None:
+            lines.extend(f"    y[{slot_to_y[slot]}] = s{slot}" for slot in blk.output_slots)
+    for bi, blk in enumerate(model.blocks):
+        if not blk.discrete or blk.update is None:
+            continue
+        outs = blk.update.out_slots
+        names = [f"u{bi}_{j}" for j in range(len(outs))]
+        lines.append(f"    if h[{bi}]:")
+        if len(outs) == 1:
+            lines.append(f"        {names[0]} = {call(blk.update)}")
+        else:
+            lines.append(f"        r{bi} = {call(blk.update)}")
+            lines.extend(f"        {n} = r{bi}[{j}]" for j, n in enumerate(names))
+        lines.extend(f"        d[{d_index[slot]}] = {n}" for slot, n in zip(outs, names,
+                                                                          strict=True))
+    lines.append("    return None")
+    return "\n".join(lines)
 
 
 def _major_source(model: CompiledModel, output_lines, unpack_states,

@@ -141,6 +141,17 @@ class Evaluator:
         the jitted code's array (after hits and events); the others never change."""
         if self.jit is None:
             return
+        self._sync(self._writable_pairs())
+
+    def pull_held(self) -> None:
+        """The reverse of :meth:`sync_held`: held values the compiled code wrote (sample hits
+        run inside a compiled loop) back into ``held``."""
+        d, held = self.d, self.held
+        for i, slot in self._writable_pairs():
+            held[slot] = float(d[i])
+
+    def _writable_pairs(self) -> list[tuple[int, int]]:
+        """(index in d, env slot) of the held values discrete blocks and resets write."""
         if self._writable is None:
             d_index = {slot: i for i, slot in enumerate(self.jit.layout.d_slots)}
             slots = set()
@@ -152,7 +163,7 @@ class Evaluator:
                         slots.update(kernel.out_slots)
                 slots.update(blk.mode_slots)
             self._writable = [(d_index[s], s) for s in sorted(slots) if s in d_index]
-        self._sync(self._writable)
+        return self._writable
 
     def _sync(self, pairs: list[tuple[int, int]]) -> None:
         d, held = self.d, self.held

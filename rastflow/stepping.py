@@ -305,6 +305,20 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
         t_ns = next_ns
 
 
+def _compiled_hits_ok(ev, x0: np.ndarray) -> bool:
+    """Whether sample hits can run inside the compiled loop: no discrete block draws noise
+    (the streams live in Python) and the generated ``hit`` compiles (a block wrapping
+    filterpy, say, does not)."""
+    if any(b.discrete and b.block.noise for b in ev.model.blocks):
+        return False
+    try:
+        ev.jit.hit(0.0, x0, ev.p, ev.d.copy(), np.zeros(len(ev.model.blocks), dtype=np.bool_),
+                   np.empty(len(ev.jit.layout.signal_slots)))
+    except Exception:  # noqa: BLE001 - numba typing errors have no common public base
+        return False
+    return True
+
+
 def _compiled_events_ok(ev, x0: np.ndarray) -> bool:
     """Whether the generated ``crossings`` compiles (a block's event kernel may use what
     numba cannot); the compiled loops call it after every step."""
@@ -420,6 +434,17 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
         # thousands of log periods)
         h_max = min(h_max, _LOG_ROWS_MAX * period / 1e9)
     dirs = ev.directions.astype(np.int64)
+    # sample hits inside the compiled Rosenbrock loop, where the discrete blocks compile
+    n_blocks = len(model.blocks)
+    hits_inside = method == "ros34pw2" and bool(run.schedule) and _compiled_hits_ok(ev, x)
+    n_rates = len(run.schedule) if hits_inside else 0
+    rperiod = np.array([e[0] for e in run.schedule[:n_rates]], dtype=np.int64)
+    rnext = np.zeros(n_rates, dtype=np.int64)
+    rate_blocks = np.zeros((n_rates, n_blocks), dtype=np.bool_)
+    for r in range(n_rates):
+        rate_blocks[r, sorted(run.schedule[r][2])] = True
+    mask = np.zeros(n_blocks, dtype=np.bool_)
+    segment = jit.rosenbrock_segment_hits if hits_inside else jit.rosenbrock_segment
     t_ns = 0
     g_old = run.initial_side(ev.crossings(0.0, x)) if ev.has_events else np.zeros(0)
     events_here = 0
@@ -442,7 +467,7 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
                     cs[2] = cs[8] = 0.0
         if t_ns >= run.t_end_ns:
             break
-        stop = min(run.next_hit_ns(), run.t_end_ns,
+        stop = min(run.t_end_ns if hits_inside else run.next_hit_ns(), run.t_end_ns,
                    breaks[bi] if bi < len(breaks) else run.t_end_ns)
         if not inline_log:
             stop = min(stop, run.next_log)
@@ -462,13 +487,19 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
                         cols, y, ybuf, tbuf, g, dirs)
                     have_f0 = True
                 else:
+                    for r in range(n_rates):
+                        rnext[r] = run.schedule[r][1]
                     (x, t, h, steps, rejected, nfev, njev, nlu, status, n_log, next_log,
-                     need, t_event) = jit.rosenbrock_segment(
+                     need, t_event) = segment(
                         x, t, t_stop, h, options.rtol, atol, controller.h_min, h_max, ev.p,
                         ev.d, J, ft, W, f0, cs, *ros, 10_000_000, run.next_log, period, stop,
-                        cols, y, ybuf, tbuf, g, dirs)
+                        cols, y, ybuf, tbuf, g, dirs, rnext, rperiod, rate_blocks, mask)
                     stats.jac_evals += njev
                     stats.lu_decomps += nlu
+                    if n_rates:
+                        for r in range(n_rates):
+                            run.schedule[r][1] = int(rnext[r])
+                        ev.pull_held()
             except Exception as exc:
                 raise SolverError(f"the compiled {method} loop failed between t = "
                                   f"{t:.9g} s and {t_stop:.9g} s ({type(exc).__name__}: "
@@ -486,6 +517,12 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
                 if need > ybuf.shape[0]:
                     ybuf = np.empty((need, cols.shape[0]))
                     tbuf = np.empty(need, dtype=np.int64)
+            elif status == 6:
+                # a sample hit inside the loop moved an event function across zero
+                x, g_old, moved = run.jump_events(t, x, g)
+                if moved:
+                    cs[3] = 1.0
+                    cs[2] = cs[8] = 0.0
             elif status == 5:
                 # an event function crossed in the step t -> t_event: the Python driver
                 # redoes that step, locates the event on dense output and applies it

@@ -137,3 +137,50 @@ connections:
     other = rastflow.simulate(rastflow.load(str(path), ["simulation.seed=8"]), solver=solver,
                               backend="numba")
     assert not np.array_equal(a["noise.y"], other["noise.y"])
+
+
+HELD_CLAMP = """\
+version: 1
+blocks:
+  - {id: wave, type: sine, params: {amplitude: 2.0, frequency: 3.0}}
+  - {id: hold, type: zero_order_hold, params: {period: 10 ms}}
+  - {id: clamp, type: saturation, params: {lo: -1, hi: 1}}
+  - {id: area, type: integrator, params: {atol: 1e-12}}
+connections:
+  - {from: wave.y, to: hold.u}
+  - {from: hold.y, to: clamp.u}
+  - {from: clamp.y, to: area.u}
+simulation: {t_end: 1.0, solver: rosenbrock, log: {rate: 1 kHz}}
+"""
+
+
+def test_sample_hits_inside_the_compiled_loop_match_hits_run_from_python(tmp_path,
+                                                                        monkeypatch):
+    # a sampled sine into a clamp: the held value jumps across the limits at sample hits,
+    # so the clamp's corner events fire at hits (status 6 of the compiled loop)
+    path = tmp_path / "held_clamp.yaml"
+    path.write_text(HELD_CLAMP)
+    model = rastflow.load(str(path))
+    inside = rastflow.simulate(model, backend="numba")
+    monkeypatch.setattr(stepping, "_compiled_hits_ok", lambda ev, x: False)
+    outside = rastflow.simulate(model, backend="numba")
+    assert inside.stats["events"] == outside.stats["events"] >= 4
+    assert inside.stats["steps"] == outside.stats["steps"]
+    assert np.array_equal(inside.t_ns, outside.t_ns)
+    np.testing.assert_allclose(inside.values, outside.values, rtol=1e-12, atol=1e-12)
+    msgs = [(t, rec["message"]) for t, rec in inside.aux["/_log"]]
+    assert msgs == [(t, rec["message"]) for t, rec in outside.aux["/_log"]]
+    # the held value is the sine sampled every 10 ms; the clamp holds it to [-1, 1]
+    k = np.floor(inside.t / 0.01 + 1e-9) * 0.01
+    np.testing.assert_allclose(inside["hold.y"], 2.0 * np.sin(2 * np.pi * 3.0 * k),
+                               atol=1e-12)
+
+
+def test_the_ra_diagram_with_its_2_khz_controller_runs_hits_inside_the_loop(monkeypatch):
+    ra = os.path.join(ROOT, "diagrams", "secondary_control.yaml")
+    model = rastflow.load(ra, ["controller_period=0.5 ms", "simulation.t_end=0.3"])
+    inside = rastflow.simulate(model, backend="numba", log_signals=("tension",))
+    monkeypatch.setattr(stepping, "_compiled_hits_ok", lambda ev, x: False)
+    outside = rastflow.simulate(model, backend="numba", log_signals=("tension",))
+    assert inside.stats["steps"] == outside.stats["steps"]
+    np.testing.assert_allclose(inside["tension"], outside["tension"], rtol=1e-12)

@@ -3,6 +3,7 @@ whole ``rastflow report paper`` against its target (under 10 s on 2 cores).
 
     python benchmarks/bench_report.py            # cases on rosenbrock and lsoda, then the report
     python benchmarks/bench_report.py --quick    # 850 lbf and the bounce only, no report
+    python benchmarks/bench_report.py --hits     # only the 2 kHz controller's sample hits
 
 Part 1 runs each case in this process (warm compiled code, signals to memory, the signal
 aliases logged at 2 kHz as the report logs them) on the diagram's compiled Rosenbrock-W and
@@ -11,6 +12,9 @@ metric of each with the ratio. The issue quotes a hand-written scipy LSODA proto
 these equations at about 0.7 s per case (not part of the project, so quoted, not measured).
 Part 2 runs ``rastflow.report.run_report`` (worker processes, MCAP files, plots) once with
 the aliases logged and once with every signal, and checks the first against 10 s.
+Part 3 runs the 850 lbf case with the 2 kHz digital controller (``controller_period=0.5
+ms``, 76 000 sample hits) with the hits inside the compiled Rosenbrock loop and with the
+hits run from Python, side by side, and checks the signals agree.
 """
 
 from __future__ import annotations
@@ -53,10 +57,40 @@ def one_case(scenario: str, solver: str) -> tuple[float, int, float]:
     return wall, res.stats["steps"], metric
 
 
+def hits_side_by_side() -> None:
+    from rastflow import stepping
+
+    model = rastflow.load(RA, ["controller_period=0.5 ms"],
+                          os.path.join(SCENARIOS, "table1_850.yaml"))
+    walls, results = {}, {}
+    original = stepping._compiled_hits_ok
+    for label, inside in (("hits inside the compiled loop", True), ("hits from Python", False)):
+        stepping._compiled_hits_ok = original if inside else (lambda ev, x: False)
+        try:
+            rastflow.simulate(model, t_end=0.01, backend="numba")  # compile / warm up
+            t0 = time.perf_counter()
+            results[label] = rastflow.simulate(model, backend="numba",
+                                               log_signals=tuple(model.aliases))
+            walls[label] = time.perf_counter() - t0
+        finally:
+            stepping._compiled_hits_ok = original
+    a, b = results.values()
+    same = np.array_equal(a.values, b.values)
+    for label, wall in walls.items():
+        print(f"{label:<32} {wall:>7.3f} s  {wall / 76_000 * 1e6:>6.1f} us a hit")
+    inside, outside = walls.values()
+    print(f"inside / from Python = {inside / outside:.2f}; signals bit-identical: {same}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="two cases, no report")
+    ap.add_argument("--hits", action="store_true", help="only part 3")
     args = ap.parse_args()
+    if args.hits:
+        print("== 3. 2 kHz digital controller, 850 lbf, 38 s: sample hits ==")
+        hits_side_by_side()
+        return 0
     cases = sorted(glob.glob(os.path.join(SCENARIOS, "table1_*.yaml")),
                    key=lambda p: int(os.path.basename(p)[7:-5]))
     cases.append(os.path.join(SCENARIOS, "bounce.yaml"))
@@ -93,6 +127,9 @@ def main() -> int:
             walls[label] = time.perf_counter() - t0
         print(f"{label:<30} {walls[label]:>7.2f} s  status {report['status']}, "
               f"{report['jobs']} processes, {os.cpu_count()} cores")
+    print()
+    print("== 3. 2 kHz digital controller, 850 lbf, 38 s: sample hits ==")
+    hits_side_by_side()
     default = walls["aliases at 2 kHz (default)"]
     ok = default < TARGET_S
     print(f"report paper / {TARGET_S:g} s target = {default / TARGET_S:.2f} -> "

@@ -320,14 +320,19 @@ def _execution(model) -> dict[str, Any]:
     discrete = [b.path for b in model.blocks if b.discrete]
     if backend == "numba":
         events = [b.path for b in model.blocks if b.crossings is not None]
-        loops = ("right-hand side compiled; zero-crossing events in "
-                 f"{', '.join(events[:4])}{' ...' if len(events) > 4 else ''} keep the "
-                 f"variable-step loop in Python (fixed-step without events, and the "
-                 f"Dormand-Prince/Rosenbrock loops of event-free models, run compiled)"
-                 if events else "right-hand side and stepping loops compiled")
+        loops = ("right-hand side and the rosenbrock/dopri5 loops compiled, zero-crossing "
+                 f"events ({', '.join(events[:4])}{' ...' if len(events) > 4 else ''}) "
+                 f"watched after every step and located in Python; fixed-step loops "
+                 f"compiled only without events" if events else
+                 "right-hand side and stepping loops compiled")
+        noisy = [b.path for b in model.blocks if b.discrete and b.block.noise]
+        where = ("in Python at their sample hits (" + ", ".join(noisy) + " draw noise)"
+                 if noisy else "inside the compiled rosenbrock loop if their kernels "
+                 "compile with numba (tried when a run starts), else in Python at their "
+                 "sample hits")
         summary = (f"{len(continuous)} continuous blocks in compiled code ({loops}); "
-                   f"{len(discrete)} discrete blocks run in Python at their sample hits"
-                   + (f" ({', '.join(discrete)})" if discrete else ""))
+                   f"{len(discrete)} discrete blocks run {where}"
+                   + (f": {', '.join(discrete)}" if discrete else ""))
     else:
         why = "numba is not installed" if not numba_available() else "; ".join(code.reasons)
         summary = (f"generated Python code for all {len(model.blocks)} blocks ({why})")

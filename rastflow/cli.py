@@ -326,7 +326,8 @@ def _execution(model) -> dict[str, Any]:
                  f"compiled only without events" if events else
                  "right-hand side and stepping loops compiled")
         noisy = [b.path for b in model.blocks if b.discrete and b.block.noise]
-        where = ("in Python at their sample hits (" + ", ".join(noisy) + " draw noise)"
+        where = ("in Python at their sample hits (" + ", ".join(noisy)
+                 + (" draws" if len(noisy) == 1 else " draw") + " noise)"
                  if noisy else "inside the compiled rosenbrock loop if their kernels "
                  "compile with numba (tried when a run starts), else in Python at their "
                  "sample hits")

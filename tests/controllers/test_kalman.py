@@ -302,4 +302,5 @@ def test_check_runs_the_estimator_in_python_and_the_plant_compiled(files):
     # filterpy is not numba code: the discrete blocks run in Python at their hits, and
     # with scalar discrete states the continuous cable stays on the compiled backend
     assert "backend auto -> numba" in line, line
-    assert "discrete blocks run in Python at their sample hits (load_cell, est)" in line
+    assert "discrete blocks run in Python at their sample hits (load_cell draws noise): " \
+        "load_cell, est" in line

@@ -38,7 +38,8 @@ from rastflow.jit_loops import LOOPS
 _PRELUDE = "import numpy as np\nfrom numba import prange\n\n"
 _SERIAL = ("rhs_s", "rhs", "rhs_into", "outputs", "crossings", "rk4_steps", "euler_steps",
            "watch_events", "count_ticks", "log_row", "dopri5_segment", "fd_jacobian",
-           "contraction", "jumped", "hit", "rosenbrock_segment", "rosenbrock_segment_hits")
+           "contraction", "jumped", "hit", "do_hit", "rosenbrock_segment",
+           "rosenbrock_segment_hits")
 _PARALLEL = ("batch_run",)
 
 

@@ -7,7 +7,7 @@ with the Python solver's step control and Jacobian policy) and ``dopri5_segment`
 logging from their continuous extensions and watching events after each step.
 """
 
-LOOPS = '''
+_HEAD = '''
 
 def batch_run(X, dt_ns, steps_per_tick, n_ticks, P, D, out, cols, n_signals, method):
     """Whole runs of every variant (row of X), parallel over variants: each thread takes
@@ -116,6 +116,34 @@ def jumped(g, g_new, dirs):
     return False
 
 
+def do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns, next_ns, period_ns,
+           cols, ybuf, tbuf, row):
+    """Run the sample hit at tgt_ns (the loop is there): the rates due, the generated
+    ``hit`` (discrete outputs, then updates, into d; every signal into y) and the log tick
+    at the hit if there is one. Returns (row, next_ns)."""
+    mask[:] = False
+    for r in range(rnext.shape[0]):
+        if rnext[r] == tgt_ns:
+            for b in range(mask.shape[0]):
+                if rate_blocks[r, b]:
+                    mask[b] = True
+            rnext[r] += rperiod[r]
+    hit(t, x, p, d, mask, y)
+    if period_ns > 0 and next_ns == tgt_ns:
+        for j in range(cols.shape[0]):
+            ybuf[row, j] = y[cols[j]]
+        tbuf[row] = next_ns
+        row += 1
+        next_ns += period_ns
+    return row, next_ns
+
+
+'''
+
+#: the Rosenbrock-W loop, written once; :func:`_variant` makes the plain loop (the lines
+#: between HIT-BEGIN and HIT-END removed, so it compiles for any model) and the one that
+#: runs sample hits (``rosenbrock_segment_hits``, compiled only where ``hit`` compiles)
+_ROSENBROCK = '''
 def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W, f0, cs,
                        color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma_sum,
                        gamma, tdense, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf,
@@ -163,6 +191,20 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
             if rnext[r] < tgt_ns:
                 tgt_ns = rnext[r]
         t_tgt = t_stop if tgt_ns == stop_ns else tgt_ns / 1e9
+        # HIT-BEGIN
+        if tgt_ns < stop_ns and t >= t_tgt:
+            # due now, not yet run (the Python driver ended an event hand-off on it)
+            row, next_ns = do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns,
+                                  next_ns, period_ns, cols, ybuf, tbuf, row)
+            cs[2] = 0.0
+            cs[8] = 0.0
+            if g.shape[0] > 0:
+                crossings(t, x, p, d, g_new)
+                if jumped(g, g_new, dirs):
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 6, row, next_ns, 0, t
+                g[:] = g_new
+            continue
+        # HIT-END
         h_plan = min(h, h_max)
         landing = t + h_plan * 1.01 >= t_tgt
         hh = t_tgt - t if landing else h_plan
@@ -288,197 +330,17 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
             x = x_new
             cs[8] = 0.0
             steps += 1
-        else:
-            rejected += 1
-            if finite:
-                h = hh * max(0.2, 0.9 * err_norm ** (-1.0 / 3.0))
-                cs[1] = 1.0
-            else:
-                h = hh * 0.25
-            # retry with the attempt's J and W; a stale J that missed is recomputed
-            missed = (not finite) or rate > 1e-3
-            cs[3] = 1.0 if (missed and cs[2] == 0.0) else 0.0
-            h_floor = max(h_min, 16.0 * eps * max(abs(t), abs(t_stop)))
-            if h < h_floor:
-                status = 2 if not finite else 1
-                return x, t, h, steps, rejected, nfev, njev, nlu, status, row, next_ns, 0, t
-    return x, t, h, steps, rejected, nfev, njev, nlu, 0, row, next_ns, 0, t
-
-
-def rosenbrock_segment_hits(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W, f0,
-                            cs, color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum,
-                            gamma_sum,
-                            gamma, tdense, max_steps, next_ns, period_ns, stop_ns, cols, y,
-                            ybuf, tbuf, g, dirs, rnext, rperiod, rate_blocks, mask):
-    """:func:`rosenbrock_segment` landing on and running sample hits (see there)."""
-    n = x.shape[0]
-    steps = 0
-    rejected = 0
-    nfev = 0
-    njev = 0
-    nlu = 0
-    row = 0
-    u = np.empty((4, n))
-    eye = np.eye(n)
-    g_new = np.empty(g.shape[0])
-    xq = np.empty(n)
-    weight = np.empty(n)
-    eps = 2.220446049250313e-16
-    while t < t_stop:
-        if steps >= max_steps:
-            return x, t, h, steps, rejected, nfev, njev, nlu, 3, row, next_ns, 0, t
-        # where this step must land: the next sample hit before stop_ns, else t_stop
-        tgt_ns = stop_ns
-        for r in range(rnext.shape[0]):
-            if rnext[r] < tgt_ns:
-                tgt_ns = rnext[r]
-        t_tgt = t_stop if tgt_ns == stop_ns else tgt_ns / 1e9
-        h_plan = min(h, h_max)
-        landing = t + h_plan * 1.01 >= t_tgt
-        hh = t_tgt - t if landing else h_plan
-        if cs[8] == 0.0:
-            f0[:] = rhs(t, x, p, d)
-            nfev += 1
-            cs[8] = 1.0
-        finite = True
-        for i in range(n):
-            if not np.isfinite(f0[i]):
-                finite = False
-        rate = 0.0
-        acc = 0.0
-        x_new = x
-        err = u[0]
-        if finite:
-            stale = cs[6] == 0.0 or cs[3] != 0.0
-            if (stale and cs[2] == 0.0) or cs[6] == 0.0:
-                nfev += fd_jacobian(t, x, f0, p, d, color, n_colors, pattern, x_typ, J)
-                dt = 1.4901161193847656e-08 * max(abs(t), abs(hh), 1e-300)
-                dt = (t + dt) - t
-                ft[:] = (rhs(t + dt, x, p, d) - f0) / dt
-                nfev += 1
-                njev += 1
-                cs[6] = 1.0
-                cs[2] = 1.0
-                cs[4] = 0.0
-                cs[7] = np.nan
-            cs[3] = 0.0
-            key = hh * gamma
-            if not abs(cs[7] - key) <= 1e-10 * abs(key):
-                W[:, :] = np.linalg.inv(eye / key - J)
-                nlu += 1
-                cs[7] = key
-            fi = f0
-            for i in range(4):
-                if i == 0:
-                    r = f0.copy()
-                else:
-                    xi = x.copy()
-                    for j in range(i):
-                        xi += ta[i, j] * u[j]
-                    fi = rhs(t + alpha_sum[i] * hh, xi, p, d)
-                    nfev += 1
-                    r = fi.copy()
-                    for j in range(i):
-                        r += (tc[i, j] / hh) * u[j]
-                if gamma_sum[i] != 0.0:
-                    r += (gamma_sum[i] * hh) * ft
-                u[i] = W @ r
-            x_new = x.copy()
-            err = np.zeros(n)
-            for i in range(4):
-                x_new += tm[i] * u[i]
-                err += te[i] * u[i]
-            acc = 0.0
-            for i in range(n):
-                if not np.isfinite(x_new[i]):
-                    finite = False
-                sc = atol[i] + rtol * max(abs(x[i]), abs(x_new[i]))
-                q = err[i] / sc
-                acc += q * q
-                weight[i] = 1.0 / max(abs(x[i]), x_typ[i])
-            if finite:
-                dxl = ta[3, 0] * u[0] + ta[3, 1] * u[1] + ta[3, 2] * u[2]
-                rate = contraction(fi - f0 - alpha_sum[3] * hh * ft, dxl, W, J, weight)
-        err_norm = np.sqrt(acc / max(n, 1)) if finite else np.inf
-        if finite and err_norm <= 1.0:
-            t_new = t_tgt if landing else t + hh
-            k = count_ticks(next_ns, period_ns, tgt_ns, t_new)
-            if row + k + 1 > ybuf.shape[0]:  # one row spare for a log tick at a hit
-                return x, t, h, steps, rejected, nfev, njev, nlu, 4, row, next_ns, k + 1, t
-            if watch_events(t_new, x_new, p, d, g, g_new, dirs):
-                return x, t, h, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
-            if k > 0:
-                C = tdense @ u
-                for _ in range(k):
-                    tq = next_ns / 1e9
-                    th = (tq - t) / hh
-                    for i in range(n):
-                        acc_i = C[C.shape[0] - 1, i]
-                        for m in range(C.shape[0] - 2, -1, -1):
-                            acc_i = C[m, i] + th * acc_i
-                        xq[i] = x[i] + th * acc_i
-                    log_row(tq, xq, p, d, y, cols, ybuf, row)
-                    tbuf[row] = next_ns
-                    row += 1
-                    next_ns += period_ns
-            g[:] = g_new
-            # PI control (k = error order + 1 = 3)
-            if err_norm == 0.0:
-                fac = 5.0
-            else:
-                fac = 0.9 * err_norm ** (-0.7 / 3.0) * cs[0] ** (0.4 / 3.0)
-                fac = min(5.0, max(0.2, fac))
-            if cs[1] != 0.0:
-                fac = min(fac, 1.0)
-            h_next = min(hh * fac, h_max)
-            if landing and hh < 0.5 * h_plan:
-                h = max(h_next, h_plan)
-            else:
-                h = max(h_next, h_plan) if landing else h_next
-                cs[0] = max(err_norm, 1e-4)
-            cs[1] = 0.0
-            # the Jacobian policy after an accepted step
-            cs[2] = 0.0
-            cs[4] += 1.0
-            if rate > 0.1:
-                cs[3] = 1.0
-            elif err_norm > 0.2 and cs[4] > 1.0:
-                cs[5] += 1.0
-                if cs[5] % 4.0 == 0.0:
-                    size = 0.0
-                    for i in range(n):
-                        size = max(size, abs(err[i]) * weight[i])
-                    if size > 0.0 and np.isfinite(size):
-                        dx = err * (np.sqrt(eps) / size)
-                        df = rhs(t, x + dx, p, d) - f0
-                        nfev += 1
-                        if contraction(df, dx, W, J, weight) > 1e-3:
-                            cs[3] = 1.0
-            t = t_new
-            x = x_new
-            cs[8] = 0.0
-            steps += 1
+            # HIT-BEGIN
             if landing and tgt_ns < stop_ns:
-                mask[:] = False
-                for r in range(rnext.shape[0]):
-                    if rnext[r] == tgt_ns:
-                        for b in range(mask.shape[0]):
-                            if rate_blocks[r, b]:
-                                mask[b] = True
-                        rnext[r] += rperiod[r]
-                hit(t, x, p, d, mask, y)
-                if period_ns > 0 and next_ns == tgt_ns:
-                    for j in range(cols.shape[0]):
-                        ybuf[row, j] = y[cols[j]]
-                    tbuf[row] = next_ns
-                    row += 1
-                    next_ns += period_ns
+                row, next_ns = do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks,
+                                      tgt_ns, next_ns, period_ns, cols, ybuf, tbuf, row)
                 cs[2] = 0.0  # held inputs changed: f and J at this point are new
                 if g.shape[0] > 0:
                     crossings(t, x, p, d, g_new)
                     if jumped(g, g_new, dirs):
                         return x, t, h, steps, rejected, nfev, njev, nlu, 6, row, next_ns, 0, t
                     g[:] = g_new
+            # HIT-END
         else:
             rejected += 1
             if finite:
@@ -496,6 +358,9 @@ def rosenbrock_segment_hits(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, 
     return x, t, h, steps, rejected, nfev, njev, nlu, 0, row, next_ns, 0, t
 
 
+'''
+
+_DOPRI5 = '''
 def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                    err_prev, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf, tbuf,
                    g, dirs):
@@ -653,3 +518,21 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                 return x, t, h, k1, err_prev, steps, rejected, nfev, status, row, next_ns, 0, t
     return x, t, h, k1, err_prev, steps, rejected, nfev, 0, row, next_ns, 0, t
 '''
+
+
+def _variant(template: str, hits: bool) -> str:
+    lines, skip = [], False
+    for line in template.splitlines(keepends=True):
+        if line.strip() in ("# HIT-BEGIN", "# HIT-END"):
+            skip = not hits and line.strip() == "# HIT-BEGIN"
+            continue
+        if not skip:
+            lines.append(line)
+    text = "".join(lines)
+    if hits:
+        text = text.replace("def rosenbrock_segment(", "def rosenbrock_segment_hits(", 1)
+    return text
+
+
+LOOPS = _HEAD + _variant(_ROSENBROCK, False) + "\n\n" + _variant(_ROSENBROCK, True) + \
+    "\n\n" + _DOPRI5

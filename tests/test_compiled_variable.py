@@ -184,3 +184,29 @@ def test_the_ra_diagram_with_its_2_khz_controller_runs_hits_inside_the_loop(monk
     outside = rastflow.simulate(model, backend="numba", log_signals=("tension",))
     assert inside.stats["steps"] == outside.stats["steps"]
     np.testing.assert_allclose(inside["tension"], outside["tension"], rtol=1e-12)
+
+
+def test_an_event_hand_off_that_ends_on_a_sample_hit_still_runs_the_hit(tmp_path,
+                                                                        monkeypatch):
+    # a bouncing ball with a 1 ms sampler beside it: every step lands on a hit, so each
+    # impact is found in a step ending on one; the Python driver's located step ends there
+    # and the compiled loop must run that hit before stepping on
+    text = open(BALL, encoding="utf-8").read().replace(
+        "connections:\n",
+        "  - {id: sampler, type: zero_order_hold, params: {period: 1 ms}}\n"
+        "connections:\n  - {from: ball.x, to: sampler.u}\n")
+    path = tmp_path / "ball_sampled.yaml"
+    path.write_text(text)
+    model = rastflow.load(str(path), ["simulation.t_end=5"])
+    inside = rastflow.simulate(model, solver="rosenbrock", backend="numba")
+    monkeypatch.setattr(stepping, "_compiled_hits_ok", lambda ev, x: False)
+    outside = rastflow.simulate(model, solver="rosenbrock", backend="numba")
+    assert inside.stats["events"] == outside.stats["events"] >= 2
+    assert np.array_equal(inside.t_ns, outside.t_ns)
+    np.testing.assert_allclose(inside.values, outside.values, rtol=1e-9, atol=1e-9)
+    # the sampler holds x sampled every 1 ms: no hit was skipped
+    k = np.floor(inside.t_ns / 1_000_000).astype(int)
+    x_at_hits = {int(t // 1_000_000): v for t, v in zip(inside.t_ns, inside["ball.x"])
+                 if t % 1_000_000 == 0}
+    held = inside["sampler.y"]
+    assert all(held[i] == x_at_hits[k[i]] for i in range(len(held)) if k[i] in x_at_hits)

@@ -206,7 +206,7 @@ def test_an_event_hand_off_that_ends_on_a_sample_hit_still_runs_the_hit(tmp_path
     np.testing.assert_allclose(inside.values, outside.values, rtol=1e-9, atol=1e-9)
     # the sampler holds x sampled every 1 ms: no hit was skipped
     k = np.floor(inside.t_ns / 1_000_000).astype(int)
-    x_at_hits = {int(t // 1_000_000): v for t, v in zip(inside.t_ns, inside["ball.x"])
+    x_at_hits = {int(t // 1_000_000): v for t, v in zip(inside.t_ns, inside["ball.x"], strict=True)
                  if t % 1_000_000 == 0}
     held = inside["sampler.y"]
     assert all(held[i] == x_at_hits[k[i]] for i in range(len(held)) if k[i] in x_at_hits)

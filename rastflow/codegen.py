@@ -211,7 +211,8 @@ def structure_key(model: CompiledModel, dialect: str) -> str:
     h = hashlib.sha256(dialect.encode())
     for blk in model.blocks:
         h.update(f"{blk.path}|{blk.discrete}|".encode())
-        for kernel in (blk.output, blk.derivative, blk.crossings):
+        # every kernel the generated code calls (update: the compiled sample hit)
+        for kernel in (blk.output, blk.derivative, blk.crossings, blk.update):
             if kernel is None:
                 h.update(b"-")
                 continue

@@ -128,7 +128,12 @@ def _load(code: GeneratedCode) -> JitModel:
         raise RastflowError("backend `numba` needs numba: pip install 'rastflow[fast]'") \
             from None
     t0 = time.perf_counter()
-    name = f"rastflow_gen_{code.key[:24]}"
+    # named by the model's structure and the loops' text, so two rastflow versions (or
+    # checkouts) sharing a cache folder do not rewrite each other's module
+    import hashlib
+
+    loops_hash = hashlib.sha256(LOOPS.encode()).hexdigest()
+    name = f"rastflow_gen_{hashlib.sha256((code.key + loops_hash).encode()).hexdigest()[:24]}"
     path = os.path.join(cache_dir(), name + ".py")
     source = code.source + LOOPS
     if not os.path.exists(path) or _read(path) != source:

@@ -520,8 +520,7 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
             elif status == 6:
                 # a sample hit inside the loop moved an event function across zero
                 x, g_old, moved = run.jump_events(t, x, g)
-                if moved:
-                    cs[3] = 1.0
+                if moved:  # as after events at a major time run from Python
                     cs[2] = cs[8] = 0.0
             elif status == 5:
                 # an event function crossed in the step t -> t_event: the Python driver

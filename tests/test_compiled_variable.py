@@ -210,3 +210,24 @@ def test_an_event_hand_off_that_ends_on_a_sample_hit_still_runs_the_hit(tmp_path
                  if t % 1_000_000 == 0}
     held = inside["sampler.y"]
     assert all(held[i] == x_at_hits[k[i]] for i in range(len(held)) if k[i] in x_at_hits)
+
+
+def test_compiled_hits_follow_the_wiring_of_their_update_kernels(tmp_path):
+    # two diagrams differing only in what feeds a unit delay's update: one generated module
+    # each (the structure key covers the update kernels the compiled hit calls)
+    text = """
+version: 1
+blocks:
+  - {id: a, type: constant, params: {value: 1.0}}
+  - {id: b, type: constant, params: {value: 5.0}}
+  - {id: ud, type: unit_delay, params: {period: 1 ms}}
+  - {id: area, type: integrator}
+connections: [{from: SRC.y, to: ud.u}, {from: ud.y, to: area.u}]
+simulation: {t_end: 0.1, solver: rosenbrock}
+"""
+    for src, value in (("a", 1.0), ("b", 5.0)):
+        path = tmp_path / f"ud_{src}.yaml"
+        path.write_text(text.replace("SRC", src))
+        res = rastflow.simulate(rastflow.load(str(path)), backend="numba")
+        assert res["ud.y"][-1] == value
+        assert res["area.y"][-1] == pytest.approx(value * 0.099, rel=1e-9)

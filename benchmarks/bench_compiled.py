@@ -664,12 +664,17 @@ def dopri5_loop_only(model, t_end: float) -> Callable[[], tuple[int, int]]:
     y = np.empty(len(ev.jit.layout.signal_slots))
     ybuf, tbuf = np.empty((1, 0)), np.empty(1, dtype=np.int64)
     g, dirs = np.zeros(0), np.zeros(0, dtype=np.int64)
+    # no sample hits: empty rate arrays
+    no_rates = np.zeros(0, dtype=np.int64)
+    no_blocks = np.zeros((0, len(model.blocks)), dtype=np.bool_)
+    no_mask = np.zeros(len(model.blocks), dtype=np.bool_)
 
     def run() -> tuple[int, int]:
         # no log columns, no event functions: the bare integration loop
         out = ev.jit.dopri5_segment(x0, 0.0, t_end, h0, RTOL, atol, 0.0, 1e300, ev.p, ev.d,
                                     np.zeros(model.n_states), False, 1e-4, 10_000_000, 0, 0,
-                                    round(t_end * 1e9), cols, y, ybuf, tbuf, g, dirs)
+                                    round(t_end * 1e9), cols, y, ybuf, tbuf, g, dirs,
+                                    no_rates, no_rates, no_blocks, no_mask)
         return int(out[5]), int(out[7]) + 2
 
     return run

@@ -11,9 +11,9 @@ globals swapped for compiled versions, so no block is written twice.
 The loops run between major times (sample hits, breakpoints, t_end): the variable-step ones
 take the log ticks in between from their continuous extension (outputs computed in compiled
 code into a buffer the engine flushes) and watch the event functions after every step, so
-neither logging nor events make them stop. ``rosenbrock_segment_hits`` also runs the sample
-hits itself (the generated ``hit``) where every discrete kernel compiles and none draws
-noise. Otherwise discrete blocks, event resets and major-time logging stay in Python, so a
+neither logging nor events make them stop. Their ``*_hits`` variants also run the sample
+hits themselves (the generated ``hit``) where every discrete kernel compiles and none
+draws noise. Otherwise discrete blocks, event resets and major-time logging stay in Python, so a
 block numba cannot compile (one wrapping filterpy, say) runs in Python at its sample hits
 while the continuous plant stays compiled.
 """
@@ -39,7 +39,7 @@ _PRELUDE = "import numpy as np\nfrom numba import prange\n\n"
 _SERIAL = ("rhs_s", "rhs", "rhs_into", "outputs", "crossings", "rk4_steps", "euler_steps",
            "watch_events", "count_ticks", "log_row", "dopri5_segment", "fd_jacobian",
            "contraction", "jumped", "hit", "do_hit", "rosenbrock_segment",
-           "rosenbrock_segment_hits")
+           "rosenbrock_segment_hits", "dopri5_segment_hits")
 _PARALLEL = ("batch_run",)
 
 

@@ -363,14 +363,15 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
 _DOPRI5 = '''
 def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                    err_prev, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf, tbuf,
-                   g, dirs):
+                   g, dirs, rnext, rperiod, rate_blocks, mask):
     """Adaptive Dormand-Prince 5(4) from t towards t_stop.
 
     PI step control (Hairer: alpha = 0.7/5, beta = 0.4/5), safety 0.9, factor in [0.2, 10];
     RMS error norm with scale atol + rtol*max(|x|, |x_new|). Log ticks come from the
     fourth-order continuous extension and events are watched after every accepted step, as
-    in :func:`rosenbrock_segment`. Returns (x, t, h, f_last, err_prev, steps, rejected,
-    nfev, status, n_logged, next_ns, need, t_event), status as there.
+    in :func:`rosenbrock_segment`, and so are sample hits (``dopri5_segment_hits``; after a
+    hit the FSAL derivative is evaluated afresh). Returns (x, t, h, f_last, err_prev,
+    steps, rejected, nfev, status, n_logged, next_ns, need, t_event), status as there.
     """
     c2 = 1.0 / 5.0
     c3 = 3.0 / 10.0
@@ -434,10 +435,29 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
     while t < t_stop:
         if steps >= max_steps:
             return x, t, h, k1, err_prev, steps, rejected, nfev, 3, row, next_ns, 0, t
+        tgt_ns = stop_ns
+        for r in range(rnext.shape[0]):
+            if rnext[r] < tgt_ns:
+                tgt_ns = rnext[r]
+        t_tgt = t_stop if tgt_ns == stop_ns else tgt_ns / 1e9
+        # HIT-BEGIN
+        if tgt_ns < stop_ns and t >= t_tgt:
+            # due now, not yet run (the Python driver ended an event hand-off on it)
+            row, next_ns = do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns,
+                                  next_ns, period_ns, cols, ybuf, tbuf, row)
+            rhs_into(t, x, p, d, k1)
+            nfev += 1
+            if g.shape[0] > 0:
+                crossings(t, x, p, d, g_new)
+                if jumped(g, g_new, dirs):
+                    return x, t, h, k1, err_prev, steps, rejected, nfev, 6, row, next_ns, 0, t
+                g[:] = g_new
+            continue
+        # HIT-END
         hh = min(h, h_max)
-        landing = t + hh * 1.01 >= t_stop
+        landing = t + hh * 1.01 >= t_tgt
         if landing:
-            hh = t_stop - t
+            hh = t_tgt - t
         for i in range(n):
             xs[i] = x[i] + hh * (a21 * k1[i])
         rhs_into(t + c2 * hh, xs, p, d, k2)
@@ -471,10 +491,10 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                 finite = False
         err_norm = np.sqrt(acc / max(n, 1)) if finite else np.inf
         if err_norm <= 1.0:
-            t_new = t_stop if landing else t + hh
-            k = count_ticks(next_ns, period_ns, stop_ns, t_new)
-            if row + k > ybuf.shape[0]:
-                return x, t, h, k1, err_prev, steps, rejected, nfev, 4, row, next_ns, k, t
+            t_new = t_tgt if landing else t + hh
+            k = count_ticks(next_ns, period_ns, tgt_ns, t_new)
+            if row + k + 1 > ybuf.shape[0]:  # one row spare for a log tick at a hit
+                return x, t, h, k1, err_prev, steps, rejected, nfev, 4, row, next_ns, k + 1, t
             if watch_events(t_new, x_new, p, d, g, g_new, dirs):
                 return x, t, h, k1, err_prev, steps, rejected, nfev, 5, row, next_ns, 0, t_new
             for _ in range(k):
@@ -507,6 +527,19 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
             err_prev = max(err_norm, 1e-4)
             steps += 1
             h = h_next
+            # HIT-BEGIN
+            if landing and tgt_ns < stop_ns:
+                row, next_ns = do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks,
+                                      tgt_ns, next_ns, period_ns, cols, ybuf, tbuf, row)
+                rhs_into(t, x, p, d, k1)  # held inputs changed: a new FSAL derivative
+                nfev += 1
+                if g.shape[0] > 0:
+                    crossings(t, x, p, d, g_new)
+                    if jumped(g, g_new, dirs):
+                        return (x, t, h, k1, err_prev, steps, rejected, nfev, 6, row, next_ns,
+                                0, t)
+                    g[:] = g_new
+            # HIT-END
         else:
             rejected += 1
             if not finite:
@@ -530,9 +563,10 @@ def _variant(template: str, hits: bool) -> str:
             lines.append(line)
     text = "".join(lines)
     if hits:
-        text = text.replace("def rosenbrock_segment(", "def rosenbrock_segment_hits(", 1)
+        for name in ("rosenbrock_segment", "dopri5_segment"):
+            text = text.replace(f"def {name}(", f"def {name}_hits(", 1)
     return text
 
 
-LOOPS = _HEAD + _variant(_ROSENBROCK, False) + "\n\n" + _variant(_ROSENBROCK, True) + \
-    "\n\n" + _DOPRI5
+LOOPS = "\n\n".join([_HEAD, _variant(_ROSENBROCK, False), _variant(_ROSENBROCK, True),
+                      _variant(_DOPRI5, False), _variant(_DOPRI5, True)])

@@ -434,9 +434,9 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
         # thousands of log periods)
         h_max = min(h_max, _LOG_ROWS_MAX * period / 1e9)
     dirs = ev.directions.astype(np.int64)
-    # sample hits inside the compiled Rosenbrock loop, where the discrete blocks compile
+    # sample hits inside the compiled loops, where the discrete blocks compile
     n_blocks = len(model.blocks)
-    hits_inside = method == "ros34pw2" and bool(run.schedule) and _compiled_hits_ok(ev, x)
+    hits_inside = bool(run.schedule) and _compiled_hits_ok(ev, x)
     n_rates = len(run.schedule) if hits_inside else 0
     rperiod = np.array([e[0] for e in run.schedule[:n_rates]], dtype=np.int64)
     rnext = np.zeros(n_rates, dtype=np.int64)
@@ -444,7 +444,10 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
     for r in range(n_rates):
         rate_blocks[r, sorted(run.schedule[r][2])] = True
     mask = np.zeros(n_blocks, dtype=np.bool_)
-    segment = jit.rosenbrock_segment_hits if hits_inside else jit.rosenbrock_segment
+    if method == "dopri5":
+        segment = jit.dopri5_segment_hits if hits_inside else jit.dopri5_segment
+    else:
+        segment = jit.rosenbrock_segment_hits if hits_inside else jit.rosenbrock_segment
     t_ns = 0
     g_old = run.initial_side(ev.crossings(0.0, x)) if ev.has_events else np.zeros(0)
     events_here = 0
@@ -479,16 +482,16 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
         while t < t_stop:
             g = np.array(g_old, dtype=float)
             try:
+                for r in range(n_rates):
+                    rnext[r] = run.schedule[r][1]
                 if method == "dopri5":
                     (x, t, h, f0, err_prev, steps, rejected, nfev, status, n_log, next_log,
-                     need, t_event) = jit.dopri5_segment(
+                     need, t_event) = segment(
                         x, t, t_stop, h, options.rtol, atol, controller.h_min, h_max, ev.p,
                         ev.d, f0, have_f0, err_prev, 10_000_000, run.next_log, period, stop,
-                        cols, y, ybuf, tbuf, g, dirs)
+                        cols, y, ybuf, tbuf, g, dirs, rnext, rperiod, rate_blocks, mask)
                     have_f0 = True
                 else:
-                    for r in range(n_rates):
-                        rnext[r] = run.schedule[r][1]
                     (x, t, h, steps, rejected, nfev, njev, nlu, status, n_log, next_log,
                      need, t_event) = segment(
                         x, t, t_stop, h, options.rtol, atol, controller.h_min, h_max, ev.p,
@@ -496,10 +499,10 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
                         cols, y, ybuf, tbuf, g, dirs, rnext, rperiod, rate_blocks, mask)
                     stats.jac_evals += njev
                     stats.lu_decomps += nlu
-                    if n_rates:
-                        for r in range(n_rates):
-                            run.schedule[r][1] = int(rnext[r])
-                        ev.pull_held()
+                if n_rates:
+                    for r in range(n_rates):
+                        run.schedule[r][1] = int(rnext[r])
+                    ev.pull_held()
             except Exception as exc:
                 raise SolverError(f"the compiled {method} loop failed between t = "
                                   f"{t:.9g} s and {t_stop:.9g} s ({type(exc).__name__}: "
@@ -521,7 +524,9 @@ def _run_compiled_variable(run: _Run, x: np.ndarray, controller, options, solver
                 # a sample hit inside the loop moved an event function across zero
                 x, g_old, moved = run.jump_events(t, x, g)
                 if moved:  # as after events at a major time run from Python
-                    cs[2] = cs[8] = 0.0
+                    have_f0 = False
+                    if method == "ros34pw2":
+                        cs[2] = cs[8] = 0.0
             elif status == 5:
                 # an event function crossed in the step t -> t_event: the Python driver
                 # redoes that step, locates the event on dense output and applies it

@@ -154,16 +154,17 @@ simulation: {t_end: 1.0, solver: rosenbrock, log: {rate: 1 kHz}}
 """
 
 
-def test_sample_hits_inside_the_compiled_loop_match_hits_run_from_python(tmp_path,
+@pytest.mark.parametrize("solver", ["rosenbrock", "dopri5"])
+def test_sample_hits_inside_the_compiled_loop_match_hits_run_from_python(solver, tmp_path,
                                                                         monkeypatch):
     # a sampled sine into a clamp: the held value jumps across the limits at sample hits,
     # so the clamp's corner events fire at hits (status 6 of the compiled loop)
     path = tmp_path / "held_clamp.yaml"
     path.write_text(HELD_CLAMP)
     model = rastflow.load(str(path))
-    inside = rastflow.simulate(model, backend="numba")
+    inside = rastflow.simulate(model, backend="numba", solver=solver)
     monkeypatch.setattr(stepping, "_compiled_hits_ok", lambda ev, x: False)
-    outside = rastflow.simulate(model, backend="numba")
+    outside = rastflow.simulate(model, backend="numba", solver=solver)
     assert inside.stats["events"] == outside.stats["events"] >= 4
     assert inside.stats["steps"] == outside.stats["steps"]
     assert np.array_equal(inside.t_ns, outside.t_ns)
@@ -186,7 +187,8 @@ def test_the_ra_diagram_with_its_2_khz_controller_runs_hits_inside_the_loop(monk
     np.testing.assert_allclose(inside["tension"], outside["tension"], rtol=1e-12)
 
 
-def test_an_event_hand_off_that_ends_on_a_sample_hit_still_runs_the_hit(tmp_path,
+@pytest.mark.parametrize("solver", ["rosenbrock", "dopri5"])
+def test_an_event_hand_off_that_ends_on_a_sample_hit_still_runs_the_hit(solver, tmp_path,
                                                                         monkeypatch):
     # a bouncing ball with a 1 ms sampler beside it: every step lands on a hit, so each
     # impact is found in a step ending on one; the Python driver's located step ends there
@@ -198,9 +200,9 @@ def test_an_event_hand_off_that_ends_on_a_sample_hit_still_runs_the_hit(tmp_path
     path = tmp_path / "ball_sampled.yaml"
     path.write_text(text)
     model = rastflow.load(str(path), ["simulation.t_end=5"])
-    inside = rastflow.simulate(model, solver="rosenbrock", backend="numba")
+    inside = rastflow.simulate(model, solver=solver, backend="numba")
     monkeypatch.setattr(stepping, "_compiled_hits_ok", lambda ev, x: False)
-    outside = rastflow.simulate(model, solver="rosenbrock", backend="numba")
+    outside = rastflow.simulate(model, solver=solver, backend="numba")
     assert inside.stats["events"] == outside.stats["events"] >= 2
     assert np.array_equal(inside.t_ns, outside.t_ns)
     np.testing.assert_allclose(inside.values, outside.values, rtol=1e-9, atol=1e-9)

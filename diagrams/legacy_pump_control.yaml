@@ -166,8 +166,9 @@ aliases:
   loop_pressure_B: loop.p_B
 
 # Solver: stiff while a charge or relief valve is open (0.34-0.9 ms time constants) and with
-# zero-crossing events (valves, clips, end stops, slack): lsoda as the secondary diagram (not
-# benchmarked here). Log at 2 kHz, as the secondary diagram, for the deviation metric.
+# zero-crossing events (valves, clips, end stops, slack; 126 in the 850 lbf case): lsoda,
+# 4.7 s for that case against 13 s for the compiled rosenbrock, which hands every event's
+# step to the Python driver (same deviation). Log at 2 kHz, as the secondary diagram.
 simulation:
   t_end: 38 s          # 6 heave periods, as secondary_control.yaml
   solver: lsoda

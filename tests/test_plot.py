@@ -175,9 +175,14 @@ def test_foxglove_layout_is_valid_and_names_the_ra_topics():
     assert sorted(leaves(layout["layout"])) == sorted(panels)  # every panel placed once
     paths = [p["value"] for pid, cfg in panels.items() if pid.startswith("Plot!")
              for p in cfg["paths"]]
-    assert paths == ["/cable.tension", "/drum.cable_speed", "/drum.omega",
-                     "/primary/pump.q_pump", "/secondary/motor.q_motor",
-                     "/primary/supply.p_s"]
+    assert paths == ["/cable.tension", "/cable_end.y", "/secondary/drum.theta_dot",
+                     "/primary/pump.q_p", "/secondary/motor.q_m", "/primary/supply.p_s"]
+    # every path is a field of a channel a run of the RA diagram writes (topic /<block>,
+    # field <port>): the layout shows what is there
+    ra = os.path.join(ROOT, "diagrams", "secondary_control.yaml")
+    run = rastflow.simulate(rastflow.load(ra), t_end=0.002)
+    written = {f"/{name}" for name in run.names}
+    assert [p for p in paths if p not in written] == []
     assert all(p["timestampMethod"] == "receiveTime"  # log time = simulated time
                for cfg in panels.values() for p in cfg.get("paths", []))
     logs = [cfg for pid, cfg in panels.items() if pid.startswith("RosOut!")]

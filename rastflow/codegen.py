@@ -395,16 +395,12 @@ def _generate(model: CompiledModel, dialect: str) -> GeneratedCode:
                          reasons=tuple(dict.fromkeys(reasons)))
 
 
-def _hit_source(model: CompiledModel, output_lines, call, unpack_states, computed: set[int],
-                d_index: dict[int, int], slot_to_y: dict[int, int]) -> str:
-    """``hit(t, x, p, d, h, y)`` (numba dialect): a sample hit in compiled code. Outputs in
-    schedule order, a discrete block recomputing its outputs where ``h[block index]`` (and
-    storing them in ``d``, its held values) and holding them otherwise; every signal into
-    ``y`` (what a log tick at the hit records); then the updates of the hit blocks, in
-    order, into their discrete states in ``d``. The Python evaluator's ``major_outputs``
-    and ``update``, for models whose discrete kernels numba compiles."""
+def _schedule_with_hits(model: CompiledModel, output_lines, unpack_states, computed: set[int],
+                        lines: list[str], store) -> None:
+    """Every block's outputs in schedule order into locals ``s<slot>``: continuous blocks
+    always; a discrete block where ``h[block index]`` (a sample hit), its new outputs also
+    written to ``store(slot)`` (its held value), else read back from there."""
     computed.clear()
-    lines = ["def hit(t, x, p, d, h, y):"]
     unpack_states(lines)
     for bi, blk in enumerate(model.blocks):
         if blk.output is None:
@@ -416,9 +412,22 @@ def _hit_source(model: CompiledModel, output_lines, call, unpack_states, compute
         output_lines([blk], body)
         lines.append(f"    if h[{bi}]:")
         lines.extend("    " + line for line in body)
-        lines.extend(f"        d[{d_index[slot]}] = s{slot}" for slot in blk.output_slots)
+        lines.extend(f"        {store(slot)} = s{slot}" for slot in blk.output_slots)
         lines.append("    else:")
-        lines.extend(f"        s{slot} = d[{d_index[slot]}]" for slot in blk.output_slots)
+        lines.extend(f"        s{slot} = {store(slot)}" for slot in blk.output_slots)
+
+
+def _hit_source(model: CompiledModel, output_lines, call, unpack_states, computed: set[int],
+                d_index: dict[int, int], slot_to_y: dict[int, int]) -> str:
+    """``hit(t, x, p, d, h, y)`` (numba dialect): a sample hit in compiled code. Outputs in
+    schedule order, a discrete block recomputing its outputs where ``h[block index]`` (and
+    storing them in ``d``, its held values) and holding them otherwise; every signal into
+    ``y`` (what a log tick at the hit records); then the updates of the hit blocks, in
+    order, into their discrete states in ``d``. The Python evaluator's ``major_outputs``
+    and ``update``, for models whose discrete kernels numba compiles."""
+    lines = ["def hit(t, x, p, d, h, y):"]
+    _schedule_with_hits(model, output_lines, unpack_states, computed, lines,
+                        store=lambda slot: f"d[{d_index[slot]}]")
     for blk in model.blocks:
         if blk.output is not None:
             lines.extend(f"    y[{slot_to_y[slot]}] = s{slot}" for slot in blk.output_slots)
@@ -445,21 +454,9 @@ def _major_source(model: CompiledModel, output_lines, unpack_states,
     order, as the interpreted evaluator computes them there: a discrete block recomputes
     its outputs where ``h[block index]`` is true (a sample hit) and holds them otherwise,
     and the continuous blocks after it see the new values. All outputs go to ``e``."""
-    computed.clear()
     lines = ["def major(t, x, e, h):"]
-    unpack_states(lines)
-    for bi, blk in enumerate(model.blocks):
-        if blk.output is None:
-            continue
-        if not blk.discrete:
-            output_lines([blk], lines)
-            continue
-        body: list[str] = []
-        output_lines([blk], body)
-        lines.append(f"    if h[{bi}]:")
-        lines.extend("    " + line for line in body)
-        lines.append("    else:")
-        lines.extend(f"        s{slot} = e[{slot}]" for slot in blk.output_slots)
+    _schedule_with_hits(model, output_lines, unpack_states, computed, lines,
+                        store=lambda slot: f"e[{slot}]")
     for blk in model.blocks:
         if blk.output is not None:
             lines.extend(f"    e[{slot}] = s{slot}" for slot in blk.output_slots)

@@ -11,33 +11,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rastflow.block import Block, Params, Port, State, ZeroCrossing, param
-from rastflow.numerics import (
-    FRICTION_TANH,
-    friction_crossings,
-    friction_derived,
-    friction_force,
-    friction_new_mode,
-    sign,
+from rastflow.block import Block, Params, Port, State, param
+from rastflow.blocks.piston_stops import (
+    SLIP_CROSSINGS,
+    landing_mode,
+    slip_stop_events,
+    slip_stop_reset,
+    stop_crossings,
+    stop_events,
+    stop_side,
 )
+from rastflow.numerics import FRICTION_TANH, friction_derived, friction_force
 from rastflow.registry import register
 
-#: the stop events fire this far (relative to the travel) beyond the stop, so that a piston
-#: released exactly on its stop (event function exactly 0) still sees a sign change if it
-#: comes straight back; the reset puts it back on the stop exactly.
-STOP_MARGIN = 1e-12
-
 #: the end-stop events, always declared; the stick/slip events follow them for `sign`.
-STOP_CROSSINGS = (
-    ZeroCrossing("upper_stop", +1, "the stroke piston reaches +x1max"),
-    ZeroCrossing("lower_stop", -1, "the stroke piston reaches -x1max"),
-    ZeroCrossing("lift_off", +1, "the net force pulls a resting piston off its stop"),
-)
-SLIP_CROSSINGS = (
-    ZeroCrossing("halt", 0, "a slipping piston reaches zero speed"),
-    ZeroCrossing("breakaway", +1, "the force on a stuck piston exceeds breakaway",
-                 fire_at_start=True),
-)
+STOP_CROSSINGS = stop_crossings("the stroke piston", "x1max")
 
 
 @register
@@ -209,54 +197,31 @@ class PressureCompensatedPump(Block):
     @staticmethod
     def crossings(x1, p_v, stop, p_s, x1max, mu1, friction_code, breakaway_ratio, k_c1,
                   f_c0, A_s, A_v, d_s):
-        if stop == 0.0:
-            reach = x1max * (1.0 + STOP_MARGIN)
-            return x1 - reach, x1 + reach, -1.0
         drive = A_s * p_s - A_v * p_v - d_s * p_s + f_c0 - k_c1 * x1  # at rest
         lift = 0.0 if friction_code == FRICTION_TANH else breakaway_ratio * mu1
-        return -1.0, 1.0, -stop * drive - lift
+        return stop_events(x1, x1max, stop, drive, lift)
 
     @staticmethod
     def reset(event, x1, v1, p_v, p_s, x1max, mu1, friction_code, breakaway_ratio, k_c1,
               f_c0, A_s, A_v, d_s):
         if event == 2.0:  # lift-off: free, from rest on the stop
             return x1, 0.0, p_v, 0.0
-        side = 1.0 if event == 0.0 else -1.0
-        x_hit = side * x1max
-        drive = A_s * p_s - A_v * p_v - d_s * p_s + f_c0 - k_c1 * x_hit
+        side = stop_side(event)
+        drive = A_s * p_s - A_v * p_v - d_s * p_s + f_c0 - k_c1 * side * x1max
         lift = 0.0 if friction_code == FRICTION_TANH else breakaway_ratio * mu1
-        if -side * drive > lift:  # coasted in against a force that already pulls it away
-            return x_hit, 0.0, p_v, 0.0
-        return x_hit, 0.0, p_v, side
+        return side * x1max, 0.0, p_v, landing_mode(side, drive, lift)
 
     @staticmethod
     def crossings_sign(x1, v1, p_v, stop, slip, p_s, x1max, mu1, breakaway_ratio, k_c1,
                        f_c0, A_s, A_v, d_s, c_c1):
         drive = A_s * p_s - A_v * p_v - d_s * p_s + f_c0 - k_c1 * x1 - c_c1 * v1
-        f_s = breakaway_ratio * mu1
-        if stop != 0.0:
-            return -1.0, 1.0, -stop * drive - f_s, 1.0, -1.0
-        halt, breakaway = friction_crossings(v1, slip, drive, f_s)
-        if slip == 0.0:  # stuck: it cannot reach a stop
-            return -1.0, 1.0, -1.0, halt, breakaway
-        reach = x1max * (1.0 + STOP_MARGIN)
-        return x1 - reach, x1 + reach, -1.0, halt, breakaway
+        return slip_stop_events(x1, v1, x1max, stop, slip, drive, breakaway_ratio * mu1)
 
     @staticmethod
     def reset_sign(event, x1, v1, p_v, stop, slip, p_s, x1max, mu1, breakaway_ratio, k_c1,
                    f_c0, A_s, A_v, d_s):
-        f_s = breakaway_ratio * mu1
-        if event == 2.0:  # lift-off: slip away from the stop
-            return x1, 0.0, p_v, 0.0, -stop
-        if event == 4.0:  # breakaway: slip in the direction of the drive
-            drive = A_s * p_s - A_v * p_v - d_s * p_s + f_c0 - k_c1 * x1
-            return x1, 0.0, p_v, 0.0, sign(drive)
-        if event == 3.0:  # halt: stick, or reverse if the drive exceeds breakaway
-            drive = A_s * p_s - A_v * p_v - d_s * p_s + f_c0 - k_c1 * x1
-            return x1, 0.0, p_v, 0.0, friction_new_mode(drive, f_s)
-        side = 1.0 if event == 0.0 else -1.0
-        x_hit = side * x1max
-        drive = A_s * p_s - A_v * p_v - d_s * p_s + f_c0 - k_c1 * x_hit
-        if -side * drive > f_s:
-            return x_hit, 0.0, p_v, 0.0, -side
-        return x_hit, 0.0, p_v, side, 0.0
+        base = A_s * p_s - A_v * p_v - d_s * p_s + f_c0
+        x_new, stop_new, slip_new = slip_stop_reset(
+            event, x1, x1max, stop, base - k_c1 * x1,
+            base - k_c1 * stop_side(event) * x1max, breakaway_ratio * mu1)
+        return x_new, 0.0, p_v, stop_new, slip_new

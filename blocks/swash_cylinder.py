@@ -4,33 +4,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rastflow.block import Block, Params, Port, State, ZeroCrossing, param
-from rastflow.numerics import (
-    FRICTION_TANH,
-    friction_crossings,
-    friction_derived,
-    friction_force,
-    friction_new_mode,
-    sign,
+from rastflow.block import Block, Params, Port, State, param
+from rastflow.blocks.piston_stops import (
+    SLIP_CROSSINGS,
+    landing_mode,
+    slip_stop_events,
+    slip_stop_reset,
+    stop_crossings,
+    stop_events,
+    stop_side,
 )
+from rastflow.numerics import FRICTION_TANH, friction_derived, friction_force
 from rastflow.registry import register
 
-#: the stop events fire this far (relative to the travel) beyond the stop, so that a piston
-#: released exactly on its stop (event function exactly 0) still sees a sign change if it
-#: comes straight back; the reset puts it back on the stop exactly.
-STOP_MARGIN = 1e-12
-
 #: the end-stop events, always declared; the stick/slip events follow them for `sign`.
-STOP_CROSSINGS = (
-    ZeroCrossing("upper_stop", +1, "the piston reaches +x2max"),
-    ZeroCrossing("lower_stop", -1, "the piston reaches -x2max"),
-    ZeroCrossing("lift_off", +1, "the net force pulls a resting piston off its stop"),
-)
-SLIP_CROSSINGS = (
-    ZeroCrossing("halt", 0, "a slipping piston reaches zero speed"),
-    ZeroCrossing("breakaway", +1, "the force on a stuck piston exceeds breakaway",
-                 fire_at_start=True),
-)
+STOP_CROSSINGS = stop_crossings("the piston", "x2max")
 
 
 @register
@@ -171,54 +159,30 @@ class SwashCylinder(Block):
     @staticmethod
     def crossings(x2, p_a, p_b, stop, p_s, x2max, A, mu2, friction_code, breakaway_ratio,
                   c_fg, p0):
-        if stop == 0.0:
-            reach = x2max * (1.0 + STOP_MARGIN)
-            return x2 - reach, x2 + reach, -1.0
         drive = A * (p_a - p_b) - c_fg * (p_s - p0) * A * x2 / x2max  # at rest
         lift = 0.0 if friction_code == FRICTION_TANH else breakaway_ratio * mu2
-        return -1.0, 1.0, -stop * drive - lift
+        return stop_events(x2, x2max, stop, drive, lift)
 
     @staticmethod
     def reset(event, x2, v2, p_a, p_b, p_s, x2max, A, mu2, friction_code, breakaway_ratio,
               c_fg, p0):
         if event == 2.0:  # lift-off: free, from rest on the stop
             return x2, 0.0, p_a, p_b, 0.0
-        side = 1.0 if event == 0.0 else -1.0
-        x_hit = side * x2max
+        side = stop_side(event)
         drive = A * (p_a - p_b) - c_fg * (p_s - p0) * A * side
         lift = 0.0 if friction_code == FRICTION_TANH else breakaway_ratio * mu2
-        if -side * drive > lift:  # coasted in against a force that already pulls it away
-            return x_hit, 0.0, p_a, p_b, 0.0
-        return x_hit, 0.0, p_a, p_b, side
+        return side * x2max, 0.0, p_a, p_b, landing_mode(side, drive, lift)
 
     @staticmethod
     def crossings_sign(x2, v2, p_a, p_b, stop, slip, p_s, x2max, A, c_c2, mu2,
                        breakaway_ratio, c_fg, p0):
         drive = A * (p_a - p_b) - c_fg * (p_s - p0) * A * x2 / x2max - c_c2 * v2
-        f_s = breakaway_ratio * mu2
-        if stop != 0.0:
-            return -1.0, 1.0, -stop * drive - f_s, 1.0, -1.0
-        halt, breakaway = friction_crossings(v2, slip, drive, f_s)
-        if slip == 0.0:  # stuck: it cannot reach a stop
-            return -1.0, 1.0, -1.0, halt, breakaway
-        reach = x2max * (1.0 + STOP_MARGIN)
-        return x2 - reach, x2 + reach, -1.0, halt, breakaway
+        return slip_stop_events(x2, v2, x2max, stop, slip, drive, breakaway_ratio * mu2)
 
     @staticmethod
     def reset_sign(event, x2, v2, p_a, p_b, stop, slip, p_s, x2max, A, mu2,
                    breakaway_ratio, c_fg, p0):
-        f_s = breakaway_ratio * mu2
-        if event == 2.0:  # lift-off: slip away from the stop
-            return x2, 0.0, p_a, p_b, 0.0, -stop
-        if event == 4.0:  # breakaway: slip in the direction of the drive
-            drive = A * (p_a - p_b) - c_fg * (p_s - p0) * A * x2 / x2max
-            return x2, 0.0, p_a, p_b, 0.0, sign(drive)
-        if event == 3.0:  # halt: stick, or reverse if the drive exceeds breakaway
-            drive = A * (p_a - p_b) - c_fg * (p_s - p0) * A * x2 / x2max
-            return x2, 0.0, p_a, p_b, 0.0, friction_new_mode(drive, f_s)
-        side = 1.0 if event == 0.0 else -1.0
-        x_hit = side * x2max
-        drive = A * (p_a - p_b) - c_fg * (p_s - p0) * A * side
-        if -side * drive > f_s:
-            return x_hit, 0.0, p_a, p_b, 0.0, -side
-        return x_hit, 0.0, p_a, p_b, side, 0.0
+        x_new, stop_new, slip_new = slip_stop_reset(
+            event, x2, x2max, stop, A * (p_a - p_b) - c_fg * (p_s - p0) * A * x2 / x2max,
+            A * (p_a - p_b) - c_fg * (p_s - p0) * A * stop_side(event), breakaway_ratio * mu2)
+        return x_new, 0.0, p_a, p_b, stop_new, slip_new

@@ -12,8 +12,8 @@ float functions, so the generated code and numba call them as they call the bloc
 
 from __future__ import annotations
 
-from rastflow.block import ZeroCrossing
-from rastflow.numerics import friction_crossings, friction_new_mode, sign
+from rastflow.block import Block, State, ZeroCrossing
+from rastflow.numerics import friction_crossings, friction_derived, friction_new_mode, sign
 
 #: the stop events fire this far (relative to the travel) beyond the stop, so that a piston
 #: released exactly on its stop (event function exactly 0) still sees a sign change if it
@@ -83,3 +83,41 @@ def slip_stop_reset(event, x, x_max, stop, drive_here, drive_at_stop, f_s):
     if -side * drive_at_stop > f_s:
         return side * x_max, 0.0, -side
     return side * x_max, side, 0.0
+
+
+class PistonWithStops(Block):
+    """Base of a block with a piston between end stops and a selectable ``friction``
+    parameter: its modes (``stop``, and ``slip`` with ``sign`` friction), its events
+    (:attr:`stop_events_declared`, then :data:`SLIP_CROSSINGS`), the friction code, and the
+    ``crossings_sign``/``reset_sign`` kernels chosen for ``sign`` friction. A subclass
+    declares ``stop_events_declared`` and writes the kernels; :meth:`initial` adds the
+    modes' start to what :meth:`initial_states` gives."""
+
+    stop_events_declared: tuple[ZeroCrossing, ...] = ()
+
+    def __init__(self, params=None):
+        super().__init__(params)
+        stop = State("stop", "1", doc="+1/-1 resting on the upper/lower end stop, 0 free")
+        if self.params.friction == "sign":
+            self.modes = (stop, State("slip", "1", doc="+1/-1 slipping, 0 stuck"))
+            self.zero_crossings = self.stop_events_declared + SLIP_CROSSINGS
+        else:
+            self.modes = (stop,)
+            self.zero_crossings = self.stop_events_declared
+
+    def derived(self):
+        return friction_derived(self.params.friction)
+
+    def kernel(self, name):
+        if self.params.friction == "sign" and name in ("crossings", "reset"):
+            return getattr(type(self), f"{name}_sign")
+        return super().kernel(name)
+
+    def initial_states(self) -> dict:
+        return {}
+
+    def initial(self):
+        values = dict(self.initial_states(), stop=0.0)
+        if self.params.friction == "sign":
+            values["slip"] = 0.0  # starts stuck; breaks away when the drive exceeds f_s
+        return values

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rastflow.block import Block, Params, Port, State, param
+from rastflow.block import Params, Port, State, param
 from rastflow.blocks.piston_stops import (
-    SLIP_CROSSINGS,
+    PistonWithStops,
     landing_mode,
     slip_stop_events,
     slip_stop_reset,
@@ -21,7 +21,7 @@ from rastflow.blocks.piston_stops import (
     stop_events,
     stop_side,
 )
-from rastflow.numerics import FRICTION_TANH, friction_derived, friction_force
+from rastflow.numerics import FRICTION_TANH, friction_force
 from rastflow.registry import register
 
 #: the end-stop events, always declared; the stick/slip events follow them for `sign`.
@@ -29,7 +29,7 @@ STOP_CROSSINGS = stop_crossings("the stroke piston", "x1max")
 
 
 @register
-class PressureCompensatedPump(Block):
+class PressureCompensatedPump(PistonWithStops):
     r"""Over-centre variable pump whose stroke a bias piston and a control piston set.
 
     Pump flow (eq 1), with the stroke ``x1`` in ``[-x1max, x1max]`` so the pump can motor
@@ -88,6 +88,7 @@ class PressureCompensatedPump(Block):
       ``slip`` and events), from :mod:`rastflow.numerics`.
     """
 
+    stop_events_declared = STOP_CROSSINGS
     type_name = "pressure_compensated_pump"
     inputs = (Port("p_s", "Pa", doc="supply pressure"),
               Port("q_v", "m^3/s", doc="net pilot-valve flow into the control chamber"),
@@ -152,29 +153,8 @@ class PressureCompensatedPump(Block):
                 raise ValueError(f"`V2` must exceed A_v * x1max = {self.A_v * self.x1max:g} "
                                  f"m^3, or the control chamber empties at full stroke")
 
-    def __init__(self, params=None):
-        super().__init__(params)
-        stop = State("stop", "1", doc="+1/-1 resting on the upper/lower end stop, 0 free")
-        if self.params.friction == "sign":
-            self.modes = (stop, State("slip", "1", doc="+1/-1 slipping, 0 stuck"))
-            self.zero_crossings = STOP_CROSSINGS + SLIP_CROSSINGS
-        else:
-            self.modes = (stop,)
-            self.zero_crossings = STOP_CROSSINGS
-
-    def derived(self):
-        return friction_derived(self.params.friction)
-
-    def kernel(self, name):
-        if self.params.friction == "sign" and name in ("crossings", "reset"):
-            return getattr(type(self), f"{name}_sign")
-        return super().kernel(name)
-
-    def initial(self):
-        values = {"p_v": self.params.p0, "stop": 0.0}
-        if self.params.friction == "sign":
-            values["slip"] = 0.0  # starts stuck; breaks away when the drive exceeds f_s
-        return values
+    def initial_states(self):
+        return {"p_v": self.params.p0}
 
     @staticmethod
     def output(x1, v1, p_v, p_s, n, V_p, eta_v, x1max, A_s, zeta1, k_l, p0):

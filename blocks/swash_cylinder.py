@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rastflow.block import Block, Params, Port, State, param
+from rastflow.block import Params, Port, State, param
 from rastflow.blocks.piston_stops import (
-    SLIP_CROSSINGS,
+    PistonWithStops,
     landing_mode,
     slip_stop_events,
     slip_stop_reset,
@@ -14,7 +14,7 @@ from rastflow.blocks.piston_stops import (
     stop_events,
     stop_side,
 )
-from rastflow.numerics import FRICTION_TANH, friction_derived, friction_force
+from rastflow.numerics import FRICTION_TANH, friction_force
 from rastflow.registry import register
 
 #: the end-stop events, always declared; the stick/slip events follow them for `sign`.
@@ -22,7 +22,7 @@ STOP_CROSSINGS = stop_crossings("the piston", "x2max")
 
 
 @register
-class SwashCylinder(Block):
+class SwashCylinder(PistonWithStops):
     r"""Double-acting cylinder that sets the motor displacement ``alpha = x2 / x2max``.
 
     Piston (eq 9), with the restoring force ``f_g`` physics.md provides for the undefined
@@ -64,6 +64,7 @@ class SwashCylinder(Block):
       (exact, stick/slip mode ``slip`` with events), from :mod:`rastflow.numerics`.
     """
 
+    stop_events_declared = STOP_CROSSINGS
     type_name = "swash_cylinder"
     inputs = (Port("q_a", "m^3/s", doc="flow into chamber A"),
               Port("q_b", "m^3/s", doc="flow out of chamber B"),
@@ -115,29 +116,8 @@ class SwashCylinder(Block):
                                      f"{self.A * self.x2max:g} m^3, or the chamber empties "
                                      f"at full stroke")
 
-    def __init__(self, params=None):
-        super().__init__(params)
-        stop = State("stop", "1", doc="+1/-1 resting on the upper/lower end stop, 0 free")
-        if self.params.friction == "sign":
-            self.modes = (stop, State("slip", "1", doc="+1/-1 slipping, 0 stuck"))
-            self.zero_crossings = STOP_CROSSINGS + SLIP_CROSSINGS
-        else:
-            self.modes = (stop,)
-            self.zero_crossings = STOP_CROSSINGS
-
-    def derived(self):
-        return friction_derived(self.params.friction)
-
-    def kernel(self, name):
-        if self.params.friction == "sign" and name in ("crossings", "reset"):
-            return getattr(type(self), f"{name}_sign")
-        return super().kernel(name)
-
-    def initial(self):
-        values = {"p_a": self.params.p0, "p_b": self.params.p0, "stop": 0.0}
-        if self.params.friction == "sign":
-            values["slip"] = 0.0  # starts stuck; breaks away when the drive exceeds f_s
-        return values
+    def initial_states(self):
+        return {"p_a": self.params.p0, "p_b": self.params.p0}
 
     @staticmethod
     def output(x2, v2, p_a, p_b, x2max):

@@ -212,7 +212,7 @@ def structure_key(model: CompiledModel, dialect: str) -> str:
     for blk in model.blocks:
         h.update(f"{blk.path}|{blk.discrete}|".encode())
         # every kernel the generated code calls (update: the compiled sample hit)
-        for kernel in (blk.output, blk.derivative, blk.crossings, blk.update):
+        for kernel in (blk.output, blk.derivative, blk.crossings, blk.update, blk.reset):
             if kernel is None:
                 h.update(b"-")
                 continue
@@ -382,6 +382,8 @@ def _generate(model: CompiledModel, dialect: str) -> GeneratedCode:
     if dialect == "numba":
         out_src += "\n\n\n" + _crossings_source(model, output_lines, call, unpack_states,
                                                  computed)
+        out_src += "\n\n\n" + _reset_source(model, output_lines, call, unpack_states,
+                                             computed, d_index)
         out_src += "\n\n\n" + _hit_source(model, output_lines, call, unpack_states,
                                            computed, d_index, slot_to_y)
     elif any(b.discrete and b.output is not None for b in model.blocks):
@@ -488,6 +490,48 @@ def _crossings_source(model: CompiledModel, output_lines, call, unpack_states,
             lines.extend(f"    g[{k + j}] = c{k}[{j}]" for j in range(n))
         k += n
     lines.append("    return None")
+    return "\n".join(lines)
+
+
+def _reset_source(model: CompiledModel, output_lines, call, unpack_states, computed: set[int],
+                  d_index: dict[int, int]) -> str:
+    """``reset_event(k, t, x, p, d)``: event ``k``'s reset (event_index order) at (t, x),
+    the new state vector returned and the block's modes written into ``d``, as
+    ``Evaluator.apply_event`` does; lets a compiled loop apply the events it locates."""
+    computed.clear()
+    need = _needed_slots(model, "reset")
+    lines = ["def reset_event(k, t, x, p, d):"]
+    unpack_states(lines)
+    output_lines([b for b in model.blocks if b.output is not None and not b.discrete
+                  and any(s in need for s in b.output_slots)], lines)
+    lines.append("    xn = x.copy()")
+    k = 0
+    for blk in model.blocks:
+        if blk.crossings is None:
+            continue
+        for j in range(len(blk.directions)):
+            lines.append(f"    {'if' if k == 0 else 'elif'} k == {k}:  # {blk.path} event {j}")
+            if blk.reset is None or not blk.reset.out_slots:
+                lines.append("        pass  # nothing jumps")
+                k += 1
+                continue
+            if blk.event_slot in d_index:
+                lines.append(f"        d[{d_index[blk.event_slot]}] = {float(j)!r}")
+            outs = blk.reset.out_slots
+            lines.append(f"        r{k} = {call(blk.reset)}")
+            values = [f"r{k}[{i}]" for i in range(len(outs))] if len(outs) > 1 else [f"r{k}"]
+            cursor = blk.x_slice[0]
+            n_states = len(blk.state_slots)
+            for value, state in zip(values[:n_states], blk.block.states, strict=True):
+                size = int(np.prod(state.shape)) if state.shape else 1
+                target = f"xn[{cursor}]" if size == 1 and not state.shape else \
+                    f"xn[{cursor}:{cursor + size}]"
+                lines.append(f"        {target} = {value}")
+                cursor += size
+            for slot, value in zip(blk.mode_slots, values[n_states:], strict=True):
+                lines.append(f"        d[{d_index[slot]}] = {value}")
+            k += 1
+    lines.append("    return xn")
     return "\n".join(lines)
 
 

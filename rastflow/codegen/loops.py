@@ -116,6 +116,153 @@ def jumped(g, g_new, dirs):
     return False
 
 
+def dense_at(kind, M, x, t, hh, tq, xq):
+    """The accepted step's continuous extension at tq into xq: kind 0 is the Rosenbrock
+    form (x + th Horner(M), M = tdense @ stages), kind 1 Dormand-Prince's (Hairer's four
+    rows r1..r4 in M)."""
+    th = (tq - t) / hh
+    n = x.shape[0]
+    if kind == 0:
+        last = M.shape[0] - 1
+        for i in range(n):
+            acc_i = M[last, i]
+            for m in range(last - 1, -1, -1):
+                acc_i = M[m, i] + th * acc_i
+            xq[i] = x[i] + th * acc_i
+    else:
+        s1 = 1.0 - th
+        for i in range(n):
+            xq[i] = x[i] + th * (M[0, i] + s1 * (M[1, i] + th * (M[2, i] + s1 * M[3, i])))
+
+
+def g_on_step(kind, M, x, t, hh, tq, xq, p, d, gt, k):
+    dense_at(kind, M, x, t, hh, tq, xq)
+    crossings(tq, xq, p, d, gt)
+    return gt[k]
+
+
+def crosses(ga, gb, direction):
+    if direction > 0:
+        return ga < 0.0 and 0.0 <= gb
+    if direction < 0:
+        return ga > 0.0 and 0.0 >= gb
+    return (ga < 0.0 and 0.0 <= gb) or (ga > 0.0 and 0.0 >= gb)
+
+
+def find_crossing(kind, M, x, t, t1, hh, p, d, gt, xq, k, direction):
+    """The first crossing of event function k in (t, t1] on the step's continuous
+    extension, or nan: the compiled twin of ``solvers.events.find_event`` (four samples,
+    a start exactly on the surface resolved by halving, Illinois to xtol)."""
+    xtol = max(1e-12, 4.0 * 2.220446049250313e-16 * max(abs(t), abs(t1)))
+    samples = 4
+    step = (t1 - t) / samples
+    grid = np.empty(samples + 1)
+    for i in range(samples + 1):
+        grid[i] = i * step + t
+    grid[samples] = t1
+    ta = t
+    ga = g_on_step(kind, M, x, t, hh, t, xq, p, d, gt, k)
+    first = 1
+    if ga == 0.0:
+        tn = grid[1]
+        found = False
+        t_near = 0.0
+        g_near = 0.0
+        for _ in range(40):
+            gn = g_on_step(kind, M, x, t, hh, tn, xq, p, d, gt, k)
+            if gn != 0.0:
+                found = True
+                t_near = tn
+                g_near = gn
+            tn = t + 0.5 * (tn - t)
+            if tn - t <= xtol:
+                break
+        if found:
+            ta = t_near
+            ga = g_near
+            first = samples + 1
+            for i in range(1, samples + 1):
+                if grid[i] > ta:
+                    first = i
+                    break
+    for i in range(first, samples + 1):
+        tb = grid[i]
+        gb = g_on_step(kind, M, x, t, hh, tb, xq, p, d, gt, k)
+        if crosses(ga, gb, direction):
+            # Illinois on [ta, tb]
+            side = 0
+            if gb == 0.0:
+                return tb
+            for _ in range(100):
+                width = tb - ta
+                if width <= xtol:
+                    break
+                denom = gb - ga
+                tm = tb - gb * width / denom if denom != 0.0 else 0.5 * (ta + tb)
+                if not (ta < tm and tm < tb):
+                    tm = 0.5 * (ta + tb)
+                tm = min(max(tm, ta + 0.5 * xtol), tb - 0.5 * xtol)
+                gm = g_on_step(kind, M, x, t, hh, tm, xq, p, d, gt, k)
+                if gm == 0.0:
+                    return tm
+                if gm * ga > 0.0:
+                    ta = tm
+                    ga = gm
+                    if side == -1:
+                        gb *= 0.5
+                    side = -1
+                else:
+                    tb = tm
+                    gb = gm
+                    if side == 1:
+                        ga *= 0.5
+                    side = 1
+            return tb
+        ta = tb
+        ga = gb
+    return np.nan
+
+
+def locate_events(kind, M, x, t, t1, hh, p, d, g, g_new, dirs, gt, xq, which):
+    """The earliest located crossing among the event functions that changed sign in the
+    step (the Python driver's ``fired(..., located=True)`` and search): its time and how
+    many functions cross there (their indices in ``which``); 0 if the search finds none."""
+    t_hit = np.inf
+    nw = 0
+    for i in range(g.shape[0]):
+        a = g[i]
+        b = g_new[i]
+        rising = a <= 0.0 and b >= 0.0 and (a < 0.0 or b > 0.0)
+        falling = a >= 0.0 and b <= 0.0 and (a > 0.0 or b < 0.0)
+        if not ((rising and dirs[i] >= 0) or (falling and dirs[i] <= 0)):
+            continue
+        tc = find_crossing(kind, M, x, t, t1, hh, p, d, gt, xq, i, dirs[i])
+        if tc != tc:
+            continue
+        if tc < t_hit:
+            t_hit = tc
+            which[0] = i
+            nw = 1
+        elif tc == t_hit:
+            which[nw] = i
+            nw += 1
+    return t_hit, nw
+
+
+def apply_located(kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, ebuf_t, evs):
+    """Roll the step back to t_hit and apply the resets of the events there, recorded in
+    the event buffer; g becomes the functions after them. Returns the new state."""
+    dense_at(kind, M, x, t, hh, t_hit, xq)
+    xe = xq.copy()
+    for w in range(nw):
+        xe = reset_event(which[w], t_hit, xe, p, d)
+        ebuf_k[evs[0]] = which[w]
+        ebuf_t[evs[0]] = t_hit
+        evs[0] += 1
+    crossings(t_hit, xe, p, d, g)
+    return xe
+
+
 def do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns, next_ns, period_ns,
            cols, ybuf, tbuf, row):
     """Run the sample hit at tgt_ns (the loop is there): the rates due, the generated
@@ -147,7 +294,8 @@ _ROSENBROCK = '''
 def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W, f0, cs,
                        color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma_sum,
                        gamma, tdense, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf,
-                       tbuf, g, dirs, rnext, rperiod, rate_blocks, mask):
+                       tbuf, g, dirs, rnext, rperiod, rate_blocks, mask, ev_inside, ebuf_k,
+                       ebuf_t, evs, max_at_once):
     """Rosenbrock-W ROS34PW2 (order 3, embedded 2) from t towards t_stop: the compiled twin
     of ``solvers.implicit.Ros34PW2`` driven by ``AdaptiveIntegrator`` with the PI
     controller (alpha 0.7, beta 0.4, factors [0.2, 5], no growth right after a rejection,
@@ -167,7 +315,15 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
     (x, t, h, steps, rejected, nfev, njev, nlu, status, n_logged, next_ns, need, t_event)
     with status 0 at t_stop, 1 step too small, 2 non-finite, 3 too many steps, 4 the log
     buffer cannot take the next step's ``need`` ticks, 5 an event function crossed in the
-    step ending at ``t_event`` (x, t: the step's start; redo it located).
+    step ending at ``t_event`` (x, t: the step's start; redo it located), 7 more than
+    ``max_at_once`` events at one instant ``t_event`` (the model chatters; evs[2] names the
+    event), 8 the event buffer is full (x, t: the step's start; flush it and call again).
+
+    With ``ev_inside`` the loop locates a crossing itself on the step's continuous
+    extension (:func:`find_crossing`), logs the ticks before it, rolls the step back to it,
+    applies the resets (generated ``reset_event``) and goes on; each event is recorded in
+    ``ebuf_k``/``ebuf_t`` (evs[0] of them), evs[1] counting those at one instant. Without
+    it the step is handed back (status 5).
     """
     n = x.shape[0]
     steps = 0
@@ -179,6 +335,8 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
     u = np.empty((4, n))
     eye = np.eye(n)
     g_new = np.empty(g.shape[0])
+    gt = np.empty(g.shape[0])
+    which = np.empty(g.shape[0], dtype=np.int64)
     xq = np.empty(n)
     weight = np.empty(n)
     eps = 2.220446049250313e-16
@@ -277,10 +435,21 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
             k = count_ticks(next_ns, period_ns, tgt_ns, t_new)
             if row + k + 1 > ybuf.shape[0]:  # one row spare for a log tick at a hit
                 return x, t, h, steps, rejected, nfev, njev, nlu, 4, row, next_ns, k + 1, t
+            nw = 0
+            t_hit = t_new
+            C = tdense @ u
             if watch_events(t_new, x_new, p, d, g, g_new, dirs):
-                return x, t, h, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
+                if not ev_inside:
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
+                if evs[0] + g.shape[0] > ebuf_k.shape[0]:
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 8, row, next_ns, 0, t
+                t_hit, nw = locate_events(0, C, x, t, t_new, hh, p, d, g, g_new, dirs, gt,
+                                          xq, which)
+                if nw > 0:
+                    k = count_ticks(next_ns, period_ns, tgt_ns, t_hit)
+                else:
+                    t_hit = t_new
             if k > 0:
-                C = tdense @ u
                 for _ in range(k):
                     tq = next_ns / 1e9
                     th = (tq - t) / hh
@@ -293,7 +462,8 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
                     tbuf[row] = next_ns
                     row += 1
                     next_ns += period_ns
-            g[:] = g_new
+            if nw == 0:
+                g[:] = g_new
             # PI control (k = error order + 1 = 3)
             if err_norm == 0.0:
                 fac = 5.0
@@ -326,10 +496,23 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
                         nfev += 1
                         if contraction(df, dx, W, J, weight) > 1e-3:
                             cs[3] = 1.0
+            steps += 1
+            if nw > 0:
+                # a located event: the step ends there, the resets applied (the step size,
+                # the controller's memory and J kept, as the Python driver's reset keeps them)
+                evs[1] = evs[1] + 1 if t_hit == t else 1
+                if evs[1] > max_at_once:
+                    evs[2] = which[0]
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 7, row, next_ns, 0, t_hit
+                x = apply_located(0, C, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k,
+                                  ebuf_t, evs)
+                t = t_hit
+                cs[8] = 0.0
+                cs[2] = 0.0
+                continue
             t = t_new
             x = x_new
             cs[8] = 0.0
-            steps += 1
             # HIT-BEGIN
             if landing and tgt_ns < stop_ns:
                 row, next_ns = do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks,
@@ -363,14 +546,16 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
 _DOPRI5 = '''
 def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                    err_prev, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf, tbuf,
-                   g, dirs, rnext, rperiod, rate_blocks, mask):
+                   g, dirs, rnext, rperiod, rate_blocks, mask, ev_inside, ebuf_k, ebuf_t, evs,
+                   max_at_once):
     """Adaptive Dormand-Prince 5(4) from t towards t_stop.
 
     PI step control (Hairer: alpha = 0.7/5, beta = 0.4/5), safety 0.9, factor in [0.2, 10];
     RMS error norm with scale atol + rtol*max(|x|, |x_new|). Log ticks come from the
     fourth-order continuous extension and events are watched after every accepted step, as
-    in :func:`rosenbrock_segment`, and so are sample hits (``dopri5_segment_hits``; after a
-    hit the FSAL derivative is evaluated afresh). Returns (x, t, h, f_last, err_prev,
+    in :func:`rosenbrock_segment` (located and applied inside with ``ev_inside``; after an
+    event, as after a hit, the FSAL derivative is evaluated afresh), and so are sample hits
+    (``dopri5_segment_hits``). Returns (x, t, h, f_last, err_prev,
     steps, rejected, nfev, status, n_logged, next_ns, need, t_event), status as there.
     """
     c2 = 1.0 / 5.0
@@ -425,6 +610,9 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
     xs = np.empty(n)
     xq = np.empty(n)
     g_new = np.empty(g.shape[0])
+    gt = np.empty(g.shape[0])
+    which = np.empty(g.shape[0], dtype=np.int64)
+    R = np.empty((4, n))
     x = x.copy()
     x_new = np.empty(n)
     if have_f0:
@@ -495,8 +683,25 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
             k = count_ticks(next_ns, period_ns, tgt_ns, t_new)
             if row + k + 1 > ybuf.shape[0]:  # one row spare for a log tick at a hit
                 return x, t, h, k1, err_prev, steps, rejected, nfev, 4, row, next_ns, k + 1, t
+            nw = 0
+            t_hit = t_new
             if watch_events(t_new, x_new, p, d, g, g_new, dirs):
-                return x, t, h, k1, err_prev, steps, rejected, nfev, 5, row, next_ns, 0, t_new
+                if not ev_inside:
+                    return x, t, h, k1, err_prev, steps, rejected, nfev, 5, row, next_ns, 0, t_new
+                if evs[0] + g.shape[0] > ebuf_k.shape[0]:
+                    return x, t, h, k1, err_prev, steps, rejected, nfev, 8, row, next_ns, 0, t
+                for i in range(n):
+                    R[0, i] = x_new[i] - x[i]
+                    R[1, i] = hh * k1[i] - R[0, i]
+                    R[2, i] = R[0, i] - hh * k7[i] - R[1, i]
+                    R[3, i] = hh * (d1 * k1[i] + d3 * k3[i] + d4 * k4[i] + d5 * k5[i]
+                                    + d6 * k6[i] + d7 * k7[i])
+                t_hit, nw = locate_events(1, R, x, t, t_new, hh, p, d, g, g_new, dirs, gt,
+                                          xq, which)
+                if nw > 0:
+                    k = count_ticks(next_ns, period_ns, tgt_ns, t_hit)
+                else:
+                    t_hit = t_new
             for _ in range(k):
                 tq = next_ns / 1e9
                 s = (tq - t) / hh
@@ -512,7 +717,8 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                 tbuf[row] = next_ns
                 row += 1
                 next_ns += period_ns
-            g[:] = g_new
+            if nw == 0:
+                g[:] = g_new
             if err_norm == 0.0:
                 fac = 10.0
             else:
@@ -521,12 +727,24 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
             h_next = hh * fac
             if landing:
                 h_next = max(h_next, h)
-            t = t_new
-            x[:] = x_new
-            k1[:] = k7
             err_prev = max(err_norm, 1e-4)
             steps += 1
             h = h_next
+            if nw > 0:
+                # a located event: the step ends there, the resets applied
+                evs[1] = evs[1] + 1 if t_hit == t else 1
+                if evs[1] > max_at_once:
+                    evs[2] = which[0]
+                    return x, t, h, k1, err_prev, steps, rejected, nfev, 7, row, next_ns, 0, t_hit
+                x[:] = apply_located(1, R, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k,
+                                     ebuf_t, evs)
+                t = t_hit
+                rhs_into(t, x, p, d, k1)
+                nfev += 1
+                continue
+            t = t_new
+            x[:] = x_new
+            k1[:] = k7
             # HIT-BEGIN
             if landing and tgt_ns < stop_ns:
                 row, next_ns = do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks,

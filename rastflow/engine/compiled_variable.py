@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from rastflow.engine.run_context import RunContext, python_stretch
+from rastflow.engine.run_context import MAX_EVENTS_AT_ONE_TIME, RunContext, python_stretch
 from rastflow.errors import SolverError
 from rastflow.model.checks import state_sparsity
 from rastflow.model.compiled import CompiledModel
@@ -31,6 +31,8 @@ from rastflow.model.compiled import CompiledModel
 #: _LOG_ROWS_MAX: steps are capped to that many log periods, so memory stays bounded)
 _LOG_ROWS = 1024
 _LOG_ROWS_MAX = 65536
+#: rows of the compiled loops' event buffer (flushed at every return, and when full)
+_EVENT_ROWS = 1024
 #: the compiled loops' cap on steps in one segment
 _MAX_STEPS = 10_000_000
 
@@ -56,6 +58,17 @@ def compiled_events_ok(ev, x0: np.ndarray) -> bool:
         return True
     try:
         ev.jit.crossings(0.0, x0, ev.p, ev.d, np.zeros(len(ev.directions)))
+    except Exception:  # noqa: BLE001 - numba typing errors have no common public base
+        return False
+    return True
+
+
+def _compiled_resets_ok(ev, x0: np.ndarray) -> bool:
+    """Whether the generated ``reset_event`` compiles, so the loops apply the events they
+    locate; tried on copies (a reset writes the held modes)."""
+    try:
+        for k in range(len(ev.directions)):
+            ev.jit.reset_event(k, 0.0, x0.copy(), ev.p, ev.d.copy())
     except Exception:  # noqa: BLE001 - numba typing errors have no common public base
         return False
     return True
@@ -93,6 +106,12 @@ class _Segments:
                             else jit.rosenbrock_segment)
         self.dirs = ev.directions.astype(np.int64)
         self.sparsity = state_sparsity(model) if solver.implicit and ev.has_events else None
+        # events located and applied inside the loop where the resets compile; else each
+        # step in which one crossed is handed to the Python driver
+        self.ev_inside = ev.has_events and _compiled_resets_ok(ev, x)
+        self.ebuf_k = np.zeros(_EVENT_ROWS if self.ev_inside else 1, dtype=np.int64)
+        self.ebuf_t = np.zeros(self.ebuf_k.shape[0])
+        self.evs = np.zeros(3, dtype=np.int64)   # [recorded, at one instant, chattering k]
 
     def _log_buffers(self, run: RunContext, jit) -> None:
         """Compiled logging: the logged slots as columns of the generated outputs' y."""
@@ -139,7 +158,8 @@ class _Segments:
             common = (self.controller.h_min, self.h_max, ev.p, ev.d)
             tail = (_MAX_STEPS, run.next_log, self.period, stop, self.cols, self.y,
                     self.ybuf, self.tbuf, g, self.dirs, self.rnext, self.rperiod,
-                    self.rate_blocks, self.mask)
+                    self.rate_blocks, self.mask, self.ev_inside, self.ebuf_k, self.ebuf_t,
+                    self.evs, MAX_EVENTS_AT_ONE_TIME)
             if self.method == "dopri5":
                 (x, t, self.h, self.f0, self.err_prev, steps, rejected, nfev, status, n_log,
                  next_log, need, t_event) = self.segment(
@@ -156,6 +176,7 @@ class _Segments:
             if self.n_rates:
                 for r in range(self.n_rates):
                     run.schedule[r][1] = int(self.rnext[r])
+            if self.n_rates or self.evs[0]:
                 ev.pull_held()
         except Exception as exc:
             raise SolverError(f"the compiled {self.method} loop failed between t = "
@@ -168,7 +189,25 @@ class _Segments:
         if n_log:
             run.log.rows(self.tbuf[:n_log].copy(), self.ybuf[:n_log].copy())
         run.next_log = next_log
+        self._flush_events()
         return x, t, status, need, t_event
+
+    def _flush_events(self) -> None:
+        """The events the loop applied, counted and noted as the Python driver notes them."""
+        count = int(self.evs[0])
+        if not count:
+            return
+        run = self.run
+        for k, t in zip(self.ebuf_k[:count].tolist(), self.ebuf_t[:count].tolist(),
+                        strict=True):
+            run.stats.events += 1
+            run.note(round(t * 1e9), f"event {run.ev.event_name(k)} at t = {t:.9g} s")
+        self.evs[0] = 0
+
+    def chatter(self, t: float) -> SolverError:
+        name = self.run.ev.event_name(int(self.evs[2]))
+        return SolverError(f"event {name} fired more than {MAX_EVENTS_AT_ONE_TIME} times at "
+                           f"t = {t:.9g} s (the model chatters)", t=t, step=self.run.stats.steps)
 
     def grow_log_buffer(self, need: int) -> None:
         if need > self.ybuf.shape[0]:
@@ -242,8 +281,13 @@ def run_compiled_variable(run: RunContext, x: np.ndarray, controller, options,
                 if moved:  # as after events at a major time run from Python
                     seg.rhs_changed()
             elif status == 5:
+                seg.evs[1] = 0
                 x, t, g_old, events_here = seg.redo_in_python(x, t, min(t_event, t_stop),
                                                               g_old, events_here)
+            elif status == 7:
+                raise seg.chatter(t_event)
+            elif status == 8:
+                pass    # the event buffer was full: flushed, the step taken again
             elif status:
                 _fail(run, seg.method, status, x, t)
             run.tick_progress(round(t * 1e9))

@@ -156,12 +156,14 @@ aliases:
   loop_pressure_B: loop.p_B
 
 # Solver: stiff while a charge or relief valve is open (0.34-0.9 ms time constants) and with
-# zero-crossing events (valves, clips, end stops, slack; 126 in the 850 lbf case): lsoda,
-# 4.7 s for that case against 13 s for the compiled rosenbrock, which hands every event's
-# step to the Python driver (same deviation). Log at 2 kHz, as the secondary diagram.
+# zero-crossing events (valves, clips, end stops, slack; 116 in the 850 lbf case): the
+# compiled rosenbrock, which locates and applies the events inside its loop, 2.1 s for that
+# case against 7.1 s for lsoda (2-core VM, load about 1, warm numba cache); the 21 cases of
+# `rastflow compare ... --scenario paper` agree with lsoda at rtol 1e-6 and with both at rtol
+# 1e-8 to 0.01 %. Log at 2 kHz, as the secondary diagram.
 simulation:
   t_end: 38 s          # 6 heave periods, as secondary_control.yaml
-  solver: lsoda
+  solver: rosenbrock
   rtol: 1e-6
   # two rates, as secondary_control.yaml: the aliases at 2 kHz, every other output at 200 Hz
   log:

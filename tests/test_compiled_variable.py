@@ -233,3 +233,42 @@ simulation: {t_end: 0.1, solver: rosenbrock}
         res = rastflow.simulate(rastflow.load(str(path)), backend="numba")
         assert res["ud.y"][-1] == value
         assert res["area.y"][-1] == pytest.approx(value * 0.099, rel=1e-9)
+
+
+@pytest.mark.parametrize("solver", ["dopri5", "rosenbrock"])
+def test_events_located_inside_the_loop_match_the_python_hand_off(solver, monkeypatch):
+    # the loop's own search and resets, never handing a step back, against the hand-off to
+    # the Python driver (the path of a model whose resets do not compile)
+    model = rastflow.load(BALL)
+
+    def no_hand_off(*_args, **_kw):
+        raise AssertionError("a step was handed to the Python driver")
+
+    with monkeypatch.context() as m:
+        m.setattr(compiled_variable._Segments, "redo_in_python", no_hand_off)
+        inside = rastflow.simulate(model, solver=solver, backend="numba")
+    monkeypatch.setattr(compiled_variable, "_compiled_resets_ok", lambda ev, x: False)
+    handed = rastflow.simulate(model, solver=solver, backend="numba")
+    assert inside.stats["events"] == handed.stats["events"] == 7
+    np.testing.assert_allclose(impacts(inside), impacts(handed), atol=1e-9)
+    np.testing.assert_allclose(impacts(inside), closed_form_impacts(10.0),
+                               atol=1e-8 if solver == "dopri5" else 1e-6)
+    assert np.all(inside["ball.x"] >= 0.0)
+
+
+def test_a_full_event_buffer_is_flushed_and_the_step_taken_again(monkeypatch):
+    model = rastflow.load(BALL)
+    ref = rastflow.simulate(model, solver="rosenbrock", backend="numba")
+    monkeypatch.setattr(compiled_variable, "_EVENT_ROWS", 3)   # the ball's 3 functions
+    small = rastflow.simulate(model, solver="rosenbrock", backend="numba")
+    assert np.array_equal(ref.values, small.values)
+    assert [r["message"] for _t, r in ref.aux["/_log"]] == \
+        [r["message"] for _t, r in small.aux["/_log"]]
+
+
+def test_events_at_one_instant_beyond_the_bound_stop_the_compiled_loop(monkeypatch):
+    # the bound is the Python driver's; lowered here so the ball's first impact exceeds it
+    monkeypatch.setattr(compiled_variable, "MAX_EVENTS_AT_ONE_TIME", 0)
+    with pytest.raises(rastflow.errors.SolverError, match=r"event ball\.\S+ fired more "
+                                                          r"than 0 times at t = 1\.42"):
+        rastflow.simulate(rastflow.load(BALL), solver="dopri5", backend="numba")

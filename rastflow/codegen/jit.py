@@ -10,10 +10,11 @@ globals swapped for compiled versions, so no block is written twice.
 
 The loops run between major times (sample hits, breakpoints, t_end): the variable-step ones
 take the log ticks in between from their continuous extension (outputs computed in compiled
-code into a buffer the engine flushes) and watch the event functions after every step, so
+code into a buffer the engine flushes) and watch the event functions after every step,
+locating a crossing and applying its reset (the generated ``reset_event``) themselves, so
 neither logging nor events make them stop. Their ``*_hits`` variants also run the sample
 hits themselves (the generated ``hit``) where every discrete kernel compiles and none
-draws noise. Otherwise discrete blocks, event resets and major-time logging stay in Python, so a
+draws noise. Otherwise discrete blocks and major-time logging stay in Python, so a
 block numba cannot compile (one wrapping filterpy, say) runs in Python at its sample hits
 while the continuous plant stays compiled.
 """

@@ -6,11 +6,13 @@ across them; only a changed right-hand side (a discrete update) drops the FSAL d
 
 Log ticks between major times are computed inside the loop from the method's continuous
 extension, outputs included, into a buffer flushed here; so the step sequence does not
-depend on the log rate. Event functions are evaluated after every accepted step; a step in
-which one crossed is handed back and redone by the Python driver
-(:func:`rastflow.engine.run_context.python_stretch`), which locates the event on dense
-output and applies its reset. Where every discrete block compiles and none draws noise,
-sample hits run inside the loop too.
+depend on the log rate. Event functions are evaluated after every accepted step; when one
+crossed, the loop locates the crossing on the step's continuous extension, ends the step
+there and applies the resets (the generated ``reset_event``), as the Python driver does;
+the events it applied come back in a buffer and are noted here. Where a reset does not
+compile, a step in which a function crossed is handed back and redone by the Python driver
+(:func:`rastflow.engine.run_context.python_stretch`). Where every discrete block compiles
+and none draws noise, sample hits run inside the loop too.
 
 :class:`_Segments` holds the arrays a loop works in and what it keeps between calls;
 :func:`run_compiled_variable` is the walk over major times.

@@ -78,15 +78,37 @@ class SweepOutcome:
     phases: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
-def _batches(rows: list, workers: int, size: int | None, total: int) -> list[list]:
-    """Tasks of several rows. The size follows the whole sweep (``total`` rows), not what is
-    left of it, so a resumed sweep cuts its rows as an uninterrupted one would."""
-    if not rows:
-        return []
-    if size is None:
-        # about four tasks per worker for balance, at most 16 runs per task
-        size = max(1, min(16, math.ceil(total / (4 * max(1, workers)))))
-    return [rows[i:i + size] for i in range(0, len(rows), size)]
+#: the most runs in one task (one compiled batch loop at most advances this many together)
+MAX_BATCH = 16
+
+
+def batch_sizes(total: int, workers: int, size: int | None = None) -> list[int]:
+    """The task sizes that cut ``total`` runs: ``size`` each if given, else guided (each task
+    takes a share ``1 / (2 workers)`` of the runs still to hand out, at most
+    :data:`MAX_BATCH`, at least one): large tasks first to amortize their overhead, single
+    runs at the end so no worker waits long for the last task of another."""
+    sizes: list[int] = []
+    left = total
+    while left > 0:
+        n = size if size is not None else min(MAX_BATCH,
+                                                max(1, math.ceil(left / (2 * max(1, workers)))))
+        n = min(n, left)
+        sizes.append(n)
+        left -= n
+    return sizes
+
+
+def _batches(rows: list, pending: list, workers: int, size: int | None) -> list[list]:
+    """Tasks of several pending rows. The cut follows the whole sweep (every row, done or
+    not), so a resumed sweep cuts its rows as an uninterrupted one would."""
+    todo = {row.index for row in pending}
+    out, start = [], 0
+    for n in batch_sizes(len(rows), workers, size):
+        batch = [row for row in rows[start:start + n] if row.index in todo]
+        start += n
+        if batch:
+            out.append(batch)
+    return out
 
 
 def run_sweep(spec_or_path, *, out: str | None = None, executor=None, jobs: int | None = None,
@@ -159,7 +181,7 @@ def _run(spec, out, executor, backend, batch_size, progress, wall0) -> SweepOutc
 
     t_runs = time.perf_counter()
     try:
-        batches = _batches(pending, executor.workers, batch_size, len(rows))
+        batches = _batches(rows, pending, executor.workers, batch_size)
         executor.run(run_batch, plan, batches, on_done)
     except BaseException:
         if store is not None:            # Ctrl-C or a failure: the partial table, valid

@@ -349,3 +349,28 @@ def test_resuming_a_finished_sweep_skips_the_check_and_runs_nothing(tmp_path):
     again = run_sweep(path, out=out, jobs=1)
     assert again.ran == 0 and again.how == "every run was already done"
     pd.testing.assert_frame_equal(_stable(again.table), _stable(first.table))
+
+
+@pytest.mark.parametrize("total,workers", [(1, 1), (5, 1), (50, 2), (64, 2), (600, 8), (7, 4)])
+def test_tasks_are_guided_large_first_and_single_runs_last(total, workers):
+    from rastflow.runs.sweep import MAX_BATCH, batch_sizes
+
+    sizes = batch_sizes(total, workers)
+    assert sum(sizes) == total
+    assert all(1 <= n <= MAX_BATCH for n in sizes)
+    assert sizes == sorted(sizes, reverse=True)
+    # the last tasks are single runs, one per worker at least, so the tail is one run long
+    assert sizes[-min(workers, total):] == [1] * min(workers, total)
+    assert batch_sizes(10, 2, size=4) == [4, 4, 2]
+
+
+def test_a_resumed_sweep_cuts_its_rows_as_an_uninterrupted_one():
+    from types import SimpleNamespace
+
+    from rastflow.runs.sweep import _batches
+
+    rows = [SimpleNamespace(index=i) for i in range(50)]
+    whole = [[r.index for r in b] for b in _batches(rows, rows, 2, None)]
+    pending = [r for r in rows if r.index % 3]
+    resumed = [[r.index for r in b] for b in _batches(rows, pending, 2, None)]
+    assert resumed == [[i for i in b if i % 3] for b in whole if any(i % 3 for i in b)]

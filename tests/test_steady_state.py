@@ -259,3 +259,32 @@ def test_the_wiring_pattern_holds_every_dependency_of_a_model_with_modes(name):
         outside = np.flatnonzero(changed & ~pattern[:, j])
         assert outside.size == 0, (state_names(model)[j],
                                    [state_names(model)[i] for i in outside])
+
+
+@pytest.mark.parametrize("name", ["secondary_control.yaml", "legacy_pump_control.yaml"])
+def test_the_generated_derivative_is_the_equivalent_bit_for_bit(name):
+    # the steady solve's fast residual: the same kernels in the same order as the
+    # interpreted equivalent, so the operating points are the same bits
+    from rastflow.analysis.steady import generated_derivative
+
+    model = rastflow.load(os.path.join(ROOT, "diagrams", name))
+    eq = Equivalent(model)
+    fast = generated_derivative(eq, model)
+    assert fast is not None
+    rng = np.random.default_rng(7)
+    z0 = z_of(model)
+    for _ in range(20):
+        z = z0 * (1.0 + 0.05 * rng.standard_normal(z0.size)) + 1e-3 * rng.standard_normal(z0.size)
+        assert np.array_equal(fast(z), eq.evaluate(z)[0])
+
+
+def test_the_generated_derivative_stands_aside_for_discrete_blocks_and_inputs():
+    from rastflow.analysis.steady import generated_derivative
+
+    kalman = rastflow.load(os.path.join(ROOT, "diagrams", "secondary_kalman.yaml"))
+    assert generated_derivative(Equivalent(kalman), kalman) is None
+    model = rastflow.load(SERVO)
+    blk = next(b for b in model.blocks if b.block.inputs)
+    assert generated_derivative(Equivalent(model), model) is not None
+    port = f"{blk.path}.{blk.block.inputs[0].name}"
+    assert generated_derivative(Equivalent(model, inputs=(port,)), model) is None

@@ -217,11 +217,37 @@ def eq_residual(eq: Equivalent, z: np.ndarray, free: np.ndarray, scale: np.ndarr
         return eq.evaluate(z)[0][free] / scale[free]
 
 
+def generated_derivative(eq: Equivalent, model: CompiledModel):
+    """``z -> dz/dt`` by the model's generated Python code (:mod:`rastflow.codegen`), about
+    five times faster than the interpreted :class:`Equivalent`, where the two are the same
+    function (bit for bit: the same kernels in the same order): no discrete block (whose outputs the generated code holds between hits, where
+    the equivalent follows them at once) and no perturbed input; noise draws are zero as
+    there. None otherwise."""
+    if eq.inputs or any(b.discrete for b in model.blocks) or eq.n != model.n_states:
+        return None
+    from rastflow.codegen.generate import generate
+
+    rhs = generate(model, "python").functions()[0]
+    held, t = list(eq.template), eq.t
+
+    def derivative(z: np.ndarray) -> np.ndarray:
+        try:
+            return rhs(t, z, held)
+        except (ArithmeticError, ValueError, TypeError):
+            # the interpreted equivalent decides (a complex power it reads as real, say)
+            return eq.evaluate(z)[0]
+
+    return derivative
+
+
 def _solve(eq, model, free, z_start, scale, count, max_evaluations, tol):
     """:func:`steady_state`'s solve in the scaling ``scale``: (distance, scaled point,
     ``w -> z``)."""
     from rastflow.model.checks import state_sparsity
     from rastflow.solvers.jacobian import color_columns
+
+    fast = generated_derivative(eq, model)
+    derivative = fast if fast is not None else (lambda z: eq.evaluate(z)[0])
 
     def full(w: np.ndarray) -> np.ndarray:
         z = z_start.copy()
@@ -231,7 +257,7 @@ def _solve(eq, model, free, z_start, scale, count, max_evaluations, tol):
     def residual(w: np.ndarray) -> np.ndarray:
         count[0] += 1
         try:
-            dz = eq.evaluate(full(w))[0]
+            dz = derivative(full(w))
         except (ArithmeticError, ValueError):
             return np.full(free.size, np.nan)
         return dz[free] / scale[free]

@@ -272,3 +272,48 @@ def test_events_at_one_instant_beyond_the_bound_stop_the_compiled_loop(monkeypat
     with pytest.raises(rastflow.errors.SolverError, match=r"event ball\.\S+ fired more "
                                                           r"than 0 times at t = 1\.42"):
         rastflow.simulate(rastflow.load(BALL), solver="dopri5", backend="numba")
+
+
+@pytest.mark.parametrize("solver", ["rosenbrock", "dopri5"])
+def test_noisy_hits_inside_the_loop_draw_what_hits_from_python_draw(solver, tmp_path,
+                                                                   monkeypatch):
+    # white noise at 1 kHz into a discrete PI: the hits now run in the compiled loop, the
+    # draws read from the block's buffered stream; a buffer shorter than the run is
+    # refilled (status 9) on the way. The noise is the block's seeded stream, bit for bit
+    from rastflow.engine import evaluator
+    from rastflow.engine.evaluator import stream_seed
+    from test_backends import DPI
+
+    path = tmp_path / "dpi.yaml"
+    path.write_text(DPI.replace("solver: rk4, dt: 1e-4, ", ""))
+    model = rastflow.load(str(path))
+    monkeypatch.setattr(evaluator, "NOISE_AHEAD", 64)
+    monkeypatch.setattr(compiled_variable, "NOISE_AHEAD", 64)
+    calls = []
+    real = compiled_variable._Segments.step_until
+
+    def counting(self, *args):
+        out = real(self, *args)
+        calls.append(out[2])
+        return out
+
+    monkeypatch.setattr(compiled_variable._Segments, "step_until", counting)
+    inside = rastflow.simulate(model, solver=solver, backend="numba")
+    assert calls.count(9) >= 2          # 200 hits through buffers of 64
+    monkeypatch.setattr(compiled_variable, "_compiled_hits_ok", lambda ev, x: False)
+    outside = rastflow.simulate(model, solver=solver, backend="numba")
+    assert np.array_equal(inside.t_ns, outside.t_ns)
+    assert np.array_equal(inside["noise.y"], outside["noise.y"])
+    np.testing.assert_allclose(inside.values, outside.values, rtol=1e-12, atol=1e-12)
+    rng = np.random.Generator(np.random.PCG64(stream_seed(7, "noise")))
+    draws = 0.01 * rng.standard_normal(201)
+    held = inside["noise.y"][inside.t_ns % 1_000_000 == 0]
+    assert np.array_equal(held, draws[:held.size])
+
+
+def test_a_stream_drawn_ahead_is_the_stream_drawn_hit_by_hit():
+    rng_a = np.random.Generator(np.random.PCG64(11))
+    rng_b = np.random.Generator(np.random.PCG64(11))
+    one_by_one = np.concatenate([rng_a.standard_normal(3) for _ in range(5000)])
+    ahead = np.concatenate([rng_b.standard_normal((1000, 3)).reshape(-1) for _ in range(5)])
+    assert np.array_equal(one_by_one, ahead)

@@ -13,8 +13,8 @@ take the log ticks in between from their continuous extension (outputs computed 
 code into a buffer the engine flushes) and watch the event functions after every step,
 locating a crossing and applying its reset (the generated ``reset_event``) themselves, so
 neither logging nor events make them stop. Their ``*_hits`` variants also run the sample
-hits themselves (the generated ``hit``) where every discrete kernel compiles and none
-draws noise. Otherwise discrete blocks and major-time logging stay in Python, so a
+hits themselves (the generated ``hit``) where every discrete kernel compiles (noise draws
+read from each block's buffered stream). Otherwise discrete blocks and major-time logging stay in Python, so a
 block numba cannot compile (one wrapping filterpy, say) runs in Python at its sample hits
 while the continuous plant stays compiled.
 """
@@ -41,7 +41,8 @@ _SERIAL = ("rhs_s", "rhs", "rhs_into", "outputs", "crossings", "rk4_steps", "eul
            "watch_events", "count_ticks", "log_row", "dopri5_segment", "fd_jacobian",
            "contraction", "jumped", "hit", "do_hit", "rosenbrock_segment",
            "rosenbrock_segment_hits", "dopri5_segment_hits", "reset_event", "dense_at",
-           "g_on_step", "crosses", "find_crossing", "locate_events", "apply_located")
+           "g_on_step", "crosses", "find_crossing", "locate_events", "apply_located",
+           "noise_ready")
 _PARALLEL = ("batch_run",)
 
 

@@ -263,11 +263,23 @@ def apply_located(kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, ebuf
     return xe
 
 
+def noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, ahead):
+    """Whether every noisy block with a hit at tgt_ns has a draw left in its buffer (else
+    the loop returns, status 9, for the Python driver to draw the next ones)."""
+    for r in range(rnext.shape[0]):
+        if rnext[r] == tgt_ns:
+            for b in range(rate_blocks.shape[1]):
+                if rate_blocks[r, b] and nz_count[b] > 0 and nz_cur[b] >= ahead:
+                    return False
+    return True
+
+
 def do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns, next_ns, period_ns,
-           cols, ybuf, tbuf, row):
-    """Run the sample hit at tgt_ns (the loop is there): the rates due, the generated
-    ``hit`` (discrete outputs, then updates, into d; every signal into y) and the log tick
-    at the hit if there is one. Returns (row, next_ns)."""
+           cols, ybuf, tbuf, row, nz_first, nz_count, nz_didx, nz_buf, nz_cur):
+    """Run the sample hit at tgt_ns (the loop is there): the rates due, each noisy block's
+    next draws from its stream's buffer into its noise slots, the generated ``hit``
+    (discrete outputs, then updates, into d; every signal into y) and the log tick at the
+    hit if there is one. Returns (row, next_ns)."""
     mask[:] = False
     for r in range(rnext.shape[0]):
         if rnext[r] == tgt_ns:
@@ -275,6 +287,13 @@ def do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns, next_ns, pe
                 if rate_blocks[r, b]:
                     mask[b] = True
             rnext[r] += rperiod[r]
+    for b in range(mask.shape[0]):
+        if mask[b] and nz_count[b] > 0:
+            c = nz_cur[b]
+            for i in range(nz_count[b]):
+                j = nz_first[b] + i
+                d[nz_didx[j]] = nz_buf[j, c]
+            nz_cur[b] = c + 1
     hit(t, x, p, d, mask, y)
     if period_ns > 0 and next_ns == tgt_ns:
         for j in range(cols.shape[0]):
@@ -295,7 +314,8 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
                        color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma_sum,
                        gamma, tdense, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf,
                        tbuf, g, dirs, rnext, rperiod, rate_blocks, mask, ev_inside, ebuf_k,
-                       ebuf_t, evs, max_at_once):
+                       ebuf_t, evs, max_at_once, nz_first, nz_count, nz_didx, nz_buf, nz_cur,
+                       nz_ahead):
     """Rosenbrock-W ROS34PW2 (order 3, embedded 2) from t towards t_stop: the compiled twin
     of ``solvers.implicit.Ros34PW2`` driven by ``AdaptiveIntegrator`` with the PI
     controller (alpha 0.7, beta 0.4, factors [0.2, 5], no growth right after a rejection,
@@ -317,7 +337,9 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
     buffer cannot take the next step's ``need`` ticks, 5 an event function crossed in the
     step ending at ``t_event`` (x, t: the step's start; redo it located), 7 more than
     ``max_at_once`` events at one instant ``t_event`` (the model chatters; evs[2] names the
-    event), 8 the event buffer is full (x, t: the step's start; flush it and call again).
+    event), 8 the event buffer is full (x, t: the step's start; flush it and call again),
+    9 a noisy block's buffer of draws (``nz_buf``, column ``nz_cur[b]`` next) is used up
+    before a hit at t (draw more and call again: the hit is then due now).
 
     With ``ev_inside`` the loop locates a crossing itself on the step's continuous
     extension (:func:`find_crossing`), logs the ticks before it, rolls the step back to it,
@@ -351,9 +373,12 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
         t_tgt = t_stop if tgt_ns == stop_ns else tgt_ns / 1e9
         # HIT-BEGIN
         if tgt_ns < stop_ns and t >= t_tgt:
+            if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
+                return x, t, h, steps, rejected, nfev, njev, nlu, 9, row, next_ns, 0, t
             # due now, not yet run (the Python driver ended an event hand-off on it)
             row, next_ns = do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns,
-                                  next_ns, period_ns, cols, ybuf, tbuf, row)
+                                  next_ns, period_ns, cols, ybuf, tbuf, row, nz_first,
+                                  nz_count, nz_didx, nz_buf, nz_cur)
             cs[2] = 0.0
             cs[8] = 0.0
             if g.shape[0] > 0:
@@ -515,8 +540,11 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
             cs[8] = 0.0
             # HIT-BEGIN
             if landing and tgt_ns < stop_ns:
+                if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 9, row, next_ns, 0, t
                 row, next_ns = do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks,
-                                      tgt_ns, next_ns, period_ns, cols, ybuf, tbuf, row)
+                                      tgt_ns, next_ns, period_ns, cols, ybuf, tbuf, row,
+                                      nz_first, nz_count, nz_didx, nz_buf, nz_cur)
                 cs[2] = 0.0  # held inputs changed: f and J at this point are new
                 if g.shape[0] > 0:
                     crossings(t, x, p, d, g_new)
@@ -547,7 +575,7 @@ _DOPRI5 = '''
 def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                    err_prev, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf, tbuf,
                    g, dirs, rnext, rperiod, rate_blocks, mask, ev_inside, ebuf_k, ebuf_t, evs,
-                   max_at_once):
+                   max_at_once, nz_first, nz_count, nz_didx, nz_buf, nz_cur, nz_ahead):
     """Adaptive Dormand-Prince 5(4) from t towards t_stop.
 
     PI step control (Hairer: alpha = 0.7/5, beta = 0.4/5), safety 0.9, factor in [0.2, 10];
@@ -630,9 +658,12 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
         t_tgt = t_stop if tgt_ns == stop_ns else tgt_ns / 1e9
         # HIT-BEGIN
         if tgt_ns < stop_ns and t >= t_tgt:
+            if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
+                return x, t, h, k1, err_prev, steps, rejected, nfev, 9, row, next_ns, 0, t
             # due now, not yet run (the Python driver ended an event hand-off on it)
             row, next_ns = do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns,
-                                  next_ns, period_ns, cols, ybuf, tbuf, row)
+                                  next_ns, period_ns, cols, ybuf, tbuf, row, nz_first,
+                                  nz_count, nz_didx, nz_buf, nz_cur)
             rhs_into(t, x, p, d, k1)
             nfev += 1
             if g.shape[0] > 0:
@@ -747,8 +778,11 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
             k1[:] = k7
             # HIT-BEGIN
             if landing and tgt_ns < stop_ns:
+                if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
+                    return x, t, h, k1, err_prev, steps, rejected, nfev, 9, row, next_ns, 0, t
                 row, next_ns = do_hit(t, x, p, d, y, mask, rnext, rperiod, rate_blocks,
-                                      tgt_ns, next_ns, period_ns, cols, ybuf, tbuf, row)
+                                      tgt_ns, next_ns, period_ns, cols, ybuf, tbuf, row,
+                                      nz_first, nz_count, nz_didx, nz_buf, nz_cur)
                 rhs_into(t, x, p, d, k1)  # held inputs changed: a new FSAL derivative
                 nfev += 1
                 if g.shape[0] > 0:

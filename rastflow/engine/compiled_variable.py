@@ -11,8 +11,8 @@ crossed, the loop locates the crossing on the step's continuous extension, ends 
 there and applies the resets (the generated ``reset_event``), as the Python driver does;
 the events it applied come back in a buffer and are noted here. Where a reset does not
 compile, a step in which a function crossed is handed back and redone by the Python driver
-(:func:`rastflow.engine.run_context.python_stretch`). Where every discrete block compiles
-and none draws noise, sample hits run inside the loop too.
+(:func:`rastflow.engine.run_context.python_stretch`). Where every discrete block compiles,
+sample hits run inside the loop too, a noisy block's draws read from its stream's buffer.
 
 :class:`_Segments` holds the arrays a loop works in and what it keeps between calls;
 :func:`run_compiled_variable` is the walk over major times.
@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from rastflow.engine.evaluator import NOISE_AHEAD
 from rastflow.engine.run_context import MAX_EVENTS_AT_ONE_TIME, RunContext, python_stretch
 from rastflow.errors import SolverError
 from rastflow.model.checks import state_sparsity
@@ -40,11 +41,9 @@ _MAX_STEPS = 10_000_000
 
 
 def _compiled_hits_ok(ev, x0: np.ndarray) -> bool:
-    """Whether sample hits can run inside the compiled loop: no discrete block draws noise
-    (the streams live in Python) and the generated ``hit`` compiles (a block wrapping
-    filterpy, say, does not)."""
-    if any(b.discrete and b.block.noise for b in ev.model.blocks):
-        return False
+    """Whether sample hits can run inside the compiled loop: the generated ``hit`` compiles
+    (a block wrapping filterpy, say, does not). A noisy block's draws come from its
+    stream's buffer (:class:`~rastflow.engine.evaluator.NoiseStreams`)."""
     try:
         ev.jit.hit(0.0, x0, ev.p, ev.d.copy(), np.zeros(len(ev.model.blocks), dtype=np.bool_),
                    np.empty(len(ev.jit.layout.signal_slots)))
@@ -142,6 +141,10 @@ class _Segments:
         for r in range(self.n_rates):
             self.rate_blocks[r, sorted(run.schedule[r][2])] = True
         self.mask = np.zeros(n_blocks, dtype=np.bool_)
+        nz = run.ev.noise
+        d_index = {slot: i for i, slot in enumerate(run.ev.jit.layout.d_slots)}
+        didx = np.array([d_index[s] for s in nz.slots] or [0], dtype=np.int64)
+        self.noise = (nz.first, nz.count, didx, nz.buf, nz.cursor, NOISE_AHEAD)
 
     def rhs_changed(self) -> None:
         """What held at (t, x) no longer does (a discrete update, a reset, a breakpoint)."""
@@ -161,7 +164,7 @@ class _Segments:
             tail = (_MAX_STEPS, run.next_log, self.period, stop, self.cols, self.y,
                     self.ybuf, self.tbuf, g, self.dirs, self.rnext, self.rperiod,
                     self.rate_blocks, self.mask, self.ev_inside, self.ebuf_k, self.ebuf_t,
-                    self.evs, MAX_EVENTS_AT_ONE_TIME)
+                    self.evs, MAX_EVENTS_AT_ONE_TIME, *self.noise)
             if self.method == "dopri5":
                 (x, t, self.h, self.f0, self.err_prev, steps, rejected, nfev, status, n_log,
                  next_log, need, t_event) = self.segment(
@@ -290,6 +293,8 @@ def run_compiled_variable(run: RunContext, x: np.ndarray, controller, options,
                 raise seg.chatter(t_event)
             elif status == 8:
                 pass    # the event buffer was full: flushed, the step taken again
+            elif status == 9:
+                ev.noise.refill_used()    # a noisy block's draws used up: the next ones
             elif status:
                 _fail(run, seg.method, status, x, t)
             run.tick_progress(round(t * 1e9))

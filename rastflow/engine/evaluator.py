@@ -26,6 +26,57 @@ def stream_seed(seed: int, path: str) -> np.random.SeedSequence:
     return np.random.SeedSequence(entropy=seed, spawn_key=(key,))
 
 
+#: hits a noisy block's stream is drawn ahead (a buffer refilled when used up). Drawing
+#: ahead changes no draw: a PCG64 stream gives the same numbers however many are taken
+#: at once (tested), so a block's k-th hit sees the same values in every driver.
+NOISE_AHEAD = 4096
+
+
+class NoiseStreams:
+    """Every noisy block's seeded standard-normal stream (:func:`stream_seed`), drawn
+    :data:`NOISE_AHEAD` hits ahead into ``buf``: rows ``first[bi]`` to ``first[bi] +
+    count[bi]`` are block ``bi``'s noise slots (``slots``, in order), one column per hit,
+    ``cursor[bi]`` the next hit's column. The Python evaluator (:meth:`take`) and the
+    compiled loops (which read the arrays in place and return when a buffer is used up)
+    share them, so a run's draws do not depend on where its hits run."""
+
+    def __init__(self, model: CompiledModel, seed: int):
+        n_blocks = len(model.blocks)
+        self.first = np.zeros(n_blocks, dtype=np.int64)
+        self.count = np.zeros(n_blocks, dtype=np.int64)
+        self.slots: list[int] = []
+        self.rngs: dict[int, np.random.Generator] = {}
+        for bi, blk in enumerate(model.blocks):
+            self.first[bi] = len(self.slots)
+            if blk.block.noise and blk.noise_slots:
+                self.count[bi] = len(blk.noise_slots)
+                self.slots.extend(blk.noise_slots)
+                self.rngs[bi] = np.random.Generator(np.random.PCG64(stream_seed(seed,
+                                                                                blk.path)))
+        self.buf = np.zeros((max(1, len(self.slots)), NOISE_AHEAD))
+        self.cursor = np.full(n_blocks, NOISE_AHEAD, dtype=np.int64)  # empty: drawn on use
+
+    def refill(self, bi: int) -> None:
+        a, k = int(self.first[bi]), int(self.count[bi])
+        self.buf[a:a + k, :] = self.rngs[bi].standard_normal((NOISE_AHEAD, k)).T
+        self.cursor[bi] = 0
+
+    def refill_used(self) -> None:
+        """Draw the next buffer of every block whose buffer is used up."""
+        for bi in self.rngs:
+            if self.cursor[bi] >= NOISE_AHEAD:
+                self.refill(bi)
+
+    def take(self, bi: int) -> np.ndarray:
+        """Block ``bi``'s draws for its next hit."""
+        if self.cursor[bi] >= NOISE_AHEAD:
+            self.refill(bi)
+        c = int(self.cursor[bi])
+        self.cursor[bi] = c + 1
+        a, k = int(self.first[bi]), int(self.count[bi])
+        return self.buf[a:a + k, c]
+
+
 def _getter(slots: tuple[int, ...]) -> Callable[[list], tuple]:
     if not slots:
         return lambda env: ()
@@ -85,8 +136,7 @@ class Evaluator:
         self.directions = np.array([d for _, _, d in self.event_index], dtype=int)
         self.fire_at_start = np.array([model.blocks[bi].block.zero_crossings[j].fire_at_start
                                        for bi, j, _ in self.event_index], dtype=bool)
-        self.rngs = {bi: np.random.Generator(np.random.PCG64(stream_seed(seed, blk.path)))
-                     for bi, blk in enumerate(model.blocks) if blk.block.noise}
+        self.noise = NoiseStreams(model, seed)
         self._gen_outputs = None
         self._gen_major = None
         self._writable: list[tuple[int, int]] | None = None
@@ -330,9 +380,9 @@ class Evaluator:
         blocks = self.model.blocks
         for bi in hits:
             if blocks[bi].noise_slots:
-                draws = self.rngs[bi].standard_normal(len(blocks[bi].noise_slots))
-                for slot, w in zip(blocks[bi].noise_slots, draws, strict=True):
-                    env[slot] = float(w)
+                draws = self.noise.take(bi)
+                for slot, w in zip(blocks[bi].noise_slots, draws.tolist(), strict=True):
+                    env[slot] = w
         done = False
         if self._gen_major is not None:
             mask = self._hit_masks.get(hits)

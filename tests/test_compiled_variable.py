@@ -280,9 +280,10 @@ def test_noisy_hits_inside_the_loop_draw_what_hits_from_python_draw(solver, tmp_
     # white noise at 1 kHz into a discrete PI: the hits now run in the compiled loop, the
     # draws read from the block's buffered stream; a buffer shorter than the run is
     # refilled (status 9) on the way. The noise is the block's seeded stream, bit for bit
+    from test_backends import DPI
+
     from rastflow.engine import evaluator
     from rastflow.engine.evaluator import stream_seed
-    from test_backends import DPI
 
     path = tmp_path / "dpi.yaml"
     path.write_text(DPI.replace("solver: rk4, dt: 1e-4, ", ""))

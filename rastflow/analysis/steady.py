@@ -220,9 +220,9 @@ def eq_residual(eq: Equivalent, z: np.ndarray, free: np.ndarray, scale: np.ndarr
 def generated_derivative(eq: Equivalent, model: CompiledModel):
     """``z -> dz/dt`` by the model's generated Python code (:mod:`rastflow.codegen`), about
     five times faster than the interpreted :class:`Equivalent`, where the two are the same
-    function (bit for bit: the same kernels in the same order): no discrete block (whose outputs the generated code holds between hits, where
-    the equivalent follows them at once) and no perturbed input; noise draws are zero as
-    there. None otherwise."""
+    function (bit for bit: the same kernels in the same order): no discrete block (whose
+    outputs the generated code holds between hits, where the equivalent follows them at
+    once) and no perturbed input; noise draws are zero as there. None otherwise."""
     if eq.inputs or any(b.discrete for b in model.blocks) or eq.n != model.n_states:
         return None
     from rastflow.codegen.generate import generate

@@ -15,8 +15,8 @@ locating a crossing and applying its reset (the generated ``reset_event``) thems
 neither logging nor events make them stop. Their ``*_hits`` variants also run the sample
 hits themselves (the generated ``hit``) where every discrete kernel compiles (noise draws
 read from each block's buffered stream). Otherwise discrete blocks and major-time logging
-stay in Python, so a block numba cannot compile (one wrapping filterpy, say) runs in Python at its sample hits
-while the continuous plant stays compiled.
+stay in Python, so a block numba cannot compile (one wrapping filterpy, say) runs in
+Python at its sample hits while the continuous plant stays compiled.
 """
 
 from __future__ import annotations

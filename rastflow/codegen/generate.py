@@ -466,17 +466,27 @@ def _major_source(model: CompiledModel, output_lines, unpack_states,
     return "\n".join(lines)
 
 
+def _reading_outputs(model: CompiledModel, kind: str, signature: str, output_lines,
+                     unpack_states, computed: set[int]) -> list[str]:
+    """The opening lines of a generated function whose ``kind`` kernels (``crossings``,
+    ``reset``) read continuous outputs: the states unpacked and only those outputs
+    computed."""
+    computed.clear()
+    need = _needed_slots(model, kind)
+    lines = [signature]
+    unpack_states(lines)
+    output_lines([b for b in model.blocks if b.output is not None and not b.discrete
+                  and any(s in need for s in b.output_slots)], lines)
+    return lines
+
+
 def _crossings_source(model: CompiledModel, output_lines, call, unpack_states,
                       computed: set[int]) -> str:
     """``crossings(t, x, p, d, g)``: every event function into ``g`` (event_index order),
     computing only the continuous outputs they read; lets a compiled loop watch events
     after every step."""
-    computed.clear()
-    need = _needed_slots(model, "crossings")
-    lines = ["def crossings(t, x, p, d, g):"]
-    unpack_states(lines)
-    output_lines([b for b in model.blocks if b.output is not None and not b.discrete
-                  and any(s in need for s in b.output_slots)], lines)
+    lines = _reading_outputs(model, "crossings", "def crossings(t, x, p, d, g):",
+                             output_lines, unpack_states, computed)
     k = 0
     for blk in model.blocks:
         if blk.crossings is None:
@@ -498,12 +508,8 @@ def _reset_source(model: CompiledModel, output_lines, call, unpack_states, compu
     """``reset_event(k, t, x, p, d)``: event ``k``'s reset (event_index order) at (t, x),
     the new state vector returned and the block's modes written into ``d``, as
     ``Evaluator.apply_event`` does; lets a compiled loop apply the events it locates."""
-    computed.clear()
-    need = _needed_slots(model, "reset")
-    lines = ["def reset_event(k, t, x, p, d):"]
-    unpack_states(lines)
-    output_lines([b for b in model.blocks if b.output is not None and not b.discrete
-                  and any(s in need for s in b.output_slots)], lines)
+    lines = _reading_outputs(model, "reset", "def reset_event(k, t, x, p, d):",
+                             output_lines, unpack_states, computed)
     lines.append("    xn = x.copy()")
     k = 0
     for blk in model.blocks:

@@ -249,6 +249,16 @@ def locate_events(kind, M, x, t, t1, hh, p, d, g, g_new, dirs, gt, xq, which):
     return t_hit, nw
 
 
+def events_in_step(kind, M, x, t, t_new, hh, p, d, g, g_new, dirs, gt, xq, which, next_ns,
+                   period_ns, tgt_ns, k):
+    """:func:`locate_events` in an accepted step: (the time the step now ends, the number of
+    events there, the log ticks before it); (t_new, 0, k) when the search finds none."""
+    t_hit, nw = locate_events(kind, M, x, t, t_new, hh, p, d, g, g_new, dirs, gt, xq, which)
+    if nw > 0:
+        return t_hit, nw, count_ticks(next_ns, period_ns, tgt_ns, t_hit)
+    return t_new, 0, k
+
+
 def apply_located(kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, ebuf_t, evs):
     """Roll the step back to t_hit and apply the resets of the events there, recorded in
     the event buffer; g becomes the functions after them. Returns the new state."""
@@ -468,12 +478,8 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
                     return x, t, h, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
                 if evs[0] + g.shape[0] > ebuf_k.shape[0]:
                     return x, t, h, steps, rejected, nfev, njev, nlu, 8, row, next_ns, 0, t
-                t_hit, nw = locate_events(0, C, x, t, t_new, hh, p, d, g, g_new, dirs, gt,
-                                          xq, which)
-                if nw > 0:
-                    k = count_ticks(next_ns, period_ns, tgt_ns, t_hit)
-                else:
-                    t_hit = t_new
+                t_hit, nw, k = events_in_step(0, C, x, t, t_new, hh, p, d, g, g_new, dirs,
+                                              gt, xq, which, next_ns, period_ns, tgt_ns, k)
             if k > 0:
                 for _ in range(k):
                     tq = next_ns / 1e9
@@ -727,12 +733,8 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                     R[2, i] = R[0, i] - hh * k7[i] - R[1, i]
                     R[3, i] = hh * (d1 * k1[i] + d3 * k3[i] + d4 * k4[i] + d5 * k5[i]
                                     + d6 * k6[i] + d7 * k7[i])
-                t_hit, nw = locate_events(1, R, x, t, t_new, hh, p, d, g, g_new, dirs, gt,
-                                          xq, which)
-                if nw > 0:
-                    k = count_ticks(next_ns, period_ns, tgt_ns, t_hit)
-                else:
-                    t_hit = t_new
+                t_hit, nw, k = events_in_step(1, R, x, t, t_new, hh, p, d, g, g_new, dirs,
+                                              gt, xq, which, next_ns, period_ns, tgt_ns, k)
             for _ in range(k):
                 tq = next_ns / 1e9
                 s = (tq - t) / hh

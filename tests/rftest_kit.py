@@ -175,5 +175,19 @@ class PyOnlyEventsBall(StopMass):
         return x - x_max, (x - x_min) * fabs(1.0), -1.0
 
 
+class PyOnlyResetBall(StopMass):
+    """StopMass whose reset numba cannot compile (``getattr`` on a module): the compiled
+    loops must still run, handing each event step to the Python driver."""
+
+    type_name = "rftest_pyonly_reset_ball"
+
+    @staticmethod
+    def reset(event, x, v, force, m, e, v_rest, x_min, x_max):
+        import math
+
+        fabs = getattr(math, "fabs")  # noqa: B009 - the point: numba cannot type this
+        return StopMass.reset(event, x, v * fabs(1.0), force, m, e, v_rest, x_min, x_max)
+
+
 class NotABlock:
     """Named by a diagram to check that ``module:Class`` refuses non-blocks."""

@@ -318,3 +318,52 @@ def test_a_stream_drawn_ahead_is_the_stream_drawn_hit_by_hit():
     one_by_one = np.concatenate([rng_a.standard_normal(3) for _ in range(5000)])
     ahead = np.concatenate([rng_b.standard_normal((1000, 3)).reshape(-1) for _ in range(5)])
     assert np.array_equal(one_by_one, ahead)
+
+
+@pytest.mark.parametrize("solver", ["dopri5", "rosenbrock"])
+def test_a_reset_numba_cannot_compile_hands_event_steps_to_python(solver, tmp_path):
+    # the loops that apply events call the generated reset; a model whose reset does not
+    # compile runs the hand-off variant, which never calls it
+    text = open(BALL, encoding="utf-8").read().replace(
+        "type: stop_mass", 'type: "rftest_kit:PyOnlyResetBall"')
+    path = tmp_path / "ball.yaml"
+    path.write_text(text)
+    res = rastflow.simulate(rastflow.load(str(path)), solver=solver, backend="numba")
+    np.testing.assert_allclose(impacts(res), closed_form_impacts(10.0),
+                               atol=1e-8 if solver == "dopri5" else 1e-6)
+    assert res.stats["events"] == 7
+
+
+def test_an_event_buffer_smaller_than_the_event_functions_still_steps(monkeypatch):
+    # the buffer always holds every function firing at once (the ball has three)
+    model = rastflow.load(BALL)
+    ref = rastflow.simulate(model, solver="dopri5", backend="numba")
+    monkeypatch.setattr(compiled_variable, "_EVENT_ROWS", 1)
+    small = rastflow.simulate(model, solver="dopri5", backend="numba")
+    assert np.array_equal(ref.values, small.values)
+
+
+def test_a_step_ending_exactly_on_the_surface_is_an_event():
+    # the search takes the step's end state itself at the step's end (as the Python
+    # driver's dense output does), not the continuous extension there, which is only
+    # within rounding of it: a function ending the step at exactly 0 is found there
+    from rastflow.engine.evaluator import Evaluator
+
+    model = rastflow.load(BALL)
+    ev = Evaluator(model, 0, "numba")
+    jit = ev.jit
+    dirs = ev.directions.astype(np.int64)
+    x, x_new = np.array([0.3, -2.0]), np.array([0.0, -2.5])    # the floor's g: 0.3 -> 0
+    R = np.zeros((4, 2))
+    R[0] = x_new - x
+    t, hh = 3.7, 0.3
+    t1 = t + hh
+    assert (t1 - t) / hh != 1.0                              # the extension misses x_new
+    g = np.empty(3)
+    jit.crossings(t, x, ev.p, ev.d, g)
+    g_new = np.empty(3)
+    assert jit.watch_events(t1, x_new, ev.p, ev.d, g, g_new, dirs)
+    which = np.empty(3, dtype=np.int64)
+    t_hit, nw = jit.locate_events(1, R, x, t, t1, hh, ev.p, ev.d, g, g_new, dirs,
+                                  np.empty(3), np.empty(2), which)
+    assert nw == 1 and t_hit == t1

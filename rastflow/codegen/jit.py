@@ -40,7 +40,9 @@ _PRELUDE = "import numpy as np\nfrom numba import prange\n\n"
 _SERIAL = ("rhs_s", "rhs", "rhs_into", "outputs", "crossings", "rk4_steps", "euler_steps",
            "watch_events", "count_ticks", "log_row", "dopri5_segment", "fd_jacobian",
            "contraction", "jumped", "hit", "do_hit", "rosenbrock_segment",
-           "rosenbrock_segment_hits", "dopri5_segment_hits", "reset_event", "dense_at",
+           "rosenbrock_segment_hits", "dopri5_segment_hits", "rosenbrock_segment_handoff",
+           "rosenbrock_segment_hits_handoff", "dopri5_segment_handoff",
+           "dopri5_segment_hits_handoff", "reset_event", "dense_at",
            "g_on_step", "crosses", "find_crossing", "locate_events", "apply_located",
            "events_in_step", "noise_ready")
 _PARALLEL = ("batch_run",)

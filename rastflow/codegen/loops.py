@@ -149,10 +149,12 @@ def crosses(ga, gb, direction):
     return (ga < 0.0 and 0.0 <= gb) or (ga > 0.0 and 0.0 >= gb)
 
 
-def find_crossing(kind, M, x, t, t1, hh, p, d, gt, xq, k, direction):
+def find_crossing(kind, M, x, t, t1, hh, p, d, gt, xq, k, direction, g1):
     """The first crossing of event function k in (t, t1] on the step's continuous
     extension, or nan: the compiled twin of ``solvers.events.find_event`` (four samples,
-    a start exactly on the surface resolved by halving, Illinois to xtol)."""
+    a start exactly on the surface resolved by halving, Illinois to xtol). At t1 the
+    function is ``g1``, its value at the step's end state, as the Python driver's dense
+    output gives the end state exactly there (the extension is only within rounding)."""
     xtol = max(1e-12, 4.0 * 2.220446049250313e-16 * max(abs(t), abs(t1)))
     samples = 4
     step = (t1 - t) / samples
@@ -187,7 +189,7 @@ def find_crossing(kind, M, x, t, t1, hh, p, d, gt, xq, k, direction):
                     break
     for i in range(first, samples + 1):
         tb = grid[i]
-        gb = g_on_step(kind, M, x, t, hh, tb, xq, p, d, gt, k)
+        gb = g1 if i == samples else g_on_step(kind, M, x, t, hh, tb, xq, p, d, gt, k)
         if crosses(ga, gb, direction):
             # Illinois on [ta, tb]
             side = 0
@@ -236,7 +238,7 @@ def locate_events(kind, M, x, t, t1, hh, p, d, g, g_new, dirs, gt, xq, which):
         falling = a >= 0.0 and b <= 0.0 and (a > 0.0 or b < 0.0)
         if not ((rising and dirs[i] >= 0) or (falling and dirs[i] <= 0)):
             continue
-        tc = find_crossing(kind, M, x, t, t1, hh, p, d, gt, xq, i, dirs[i])
+        tc = find_crossing(kind, M, x, t, t1, hh, p, d, gt, xq, i, dirs[i], b)
         if tc != tc:
             continue
         if tc < t_hit:
@@ -259,11 +261,16 @@ def events_in_step(kind, M, x, t, t_new, hh, p, d, g, g_new, dirs, gt, xq, which
     return t_new, 0, k
 
 
-def apply_located(kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, ebuf_t, evs):
-    """Roll the step back to t_hit and apply the resets of the events there, recorded in
-    the event buffer; g becomes the functions after them. Returns the new state."""
-    dense_at(kind, M, x, t, hh, t_hit, xq)
-    xe = xq.copy()
+def apply_located(kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, ebuf_t, evs,
+                  t_new, x_new):
+    """Roll the step back to t_hit (its end state itself when the event is at its end) and
+    apply the resets of the events there, recorded in the event buffer; g becomes the
+    functions after them. Returns the new state."""
+    if t_hit == t_new:
+        xe = x_new.copy()
+    else:
+        dense_at(kind, M, x, t, hh, t_hit, xq)
+        xe = xq.copy()
     for w in range(nw):
         xe = reset_event(which[w], t_hit, xe, p, d)
         ebuf_k[evs[0]] = which[w]
@@ -476,10 +483,12 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
             if watch_events(t_new, x_new, p, d, g, g_new, dirs):
                 if not ev_inside:
                     return x, t, h, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
+                # EV-BEGIN
                 if evs[0] + g.shape[0] > ebuf_k.shape[0]:
                     return x, t, h, steps, rejected, nfev, njev, nlu, 8, row, next_ns, 0, t
                 t_hit, nw, k = events_in_step(0, C, x, t, t_new, hh, p, d, g, g_new, dirs,
                                               gt, xq, which, next_ns, period_ns, tgt_ns, k)
+                # EV-END
             if k > 0:
                 for _ in range(k):
                     tq = next_ns / 1e9
@@ -528,6 +537,7 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
                         if contraction(df, dx, W, J, weight) > 1e-3:
                             cs[3] = 1.0
             steps += 1
+            # EV-BEGIN
             if nw > 0:
                 # a located event: the step ends there, the resets applied (the step size,
                 # the controller's memory and J kept, as the Python driver's reset keeps them)
@@ -536,11 +546,12 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
                     evs[2] = which[0]
                     return x, t, h, steps, rejected, nfev, njev, nlu, 7, row, next_ns, 0, t_hit
                 x = apply_located(0, C, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k,
-                                  ebuf_t, evs)
+                                  ebuf_t, evs, t_new, x_new)
                 t = t_hit
                 cs[8] = 0.0
                 cs[2] = 0.0
                 continue
+            # EV-END
             t = t_new
             x = x_new
             cs[8] = 0.0
@@ -725,6 +736,7 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
             if watch_events(t_new, x_new, p, d, g, g_new, dirs):
                 if not ev_inside:
                     return x, t, h, k1, err_prev, steps, rejected, nfev, 5, row, next_ns, 0, t_new
+                # EV-BEGIN
                 if evs[0] + g.shape[0] > ebuf_k.shape[0]:
                     return x, t, h, k1, err_prev, steps, rejected, nfev, 8, row, next_ns, 0, t
                 for i in range(n):
@@ -735,6 +747,7 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                                     + d6 * k6[i] + d7 * k7[i])
                 t_hit, nw, k = events_in_step(1, R, x, t, t_new, hh, p, d, g, g_new, dirs,
                                               gt, xq, which, next_ns, period_ns, tgt_ns, k)
+                # EV-END
             for _ in range(k):
                 tq = next_ns / 1e9
                 s = (tq - t) / hh
@@ -763,6 +776,7 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
             err_prev = max(err_norm, 1e-4)
             steps += 1
             h = h_next
+            # EV-BEGIN
             if nw > 0:
                 # a located event: the step ends there, the resets applied
                 evs[1] = evs[1] + 1 if t_hit == t else 1
@@ -770,11 +784,12 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                     evs[2] = which[0]
                     return x, t, h, k1, err_prev, steps, rejected, nfev, 7, row, next_ns, 0, t_hit
                 x[:] = apply_located(1, R, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k,
-                                     ebuf_t, evs)
+                                     ebuf_t, evs, t_new, x_new)
                 t = t_hit
                 rhs_into(t, x, p, d, k1)
                 nfev += 1
                 continue
+            # EV-END
             t = t_new
             x[:] = x_new
             k1[:] = k7
@@ -807,20 +822,28 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
 '''
 
 
-def _variant(template: str, hits: bool) -> str:
+def _variant(template: str, hits: bool, events: bool = True) -> str:
+    """A loop of the template: without ``hits``, the lines between HIT-BEGIN and HIT-END
+    dropped (the loop then compiles for a model whose hits do not); without ``events``,
+    those between EV-BEGIN and EV-END (a crossing is then always handed back, status 5,
+    and the loop never calls ``reset_event``, so it compiles where a reset does not)."""
     lines, skip = [], False
     for line in template.splitlines(keepends=True):
-        if line.strip() in ("# HIT-BEGIN", "# HIT-END"):
-            skip = not hits and line.strip() == "# HIT-BEGIN"
+        mark = line.strip()
+        if mark in ("# HIT-BEGIN", "# HIT-END", "# EV-BEGIN", "# EV-END"):
+            skip = (mark == "# HIT-BEGIN" and not hits) or (mark == "# EV-BEGIN" and
+                                                              not events)
             continue
         if not skip:
             lines.append(line)
     text = "".join(lines)
-    if hits:
+    suffix = ("_hits" if hits else "") + ("" if events else "_handoff")
+    if suffix:
         for name in ("rosenbrock_segment", "dopri5_segment"):
-            text = text.replace(f"def {name}(", f"def {name}_hits(", 1)
+            text = text.replace(f"def {name}(", f"def {name}{suffix}(", 1)
     return text
 
 
-LOOPS = "\n\n".join([_HEAD, _variant(_ROSENBROCK, False), _variant(_ROSENBROCK, True),
-                      _variant(_DOPRI5, False), _variant(_DOPRI5, True)])
+LOOPS = "\n\n".join([_HEAD] + [_variant(template, hits, events)
+                                 for template in (_ROSENBROCK, _DOPRI5)
+                                 for hits in (False, True) for events in (True, False)])

@@ -100,17 +100,19 @@ class _Segments:
             self.cs = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.nan, 0.0])
         self._log_buffers(run, jit)
         self._rates(run, model, x)
-        if self.method == "dopri5":
-            self.segment = jit.dopri5_segment_hits if self.hits_inside else jit.dopri5_segment
-        else:
-            self.segment = (jit.rosenbrock_segment_hits if self.hits_inside
-                            else jit.rosenbrock_segment)
         self.dirs = ev.directions.astype(np.int64)
         self.sparsity = state_sparsity(model) if solver.implicit and ev.has_events else None
         # events located and applied inside the loop where the resets compile; else each
-        # step in which one crossed is handed to the Python driver
+        # step in which one crossed is handed to the Python driver, by a loop that never
+        # calls the generated reset (so it compiles)
         self.ev_inside = ev.has_events and _compiled_resets_ok(ev, x)
-        self.ebuf_k = np.zeros(_EVENT_ROWS if self.ev_inside else 1, dtype=np.int64)
+        name = ("dopri5_segment" if self.method == "dopri5" else "rosenbrock_segment") + \
+            ("_hits" if self.hits_inside else "") + \
+            ("" if self.ev_inside or not ev.has_events else "_handoff")
+        self.segment = getattr(jit, name)
+        # room for every function firing at once, so a flushed buffer always takes a step
+        self.ebuf_k = np.zeros(max(_EVENT_ROWS, len(ev.directions)) if self.ev_inside else 1,
+                               dtype=np.int64)
         self.ebuf_t = np.zeros(self.ebuf_k.shape[0])
         self.evs = np.zeros(3, dtype=np.int64)   # [recorded, at one instant, chattering k]
 

@@ -7,6 +7,7 @@ Plain script, prints one table::
     python benchmarks/bench_startup.py --quick    # the start-up rows only (~15 s)
     python benchmarks/bench_startup.py --cold     # also the first run on an empty cache
     python benchmarks/bench_startup.py --all      # also report paper, legacy, load cell
+    python benchmarks/bench_startup.py --compare  # also compare of the six RA diagrams (~2 min)
 
 Every row is a whole process (``python -m`` of the installed ``rastflow`` command, or a
 short script), timed by wall clock, best of ``--repeat`` (default 3) after one warm-up, so
@@ -74,6 +75,8 @@ def main() -> None:
                     help="also the first run of the main job on an empty cache")
     ap.add_argument("--all", action="store_true",
                     help="also report paper, a legacy case and a load-cell case")
+    ap.add_argument("--compare", action="store_true",
+                    help="also `rastflow compare` of the six RA diagrams (42 runs), once")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
@@ -118,6 +121,16 @@ def main() -> None:
         row("a load-cell case (secondary_load_cell.yaml)",
             RASTFLOW + ["run", os.path.join(ROOT, "diagrams", "secondary_load_cell.yaml"),
                         "-o", mcap, "-q"], 3.0)
+    if args.compare:
+        # once, no warm-up (two minutes a run); the numba cache is warm from the rows above
+        # or an earlier run
+        diagrams = [os.path.join(ROOT, "diagrams", name) for name in (
+            "secondary_control.yaml", "legacy_pump_control.yaml", "legacy_no_accumulator.yaml",
+            "legacy_scheduled.yaml", "secondary_load_cell.yaml", "secondary_kalman.yaml")]
+        seconds = _wall(RASTFLOW + ["compare", *diagrams, "-o", os.path.join(out, "cmp"),
+                                    "-q"], env)
+        rows.append(("compare of the six RA diagrams (42 runs, 2 workers)", seconds, 45.0))
+        print(f"  compare: {seconds:.2f} s", file=sys.stderr, flush=True)
     shutil.rmtree(out, ignore_errors=True)
 
     print(f"\nreference: pure-Python RK4 of the winch servo, 20 s at dt 1e-4: {ref:.2f} s "

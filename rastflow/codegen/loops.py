@@ -377,6 +377,7 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
     gt = np.empty(g.shape[0])
     which = np.empty(g.shape[0], dtype=np.int64)
     xq = np.empty(n)
+    C = np.zeros((tdense.shape[0], n))   # the step's continuous extension, when needed
     weight = np.empty(n)
     eps = 2.220446049250313e-16
     while t < t_stop:
@@ -479,17 +480,19 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
                 return x, t, h, steps, rejected, nfev, njev, nlu, 4, row, next_ns, k + 1, t
             nw = 0
             t_hit = t_new
-            C = tdense @ u
             if watch_events(t_new, x_new, p, d, g, g_new, dirs):
                 if not ev_inside:
                     return x, t, h, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
                 # EV-BEGIN
                 if evs[0] + g.shape[0] > ebuf_k.shape[0]:
                     return x, t, h, steps, rejected, nfev, njev, nlu, 8, row, next_ns, 0, t
+                C[:, :] = tdense @ u
                 t_hit, nw, k = events_in_step(0, C, x, t, t_new, hh, p, d, g, g_new, dirs,
                                               gt, xq, which, next_ns, period_ns, tgt_ns, k)
                 # EV-END
             if k > 0:
+                if nw == 0:
+                    C[:, :] = tdense @ u
                 for _ in range(k):
                     tq = next_ns / 1e9
                     th = (tq - t) / hh

@@ -7,8 +7,8 @@ a Dask LocalCluster(2) and as a shell loop of ``rastflow run``, side by side in 
 The full grid holds runs far outside the specification (4000 lbf at 18 ft/s is 1.8 times
 its tension x speed), where the supply pressure falls to the accumulator's precharge and
 the run is busy with its events (70-94 s when every event step went back to Python, 1-4 s
-since the compiled loops apply them), so the scaling is measured first on the points inside
-the specification, then on the whole grid.
+since the compiled loops apply them; 2-core VM, load about 1), so the scaling is measured
+first on the points inside the specification, then on the whole grid.
 
 Every executor's wall time includes starting its workers (the pool's processes, the Dask
 cluster) and their first load of the model; the numba cache is warmed first, so no row pays

@@ -87,6 +87,9 @@ class ZeroCrossing:
     #: zero in ``direction``: for conditions such as "drive beyond breakaway" that must act
     #: even if they never cross during the run. Off for plain state indicators.
     fire_at_start: bool = False
+    #: end the run where this event fires (after its reset): a touchdown, a target reached.
+    #: The run's last logged row is at the event, and its status says which event ended it.
+    terminal: bool = False
 
 
 @dataclass(frozen=True)
@@ -218,6 +221,8 @@ class Block:
     #: the ``reset`` kernel when one of ``zero_crossings`` fires, held otherwise.
     modes: tuple[State, ...] = ()
     zero_crossings: tuple[ZeroCrossing, ...] = ()
+    #: derived kernel arguments drawn afresh in every run by :meth:`draw`
+    drawn: tuple[str, ...] = ()
 
     def __init__(self, params: Params | None = None):
         self.params = params if params is not None else self.Params()
@@ -241,6 +246,15 @@ class Block:
     def derived(self) -> dict[str, Any]:
         """Extra numeric kernel arguments computed once from the parameters (e.g. a table
         read from a file). Keys must not clash with other argument names."""
+        return {}
+
+    def draw(self, rng: np.random.Generator) -> dict[str, Any]:
+        """Per-run random values of some of the :meth:`derived` kernel arguments (random
+        wave phases, a drawn start time), from the block's own seeded stream ``rng``: the
+        engine calls it once at the start of every run, after :meth:`derived`, and the
+        values replace the derived ones of the same names (same shapes) for that run. A
+        block that draws lists the names in ``drawn``. Analyses without a seed (steady
+        state, linearization) see :meth:`derived`'s values."""
         return {}
 
     def breakpoints(self, t_end: float) -> list[float]:

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import rastflow
+from rastflow.block import ZeroCrossing
 
 
 @dataclass(frozen=True)
@@ -191,3 +192,63 @@ class PyOnlyResetBall(StopMass):
 
 class NotABlock:
     """Named by a diagram to check that ``module:Class`` refuses non-blocks."""
+
+
+class TerminalFall(rastflow.Block):
+    """A body falling from ``h0`` under gravity; its ``floor`` event (x reaches 0) is
+    terminal: the reset records the impact time and speed in modes, and the run ends
+    there. Closed form: ``t_hit = sqrt(2 h0 / g)``, ``v_hit = -g t_hit``."""
+
+    type_name = "rftest_terminal_fall"
+    outputs = (rastflow.Port("x", "m", doc="height"), rastflow.Port("v", "m/s", doc="velocity"),
+               rastflow.Port("t_hit", "s", doc="impact time (0 before)"),
+               rastflow.Port("v_hit", "m/s", doc="impact velocity (0 before)"))
+    states = (rastflow.State("x", "m", doc="height"), rastflow.State("v", "m/s", doc="velocity"))
+    modes = (rastflow.State("t_hit", "s", doc="impact time"),
+             rastflow.State("v_hit", "m/s", doc="impact velocity"))
+    zero_crossings = (ZeroCrossing("floor", -1, "x reaches 0", terminal=True),)
+
+    @dataclass(frozen=True)
+    class Params(rastflow.Params):
+        g: float = rastflow.param("m/s^2", "gravity", 9.81)
+
+    def initial(self):
+        return {"x": 10.0}
+
+    @staticmethod
+    def output(x, v, t_hit, v_hit):
+        return x, v, t_hit, v_hit
+
+    @staticmethod
+    def derivative(v, g):
+        return v, -g
+
+    @staticmethod
+    def crossings(x):
+        return x
+
+    @staticmethod
+    def reset(event, t, x, v):
+        return x, v, t, v
+
+
+class DrawnSine(rastflow.Block):
+    """``y = sin(t + phase)`` with ``phase`` drawn per run (uniform in [0, 2 pi)) and
+    ``phases``, three more, as an array: a block using :meth:`Block.draw`."""
+
+    type_name = "rftest_drawn_sine"
+    outputs = (rastflow.Port("y", "1", doc="sin(t + phase) + sum of sin(phases)"),)
+    drawn = ("phase", "phases")
+
+    def derived(self):
+        return {"phase": 0.0, "phases": np.zeros(3)}
+
+    def draw(self, rng):
+        return {"phase": rng.uniform(0.0, 2.0 * np.pi), "phases": rng.uniform(0.0, 1.0, 3)}
+
+    @staticmethod
+    def output(t, phase, phases):
+        s = 0.0
+        for i in range(phases.shape[0]):
+            s += np.sin(phases[i])
+        return np.sin(t + phase) + s

@@ -42,7 +42,7 @@ _SERIAL = ("rhs_s", "rhs", "rhs_into", "outputs", "crossings", "rk4_steps", "eul
            "contraction", "jumped", "hit", "do_hit", "rosenbrock_segment",
            "rosenbrock_segment_hits", "dopri5_segment_hits", "rosenbrock_segment_handoff",
            "rosenbrock_segment_hits_handoff", "dopri5_segment_handoff",
-           "dopri5_segment_hits_handoff", "reset_event", "dense_at",
+           "dopri5_segment_hits_handoff", "reset_event", "dense_at", "any_terminal",
            "g_on_step", "crosses", "find_crossing", "locate_events", "apply_located",
            "events_in_step", "noise_ready")
 _PARALLEL = ("batch_run",)

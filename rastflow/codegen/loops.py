@@ -280,6 +280,14 @@ def apply_located(kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, ebuf
     return xe
 
 
+def any_terminal(which, nw, terms):
+    """Whether one of the nw events just applied ends the run (status 10)."""
+    for w in range(nw):
+        if terms[which[w]]:
+            return True
+    return False
+
+
 def noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, ahead):
     """Whether every noisy block with a hit at tgt_ns has a draw left in its buffer (else
     the loop returns, status 9, for the Python driver to draw the next ones)."""
@@ -330,8 +338,8 @@ _ROSENBROCK = '''
 def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W, f0, cs,
                        color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma_sum,
                        gamma, tdense, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf,
-                       tbuf, g, dirs, rnext, rperiod, rate_blocks, mask, ev_inside, ebuf_k,
-                       ebuf_t, evs, max_at_once, nz_first, nz_count, nz_didx, nz_buf, nz_cur,
+                       tbuf, g, dirs, terms, rnext, rperiod, rate_blocks, mask, ev_inside,
+                       ebuf_k, ebuf_t, evs, max_at_once, nz_first, nz_count, nz_didx, nz_buf, nz_cur,
                        nz_ahead):
     """Rosenbrock-W ROS34PW2 (order 3, embedded 2) from t towards t_stop: the compiled twin
     of ``solvers.implicit.Ros34PW2`` driven by ``AdaptiveIntegrator`` with the PI
@@ -356,7 +364,9 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
     ``max_at_once`` events at one instant ``t_event`` (the model chatters; evs[2] names the
     event), 8 the event buffer is full (x, t: the step's start; flush it and call again),
     9 a noisy block's buffer of draws (``nz_buf``, column ``nz_cur[b]`` next) is used up
-    before a hit at t (draw more and call again: the hit is then due now).
+    before a hit at t (draw more and call again: the hit is then due now), 10 an event
+    marked in ``terms`` (terminal) was applied at t (x: the state after its reset; the run
+    ends there).
 
     With ``ev_inside`` the loop locates a crossing itself on the step's continuous
     extension (:func:`find_crossing`), logs the ticks before it, rolls the step back to it,
@@ -553,6 +563,8 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
                 t = t_hit
                 cs[8] = 0.0
                 cs[2] = 0.0
+                if any_terminal(which, nw, terms):
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 10, row, next_ns, 0, t
                 continue
             # EV-END
             t = t_new
@@ -594,8 +606,9 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
 _DOPRI5 = '''
 def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                    err_prev, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf, tbuf,
-                   g, dirs, rnext, rperiod, rate_blocks, mask, ev_inside, ebuf_k, ebuf_t, evs,
-                   max_at_once, nz_first, nz_count, nz_didx, nz_buf, nz_cur, nz_ahead):
+                   g, dirs, terms, rnext, rperiod, rate_blocks, mask, ev_inside, ebuf_k,
+                   ebuf_t, evs, max_at_once, nz_first, nz_count, nz_didx, nz_buf, nz_cur,
+                   nz_ahead):
     """Adaptive Dormand-Prince 5(4) from t towards t_stop.
 
     PI step control (Hairer: alpha = 0.7/5, beta = 0.4/5), safety 0.9, factor in [0.2, 10];
@@ -789,6 +802,8 @@ def dopri5_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                 x[:] = apply_located(1, R, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k,
                                      ebuf_t, evs, t_new, x_new)
                 t = t_hit
+                if any_terminal(which, nw, terms):
+                    return x, t, h, k1, err_prev, steps, rejected, nfev, 10, row, next_ns, 0, t
                 rhs_into(t, x, p, d, k1)
                 nfev += 1
                 continue

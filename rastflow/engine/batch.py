@@ -240,7 +240,7 @@ def _run_sequential(variants: list[CompiledModel], options) -> BatchResult:
 def _run_compiled_batch(model: CompiledModel, variants: list[CompiledModel], options
                         ) -> BatchResult:
     from rastflow.codegen.jit import JitModel
-    from rastflow.engine.evaluator import LogPlan
+    from rastflow.engine.evaluator import LogPlan, draw_into
     from rastflow.engine.run_context import DEFAULT_LOG_PERIOD_NS
 
     jm = JitModel.for_model(model)
@@ -252,8 +252,13 @@ def _run_compiled_batch(model: CompiledModel, variants: list[CompiledModel], opt
         raise RastflowError(f"the log period {log_ns / 1e6:g} ms is not a multiple of dt")
     t_end_ns = round(options.t_end * 1e9)
     n_var = len(variants)
-    P = np.stack([jm.params(v.env_template) for v in variants])
-    D = np.stack([jm.held(v.env_template) for v in variants])
+    envs = []
+    for v in variants:   # each block's per-run draws, as a single run makes them
+        env = list(v.env_template)
+        draw_into(v, options.seed, env)
+        envs.append(env)
+    P = np.stack([jm.params(env) for env in envs])
+    D = np.stack([jm.held(env) for env in envs])
     X = np.stack([np.array(v.x0, dtype=float) for v in variants])
     y_index = {slot: i for i, slot in enumerate(jm.layout.signal_slots)}
     cols = np.array([y_index[s] for s in plan.slots], dtype=np.int64)

@@ -101,6 +101,7 @@ class _Segments:
         self._log_buffers(run, jit)
         self._rates(run, model, x)
         self.dirs = ev.directions.astype(np.int64)
+        self.terms = ev.terminal.astype(np.bool_)
         self.sparsity = state_sparsity(model) if solver.implicit and ev.has_events else None
         # events located and applied inside the loop where the resets compile; else each
         # step in which one crossed is handed to the Python driver, by a loop that never
@@ -164,7 +165,7 @@ class _Segments:
                 self.rnext[r] = run.schedule[r][1]
             common = (self.controller.h_min, self.h_max, ev.p, ev.d)
             tail = (_MAX_STEPS, run.next_log, self.period, stop, self.cols, self.y,
-                    self.ybuf, self.tbuf, g, self.dirs, self.rnext, self.rperiod,
+                    self.ybuf, self.tbuf, g, self.dirs, self.terms, self.rnext, self.rperiod,
                     self.rate_blocks, self.mask, self.ev_inside, self.ebuf_k, self.ebuf_t,
                     self.evs, MAX_EVENTS_AT_ONE_TIME, *self.noise)
             if self.method == "dopri5":
@@ -207,8 +208,7 @@ class _Segments:
         run = self.run
         for k, t in zip(self.ebuf_k[:count].tolist(), self.ebuf_t[:count].tolist(),
                         strict=True):
-            run.stats.events += 1
-            run.note(round(t * 1e9), f"event {run.ev.event_name(k)} at t = {t:.9g} s")
+            run.event_noted(k, t)
         self.evs[0] = 0
 
     def chatter(self, t: float) -> SolverError:
@@ -264,6 +264,9 @@ def run_compiled_variable(run: RunContext, x: np.ndarray, controller, options,
             x, g_old, jumped = run.jump_events(t_ns / 1e9, x, g_old)
             if jumped:
                 seg.rhs_changed()
+        if run.stopped is not None:
+            run.finish_stopped(x)
+            return
         if t_ns >= run.t_end_ns:
             break
         stop = min(run.t_end_ns if seg.hits_inside else run.next_hit_ns(), run.t_end_ns,
@@ -297,8 +300,11 @@ def run_compiled_variable(run: RunContext, x: np.ndarray, controller, options,
                 pass    # the event buffer was full: flushed, the step taken again
             elif status == 9:
                 ev.noise.refill_used()    # a noisy block's draws used up: the next ones
-            elif status:
+            elif status and status != 10:
                 _fail(run, seg.method, status, x, t)
+            if run.stopped is not None:   # a terminal event (status 10, or in Python)
+                run.finish_stopped(x)
+                return
             run.tick_progress(round(t * 1e9))
         t_ns = stop
 

@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from rastflow.errors import BlockError, SolverError
+from rastflow.errors import BlockError, RastflowError, SolverError
 from rastflow.model.compiled import CompiledBlock, CompiledModel
 from rastflow.recording.base import ChannelSpec
 
@@ -24,6 +24,37 @@ def stream_seed(seed: int, path: str) -> np.random.SeedSequence:
     """The random stream of block ``path`` in a run seeded ``seed`` (stable across machines)."""
     key = int.from_bytes(hashlib.sha256(path.encode()).digest()[:8], "little")
     return np.random.SeedSequence(entropy=seed, spawn_key=(key,))
+
+
+def draw_into(model: CompiledModel, seed: int, env: list) -> None:
+    """Each drawing block's per-run values (:meth:`Block.draw`, from the stream of
+    ``path + "/draw"``, independent of its noise stream) into its parameter slots."""
+    for blk in model.blocks:
+        names = blk.block.drawn
+        if not names:
+            continue
+        rng = np.random.Generator(np.random.PCG64(stream_seed(seed, blk.path + "/draw")))
+        values = blk.block.draw(rng)
+        if set(values) != set(names):
+            raise RastflowError(f"block `{blk.path}`: draw() returned {sorted(values)}, "
+                                f"not the names in `drawn` {sorted(names)}")
+        slots = {}
+        for kernel in (blk.output, blk.derivative, blk.update, blk.crossings, blk.reset):
+            if kernel is not None:
+                for (source, name), slot in zip(kernel.spec.args, kernel.arg_slots,
+                                                strict=False):
+                    if source == "param":
+                        slots[name] = slot
+        for name, value in values.items():
+            if name not in slots:
+                continue    # drawn but read by no kernel
+            old = env[slots[name]]
+            if isinstance(old, np.ndarray):
+                new = np.asarray(value, dtype=float).reshape(old.shape)
+                new.setflags(write=False)
+                env[slots[name]] = new
+            else:
+                env[slots[name]] = float(value)
 
 
 #: hits a noisy block's stream is drawn ahead (a buffer refilled when used up). Drawing
@@ -104,6 +135,7 @@ class Evaluator:
         self.model = model
         self.backend = backend
         self.held = list(model.env_template)
+        draw_into(model, seed, self.held)
         xd0 = model.xd0
         for info in model.dstates:
             self.held[info.slot] = (float(xd0[info.start]) if not info.shape else
@@ -136,6 +168,8 @@ class Evaluator:
         self.directions = np.array([d for _, _, d in self.event_index], dtype=int)
         self.fire_at_start = np.array([model.blocks[bi].block.zero_crossings[j].fire_at_start
                                        for bi, j, _ in self.event_index], dtype=bool)
+        self.terminal = np.array([model.blocks[bi].block.zero_crossings[j].terminal
+                                  for bi, j, _ in self.event_index], dtype=bool)
         self.noise = NoiseStreams(model, seed)
         self._gen_outputs = None
         self._gen_major = None

@@ -45,6 +45,8 @@ class RunContext:
         self.log_period_ns = DEFAULT_LOG_PERIOD_NS
         self._progress_step = max(1, self.t_end_ns // 200)
         self._next_progress = self._progress_step
+        #: (t, event name) once a ``terminal`` event has fired: the drivers stop there
+        self.stopped: tuple[float, str] | None = None
 
     def hits_at(self, t_ns: int) -> frozenset[int]:
         hits: set[int] = set()
@@ -128,9 +130,28 @@ class RunContext:
     def apply_events(self, ks, t: float, x: np.ndarray) -> np.ndarray:
         for k in ks:
             x = self.ev.apply_event(int(k), t, x)
-            self.stats.events += 1
-            self.note(round(t * 1e9), f"event {self.ev.event_name(int(k))} at t = {t:.9g} s")
+            self.event_noted(int(k), t)
         return x
+
+    def event_noted(self, k: int, t: float) -> None:
+        """Count and note an applied event; a ``terminal`` one stops the run there."""
+        self.stats.events += 1
+        name = self.ev.event_name(k)
+        self.note(round(t * 1e9), f"event {name} at t = {t:.9g} s")
+        if self.ev.terminal[k] and self.stopped is None:
+            self.stopped = (t, name)
+            self.note(round(t * 1e9), f"run stopped by the terminal event {name} at "
+                                      f"t = {t:.9g} s")
+
+    def finish_stopped(self, x: np.ndarray) -> None:
+        """The run ends at a terminal event: log every signal there (after the reset) as
+        the last row, unless a tick already fell on it."""
+        t, _name = self.stopped
+        t_ns = round(t * 1e9)
+        self.state["t"] = t
+        self.state["stopped"] = self.stopped
+        if self.next_log - self.log_period_ns < t_ns or self.next_log == 0:
+            self.log(t_ns, self.ev.major_outputs(t, x, frozenset()))
 
     def tick_progress(self, t_ns: int) -> None:
         if self.progress is not None and t_ns >= self._next_progress:
@@ -186,6 +207,8 @@ def python_stretch(run: RunContext, integ, t_stop: float, g_old, events_here: in
                     run.log_between(t_prev_ns, hit.t, integ.interpolate)
                     x_new = run.apply_events(which, hit.t, np.asarray(hit.x))
                     integ.reset(hit.t, x_new, rhs_changed=True)
+                    if run.stopped is not None:
+                        return g_old, events_here
                     g_old = ev.crossings(hit.t, x_new)
                     continue
             g_old = g_new

@@ -255,7 +255,10 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
     try:
         driver(model, solver, options, stats, log, state, progress, note)
         log.flush()
-        status = RunStatus("completed", options.t_end, "", stats.as_dict(),
+        stopped = state.get("stopped")
+        status = RunStatus("completed", stopped[0] if stopped else options.t_end,
+                           f"stopped by the terminal event {stopped[1]} at t = "
+                           f"{stopped[0]:.9g} s" if stopped else "", stats.as_dict(),
                            time.perf_counter() - wall0)
     except KeyboardInterrupt:
         log.flush()

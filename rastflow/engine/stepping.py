@@ -57,6 +57,9 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
             x, g_old, jumped = run.jump_events(t_ns / 1e9, x, g_old)
             if jumped:
                 cache = solver.invalidate(cache, rhs_changed=True)
+        if run.stopped is not None:
+            run.finish_stopped(x)
+            return
         if t_ns >= run.t_end_ns:
             break
         if jit_steps is not None:
@@ -98,6 +101,9 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
             ks = run.fired(g_old, g_new, located=False)
             if ks.size:
                 x = run.apply_events(ks, t, x)
+                if run.stopped is not None:
+                    run.finish_stopped(x)
+                    return
                 cache = solver.invalidate(cache, rhs_changed=True)
                 g_new = ev.crossings(t, x)
             g_old = g_new
@@ -149,10 +155,16 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
             x_now, g_old, jumped = run.jump_events(t_ns / 1e9, np.asarray(integ.x), g_old)
             if jumped:
                 integ.reset(t_ns / 1e9, x_now, rhs_changed=True)
+        if run.stopped is not None:
+            run.finish_stopped(np.asarray(integ.x))
+            return
         if t_ns >= run.t_end_ns:
             break
         next_ns = min(run.next_hit_ns(), run.t_end_ns,
                       breaks[bi] if bi < len(breaks) else run.t_end_ns)
         t_stop = next_ns / 1e9
         g_old, events_here = python_stretch(run, integ, t_stop, g_old, events_here)
+        if run.stopped is not None:
+            run.finish_stopped(np.asarray(integ.x))
+            return
         t_ns = next_ns

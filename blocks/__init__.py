@@ -5,12 +5,14 @@ Importing this package registers every block type; the engine finds it through t
 """
 
 from rastflow.blocks import (  # noqa: F401 - registers
+    airwake,
     cable,
     contact,
     discrete,
     fixed_motor,
     gearbox,
     heave,
+    helicopter,
     hst_loop,
     linear,
     load_cell,
@@ -18,11 +20,14 @@ from rastflow.blocks import (  # noqa: F401 - registers
     motor,
     orifice,
     pressure_valve,
+    probe_cable,
     pump,
     rope_accumulator,
     servo_valve,
+    ship_motion,
     sources,
     supply,
     swash_cylinder,
+    touchdown,
     winch,
 )

@@ -10,6 +10,8 @@ from rastflow.controllers import (  # noqa: F401 - registers
     kalman,
     legacy_regulator,
     pi,
+    pilot,
+    scas,
     swash,
     tension,
 )

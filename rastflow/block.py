@@ -252,8 +252,10 @@ class Block:
         """Per-run random values of some of the :meth:`derived` kernel arguments (random
         wave phases, a drawn start time), from the block's own seeded stream ``rng``: the
         engine calls it once at the start of every run, after :meth:`derived`, and the
-        values replace the derived ones of the same names (same shapes) for that run. A
-        block that draws lists the names in ``drawn``. Analyses without a seed (steady
+        values replace the derived ones of the same names (same shapes) for that run; a
+        value named after one of the block's continuous states is an offset added to
+        its initial value (a random start about a trim). A block that draws lists the
+        names in ``drawn``. Analyses without a seed (steady
         state, linearization) see :meth:`derived`'s values."""
         return {}
 

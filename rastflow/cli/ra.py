@@ -13,7 +13,9 @@ from rastflow.cli.common import (
     EXIT_DIAGRAM,
     EXIT_DIFFERENT,
     EXIT_FAILURE,
+    EXIT_USAGE,
     batch_options,
+    fail,
     handles_errors,
     with_progress,
 )
@@ -69,15 +71,24 @@ def _report_text(report: dict[str, Any], output: str) -> list[str]:
 
 @click.command()
 @click.argument("part", type=click.Choice(["paper", "table1", "bounce", "studies", "all",
-                                           "linear", "trend"]))
+                                           "linear", "trend", "landing"]))
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True,
               help="Folder for report.md, report.json, one MCAP and one PNG per case.")
 @click.option("--diagram", type=click.Path(exists=True, dir_okay=False),
               default="diagrams/secondary_control.yaml", show_default=True,
               help="The RA diagram; its scenarios/ folder holds table1_*.yaml and bounce.yaml.")
+@click.option("--runs", type=click.IntRange(min=1), default=100, show_default=True,
+              help="landing: landings per condition.")
+@click.option("--conditions", default="main", show_default=True,
+              help="landing: main (1-6), all (1-6, 6b, 6c), extras (6b, 6c) or a comma list "
+                   "such as 1,5,6.")
+@click.option("--dask", metavar="ADDRESS",
+              help="landing: run on Dask: tcp://host:port of a running scheduler, or local:N "
+                   "for a LocalCluster of N worker processes (needs rastflow[dask]).")
 @batch_options("report.json")
 @handles_errors
-def report(part, output, diagram, overrides, jobs, all_signals, quiet, as_json):
+def report(part, output, diagram, runs, conditions, dask, overrides, jobs, all_signals,
+           quiet, as_json):
     """Run the paper's cases (Table 1 and/or the landing bounce), compare, plot.
 
     PART is `paper` (the seven cases), `table1`, `bounce`, `studies` (sensitivity +-20 %,
@@ -89,6 +100,12 @@ def report(part, output, diagram, overrides, jobs, all_signals, quiet, as_json):
     exceeded its limit; 1: a run, a metric or an operating point failed; 3: a scenario is
     invalid.
     """
+    if part == "landing":
+        _landing_report(output, diagram, runs, conditions, dask, overrides, jobs, quiet,
+                        as_json)
+        return
+    if dask is not None:
+        fail(f"error: rastflow report {part}: --dask is for `report landing`", EXIT_USAGE)
     if part == "linear":
         _linear_report(output, diagram, overrides, jobs, quiet, as_json)
         return
@@ -113,6 +130,56 @@ def report(part, output, diagram, overrides, jobs, all_signals, quiet, as_json):
     code = _REPORT_EXIT[result["status"]]
     if code:
         raise SystemExit(code)
+
+
+_LANDING_DIAGRAM = os.path.join("diagrams", "landing", "landing.yaml")
+
+
+def _landing_report(output, diagram, runs, which, dask, overrides, jobs, quiet,
+                    as_json) -> None:
+    from rastflow.ra.landing_study import run_landing_study
+
+    if overrides:
+        fail("error: rastflow report landing: --set is not used here; edit the scenario "
+             "files in diagrams/landing/scenarios/ (one parameter set serves every condition)",
+             EXIT_USAGE)
+    if jobs is not None and dask is not None:
+        fail("error: rastflow report landing: give --jobs or --dask, not both", EXIT_USAGE)
+    if dask is not None:
+        from rastflow.errors import RastflowError
+        from rastflow.runs.executors import parse_dask_address
+
+        try:
+            parse_dask_address(dask)
+        except RastflowError as exc:
+            fail(f"error: rastflow report landing: {exc}", EXIT_USAGE)
+    if os.path.normpath(diagram) == os.path.normpath("diagrams/secondary_control.yaml"):
+        diagram = _LANDING_DIAGRAM    # the option's default is the RA heave diagram's
+    if not os.path.isfile(diagram):
+        fail(f"error: {diagram}: no such landing diagram (run from the repository, or give "
+             f"--diagram PATH/landing.yaml)", EXIT_USAGE)
+    result = with_progress("report landing", quiet or as_json, lambda progress:
+                           run_landing_study(output, diagram_dir=os.path.dirname(
+                               os.path.abspath(diagram)), which=which, runs=runs, jobs=jobs,
+                               dask=dask, on_progress=progress))
+    if as_json:
+        click.echo(json.dumps(result, indent=2, default=float))
+    elif not quiet:
+        for row in result["conditions"]:
+            rms = row["rms_radial_m"]
+            click.echo(f"condition {row['condition']:<3} {row['label']:<48} landed "
+                       f"{row['landed']:>3}/{row['runs']:<3} RMS radial "
+                       f"{'-' if rms is None else format(rms, '.3f')} m, sink "
+                       f"{row['sink_rate_mean_mps'] or 0:.2f} m/s mean, cable moment "
+                       f"{row['cable_moment_pct_of_authority'] or 0:.1f} % of authority "
+                       f"({row['wall_s']:.1f} s, {row['solver']})")
+        for c in result["ranking"]["checks"]:
+            click.echo(f"{'pass' if c['pass'] else 'NOT SHOWN'}: {c['check']}: {c['detail']}")
+        click.echo(f"wrote {os.path.join(output, 'landing.md')}, landing.json, "
+                   f"landings.parquet and Figure 4; total wall time {result['wall_s']:.1f} s "
+                   f"on {result['executor']}")
+    if any(row["failed"] for row in result["conditions"]):
+        raise SystemExit(EXIT_FAILURE)
 
 
 def _linear_report(output, diagram, overrides, jobs, quiet, as_json) -> None:

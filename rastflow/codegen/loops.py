@@ -339,8 +339,8 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
                        color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma_sum,
                        gamma, tdense, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf,
                        tbuf, g, dirs, terms, rnext, rperiod, rate_blocks, mask, ev_inside,
-                       ebuf_k, ebuf_t, evs, max_at_once, nz_first, nz_count, nz_didx, nz_buf, nz_cur,
-                       nz_ahead):
+                       ebuf_k, ebuf_t, evs, max_at_once, nz_first, nz_count, nz_didx,
+                       nz_buf, nz_cur, nz_ahead):
     """Rosenbrock-W ROS34PW2 (order 3, embedded 2) from t towards t_stop: the compiled twin
     of ``solvers.implicit.Ros34PW2`` driven by ``AdaptiveIntegrator`` with the PI
     controller (alpha 0.7, beta 0.4, factors [0.2, 5], no growth right after a rejection,

@@ -252,14 +252,16 @@ def _run_compiled_batch(model: CompiledModel, variants: list[CompiledModel], opt
         raise RastflowError(f"the log period {log_ns / 1e6:g} ms is not a multiple of dt")
     t_end_ns = round(options.t_end * 1e9)
     n_var = len(variants)
-    envs = []
+    envs, starts = [], []
     for v in variants:   # each block's per-run draws, as a single run makes them
         env = list(v.env_template)
-        draw_into(v, options.seed, env)
+        x0 = np.array(v.x0, dtype=float)
+        draw_into(v, options.seed, env, x0)
         envs.append(env)
+        starts.append(x0)
     P = np.stack([jm.params(env) for env in envs])
     D = np.stack([jm.held(env) for env in envs])
-    X = np.stack([np.array(v.x0, dtype=float) for v in variants])
+    X = np.stack(starts)
     y_index = {slot: i for i, slot in enumerate(jm.layout.signal_slots)}
     cols = np.array([y_index[s] for s in plan.slots], dtype=np.int64)
     ticks = list(range(0, t_end_ns + 1, log_ns))

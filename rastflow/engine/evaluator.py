@@ -26,9 +26,12 @@ def stream_seed(seed: int, path: str) -> np.random.SeedSequence:
     return np.random.SeedSequence(entropy=seed, spawn_key=(key,))
 
 
-def draw_into(model: CompiledModel, seed: int, env: list) -> None:
+def draw_into(model: CompiledModel, seed: int, env: list,
+              x0: np.ndarray | None = None) -> None:
     """Each drawing block's per-run values (:meth:`Block.draw`, from the stream of
-    ``path + "/draw"``, independent of its noise stream) into its parameter slots."""
+    ``path + "/draw"``, independent of its noise stream) into its parameter slots; a
+    value named after one of the block's continuous states is an offset added to its
+    initial value in ``x0`` (a random start about a trim)."""
     for blk in model.blocks:
         names = blk.block.drawn
         if not names:
@@ -45,7 +48,16 @@ def draw_into(model: CompiledModel, seed: int, env: list) -> None:
                                                 strict=False):
                     if source == "param":
                         slots[name] = slot
+        starts = {}
+        cursor = blk.x_slice[0]
+        for state in blk.block.states:
+            starts[state.name] = cursor
+            cursor += max(1, math.prod(state.shape))
         for name, value in values.items():
+            if name in starts:
+                if x0 is not None:
+                    x0[starts[name]] += float(value)
+                continue
             if name not in slots:
                 continue    # drawn but read by no kernel
             old = env[slots[name]]
@@ -135,7 +147,9 @@ class Evaluator:
         self.model = model
         self.backend = backend
         self.held = list(model.env_template)
-        draw_into(model, seed, self.held)
+        #: the run's initial state: the model's, plus any drawn offsets
+        self.x0 = np.array(model.x0, dtype=float)
+        draw_into(model, seed, self.held, self.x0)
         xd0 = model.xd0
         for info in model.dstates:
             self.held[info.slot] = (float(xd0[info.start]) if not info.shape else

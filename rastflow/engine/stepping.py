@@ -40,7 +40,7 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
     check_fixed_step(model, dt_ns, run.log_period_ns)
     ev = run.ev
     rhs = ev.rhs
-    x = np.array(model.x0, dtype=float)
+    x = ev.x0.copy()
     sparsity = state_sparsity(model) if solver.implicit else None
     cache = solver.init(rhs, 0.0, x, stats, sparsity=sparsity, adaptive=False)
     t_ns = 0
@@ -123,7 +123,7 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
     controller = PIController(rtol=options.rtol, atol=atol if atol.size else options.atol,
                               h_min=options.min_step or 0.0,
                               h_max=options.max_step or math.inf)
-    x0 = np.array(model.x0, dtype=float)
+    x0 = ev.x0.copy()
     if ev.jit is not None and solver.name in ("dopri5", "ros34pw2"):
         if compiled_events_ok(ev, x0):
             if ev.has_events:

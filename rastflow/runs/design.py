@@ -65,7 +65,8 @@ def design_rows(spec: SweepSpec) -> list[Row]:
     elif spec.design in ("random", "lhs"):
         u = _probabilities(spec)
         columns = [_draw(axis, u[:, j]) for j, axis in enumerate(spec.axes)]
-        table = list(zip(*columns, strict=True))
+        # no axes: a Monte Carlo over seeds alone, `samples` rows of no swept value
+        table = list(zip(*columns, strict=True)) if columns else [()] * spec.samples
     else:
         raise ValueError(f"unknown design {spec.design!r}")
     names = [axis.name for axis in spec.axes]

@@ -75,17 +75,27 @@ def parse_axes(doc: LocDict, design: str, set_targets: dict[tuple[str, ...], str
                top: Location) -> tuple[Axis, ...]:
     """The axes of ``doc["parameters"]`` for ``design``; ``set_targets`` are the paths the
     file's ``set`` fixes (a parameter may not be among them), ``top`` the file's location."""
+    # a random design without parameters is a Monte Carlo over seeds alone: each run
+    # differs from the others only by its own seed (every random source of the diagram)
+    if design == "random" and not doc.get("parameters"):
+        if "parameters" in doc and doc["parameters"] is not None and \
+                not isinstance(doc["parameters"], LocDict):
+            raise DiagramError("`parameters` must be a mapping of --set path -> axis",
+                               doc.loc_of("parameters"), key="parameters")
+        return ()
     if "parameters" not in doc:
         raise DiagramError("the sweep file has no `parameters:`; name the --set paths to "
-                           "sweep", top, key="parameters")
+                           "sweep (or, for a Monte Carlo over seeds alone, use `design: "
+                           "random` with `samples: N`)", top, key="parameters")
     params = doc["parameters"]
     loc = doc.loc_of("parameters")
     if params is not None and not isinstance(params, LocDict):
         raise DiagramError("`parameters` must be a mapping of --set path -> axis", loc,
                            key="parameters")
     if not params:
-        raise DiagramError("`parameters` is empty; name at least one --set path to sweep",
-                           loc, key="parameters")
+        raise DiagramError("`parameters` is empty; name at least one --set path to sweep "
+                           "(or, for a Monte Carlo over seeds alone, use `design: random` "
+                           "with `samples: N`)", loc, key="parameters")
     axes: list[Axis] = []
     seen: dict[tuple[str, ...], str] = {}
     for name, raw in params.items():

@@ -1,0 +1,105 @@
+"""The landing study's metrics as sweep columns (the paper's Figure 4, rastflow report
+landing): ``moment: {metric: cable_moment_pct}``, ``dev: {metric: descent_tension_deviation}``.
+
+Importing this module registers them with :func:`rastflow.runs.metrics.register_metric`;
+the sweep stage imports it through the ``rastflow.metrics`` entry point ``landing``
+(pyproject.toml). Both are measured over the descent, from the collective step (the diagram
+parameter ``t_step``) to the run's end (the touchdown, a terminal event, or ``t_end``), on
+the logged samples:
+
+=============================  ====  ==================================================
+metric                         unit  what
+=============================  ====  ==================================================
+``cable_moment_pct``           1     peak over the descent of the cable's roll and pitch
+                                     moment about the CG, each over the cyclic moment at
+                                     full authority on its axis (the rotor moment per
+                                     radian ``M_e`` times the SCAS's ``e_max_lat`` /
+                                     ``e_max_lon``), in percent; the larger axis
+``descent_tension_deviation``  N     max |F - F_set| over the descent (``tension``,
+                                     diagram parameter ``tension_set``)
+=============================  ====  ==================================================
+
+Options: ``scas``, ``heli``, ``load``, ``deck`` name the blocks (defaults ``scas``,
+``heli``, ``load``, ``deck``); ``above`` (``cable_moment_pct``, e.g. ``"1 m"``) keeps only
+the samples with the probe at least that high over the deck (``deck.h``): the last part of
+a descent, where a short cable lies nearly horizontal, then drops out.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rastflow.errors import Location
+from rastflow.ra.cases import read_param
+from rastflow.runs.metrics import MetricError, common_time, register_metric, signal_values
+
+
+def _t_step(model, metric: str) -> float:
+    return read_param(model, "t_step", "s", Location(model.path),
+                      reader=f"the sweep metric `{metric}`")
+
+
+def _names(options: dict[str, Any]) -> tuple[str, str, str]:
+    return (str(options.get("scas", "scas")), str(options.get("heli", "heli")),
+            str(options.get("load", "load")))
+
+
+def _above(options: dict[str, Any]) -> float | None:
+    if options.get("above") is None:
+        return None
+    from rastflow.units import to_si
+
+    try:
+        return float(to_si(str(options["above"]), "m", what="option `above`"))
+    except Exception as exc:  # noqa: BLE001 - a unit error, as the row's metric error
+        raise MetricError(str(exc)) from None
+
+
+def _moment_signals(_model, options):
+    _scas, heli, load = _names(options)
+    extra = (f"{options.get('deck', 'deck')}.h",) if _above(options) is not None else ()
+    return (f"{load}.M_cx", f"{load}.M_cy", f"{heli}.M_e", *extra)
+
+
+@register_metric("cable_moment_pct", "1", _moment_signals,
+                 options=("scas", "heli", "load", "deck", "above"))
+def cable_moment_pct(result, model, options: dict[str, Any]) -> float:
+    """Peak cable roll/pitch moment over the descent, % of the cyclic authority."""
+    scas, heli, load = _names(options)
+    params = model.resolved_params.get(scas)
+    if params is None or "e_max_lat" not in params:
+        raise MetricError(f"block `{scas}` is not an attitude SCAS (no `e_max_lat`); name "
+                          f"it with the option `scas`")
+    t = common_time(result, _moment_signals(model, options), model)
+    window = t >= _t_step(model, "cable_moment_pct")
+    above = _above(options)
+    if above is not None:
+        window &= signal_values(result, f"{options.get('deck', 'deck')}.h", model) >= above
+    if not window.any():
+        raise MetricError("no sample of the descent (after `t_step`"
+                          + (f", probe {above:g} m or more above the deck" if above else "")
+                          + ")")
+    m_e = signal_values(result, f"{heli}.M_e", model)[window]
+    roll = np.abs(signal_values(result, f"{load}.M_cx", model)[window]) / \
+        (m_e * float(params["e_max_lat"]))
+    pitch = np.abs(signal_values(result, f"{load}.M_cy", model)[window]) / \
+        (m_e * float(params["e_max_lon"]))
+    return 100.0 * max(float(np.max(roll)), float(np.max(pitch)))
+
+
+def _tension_signals(_model, _options):
+    return ("tension",)
+
+
+@register_metric("descent_tension_deviation", "N", _tension_signals)
+def descent_tension_deviation(result, model, options: dict[str, Any]) -> float:
+    """max |F - F_set| over the descent (step to touchdown)."""
+    t = common_time(result, ("tension",), model)
+    window = t >= _t_step(model, "descent_tension_deviation")
+    if not window.any():
+        raise MetricError("the run ends before the collective step (`t_step`)")
+    f_set = read_param(model, "tension_set", "N", Location(model.path),
+                       reader="the sweep metric `descent_tension_deviation`")
+    return float(np.max(np.abs(signal_values(result, "tension", model)[window] - f_set)))

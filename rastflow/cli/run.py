@@ -92,6 +92,9 @@ def _summary(model, options, status, output, wall) -> dict[str, Any]:
         "output": output,
         "status": status.state,
         "t_end": options.t_end,
+        # where the run ended: t_end, or earlier at a terminal event (a touchdown)
+        "t_stop": status.t_stop,
+        "stopped_by": status.reason or None,
         "solver": options.solver,
         "fixed_step": not get_solver(options.solver).adaptive or options.solver in FIXED_STEP,
         "dt": options.dt,
@@ -99,7 +102,7 @@ def _summary(model, options, status, output, wall) -> dict[str, Any]:
         "backend": _resolved_backend(options, model),
         "seed": options.seed,
         "wall_s": round(wall, 4),
-        "real_time_factor": (options.t_end / wall) if wall > 0 else None,
+        "real_time_factor": (status.t_stop / wall) if wall > 0 else None,
         "blocks": len(model.blocks),
         "states": model.n_states,
         "stats": stats,
@@ -111,7 +114,9 @@ def _summary_text(s: dict[str, Any]) -> str:
     rtf = s["real_time_factor"]
     speed = f"{rtf:.3g}x real time" if rtf else "instant"
     step = (f"dt = {s['dt']:g} s" if s.get("fixed_step") else f"rtol = {s['rtol']:g}")
-    return (f"Simulated {s['t_end']:g} s of `{s['name']}` ({s['blocks']} blocks, "
+    stopped = (f" ({s['stopped_by']}, before t_end = {s['t_end']:g} s)"
+               if s.get("stopped_by") else "")
+    return (f"Simulated {s['t_stop']:g} s of `{s['name']}`{stopped} ({s['blocks']} blocks, "
             f"{s['states']} states) with {s['solver']} ({step}, {s['backend']} backend) in "
             f"{s['wall_s']:.3g} s wall ({speed}): {st.get('steps', 0)} steps, "
             f"{st.get('rejected', 0)} rejected, {st.get('rhs_evals', 0)} RHS evaluations, "

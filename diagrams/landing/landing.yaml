@@ -30,12 +30,18 @@ parameters:
   turbulence: {value: 0, chosen: "0 off, 1 the MIL-F-8785C field plus the hangar wake (conditions 4-6)"}
   tension_set: {value: "0 lbf", chosen: "no cable (conditions 1-5); 3000 lbf in 6 (MIL-R-85111A range 850-4000 lbf, paper Table 1)"}
   c_fl: {value: "0 N*s/m", chosen: "no cable; 6: 110 lbf per 18 ft/s, the winch prototype's +-108-122 lbf at 18 ft/s (physics.md, rastflow report paper Table 1)"}
+  winch: {value: subsystems/winch_constant.yaml, chosen: "the paper's ideal constant-tension cable; 6b: subsystems/winch_secondary.yaml (the RA secondary-control winch), 6c: subsystems/winch_legacy.yaml (the legacy drive with its rope accumulator)"}
   # ---- the landing ------------------------------------------------------------------------
   t_step: {value: "20 s", chosen: "20 s of hover after the trimmed start, then the collective step (landing.md section 1)"}
   hover_height: {value: "3 m", source: "paper: low hover about 3 m above the deck (probe height)"}
   h_p: {value: "1.5 m", chosen: "RAST probe under the mid-fuselage, tip near gear level (landing.md)"}
   x_p: {value: "-0.3 m", chosen: "probe just aft of the CG (landing.md)"}
   mass: {value: "9000 kg", source: "SH-60B mission gross weight about 20 000 lb (landing.md; recalled, public spec)"}
+
+subsystems:
+  - id: winch
+    file: $winch
+    parameters: {tension_set: $tension_set, c_fl: $c_fl}
 
 blocks:
   - id: heli
@@ -67,9 +73,6 @@ blocks:
   - id: probe
     type: probe_kinematics
     params: {x_p: $x_p, h_p: $h_p}
-  - id: winch
-    type: constant_tension_cable
-    params: {F_set: $tension_set, c_fl: $c_fl}
   - id: load
     type: cable_load
     params: {x_p: $x_p, h_p: $h_p}

@@ -121,12 +121,16 @@ class AirWake(Block):
                                        ("hv", s_wake, p.L_wake, True),
                                        ("hw", s_wake * p.k_w, p.L_wake, True)):
             a = math.exp(-p.period * U / L)
+            if p.turbulence == 0.0 or p.U == 0.0:
+                # no gusts: the filters have nothing to remember (their gains are 0), and a
+                # memoryless filter keeps the steady solve's Jacobian well conditioned
+                a = 0.0
             if second:
                 out[f"a_{name}"] = a
                 out[f"k_{name}"] = p.turbulence * sigma * second_order_gain(a)
             else:
-                a, b = first_order(p.period * U / L)
-                out[f"a_{name}"] = a
+                a_u, b = first_order(p.period * U / L)
+                out[f"a_{name}"] = a if a == 0.0 else a_u
                 out[f"k_{name}"] = p.turbulence * sigma * b
         return out
 

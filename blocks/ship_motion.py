@@ -188,15 +188,18 @@ class ShipMotion(Block):
 
     @staticmethod
     def output(t, omega, psi, a_hs, a_hc, a_rs, a_rc, a_ps, a_pc, t0, x_t, z_t):
-        th = omega * (t + t0) + psi
-        s, c = np.sin(th), np.cos(th)
-        ws, wc = omega * s, omega * c
-        h = np.sum(a_hs * s) + np.sum(a_hc * c)
-        r = np.sum(a_rs * s) + np.sum(a_rc * c)
-        pt = np.sum(a_ps * s) + np.sum(a_pc * c)
-        hd = np.sum(a_hs * wc) - np.sum(a_hc * ws)
-        rd = np.sum(a_rs * wc) - np.sum(a_rc * ws)
-        pd = np.sum(a_ps * wc) - np.sum(a_pc * ws)
+        h = r = pt = hd = rd = pd = 0.0
+        ts = t + t0
+        for i in range(omega.shape[0]):
+            w = omega[i]
+            th = w * ts + psi[i]
+            s, c = math.sin(th), math.cos(th)
+            h += a_hs[i] * s + a_hc[i] * c
+            r += a_rs[i] * s + a_rc[i] * c
+            pt += a_ps[i] * s + a_pc[i] * c
+            hd += w * (a_hs[i] * c - a_hc[i] * s)
+            rd += w * (a_rs[i] * c - a_rc[i] * s)
+            pd += w * (a_ps[i] * c - a_pc[i] * s)
         return (h, r, pt, hd, rd, pd,
                 pt * z_t, -r * z_t, -pt * x_t - h,
                 pd * z_t, -rd * z_t, -pd * x_t - hd)

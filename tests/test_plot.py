@@ -168,25 +168,42 @@ def test_foxglove_layout_is_valid_and_names_the_ra_topics():
 
     def leaves(node):
         if isinstance(node, str):
+            if node.startswith("Tab!"):
+                return [node] + [leaf for tab in panels[node]["tabs"]
+                                 for leaf in leaves(tab["layout"])]
             return [node]
         assert node["direction"] in ("row", "column")
         return leaves(node["first"]) + leaves(node["second"])
 
     assert sorted(leaves(layout["layout"])) == sorted(panels)  # every panel placed once
-    paths = [p["value"] for pid, cfg in panels.items() if pid.startswith("Plot!")
-             for p in cfg["paths"]]
+    tabs = {tab["title"]: [p for p in leaves(tab["layout"]) if p.startswith("Plot!")]
+            for tab in panels["Tab!main"]["tabs"]}
+    assert set(tabs) == {"RA cable winch", "Landing"}
+
+    def paths_of(ids):
+        return [p["value"] for pid in ids for p in panels[pid]["paths"]]
+
+    paths = paths_of(tabs["RA cable winch"])
     assert paths == ["/cable.tension", "/cable_end.y", "/secondary/drum.theta_dot",
                      "/primary/pump.q_p", "/secondary/motor.q_m", "/primary/supply.p_s"]
-    # every path is a field of a channel a run of the RA diagram writes (topic /<block>,
+    # every path is a field of a channel a run of the diagram writes (topic /<block>,
     # field <port>): the layout shows what is there
     ra = os.path.join(ROOT, "diagrams", "secondary_control.yaml")
     run = rastflow.simulate(rastflow.load(ra), t_end=0.002)
     written = {f"/{name}" for name in run.names}
     assert [p for p in paths if p not in written] == []
+    landing = os.path.join(ROOT, "diagrams", "landing", "landing.yaml")
+    run = rastflow.simulate(rastflow.load(landing), t_end=0.05)
+    written = {f"/{name}" for name in run.names}
+    assert [p for p in paths_of(tabs["Landing"]) if p not in written] == []
+    for pid, cfg in panels.items():   # Lichtblick reads its own title key
+        if pid.startswith("Plot!landing"):
+            assert cfg["lichtblickPanelTitle"] == cfg["foxglovePanelTitle"]
+            assert all("[" in p["label"] for p in cfg["paths"])   # units in the labels
     assert all(p["timestampMethod"] == "receiveTime"  # log time = simulated time
                for cfg in panels.values() for p in cfg.get("paths", []))
     logs = [cfg for pid, cfg in panels.items() if pid.startswith("RosOut!")]
-    assert [cfg["topicToRender"] for cfg in logs] == ["/_log"]
+    assert [cfg["topicToRender"] for cfg in logs] == ["/_log", "/_log"]   # one per tab
 
 
 def test_the_drawing_envelope_keeps_every_spike_and_the_ends():

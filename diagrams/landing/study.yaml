@@ -20,3 +20,4 @@ metrics:
   moment_pct: {metric: cable_moment_pct}
   moment_pct_1m: {metric: cable_moment_pct, above: 1 m}
   tension_dev: {metric: descent_tension_deviation, unit: lbf}
+  tension_dev_1m: {metric: descent_tension_deviation, above: 1 m, unit: lbf}

@@ -21,8 +21,9 @@ metric                         unit  what
 
 Options: ``scas``, ``heli``, ``load``, ``deck`` name the blocks (defaults ``scas``,
 ``heli``, ``load``, ``deck``); ``above`` (``cable_moment_pct``, e.g. ``"1 m"``) keeps only
-the samples with the probe at least that high over the deck (``deck.h``): the last part of
-a descent, where a short cable lies nearly horizontal, then drops out.
+the samples with the probe at least that high over the deck (``deck.h``), for both
+metrics: the last part of a descent, where a short cable lies nearly horizontal and its
+pay-out rate swings as the probe passes the trap, then drops out.
 """
 
 from __future__ import annotations
@@ -89,17 +90,23 @@ def cable_moment_pct(result, model, options: dict[str, Any]) -> float:
     return 100.0 * max(float(np.max(roll)), float(np.max(pitch)))
 
 
-def _tension_signals(_model, _options):
-    return ("tension",)
+def _tension_signals(_model, options):
+    extra = (f"{options.get('deck', 'deck')}.h",) if _above(options) is not None else ()
+    return ("tension", *extra)
 
 
-@register_metric("descent_tension_deviation", "N", _tension_signals)
+@register_metric("descent_tension_deviation", "N", _tension_signals, options=("deck", "above"))
 def descent_tension_deviation(result, model, options: dict[str, Any]) -> float:
     """max |F - F_set| over the descent (step to touchdown)."""
-    t = common_time(result, ("tension",), model)
+    t = common_time(result, _tension_signals(model, options), model)
     window = t >= _t_step(model, "descent_tension_deviation")
+    above = _above(options)
+    if above is not None:
+        window &= signal_values(result, f"{options.get('deck', 'deck')}.h", model) >= above
     if not window.any():
-        raise MetricError("the run ends before the collective step (`t_step`)")
+        raise MetricError("no sample of the descent (after `t_step`"
+                          + (f", probe {above:g} m or more above the deck" if above else "")
+                          + ")")
     f_set = read_param(model, "tension_set", "N", Location(model.path),
                        reader="the sweep metric `descent_tension_deviation`")
     return float(np.max(np.abs(signal_values(result, "tension", model)[window] - f_set)))

@@ -106,6 +106,8 @@ def condition_row(cond: Condition, table, t_step: float) -> dict[str, Any]:
         "cable_moment_pct_max": stat(landed["moment_pct"].to_numpy(float), np.max),
         "cable_moment_pct_above_1m": stat(landed["moment_pct_1m"].to_numpy(float), np.mean),
         "tension_deviation_lbf": stat(dev / LBF, np.mean),
+        "tension_deviation_above_1m_lbf": stat(landed["tension_dev_1m"].to_numpy(float) / LBF,
+                                               np.mean),
         "not_landed": not_landed, "failed": failed,
         "wall_per_landing_s": stat(table["wall_s"].to_numpy(float), np.mean),
     }

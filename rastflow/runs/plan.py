@@ -145,6 +145,9 @@ def fast_path(spec, model, rows) -> tuple[bool, str]:
     """Can rows be applied with ``with_params``? (yes/no, why)."""
     if any(ax.name.startswith("simulation.") for ax in spec.axes):
         return False, "a `simulation.*` axis changes run settings: every run reloads"
+    if not spec.axes:
+        # a Monte Carlo over seeds alone: every run is the loaded model, nothing is set
+        return True, "the loaded model for every run (the runs differ by their seeds alone)"
     checked, first_error = 0, None
     for row in _check_rows(rows):
         try:

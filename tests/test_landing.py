@@ -17,6 +17,17 @@ import rastflow
 from rastflow.analysis.linear import modes
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(autouse=True)
+def compiled_backend(monkeypatch):
+    """The study's landings run compiled where numba is installed (the suite's default is
+    the python backend: 8 s a landing there, 0.1 s compiled after one compile of the
+    diagram's structure); sweep workers inherit the setting."""
+    from rastflow.codegen.jit import numba_available
+
+    if numba_available():
+        monkeypatch.setenv("RASTFLOW_BACKEND", "numba")
 LANDING = os.path.join(ROOT, "diagrams", "landing", "landing.yaml")
 SCEN = os.path.join(ROOT, "diagrams", "landing", "scenarios")
 
@@ -80,7 +91,7 @@ def test_touchdown_converged_in_the_step():
 
 
 def test_same_seed_same_landing_bit_for_bit_and_seeds_differ():
-    model = _model("5")
+    model = _model("5", "t_step=3 s")
     a, b = rastflow.simulate(model, seed=11), rastflow.simulate(model, seed=11)
     assert np.array_equal(a.values, b.values)
     c = rastflow.simulate(model, seed=12)
@@ -88,7 +99,7 @@ def test_same_seed_same_landing_bit_for_bit_and_seeds_differ():
 
 
 def test_python_backend_lands_at_the_same_point():
-    model = _model("3")
+    model = _model("3", "t_step=3 s")     # a short hover: the python backend takes 0.3 s/s
     a = rastflow.simulate(model, seed=2)
     b = rastflow.simulate(model, seed=2, backend="python")
     for name in ("deck.x_td", "deck.y_td", "deck.sink_td", "deck.t_td"):

@@ -41,7 +41,8 @@ _TOP_MEANINGS = {
               "(independent draws) or lhs (Latin hypercube)",
     "samples": "number of runs drawn by a random or lhs design (not allowed for grid, list)",
     "parameters": "the swept --set paths (NAME, block.param, sub.block.param, "
-                  "simulation.key), in order, each with its values or distribution",
+                  "simulation.key), in order, each with its values or distribution; a "
+                  "random design may leave them out: a Monte Carlo over seeds alone",
     "metrics": "the columns computed from each run: column name -> a generic statistic of "
                "one signal or a registered metric",
     "limits": "pass/fail limits on metrics: column -> {min, max}, each a quantity or "
@@ -204,9 +205,11 @@ def sweep_schema() -> dict[str, Any]:
         then: dict[str, Any] = {"properties": {"parameters": {
             "additionalProperties": {"$ref": f"#/$defs/axes.{design}"}}}}
         if design in SAMPLED_DESIGNS:
-            then["required"] = ["samples"]
+            # random without parameters: every run differs by its seed alone
+            then["required"] = ["samples"] if design == "random" else ["samples", "parameters"]
         else:
             then["not"] = {"required": ["samples"]}
+            then["required"] = ["parameters"]
         rules.append({"if": {"properties": {"design": {"const": design}},
                              "required": ["design"]}, "then": then})
     ordered = list(_TOP_MEANINGS) + sorted(SWEEP_KEYS - set(_TOP_MEANINGS))
@@ -214,5 +217,5 @@ def sweep_schema() -> dict[str, Any]:
             "description": "A parameter sweep over a rastflow diagram, version 1: the "
                            "design, the swept parameters, the metrics and their limits.",
             "type": "object", "properties": props(ordered, _TOP_MEANINGS, top),
-            "required": ["version", "diagram", "design", "parameters"],
+            "required": ["version", "diagram", "design"],
             "additionalProperties": False, "allOf": rules, "$defs": defs}

@@ -287,7 +287,10 @@ def test_the_entry_point_finds_the_ra_metrics_without_importing_rastflow_ra():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=60, check=False)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split(" ", 1) == ["N", "[('bounce_peak', 'N'), ('energy_per_cycle', 'J'), "
+    # the landing study's metrics come in through their own entry point (`landing`)
+    assert out.stdout.split(" ", 1) == ["N", "[('bounce_peak', 'N'), ('cable_moment_pct', '1'), "
+                                             "('descent_tension_deviation', 'N'), "
+                                             "('energy_per_cycle', 'J'), "
                                              "('pressure_band', 'Pa'), "
                                              "('tension_deviation', 'N')]\n"]
 

@@ -92,6 +92,25 @@ def write(files):
 # -- what a good file becomes -----------------------------------------------------------
 
 
+def test_random_design_without_parameters_is_a_monte_carlo_over_seeds(write):
+    from rastflow.runs.design import design_rows
+
+    for text in (HEAD + "design: random\nsamples: 5\nseed: 3\n",
+                 HEAD + "design: random\nsamples: 5\nseed: 3\nparameters: {}\n"):
+        spec = load_sweep(write(text).path)
+        assert spec.axes == ()
+        rows = design_rows(spec)
+        assert [r.index for r in rows] == [0, 1, 2, 3, 4]
+        assert all(r.written == () for r in rows)
+        assert len({r.seed for r in rows}) == 5          # each run its own seed
+    if schema_kit.jsonschema is not None:
+        schema_kit.jsonschema.validate({"version": 1, "diagram": "d.yaml",
+                                        "design": "random", "samples": 5}, sweep_schema())
+        with pytest.raises(schema_kit.jsonschema.ValidationError):
+            schema_kit.jsonschema.validate({"version": 1, "diagram": "d.yaml",
+                                            "design": "grid"}, sweep_schema())
+
+
 def test_full_file(write):
     doc = write(FULL)
     spec = load_sweep(doc.path)
@@ -285,6 +304,8 @@ ERRORS = {
     "negative seed": (HEAD + "seed: -1\n" + _GRID, "-1", ["non-negative"]),
     "missing parameters": (HEAD + "design: grid\n", None, ["`parameters:`"]),
     "empty parameters": (HEAD + "design: grid\nparameters: {}\n", "{}", ["empty"]),
+    "no parameters in lhs": (HEAD + "design: lhs\nsamples: 3\n", None,
+                             ["`parameters:`", "seeds alone"]),
     "duplicate parameter": (HEAD + "design: grid\nparameters:\n  a: {values: [1]}\n"
                             "  a: {values: [2]}\n", ("a: {values", 2), ["duplicate key `a`"]),
     "same path twice": (HEAD + "design: grid\nparameters:\n  c.k: {values: [1]}\n"

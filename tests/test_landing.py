@@ -151,6 +151,9 @@ def test_report_landing_quick(tmp_path):
     assert rows["1"]["runs"] == 3 and rows["1"]["cable_moment_pct_of_authority"] == 0.0
     assert rows["6"]["cable_moment_pct_of_authority"] > 0.0
     assert (out / "figure4.png").stat().st_size > 0
+    for key in ("1", "6"):
+        assert data["closed_loop"][key]["all_damped"]
+        assert data["closed_loop"][key]["least_damped"]["damping"] > 0.1
     import pandas as pd
 
     assert len(pd.read_parquet(out / "landings.parquet")) == 6

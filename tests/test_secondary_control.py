@@ -150,13 +150,33 @@ def test_scenarios_set_only_what_every_ra_diagram_declares():
 # -- smoke: every diagram, every scenario ------------------------------------------------------
 
 def _diagram_files() -> list[str]:
-    # sweeps/ holds sweep files (rastflow sweep), which name a diagram rather than being one
-    skip = {os.path.join(DIAGRAMS, d) for d in ("subsystems", "params", "scenarios", "sweeps")}
+    # subsystems/, params/, scenarios/ and sweeps/ (at any depth: diagrams/landing/ has its
+    # own) hold what a diagram reads; a sweep file (a top-level `diagram:` key, as
+    # landing/study.yaml) names a diagram rather than being one
+    import yaml
+
+    parts = {"subsystems", "params", "scenarios", "sweeps"}
     files = []
     for path in sorted(glob.glob(os.path.join(DIAGRAMS, "**", "*.yaml"), recursive=True)):
-        if not any(path.startswith(s + os.sep) for s in skip):
-            files.append(path)
+        if parts & set(os.path.relpath(path, DIAGRAMS).split(os.sep)[:-1]):
+            continue
+        with open(path, encoding="utf-8") as fh:
+            doc = yaml.safe_load(fh)
+        if isinstance(doc, dict) and "diagram" in doc:
+            continue
+        files.append(path)
     return files
+
+
+LANDING_SCENARIOS = sorted(glob.glob(os.path.join(DIAGRAMS, "landing", "scenarios", "*.yaml")))
+
+
+@pytest.mark.parametrize("scenario", LANDING_SCENARIOS, ids=os.path.basename)
+def test_every_landing_condition_loads_trims_and_runs_briefly(scenario):
+    model = rastflow.load(os.path.join(DIAGRAMS, "landing", "landing.yaml"), scenario=scenario)
+    result = rastflow.simulate(model, t_end=2e-2, backend="python")
+    assert result.status.state == "completed"
+    assert all(np.all(np.isfinite(result[name])) for name in result.names)
 
 
 def _is_ra_diagram(path: str) -> bool:

@@ -77,15 +77,16 @@ def _execution(model) -> dict[str, Any]:
     discrete = [b.path for b in model.blocks if b.discrete]
     if backend == "numba":
         events = [b.path for b in model.blocks if b.crossings is not None]
-        loops = ("right-hand side and the rosenbrock/dopri5 loops compiled, zero-crossing "
+        loops = ("right-hand side and the rosenbrock/dopri5 loops compiled; zero-crossing "
                  f"events ({', '.join(events[:4])}{' ...' if len(events) > 4 else ''}) "
-                 f"watched after every step and located in Python; fixed-step loops "
-                 f"compiled only without events" if events else
-                 "right-hand side and stepping loops compiled")
+                 f"located and applied inside those loops where the resets compile, else "
+                 f"in Python; the fixed-step loops run compiled only without events"
+                 if events else "right-hand side and stepping loops compiled")
         noisy = [b.path for b in model.blocks if b.discrete and b.block.noise]
-        where = ("in Python at their sample hits (" + ", ".join(noisy)
-                 + (" draws" if len(noisy) == 1 else " draw") + " noise)"
-                 if noisy else "inside the compiled rosenbrock loop if their kernels "
+        where = ("inside the compiled rosenbrock/dopri5 loops if their kernels compile with "
+                 "numba (tried when a run starts; noisy ones, " + ", ".join(noisy) + ", from "
+                 "buffered seeded streams), else in Python at their sample hits"
+                 if noisy else "inside the compiled rosenbrock/dopri5 loops if their kernels "
                  "compile with numba (tried when a run starts), else in Python at their "
                  "sample hits")
         summary = (f"{len(continuous)} continuous blocks in compiled code ({loops}); "

@@ -88,6 +88,14 @@ def landing_markdown(result: dict[str, Any]) -> str:
             f"{_f(row['tension_deviation_lbf'], '.1f')} / "
             f"{_f(row['tension_deviation_above_1m_lbf'], '.1f')} | {row.get('solver', '?')} | "
             f"{_f(row['wall_per_landing_s'], '.3f')} |")
+    lines += ["", "## The closed loop at the trimmed hover (before the Monte Carlo)", ""]
+    for key, c in result.get("closed_loop", {}).items():
+        least = c["least_damped"]
+        text = ("no oscillatory mode" if least is None else
+                f"least damped {least['damping']:.3f} at {least['frequency_hz']:.3f} Hz "
+                f"({', '.join(least['states'])})")
+        lines.append(f"- condition {key}: {c['modes']} modes, "
+                     f"{'all damped' if c['all_damped'] else 'NOT ALL DAMPED'}; {text}")
     lines += ["", "## The paper's ranking, measured", ""]
     for c in result["ranking"]["checks"]:
         lines.append(f"- {'pass' if c['pass'] else 'NOT SHOWN'}: {c['check']}: {c['detail']}")

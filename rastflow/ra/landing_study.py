@@ -147,6 +147,23 @@ def ranking(rows: dict[str, dict[str, Any]]) -> dict[str, Any]:
     return {"checks": checks, "ratios_to_5": ratios}
 
 
+def closed_loop(diagram: str, scenario: str) -> dict[str, Any]:
+    """The closed loop at a condition's trimmed hover (rastflow.linearize): every mode
+    damped? and the least damped oscillation, with the states that take part."""
+    from rastflow.analysis.linear import linearize, modes
+    from rastflow.api import load
+
+    found = modes(linearize(load(diagram, (), scenario)))
+    oscillatory = [m for m in found if m["pole"][1] > 1e-9]
+    least = min(oscillatory, key=lambda m: m["damping"]) if oscillatory else None
+    return {"all_damped": all(m["stable"] for m in found), "modes": len(found),
+            "slowest_real_pole": max((m["pole"][0] for m in found), default=None),
+            "least_damped": None if least is None else {
+                "pole": least["pole"], "damping": least["damping"],
+                "frequency_hz": least["frequency_hz"],
+                "states": [s["state"] for s in least["states"][:4]]}}
+
+
 def run_landing_study(out: str, *, diagram_dir: str, which: str = "main", runs: int = 100,
                       jobs: int | None = None, dask: str | None = None,
                       backend: str | None = None,
@@ -162,6 +179,12 @@ def run_landing_study(out: str, *, diagram_dir: str, which: str = "main", runs: 
     chosen = conditions(which)
     os.makedirs(out, exist_ok=True)
     base = load_sweep(os.path.join(diagram_dir, "study.yaml"))
+    # before any Monte Carlo: the closed loop at the trimmed hover, still air and with the
+    # wind and cable of condition 6 (the study's extremes of trim)
+    checks = {}
+    for key in ("1", "6"):
+        checks[key] = closed_loop(os.path.join(diagram_dir, "landing.yaml"),
+                                  os.path.join(diagram_dir, "scenarios", f"c{key}.yaml"))
     executor = make_executor(jobs=jobs, dask=dask)
     rows: dict[str, dict[str, Any]] = {}
     tables = []
@@ -193,6 +216,7 @@ def run_landing_study(out: str, *, diagram_dir: str, which: str = "main", runs: 
     result = {
         "conditions": [rows[c.key] for c in chosen],
         "ranking": ranking(rows),
+        "closed_loop": checks,
         "runs_per_condition": runs, "executor": executor.name,
         "wall_s": time.perf_counter() - wall0,
     }

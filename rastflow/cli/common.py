@@ -146,6 +146,21 @@ def with_progress(label: str, silent: bool, job):
             bar.close()
 
 
+def check_executor_options(command: str, jobs, dask) -> None:
+    """``--jobs`` and ``--dask`` of a many-run command: not both, and a valid address (a
+    usage error, exit 2, naming ``command``)."""
+    if jobs is not None and dask is not None:
+        fail(f"error: rastflow {command}: give --jobs or --dask, not both", EXIT_USAGE)
+    if dask is not None:
+        from rastflow.errors import RastflowError
+        from rastflow.runs.executors import parse_dask_address
+
+        try:
+            parse_dask_address(dask)
+        except RastflowError as exc:
+            fail(f"error: rastflow {command}: {exc.message}", EXIT_USAGE)
+
+
 def batch_options(json_name: str):
     """The options `report` and `compare` share: --set, --jobs, --all-signals, -q, --json."""
     options = [

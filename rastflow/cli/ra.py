@@ -15,6 +15,7 @@ from rastflow.cli.common import (
     EXIT_FAILURE,
     EXIT_USAGE,
     batch_options,
+    check_executor_options,
     fail,
     handles_errors,
     with_progress,
@@ -143,16 +144,7 @@ def _landing_report(output, diagram, runs, which, dask, overrides, jobs, quiet,
         fail("error: rastflow report landing: --set is not used here; edit the scenario "
              "files in diagrams/landing/scenarios/ (one parameter set serves every condition)",
              EXIT_USAGE)
-    if jobs is not None and dask is not None:
-        fail("error: rastflow report landing: give --jobs or --dask, not both", EXIT_USAGE)
-    if dask is not None:
-        from rastflow.errors import RastflowError
-        from rastflow.runs.executors import parse_dask_address
-
-        try:
-            parse_dask_address(dask)
-        except RastflowError as exc:
-            fail(f"error: rastflow report landing: {exc}", EXIT_USAGE)
+    check_executor_options("report landing", jobs, dask)
     if os.path.normpath(diagram) == os.path.normpath("diagrams/secondary_control.yaml"):
         diagram = _LANDING_DIAGRAM    # the option's default is the RA heave diagram's
     if not os.path.isfile(diagram):

@@ -16,7 +16,7 @@ from rastflow.cli.common import (
     EXIT_DIFFERENT,
     EXIT_FAILURE,
     EXIT_INTERRUPTED,
-    EXIT_USAGE,
+    check_executor_options,
     fail,
     handles_errors,
 )
@@ -92,16 +92,7 @@ def sweep(sweep_file, output, jobs, dask, backend, dry_run, quiet, as_json):
     if dry_run:
         _dry_run(sweep_file, as_json)
         return
-    if jobs is not None and dask is not None:
-        fail("error: rastflow sweep: give --jobs or --dask, not both", EXIT_USAGE)
-    if dask is not None:
-        from rastflow.errors import RastflowError
-        from rastflow.runs.executors import parse_dask_address
-
-        try:
-            parse_dask_address(dask)
-        except RastflowError as exc:
-            fail(f"error: rastflow sweep: {exc.message}", EXIT_USAGE)
+    check_executor_options("sweep", jobs, dask)
     from rastflow.runs.sweep import run_sweep
 
     if output is None:

@@ -58,6 +58,21 @@ def _above(options: dict[str, Any]) -> float | None:
         raise MetricError(str(exc)) from None
 
 
+def _descent(result, model, options: dict[str, Any], names, metric: str):
+    """(log times, mask of the descent's samples): from ``t_step`` on, and with ``above``
+    only while the probe is that high over the deck."""
+    t = common_time(result, names, model)
+    window = t >= _t_step(model, metric)
+    above = _above(options)
+    if above is not None:
+        window &= signal_values(result, f"{options.get('deck', 'deck')}.h", model) >= above
+    if not window.any():
+        raise MetricError("no sample of the descent (after `t_step`"
+                          + (f", probe {above:g} m or more above the deck" if above else "")
+                          + ")")
+    return t, window
+
+
 def _moment_signals(_model, options):
     _scas, heli, load = _names(options)
     extra = (f"{options.get('deck', 'deck')}.h",) if _above(options) is not None else ()
@@ -73,15 +88,8 @@ def cable_moment_pct(result, model, options: dict[str, Any]) -> float:
     if params is None or "e_max_lat" not in params:
         raise MetricError(f"block `{scas}` is not an attitude SCAS (no `e_max_lat`); name "
                           f"it with the option `scas`")
-    t = common_time(result, _moment_signals(model, options), model)
-    window = t >= _t_step(model, "cable_moment_pct")
-    above = _above(options)
-    if above is not None:
-        window &= signal_values(result, f"{options.get('deck', 'deck')}.h", model) >= above
-    if not window.any():
-        raise MetricError("no sample of the descent (after `t_step`"
-                          + (f", probe {above:g} m or more above the deck" if above else "")
-                          + ")")
+    _t, window = _descent(result, model, options, _moment_signals(model, options),
+                          "cable_moment_pct")
     m_e = signal_values(result, f"{heli}.M_e", model)[window]
     roll = np.abs(signal_values(result, f"{load}.M_cx", model)[window]) / \
         (m_e * float(params["e_max_lat"]))
@@ -98,15 +106,8 @@ def _tension_signals(_model, options):
 @register_metric("descent_tension_deviation", "N", _tension_signals, options=("deck", "above"))
 def descent_tension_deviation(result, model, options: dict[str, Any]) -> float:
     """max |F - F_set| over the descent (step to touchdown)."""
-    t = common_time(result, _tension_signals(model, options), model)
-    window = t >= _t_step(model, "descent_tension_deviation")
-    above = _above(options)
-    if above is not None:
-        window &= signal_values(result, f"{options.get('deck', 'deck')}.h", model) >= above
-    if not window.any():
-        raise MetricError("no sample of the descent (after `t_step`"
-                          + (f", probe {above:g} m or more above the deck" if above else "")
-                          + ")")
+    _t, window = _descent(result, model, options, _tension_signals(model, options),
+                          "descent_tension_deviation")
     f_set = read_param(model, "tension_set", "N", Location(model.path),
                        reader="the sweep metric `descent_tension_deviation`")
     return float(np.max(np.abs(signal_values(result, "tension", model)[window] - f_set)))

@@ -142,8 +142,8 @@ def test_report_landing_quick(tmp_path):
                                   "--diagram", LANDING])
     assert r.exit_code == 0, r.output
     data = json.loads((out / "landing.json").read_text())
-    rows = {row["condition"]: row for row in data["conditions"]}
-    assert set(rows) == {"1", "6"}
+    rows = {str(row["condition"]): row for row in data["conditions"]}
+    assert [row["condition"] for row in data["conditions"]] == [1, 6]
     for key in ("runs", "landed", "rms_radial_m", "max_radial_m", "sigma_x_m", "sigma_y_m",
                 "mean_touchdown_s", "sink_rate_mean_mps", "sink_rate_max_mps",
                 "cable_moment_pct_of_authority", "tension_deviation_lbf"):

@@ -29,7 +29,7 @@ parameters:
   wind: {value: "0 kn", chosen: "still air (conditions 1, 3); 25 kn over deck, inside typical recovery envelopes"}
   turbulence: {value: 0, chosen: "0 off, 1 the MIL-F-8785C field plus the hangar wake (conditions 4-6)"}
   tension_set: {value: "0 lbf", chosen: "no cable (conditions 1-5); 3000 lbf in 6 (MIL-R-85111A range 850-4000 lbf, paper Table 1)"}
-  c_fl: {value: "0 N*s/m", chosen: "no cable; 6: 110 lbf per 18 ft/s, the winch prototype's +-108-122 lbf at 18 ft/s (physics.md, rastflow report paper Table 1)"}
+  c_fl: {value: "0 N*s/m", chosen: "no cable; 6: 400 lbf per 13.3 ft/s, the band MIL-R-85111A specifies at 3000 lbf (paper Table 1 row 4)"}
   winch: {value: subsystems/winch_constant.yaml, chosen: "the paper's ideal constant-tension cable; 6b: subsystems/winch_secondary.yaml (the RA secondary-control winch), 6c: subsystems/winch_legacy.yaml (the legacy drive with its rope accumulator)"}
   # ---- the landing ------------------------------------------------------------------------
   t_step: {value: "20 s", chosen: "20 s of hover after the trimmed start, then the collective step (landing.md section 1)"}

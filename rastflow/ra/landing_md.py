@@ -12,7 +12,7 @@ CIRCLE_M = 0.5
 
 def write_landing_outputs(result: dict[str, Any], landings, out: str) -> dict[str, str]:
     files = {}
-    keys = [row["condition"] for row in result["conditions"]]
+    keys = [str(row["condition"]) for row in result["conditions"]]
     main = [k for k in keys if k in ("1", "2", "3", "4", "5", "6")]
     extras = [k for k in keys if k in ("6b", "6c")]
     if main:
@@ -35,7 +35,7 @@ def _figure(result, landings, keys, path, rows):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = {row["condition"]: row for row in result["conditions"]}
+    labels = {str(row["condition"]): row for row in result["conditions"]}
     cols = -(-len(keys) // rows)
     fig, axes = plt.subplots(rows, cols, figsize=(3.3 * cols, 3.5 * rows), squeeze=False)
     for ax in axes.flat[len(keys):]:

@@ -91,7 +91,9 @@ def condition_row(cond: Condition, table, t_step: float) -> dict[str, Any]:
               for r in table[table["status"] == "failed"].itertuples()]
     dev = landed["tension_dev"].to_numpy(float)
     return {
-        "condition": cond.key, "label": cond.label, "runs": int(len(table)),
+        # 1-6 as numbers, the extras "6b", "6c" as strings
+        "condition": int(cond.key) if cond.key.isdigit() else cond.key,
+        "label": cond.label, "runs": int(len(table)),
         "landed": int(len(landed)),
         "rms_radial_m": stat(r2, lambda v: math.sqrt(np.mean(v))),
         "max_radial_m": stat(r2, lambda v: math.sqrt(np.max(v))),

@@ -155,7 +155,8 @@ def closed_loop(diagram: str, scenario: str) -> dict[str, Any]:
     from rastflow.analysis.linear import linearize, modes
     from rastflow.api import load
 
-    found = modes(linearize(load(diagram, (), scenario)))
+    # the model loads at its trimmed hover (the diagram's steady start): linearized there
+    found = modes(linearize(load(diagram, (), scenario), at="initial"))
     oscillatory = [m for m in found if m["pole"][1] > 1e-9]
     least = min(oscillatory, key=lambda m: m["damping"]) if oscillatory else None
     return {"all_damped": all(m["stable"] for m in found), "modes": len(found),

@@ -138,20 +138,28 @@ def _children_deaf_to_ctrl_c() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
-def _init_pool_worker(token: str, payload: bytes) -> None:
+def _init_pool_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # also when started outside the above
-    _SHARED[token] = pickle.loads(payload)
 
 
-def _call_with_shared(fn: BatchFn, token: str, batch: Any) -> list:
+def _call_with_shared(fn: BatchFn, token: str, payload: bytes, batch: Any) -> list:
+    """A task: ``fn(shared, batch)``, ``shared`` unpickled from ``payload`` the first time
+    this worker sees the run's ``token`` (once per worker and run; the previous run's
+    object is dropped)."""
+    if token not in _SHARED:
+        _SHARED.clear()
+        _SHARED[token] = pickle.loads(payload)
     return fn(_SHARED[token], batch)
 
 
 class LocalPool:
     """Batches on up to ``workers`` processes of this machine (``spawn``, as ``pool.py``).
 
-    One pool per :meth:`run`: its initializer unpickles ``shared`` once in each worker into
-    a per-process dict under a fresh token, and the tasks carry only the token and a batch.
+    The worker processes start with the first :meth:`run` and serve every later one until
+    :meth:`close` (a study of several sweeps, as ``report landing``, starts them once).
+    ``shared`` is pickled once per run here; each task carries those bytes and a fresh
+    token, and a worker unpickles them the first time it sees the token, once per run.
+    An interrupted or failed run stops the workers; the next run starts new ones.
     """
 
     name = "local pool"      # with the worker count, set in __init__
@@ -161,6 +169,15 @@ class LocalPool:
             raise RastflowError(f"a local pool needs at least one worker, not {workers}")
         self.workers = workers
         self.name = f"local pool of {workers} workers"
+        self._pool: ProcessPoolExecutor | None = None
+
+    def _executor(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            # workers start on demand, as tasks are submitted (none idle)
+            self._pool = ProcessPoolExecutor(max_workers=self.workers,
+                                             mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=_init_pool_worker)
+        return self._pool
 
     def run(self, fn: BatchFn, shared: Any, batches: Sequence[Any], on_done: OnDone) -> None:
         batches = list(batches)
@@ -169,12 +186,10 @@ class LocalPool:
         _check_module_level(fn)
         token = uuid.uuid4().hex
         payload = pickle.dumps(shared, protocol=pickle.HIGHEST_PROTOCOL)
-        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(batches)),
-                                   mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_init_pool_worker, initargs=(token, payload))
+        pool = self._executor()
         try:
             with _children_deaf_to_ctrl_c():       # submit() starts the worker processes
-                futures = {pool.submit(_call_with_shared, fn, token, batch): index
+                futures = {pool.submit(_call_with_shared, fn, token, payload, batch): index
                            for index, batch in enumerate(batches)}
             for future in as_completed(futures):
                 index = futures[future]
@@ -187,13 +202,15 @@ class LocalPool:
                                       f"sweep under `if __name__ == \"__main__\":` (worker "
                                       f"processes import the script again)") from None
                 on_done(index, results)
-            pool.shutdown(wait=True)
         except BaseException:
+            self._pool = None
             _stop_pool(pool)
             raise
 
     def close(self) -> None:
-        pass    # each run starts and stops its own pool
+        if self._pool is not None:
+            pool, self._pool = self._pool, None
+            pool.shutdown(wait=True)
 
 
 def _check_module_level(fn: BatchFn) -> None:

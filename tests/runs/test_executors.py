@@ -93,6 +93,33 @@ def test_shared_object_is_unpickled_once_per_worker(kind, request, tmp_path):
     assert ran_in <= set(unpickled)              # every worker that ran a batch had it
 
 
+def test_a_local_pool_keeps_its_workers_across_runs_until_closed(tmp_path):
+    """A study of several sweeps (report landing) starts the workers once; each run's
+    shared object still reaches each worker once, and a run after a failed one starts
+    new workers."""
+    pool = LocalPool(2)
+    try:
+        logs = [str(tmp_path / f"run{k}.txt") for k in range(2)]
+        ran = []
+        for k, log in enumerate(logs):
+            done = run_collecting(pool, jobs.pid_of_each, jobs.CountedShared(log, k),
+                                  [[i] for i in range(6)])
+            ran.append({pid for results in done.values() for pid in results})
+            assert set(collections.Counter(jobs.unpickled_in(log)).values()) == {1}
+        assert ran[0] & ran[1]          # the same worker processes served both runs
+        done = run_collecting(pool, jobs.square_plus_offset,
+                              jobs.CountedShared(str(tmp_path / "third.txt"), 5), [[2], [3]])
+        assert done == {0: [9], 1: [14]}                      # the third run's own object
+        with pytest.raises(ValueError):
+            run_collecting(pool, jobs.fail_on_three, jobs.CountedShared(logs[0]), [[3]])
+        done = run_collecting(pool, jobs.square_plus_offset,
+                              jobs.CountedShared(str(tmp_path / "after.txt"), 1), [[1]])
+        assert done == {0: [2]}
+    finally:
+        pool.close()
+    assert pool._pool is None
+
+
 def test_in_process_uses_the_object_itself(tmp_path):
     log = str(tmp_path / "unpickled.txt")
     done = run_collecting(InProcess(), jobs.pid_of_each, jobs.CountedShared(log), [[1], [2]])

@@ -134,6 +134,22 @@ def _foxglove_available() -> bool:
     return True
 
 
+def _refuse_non_regular(path: str) -> None:
+    """The MCAP goes to a regular file, created or replaced by a rename: a device, a FIFO,
+    a folder or a symbolic link at ``path`` is refused, never renamed over or written
+    through (``-o /dev/null`` would otherwise replace the device with a file)."""
+    from rastflow.files import OutputError
+
+    if os.path.islink(path):
+        raise OutputError(f"{path}: is a symbolic link; rastflow writes run files only as "
+                          f"regular files (name the file itself)")
+    if os.path.exists(path) and not os.path.isfile(path):
+        kind = "a folder" if os.path.isdir(path) else "not a regular file (a device, FIFO " \
+            "or socket)"
+        raise OutputError(f"{path}: exists and is {kind}; rastflow writes run files only as "
+                          f"regular files, and never over anything else")
+
+
 class McapRecorder:
     """Records a run into the MCAP file ``path`` (written as ``path + ".partial"`` until
     :meth:`close`).
@@ -171,6 +187,8 @@ class McapRecorder:
             raise ValueError(f"MCAP chunk_size must be positive, got {chunk_size}")
         self.path = os.fspath(path)
         self.partial_path = self.path + ".partial"
+        for target in (self.path, self.partial_path):
+            _refuse_non_regular(target)
         self.compression = compression
         self.chunk_size = int(chunk_size)
         self.info: RunInfo | None = None

@@ -1,0 +1,78 @@
+"""The standing fault suite (issue 16), growing: what rastflow does when the user, the disk
+or the operating system works against a run. Each case checks the exit code, a one-line
+error and that nothing the user did not name was written or replaced."""
+
+from __future__ import annotations
+
+import os
+import stat
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MSD = os.path.join(ROOT, "diagrams", "examples", "mass_spring_damper.yaml")
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    code = "import sys; from rastflow.cli import main; sys.exit(main())"
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True,
+                          text=True, timeout=120, check=False, cwd=ROOT)
+
+
+def _one_line_error(proc, *words: str) -> None:
+    assert proc.returncode != 0
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("error: ")
+    assert "Traceback" not in proc.stderr
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+def _special_targets(tmp_path):
+    fifo = tmp_path / "run.mcap"
+    os.mkfifo(fifo)
+    yield "fifo", fifo, stat.S_ISFIFO
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        dev = tmp_path / "null.mcap"
+        os.mknod(dev, 0o666 | stat.S_IFCHR, os.makedev(1, 3))    # a /dev/null of our own
+        yield "device", dev, stat.S_ISCHR
+
+
+def test_output_onto_a_special_file_is_refused_and_left_as_it_was(tmp_path):
+    seen = []
+    for kind, target, is_kind in _special_targets(tmp_path):
+        proc = _run("run", MSD, "-o", str(target))
+        _one_line_error(proc, str(target), "not a regular file")
+        assert is_kind(os.lstat(target).st_mode), kind          # still the FIFO / device
+        assert not os.path.lexists(str(target) + ".partial")
+        seen.append(kind)
+    assert "fifo" in seen
+
+
+def test_output_through_a_symbolic_link_is_refused(tmp_path):
+    real = tmp_path / "real.mcap"
+    real.write_bytes(b"earlier file")
+    link = tmp_path / "link.mcap"
+    link.symlink_to(real)
+    proc = _run("run", MSD, "-o", str(link))
+    _one_line_error(proc, "symbolic link")
+    assert os.path.islink(link) and real.read_bytes() == b"earlier file"
+
+
+def test_a_partial_path_that_is_special_is_refused(tmp_path):
+    target = tmp_path / "run.mcap"
+    os.mkfifo(str(target) + ".partial")
+    proc = _run("run", MSD, "-o", str(target))
+    _one_line_error(proc, ".partial", "not a regular file")
+    assert not target.exists()
+    assert stat.S_ISFIFO(os.lstat(str(target) + ".partial").st_mode)
+
+
+@pytest.mark.parametrize("name", ["fresh.mcap"])
+def test_a_regular_target_is_still_written(tmp_path, name):
+    proc = _run("run", MSD, "-o", str(tmp_path / name), "-q")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / name).is_file()

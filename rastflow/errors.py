@@ -104,3 +104,20 @@ class SolverError(RastflowError):
 
 class RegistryError(RastflowError):
     """A block class is malformed (declared ports, states and kernels disagree)."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by a termination signal (SIGTERM, SIGHUP) as by Ctrl-C: the run's file
+    is finished with status ``interrupted`` naming the signal, the exit code is 128 + its
+    number."""
+
+    def __init__(self, signum: int):
+        import signal
+
+        super().__init__(signum)
+        self.signum = int(signum)
+        try:
+            self.signal_name = signal.Signals(self.signum).name
+        except ValueError:
+            self.signal_name = f"signal {self.signum}"
+

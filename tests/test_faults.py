@@ -76,3 +76,43 @@ def test_a_regular_target_is_still_written(tmp_path, name):
     proc = _run("run", MSD, "-o", str(tmp_path / name), "-q")
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / name).is_file()
+
+
+def _read_status(path):
+    from rastflow.recording.mcap_reader import read_mcap
+
+    result = read_mcap(str(path))          # the mcap reader checks the CRCs
+    return result.status, result
+
+
+@pytest.mark.parametrize("sig,code", [("SIGTERM", 143), ("SIGHUP", 129), ("SIGINT", 130)])
+@pytest.mark.parametrize("backend", ["python", "numba"])
+def test_a_termination_signal_leaves_a_valid_file_naming_it(tmp_path, sig, code, backend):
+    import random
+    import signal
+    import time
+
+    if backend == "numba":
+        pytest.importorskip("numba")
+    rng = random.Random(f"{sig}-{backend}")          # a seeded point in the run
+    out = tmp_path / "run.mcap"
+    code_text = "import sys; from rastflow.cli import main; sys.exit(main())"
+    proc = subprocess.Popen([sys.executable, "-c", code_text, "run", MSD, "--t-end", "3000",
+                             "--backend", backend, "-o", str(out), "-q"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    partial = str(out) + ".partial"
+    while not os.path.exists(partial) and time.monotonic() < deadline:   # the run started
+        time.sleep(0.05)
+    time.sleep(rng.uniform(0.3, 1.5))
+    proc.send_signal(getattr(signal, sig))
+    _stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == code, stderr
+    assert "Traceback" not in stderr
+    status, result = _read_status(out)
+    assert status.state == "interrupted"
+    assert (sig in status.reason) if sig != "SIGINT" else ("Ctrl-C" in status.reason)
+    # (on numba the signal may come while the model loads: interrupted at t = 0)
+    assert 0 <= status.t_stop < 3000
+    assert result.t.size == 0 or result.t[-1] <= status.t_stop + 1e-9
+    assert not os.path.exists(partial)

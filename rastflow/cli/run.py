@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import signal
 import time
 from typing import Any
 
@@ -52,18 +54,22 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
     bar = progress(quiet or as_json, options.t_end)
     wall0 = time.perf_counter()
     try:
-        status = run_engine(model, recorder, options, progress=bar.update if bar else None)
+        with _termination_as_interrupt():
+            status = run_engine(model, recorder, options,
+                                progress=bar.update if bar else None)
     except RastflowError as exc:
         if bar:
             bar.close()
         click.echo(format_error(exc), err=True)
         click.echo(f"partial results up to the failure are in {output}", err=True)
         raise SystemExit(EXIT_FAILURE) from None
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         if bar:
             bar.close()
-        click.echo(f"interrupted; results up to then are in {output}", err=True)
-        raise SystemExit(EXIT_INTERRUPTED) from None
+        name = getattr(exc, "signal_name", None)
+        click.echo(f"interrupted{f' by {name}' if name else ''}; results up to then are in "
+                   f"{output}", err=True)
+        raise SystemExit(128 + exc.signum if name else EXIT_INTERRUPTED) from None
     if bar:
         bar.close()
     wall = time.perf_counter() - wall0
@@ -72,6 +78,27 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
         click.echo(json.dumps(summary, indent=2))
     elif not quiet:
         click.echo(_summary_text(summary))
+
+
+@contextlib.contextmanager
+def _termination_as_interrupt():
+    """SIGTERM and SIGHUP end a run as Ctrl-C does (a finished file, status interrupted,
+    naming the signal), for the run's duration; the previous handlers come back after."""
+    from rastflow.errors import Interrupted
+
+    def handler(signum, _frame):
+        raise Interrupted(signum)
+
+    wanted = [getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n)]
+    try:
+        previous = {s: signal.signal(s, handler) for s in wanted}
+    except ValueError:          # not the main thread: leave the handlers alone
+        previous = {}
+    try:
+        yield
+    finally:
+        for s, old in previous.items():
+            signal.signal(s, old)
 
 
 def _resolved_backend(options, model) -> str:

@@ -260,9 +260,12 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
                            f"stopped by the terminal event {stopped[1]} at t = "
                            f"{stopped[0]:.9g} s" if stopped else "", stats.as_dict(),
                            time.perf_counter() - wall0)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         log.flush()
-        status = RunStatus("interrupted", state["t"], "interrupted by the user (Ctrl-C)",
+        name = getattr(exc, "signal_name", None)
+        status = RunStatus("interrupted", state["t"],
+                           f"interrupted by {name}" if name else
+                           "interrupted by the user (Ctrl-C)",
                            stats.as_dict(), time.perf_counter() - wall0)
         raise
     except RastflowError as exc:

@@ -215,14 +215,51 @@ def to_si(value: object, unit: str, *, what: str = "value") -> float:
     return magnitude
 
 
+#: the bounds on a quantity string, checked before pint sees it: pint evaluates exact
+#: integer powers, so "9**9**9 kg" would run for hours and "2**2**2**2**2 kg" overflow
+MAX_QUANTITY_CHARS = 200
+MAX_EXPONENT = 64
+_POWER = re.compile(r"(\*\*|\^)\s*(\(?\s*[-+]?\s*[0-9.eE+-]*\s*\)?)")
+
+
+def check_quantity_text(value: str, what: str = "value") -> None:
+    """Refuse a quantity string beyond what a unit needs: longer than
+    :data:`MAX_QUANTITY_CHARS`, a power whose exponent is not a plain number of magnitude
+    at most :data:`MAX_EXPONENT`, or a power of a power (``a**b**c``)."""
+    if len(value) > MAX_QUANTITY_CHARS:
+        raise UnitError(f"{what}: the quantity is {len(value)} characters long; at most "
+                        f"{MAX_QUANTITY_CHARS} are read")
+    for match in _POWER.finditer(value):
+        text = match.group(2).strip().strip("()").replace(" ", "")
+        try:
+            exponent = float(text)
+        except ValueError:
+            raise UnitError(f"{what}: {value!r}: a power's exponent must be a plain number "
+                            f"(as in m^2 or s**-1)") from None
+        if not abs(exponent) <= MAX_EXPONENT:
+            raise UnitError(f"{what}: {value!r}: the exponent {text} is beyond +-"
+                            f"{MAX_EXPONENT}; write the number itself (1e30, not 10**30)")
+        rest = value[match.end():].lstrip()
+        if rest.startswith(("**", "^")):
+            raise UnitError(f"{what}: {value!r}: a power of a power is not read; write the "
+                            f"number itself")
+
+
 def _to_si(value: str, unit: str, what: str) -> float:
+    check_quantity_text(value, what)
     ureg = registry()
     try:
         quantity = ureg.Quantity(value)
     except Exception as exc:  # pint raises several unrelated types here
         raise UnitError(f"{what}: cannot read quantity {value!r} ({_short(exc)})") from None
     if unit == WILDCARD:
-        return float(quantity.to_base_units().magnitude)
+        try:
+            magnitude = float(quantity.to_base_units().magnitude)
+        except OverflowError:
+            raise UnitError(f"{what}: {value!r} is too large for a float") from None
+        if not math.isfinite(magnitude):
+            raise UnitError(f"{what}: {value!r} is not finite")
+        return magnitude
     target = ureg.Unit(unit) if unit not in ("", "1") else ureg.dimensionless
     try:
         magnitude = quantity.to(target).magnitude
@@ -232,7 +269,10 @@ def _to_si(value: str, unit: str, what: str) -> float:
         hint = _hint(quantity)
         raise UnitError(f"{what}: {value!r} has dimension {got}, expected {want} "
                         f"(unit {unit or '1'}){'; ' + hint if hint else ''}") from None
-    magnitude = float(magnitude)
+    try:
+        magnitude = float(magnitude)
+    except OverflowError:
+        raise UnitError(f"{what}: {value!r} is too large for a float") from None
     if not math.isfinite(magnitude):
         raise UnitError(f"{what}: {value!r} is not finite")
     return magnitude

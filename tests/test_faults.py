@@ -116,3 +116,38 @@ def test_a_termination_signal_leaves_a_valid_file_naming_it(tmp_path, sig, code,
     assert 0 <= status.t_stop < 3000
     assert result.t.size == 0 or result.t[-1] <= status.t_stop + 1e-9
     assert not os.path.exists(partial)
+
+
+@pytest.mark.parametrize("value,says", [
+    ("9**9**9 kg", "power of a power"), ("2**2**2**2**2 kg", "power of a power"),
+    ("10**400 kg", "beyond"), ("2**x kg", "plain number"),
+    ("99999999999**64 kg", "too large"), ("1e300**2 kg", "cannot read"),
+    ("1" * 300 + " kg", "characters long")])
+def test_hostile_quantities_are_bounded_one_line_errors(value, says):
+    import time
+
+    from rastflow.errors import UnitError
+    from rastflow.units import to_si
+
+    t0 = time.perf_counter()
+    with pytest.raises(UnitError, match=says):
+        to_si(value, "kg", what="m")
+    assert time.perf_counter() - t0 < 2.0       # refused before pint evaluates it
+
+
+@pytest.mark.parametrize("value,si", [("3 m^2", 3.0), ("5 s**-1", 5.0), ("9**64 kg", 9.0**64),
+                                      ("110 lbf / (18 ft/s)", 89.18496239403892),
+                                      ("2 m^(1/2)", 2.0)])
+def test_ordinary_powers_still_read(value, si):
+    from rastflow.units import to_si
+
+    assert to_si(value, "?") == pytest.approx(si)
+
+
+def test_a_hostile_set_is_a_located_one_line_error(tmp_path):
+    proc = _run("run", MSD, "--set", "m=9**9**9 kg", "-o", str(tmp_path / "never.mcap"))
+    assert proc.returncode == 3
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "--set m=9**9**9 kg" in lines[0] and "power of a power" in \
+        lines[0]
+    assert not (tmp_path / "never.mcap").exists()

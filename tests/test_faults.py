@@ -25,7 +25,7 @@ def _one_line_error(proc, *words: str) -> None:
     assert proc.returncode != 0
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("error: ")
+    assert lines[0].startswith("error: ") or ": error: " in lines[0]   # located or not
     assert "Traceback" not in proc.stderr
     for word in words:
         assert word in lines[0], lines[0]
@@ -151,3 +151,53 @@ def test_a_hostile_set_is_a_located_one_line_error(tmp_path):
     assert len(lines) == 1 and "--set m=9**9**9 kg" in lines[0] and "power of a power" in \
         lines[0]
     assert not (tmp_path / "never.mcap").exists()
+
+
+@pytest.mark.parametrize("args,says", [
+    (["--t-end", "-1"], "t_end must be a finite time above 0"),
+    (["--t-end", "0"], "t_end must be a finite time above 0"),
+    (["--t-end", "1e300"], "beyond the longest run"),
+    (["--seed", "-1"], "seed must be an integer"),
+    (["--solver", "bogus"], "unknown solver `bogus`"),
+    (["--dt", "1e-12"], "at least 1 ns")])
+def test_bad_run_settings_on_the_command_line_exit_2_before_any_file(tmp_path, args, says):
+    out = tmp_path / "run.mcap"
+    proc = _run("run", MSD, *args, "-o", str(out))
+    assert proc.returncode == 2, proc.stderr
+    _one_line_error(proc, says)
+    assert not out.exists() and not os.path.exists(str(out) + ".partial")
+
+
+@pytest.mark.parametrize("setting,says", [
+    ("simulation.t_end=1e300 s", "beyond the longest run"),
+    ("simulation.log.rate=1e-300 Hz", "log rate must be from"),   # not an overflow
+    ("simulation.log.rate=1e12 Hz", "to 1 GHz"),
+    ("simulation.log.rate=300 Hz", "whole number of fixed steps"),
+    ("simulation.rtol=2", "below 1")])
+def test_bad_run_settings_in_the_diagram_exit_3_located(tmp_path, setting, says):
+    out = tmp_path / "run.mcap"
+    proc = _run("run", MSD, "--set", setting, "-o", str(out))
+    assert proc.returncode == 3, proc.stderr
+    _one_line_error(proc)
+    assert says in proc.stderr and f"--set {setting}" in proc.stderr
+    assert not out.exists() and not os.path.exists(str(out) + ".partial")
+
+
+def test_the_api_refuses_bad_settings_before_opening_the_recorder():
+    import rastflow
+    from rastflow.errors import RastflowError
+
+    model = rastflow.load(MSD)
+    with pytest.raises(RastflowError, match="t_end must be a finite time above 0"):
+        rastflow.simulate(model, t_end=-1.0)
+    with pytest.raises(RastflowError, match="to 1 GHz"):
+        rastflow.simulate(model, solver="dopri5", log_rate=1e12)
+
+
+@pytest.mark.parametrize("name", ["../evil", "/tmp/evil", ".hidden", "a/b", "x\\n"])
+def test_a_diagram_name_that_is_a_path_is_refused(tmp_path, name):
+    doc = tmp_path / "d.yaml"
+    doc.write_text(f"version: 1\nname: {name!r}\nblocks:\n  - {{id: c, type: constant}}\n")
+    proc = _run("run", str(doc))
+    assert proc.returncode == 3, proc.stderr
+    _one_line_error(proc, "`name` must be a plain name")

@@ -13,7 +13,9 @@ import click
 from rastflow.cli.common import (
     EXIT_FAILURE,
     EXIT_INTERRUPTED,
+    EXIT_USAGE,
     common_run_options,
+    fail,
     format_error,
     handles_errors,
     progress,
@@ -49,6 +51,12 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
     options = RunOptions.from_model(model, t_end=quantity(t_end, "s", "--t-end"),
                                     solver=solver, dt=quantity(dt, "s", "--dt"), seed=seed,
                                     backend=backend)
+    from rastflow.solvers.settings import check_settings
+
+    problems = check_settings(options.__dict__, grid=False)
+    if problems:   # the diagram's own settings passed at load: the command line's did not
+        fail(f"error: rastflow run: {problems[0][1]}", EXIT_USAGE)
+    _check_grid(model, options)
     output = output or f"{model.name}.mcap"
     recorder = McapRecorder(output)
     bar = progress(quiet or as_json, options.t_end)
@@ -78,6 +86,21 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
         click.echo(json.dumps(summary, indent=2))
     elif not quiet:
         click.echo(_summary_text(summary))
+
+
+def _check_grid(model, options) -> None:
+    """A fixed-step run's sample and log grid, before any file is written (the run would
+    stop there at once): a located error naming the block, else the log period."""
+    from rastflow.engine.run_context import DEFAULT_LOG_PERIOD_NS
+    from rastflow.engine.runner import fixed_steps
+    from rastflow.model.checks import check_fixed_step
+
+    if fixed_steps(options) is None:
+        return
+    dt_ns = round(options.dt * 1e9)
+    log_ns = (-(-DEFAULT_LOG_PERIOD_NS // dt_ns) * dt_ns if options.log_rate is None
+              else round(1e9 / options.log_rate))
+    check_fixed_step(model, dt_ns, log_ns)
 
 
 @contextlib.contextmanager

@@ -68,6 +68,8 @@ SIMULATION_DEFAULTS: dict[str, Any] = {
 }
 
 COMMAND_LINE = "command line"
+#: a diagram's `name:`: a plain file name (it names the default output, NAME.mcap)
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}")
 
 
 @dataclass(frozen=True)
@@ -159,9 +161,15 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
     top_params = tuple(ParameterSpec(name, value, value.note)
                        for name, value in flat.parameters.items())
     named = variant if variant is not None else doc
+    name = named.get("name")
+    # the name is the default output file (NAME.mcap): a plain file name, never a path
+    if name is not None and (not isinstance(name, str) or not _NAME.fullmatch(name)):
+        raise DiagramError(f"`name` must be a plain name (letters, digits, `_`, `-`, `.`; "
+                           f"not starting with `.`), not {name!r}: it names the default "
+                           f"output file", named.loc_of("name"), key="name")
     return DiagramSpec(
         path=path,
-        name=str(named.get("name") or os.path.splitext(os.path.basename(path))[0]),
+        name=str(name or os.path.splitext(os.path.basename(path))[0]),
         blocks=tuple(flat.blocks),
         connections=tuple(flat.connections),
         simulation=simulation,

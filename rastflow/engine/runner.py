@@ -35,6 +35,7 @@ from rastflow.errors import RastflowError
 from rastflow.model.compiled import CompiledModel
 from rastflow.recording.base import AuxChannelSpec, ChannelSpec, Recorder, RunInfo, RunStatus
 from rastflow.solvers import SolverStats, get_solver
+from rastflow.solvers.settings import FIXED_STEP, check_settings  # noqa: F401 - re-exported
 
 SOLVER_SCHEMA = {
     "type": "object",
@@ -43,8 +44,6 @@ SOLVER_SCHEMA = {
 
 _LOG_BUFFER_TICKS = 512
 
-#: solvers that always run fixed-step (no error estimate; or implicit fixed-step methods).
-FIXED_STEP = ("euler", "rk4", "heun_fixed", "backward_euler", "trbdf2")
 
 
 @dataclass(frozen=True)
@@ -232,6 +231,11 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
 
     from rastflow.engine.evaluator import resolve_backend
     from rastflow.recording import LogLevel, foxglove_log_record
+
+    # the settings first: a bad one is an error before any file is opened
+    problems = check_settings(options.__dict__, grid=False)
+    if problems:
+        raise RastflowError(f"run settings: {problems[0][1]}")
 
     # resolve `auto` once, so the metadata says what ran and a replay runs the same
     options = dataclasses.replace(options, backend=resolve_backend(

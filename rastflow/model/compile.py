@@ -47,7 +47,21 @@ Drivers = dict[tuple[str, str], tuple[str, str, Any]]
 
 def compile_model(spec: DiagramSpec) -> CompiledModel:
     """Build the :class:`CompiledModel` of a loaded diagram (raises ``CompileError``)."""
+    check_simulation(spec)
     return _Compiler(spec).run()
+
+
+def check_simulation(spec: DiagramSpec) -> None:
+    """The diagram's run settings (``simulation:`` with its ``--set simulation.*``) within
+    :mod:`rastflow.solvers.settings`' limits, or a located error (exit 3)."""
+    from rastflow.errors import DiagramError, Location
+    from rastflow.solvers.settings import check_settings
+
+    problems = check_settings(spec.simulation)
+    if problems:
+        key, message = problems[0]
+        loc = spec.simulation_locs.get(key) or Location(spec.path)
+        raise DiagramError(f"simulation: {message}", loc, key=key)
 
 
 # -- the compiler ------------------------------------------------------------------------

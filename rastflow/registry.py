@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import re
 import threading
 from importlib.metadata import entry_points
 
@@ -63,9 +64,18 @@ def _load_entry_points() -> None:
     _PLUGINS.load()
 
 
+#: ``package.module:Class``: dotted identifiers, then one identifier (full match: a trailing
+#: newline or a relative `.module` is refused before anything is imported)
+_MODULE_CLASS = re.compile(r"[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*:[A-Za-z_]\w*")
+
+
 def lookup(type_name: str) -> type[Block]:
     """The block class for a YAML ``type``: a registered name or ``module:Class``."""
     if ":" in type_name:
+        if not _MODULE_CLASS.fullmatch(type_name):
+            raise RegistryError(f"block type `{type_name}` is neither a registered name nor "
+                                f"`package.module:Class` (dotted Python names, no leading "
+                                f"dot)")
         module_name, _, attr = type_name.partition(":")
         try:
             module = importlib.import_module(module_name)

@@ -201,3 +201,49 @@ def test_a_diagram_name_that_is_a_path_is_refused(tmp_path, name):
     proc = _run("run", str(doc))
     assert proc.returncode == 3, proc.stderr
     _one_line_error(proc, "`name` must be a plain name")
+
+
+@pytest.mark.parametrize("content,says", [
+    (b"version: 1\nname: caf\xe9\nblocks: []\n", "not UTF-8 text: byte 0xe9"),
+    ("version: 1\nblocks: []\n".encode("utf-16"), "UTF-16 or binary"),
+    (b"version: 1\x07\nblocks: []\n", "control character 0x0007"),
+    (b"version: 1\nblocks: " + b"[" * 300 + b"]" * 300 + b"\n", "nested too deeply"),
+    (b'version: 1\nblocks:\n  - {id: c, type: ":"}\n', "neither a registered name"),
+    (b'version: 1\nblocks:\n  - {id: c, type: ".foo:X"}\n', "neither a registered name"),
+    (b'version: 1\nblocks:\n  - {id: "c\\n", type: constant}\n', "must be a name")])
+def test_malformed_diagram_files_are_one_line_errors(tmp_path, content, says):
+    doc = tmp_path / "d.yaml"
+    doc.write_bytes(content)
+    proc = _run("check", str(doc))
+    assert proc.returncode == 3, proc.stderr
+    _one_line_error(proc, says)
+    assert proc.stderr.startswith(str(doc))
+
+
+def test_a_device_as_a_diagram_is_refused_without_reading_it_all():
+    if not os.path.exists("/dev/zero"):
+        pytest.skip("no /dev/zero")
+    proc = _run("check", "/dev/zero")
+    assert proc.returncode == 3
+    _one_line_error(proc, "larger than 8 MB")
+
+
+def test_foreign_files_given_as_run_files_are_named_one_line_errors(tmp_path):
+    garbage = tmp_path / "garbage.mcap"
+    garbage.write_bytes(os.urandom(1000))
+    for args, says in ((["export", str(garbage), "-o", str(tmp_path / "g.csv")],
+                        "not an MCAP file"),
+                       (["inspect", str(garbage)], "not an MCAP file"),
+                       (["inspect", MSD], "a diagram?")):
+        proc = _run(*args)
+        assert proc.returncode == 1, proc.stderr
+        _one_line_error(proc, says)
+    assert not (tmp_path / "g.csv").exists()
+
+
+def test_an_output_in_a_missing_folder_names_the_folder(tmp_path):
+    out = tmp_path / "nowhere" / "run.mcap"
+    proc = _run("run", MSD, "-o", str(out))
+    assert proc.returncode == 1
+    _one_line_error(proc, "does not exist", str(tmp_path / "nowhere"))
+    assert "None" not in proc.stderr

@@ -123,8 +123,20 @@ def test_cli_inspect_unreadable_file_is_one_line_exit_1(tmp_path):
     bad.write_bytes(b"not an mcap file")
     res = CliRunner().invoke(main, ["inspect", str(bad)])
     assert res.exit_code == 1
-    assert res.output.strip().startswith(f"{bad}: error: not a readable rastflow run file")
+    assert res.output.strip().startswith(f"{bad}: error: not an MCAP file")
     assert len(res.output.strip().splitlines()) == 1 and "Traceback" not in res.output
+    # an MCAP cut short (valid magic, broken after) is unreadable, not foreign
+    good = tmp_path / "good.mcap"
+    import rastflow
+
+    rastflow.simulate(rastflow.load(os.path.join(ROOT, "diagrams", "examples",
+                                                 "mass_spring_damper.yaml")),
+                      out=str(good), t_end=0.05)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(good.read_bytes()[:200])
+    res = CliRunner().invoke(main, ["inspect", str(cut)])
+    assert res.exit_code == 1
+    assert res.output.strip().startswith(f"{cut}: error: not a readable rastflow run file")
 
 
 def test_decode_setting_reads_back_repr():

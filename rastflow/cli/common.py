@@ -62,7 +62,8 @@ def handles_errors(fn):
         except OSError as exc:
             if debug:
                 raise
-            fail(f"error: {exc.filename or ''}: {exc.strerror}", EXIT_FAILURE)
+            where = f"{exc.filename}: " if exc.filename else ""
+            fail(f"error: {where}{exc.strerror or exc}", EXIT_FAILURE)
 
     return wrapper
 
@@ -185,6 +186,13 @@ def batch_options(json_name: str):
 
 
 def _unreadable(path: str, exc: Exception) -> None:
+    from mcap.exceptions import InvalidMagic
+
+    if isinstance(exc, InvalidMagic):
+        hint = (" (a diagram? `rastflow run` it, or `rastflow check` it)"
+                if path.endswith((".yaml", ".yml")) else "")
+        fail(f"{path}: error: not an MCAP file: it does not start with the MCAP magic "
+             f"bytes{hint}", EXIT_FAILURE)
     detail = str(exc) or type(exc).__name__
     fail(f"{path}: error: not a readable rastflow run file ({detail})", EXIT_FAILURE)
 

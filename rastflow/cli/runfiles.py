@@ -32,7 +32,7 @@ def export(run_file, output, signals):
 
     names = [s.strip() for s in signals.split(",") if s.strip()] if signals else None
     try:
-        export_csv(run_file, output, names)
+        read_run(export_csv, run_file, output, names)
     except KeyError as exc:
         fail(f"{run_file}: error: {exc.args[0]}", EXIT_USAGE)
     click.echo(f"wrote {output}")

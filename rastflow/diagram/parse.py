@@ -27,7 +27,7 @@ from rastflow.diagram.spec import (
 from rastflow.diagram.yamlio import LocDict, LocList, load_yaml_file, load_yaml_text
 from rastflow.errors import DiagramError, Location, UnitError
 
-_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")   # used with fullmatch: no trailing newline
 _REF = re.compile(r"^\$([A-Za-z_][A-Za-z0-9_]*)$")
 
 TOP_KEYS = {"version", "name", "description", "params", "parameters", "blocks", "subsystems",
@@ -95,7 +95,7 @@ def parse_override(text: str, source: str = COMMAND_LINE) -> Override:
     target, _, raw = text.partition("=")
     target = target.strip()
     parts = tuple(p for p in re.split(r"[./]", target) if p)
-    if not parts or not all(_ID.match(p) for p in parts):
+    if not parts or not all(_ID.fullmatch(p) for p in parts):
         raise DiagramError(f"override target `{target}` must be NAME, block.param, "
                            f"sub.block.param or simulation.key", loc)
     value = load_yaml_text(raw, loc.file) if raw.strip() else ""
@@ -425,13 +425,13 @@ class _Flattener:
         if "id" not in entry:
             raise DiagramError(f"{what} entry has no `id`", entry.loc, key="id")
         bid = entry["id"]
-        if not isinstance(bid, str) or not _ID.match(bid):
+        if not isinstance(bid, str) or not _ID.fullmatch(bid):
             raise DiagramError(f"{what} id {bid!r} must be a name of letters, digits and `_`",
                                entry.loc_of("id"), key="id")
         return bid
 
     def _port_name(self, name: Any, loc: Location) -> None:
-        if not isinstance(name, str) or not _ID.match(name):
+        if not isinstance(name, str) or not _ID.fullmatch(name):
             raise DiagramError(f"port name {name!r} must be a name of letters, digits and `_`",
                                loc)
 
@@ -455,7 +455,7 @@ class _Flattener:
                 pmap = _need_mapping(pdoc.get("parameters"), pdoc.loc_of("parameters"),
                                      "`parameters`")
                 for name, raw in pmap.items():
-                    if not isinstance(name, str) or not _ID.match(name):
+                    if not isinstance(name, str) or not _ID.fullmatch(name):
                         raise DiagramError(f"parameter name {name!r} must be a name of "
                                            f"letters, digits and `_`", pmap.key_locs[name])
                     if name in parameters:
@@ -471,7 +471,7 @@ class _Flattener:
                             _parameter_value(raw, values.loc_of(pname), f"{bid}.{pname}")
         inline = _need_mapping(doc.get("parameters"), doc.loc_of("parameters"), "`parameters`")
         for name, raw in inline.items():
-            if not isinstance(name, str) or not _ID.match(name):
+            if not isinstance(name, str) or not _ID.fullmatch(name):
                 raise DiagramError(f"parameter name {name!r} must be a name of letters, "
                                    f"digits and `_`", inline.key_locs[name])
             if name in parameters:
@@ -487,7 +487,7 @@ class _Flattener:
             if name in resolved:
                 return resolved[name]
             value = parameters[name]
-            ref = _REF.match(value.raw) if isinstance(value.raw, str) else None
+            ref = _REF.fullmatch(value.raw) if isinstance(value.raw, str) else None
             if ref:
                 target = ref.group(1)
                 if target in chain:
@@ -513,7 +513,7 @@ class _Flattener:
 
     def _value(self, raw: Any, loc: Location, parameters: dict[str, Value]) -> Value:
         if isinstance(raw, str):
-            ref = _REF.match(raw)
+            ref = _REF.fullmatch(raw)
             if ref:
                 name = ref.group(1)
                 if name not in parameters:

@@ -133,17 +133,20 @@ def load_yaml_text(text: str, filename: str):
     if _FastLoader is not None and "\t" not in text:
         # (libyaml accepts tabs where PyYAML's own scanner refuses them: such text goes to
         # the pure-Python parser, so a file loads alike on every build)
-        loader = _FastLoader(text)
-        loader.filename = filename
+        fast = None
         try:
-            return loader.get_single_data()
+            fast = _FastLoader(text)
+            fast.filename = filename
+            return fast.get_single_data()
         except Exception:  # noqa: BLE001 - the pure-Python parser reports it
             pass
         finally:
-            loader.dispose()
-    loader = _Loader(text)
-    loader.filename = filename
+            if fast is not None:
+                fast.dispose()
+    loader = None
     try:
+        loader = _Loader(text)      # its reader refuses control characters here already
+        loader.filename = filename
         return loader.get_single_data()
     except DiagramError:
         raise
@@ -158,17 +161,57 @@ def load_yaml_text(text: str, filename: str):
             # the scalar started
             problem += f" ({exc.context} at line {ctx.line + 1}, column {ctx.column + 1})"
         raise DiagramError(f"invalid YAML: {problem}", loc) from None
+    except yaml.reader.ReaderError as exc:
+        # a control character: PyYAML gives its position in the text
+        head = text[:exc.position]
+        line = head.count("\n") + 1
+        col = exc.position - (head.rfind("\n") + 1) + 1
+        char = exc.character if isinstance(exc.character, str) else chr(exc.character)
+        raise DiagramError(f"invalid YAML: control character {ord(char):#06x} is not allowed "
+                           f"in YAML text", Location(filename, line, col)) from None
     except yaml.YAMLError as exc:
         raise DiagramError(f"invalid YAML: {exc}", Location(filename)) from None
+    except RecursionError:
+        raise DiagramError("invalid YAML: nested too deeply (more levels than rastflow "
+                           "reads)", Location(filename)) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
+
+
+#: the largest YAML file read (a diagram, params, scenario or sweep file): far above any
+#: hand-written one (the RA parameter set is 20 kB), so a stray binary or /dev/zero is
+#: refused at once instead of read until memory runs out
+MAX_YAML_BYTES = 8 * 1024 * 1024
 
 
 def load_yaml_file(path: str):
-    """Read and parse a YAML file; a missing or unreadable file is a :class:`DiagramError`."""
+    """Read and parse a YAML file; a missing, unreadable, oversized or non-UTF-8 file is a
+    one-line :class:`DiagramError` (at the offending line and column where there is one)."""
     try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_YAML_BYTES + 1)
     except OSError as exc:
         raise DiagramError(f"cannot read file: {exc.strerror}", Location(path)) from None
+    if len(data) > MAX_YAML_BYTES:
+        raise DiagramError(f"the file is larger than {MAX_YAML_BYTES // (1024 * 1024)} MB; "
+                           f"rastflow reads YAML files up to that size", Location(path))
+    text = decode_text(data, path)
     return load_yaml_text(text, path), text
+
+
+def decode_text(data: bytes, path: str) -> str:
+    """UTF-8 text of a file, or a located error: a UTF-16/32 file (a byte-order mark, or
+    NUL bytes) is named as such, a stray byte by its line and column."""
+    if data.startswith((b"\xff\xfe", b"\xfe\xff")) or (b"\x00" in data[:4096]):
+        raise DiagramError("the file is not UTF-8 text (UTF-16 or binary); save it as UTF-8",
+                           Location(path, 1, 1))
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        head = data[:exc.start]
+        line = head.count(b"\n") + 1
+        col = exc.start - (head.rfind(b"\n") + 1) + 1
+        raise DiagramError(f"the file is not UTF-8 text: byte 0x{data[exc.start]:02x} cannot "
+                           f"be read; save the file as UTF-8", Location(path, line, col)) \
+            from None

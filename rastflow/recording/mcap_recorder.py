@@ -189,6 +189,16 @@ class McapRecorder:
         self.partial_path = self.path + ".partial"
         for target in (self.path, self.partial_path):
             _refuse_non_regular(target)
+        folder = os.path.dirname(os.path.abspath(self.path))
+        if not os.path.isdir(folder):
+            from rastflow.files import OutputError
+
+            raise OutputError(f"{self.path}: the folder {folder} does not exist; create it "
+                              f"or name a file in an existing folder")
+        if not os.access(folder, os.W_OK):
+            from rastflow.files import OutputError
+
+            raise OutputError(f"{self.path}: cannot write in {folder} (permission denied)")
         self.compression = compression
         self.chunk_size = int(chunk_size)
         self.info: RunInfo | None = None

@@ -51,7 +51,7 @@ TABLE_KEYS = ("table", "x", "column")
 
 #: a metric column's name.
 ID_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
-_ID = re.compile(ID_PATTERN)
+_ID = re.compile(ID_PATTERN)   # used with fullmatch: no trailing newline
 #: a table header cell: a name and an optional unit in brackets, ``tension [lbf]``.
 _HEADER = re.compile(r"^\s*([^\[\]]+?)\s*(?:\[([^\]]*)\])?\s*$")
 
@@ -72,7 +72,7 @@ def parse_metrics(doc: LocDict, axes: tuple[Axis, ...]) -> tuple[MetricSpec, ...
     out = []
     for name, entry in raw.items():
         key_loc = raw.key_locs[name]
-        if not isinstance(name, str) or not _ID.match(name):
+        if not isinstance(name, str) or not _ID.fullmatch(name):
             raise DiagramError(f"metric name {name!r} must be a name of letters, digits and "
                                f"`_`", key_loc, key=str(name))
         if name in names:

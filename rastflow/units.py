@@ -206,6 +206,7 @@ def to_si(value: object, unit: str, *, what: str = "value") -> float:
                         f"not {type(value).__name__}")
     if _NUMBER.match(value):
         return to_si(float(value), unit, what=what)
+    check_quantity_text(value, what)        # before the cache of earlier answers
     key = f"si\x1f{value}\x1f{unit}"
     known = _ANSWERS.get(key)
     if isinstance(known, float):
@@ -219,7 +220,10 @@ def to_si(value: object, unit: str, *, what: str = "value") -> float:
 #: integer powers, so "9**9**9 kg" would run for hours and "2**2**2**2**2 kg" overflow
 MAX_QUANTITY_CHARS = 200
 MAX_EXPONENT = 64
-_POWER = re.compile(r"(\*\*|\^)\s*(\(?\s*[-+]?\s*[0-9.eE+-]*\s*\)?)")
+_POWER = re.compile(r"(\*\*|\^)\s*(\(?\s*[-+]?\s*[0-9.eE+_-]*\s*\)?)")
+#: superscript exponents, as pint's preprocessor reads them ("m²" is m**2)
+_SUPERSCRIPTS = re.compile("[⁰¹²³⁴⁵⁶⁷⁸⁹⁻⁺]+")
+_SUPER_DIGITS = str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹⁻⁺", "0123456789-+")
 
 
 def check_quantity_text(value: str, what: str = "value") -> None:
@@ -229,6 +233,7 @@ def check_quantity_text(value: str, what: str = "value") -> None:
     if len(value) > MAX_QUANTITY_CHARS:
         raise UnitError(f"{what}: the quantity is {len(value)} characters long; at most "
                         f"{MAX_QUANTITY_CHARS} are read")
+    value = _SUPERSCRIPTS.sub(lambda m: "**" + m.group(0).translate(_SUPER_DIGITS), value)
     for match in _POWER.finditer(value):
         text = match.group(2).strip().strip("()").replace(" ", "")
         try:
@@ -247,6 +252,8 @@ def check_quantity_text(value: str, what: str = "value") -> None:
 
 def _to_si(value: str, unit: str, what: str) -> float:
     check_quantity_text(value, what)
+    if unit != WILDCARD:
+        check_quantity_text(unit, what)
     ureg = registry()
     try:
         quantity = ureg.Quantity(value)
@@ -279,8 +286,12 @@ def _to_si(value: str, unit: str, what: str) -> float:
 
 
 def check_unit(unit: str) -> None:
-    """Raise :class:`UnitError` if ``unit`` is not a unit pint knows."""
-    if unit in ("", "1", WILDCARD) or _ANSWERS.get(f"unit\x1f{unit}") is True:
+    """Raise :class:`UnitError` if ``unit`` is not a unit pint knows (or is beyond the
+    bounds of :func:`check_quantity_text`)."""
+    if unit in ("", "1", WILDCARD):
+        return
+    check_quantity_text(unit, what=f"unit {unit!r}")    # before the cache: bounds first
+    if _ANSWERS.get(f"unit\x1f{unit}") is True:
         return
     try:
         registry().Unit(unit)
@@ -297,6 +308,8 @@ def same_dimension(unit_a: str, unit_b: str) -> bool:
     known = _ANSWERS.get(key)
     if isinstance(known, bool):
         return known
+    check_quantity_text(unit_a, what=f"unit {unit_a!r}")
+    check_quantity_text(unit_b, what=f"unit {unit_b!r}")
     ureg = registry()
     a = ureg.dimensionless if unit_a in ("", "1") else ureg.Unit(unit_a)
     b = ureg.dimensionless if unit_b in ("", "1") else ureg.Unit(unit_b)
@@ -311,6 +324,8 @@ def conversion_factor(unit_a: str, unit_b: str) -> float:
     known = _ANSWERS.get(key)
     if isinstance(known, float):
         return known
+    check_quantity_text(unit_a, what=f"unit {unit_a!r}")
+    check_quantity_text(unit_b, what=f"unit {unit_b!r}")
     ureg = registry()
     factor = float(ureg.Quantity(1.0, unit_a).to(unit_b).magnitude)
     _ANSWERS.put(key, factor)

@@ -252,3 +252,52 @@ class DrawnSine(rastflow.Block):
         for i in range(phases.shape[0]):
             s += np.sin(phases[i])
         return np.sin(t + phase) + s
+
+
+class StepStop(rastflow.Block):
+    """A terminal event when the input ``u`` rises through 0.5 (set off by a jump of a
+    step source at a major time); the reset records ``hit = 1``."""
+
+    type_name = "rftest_step_stop"
+    inputs = (rastflow.Port("u", "1", doc="input"),)
+    outputs = (rastflow.Port("hit", "1", doc="1 after the event"),)
+    states = (rastflow.State("x", "1", doc="time since the start (a state to step)"),)
+    modes = (rastflow.State("hit", "1", doc="1 after the event"),)
+    zero_crossings = (ZeroCrossing("rise", +1, "u passes 0.5", terminal=True),)
+
+    @staticmethod
+    def output(hit):
+        return hit
+
+    @staticmethod
+    def derivative():
+        return 1.0
+
+    @staticmethod
+    def crossings(u):
+        return u - 0.5
+
+    @staticmethod
+    def reset(event, x):
+        return x, 1.0
+
+
+class DrawnVector(rastflow.Block):
+    """A vector state ``q`` (3) with a drawn offset (1, 2, 3) on its zero start; ``y`` is
+    its sum."""
+
+    type_name = "rftest_drawn_vector"
+    outputs = (rastflow.Port("y", "1", doc="sum of q"),)
+    states = (rastflow.State("q", "1", shape=(3,), doc="a vector at rest"),)
+    drawn = ("q",)
+
+    def draw(self, rng):
+        return {"q": np.array([1.0, 2.0, 3.0])}
+
+    @staticmethod
+    def output(q):
+        return q[0] + q[1] + q[2]
+
+    @staticmethod
+    def derivative(q):
+        return np.zeros(3)

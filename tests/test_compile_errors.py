@@ -471,9 +471,9 @@ def test_log_period_not_a_multiple_of_dt(files):
           - {id: c, type: constant}
         simulation: {t_end: 10 ms, dt: 1 ms, log: {rate: 300 Hz}}
     """)
-    # the run settings are checked as the diagram loads (rastflow.solvers.settings)
-    with raises_at(DiagramError, doc.at("300 Hz"), "log period", "dt"):
-        rastflow.load(doc.path)
+    model = rastflow.load(doc.path)   # a --solver dopri5 would run it: checked at the run
+    with raises_at(CompileError, doc.at("300 Hz"), "log period", "dt"):
+        rastflow.simulate(model)
 
 
 def test_unknown_solver_is_located(files):

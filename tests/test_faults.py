@@ -172,7 +172,6 @@ def test_bad_run_settings_on_the_command_line_exit_2_before_any_file(tmp_path, a
     ("simulation.t_end=1e300 s", "beyond the longest run"),
     ("simulation.log.rate=1e-300 Hz", "log rate must be from"),   # not an overflow
     ("simulation.log.rate=1e12 Hz", "to 1 GHz"),
-    ("simulation.log.rate=300 Hz", "whole number of fixed steps"),
     ("simulation.rtol=2", "below 1")])
 def test_bad_run_settings_in_the_diagram_exit_3_located(tmp_path, setting, says):
     out = tmp_path / "run.mcap"

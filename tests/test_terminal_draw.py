@@ -76,3 +76,38 @@ def test_draws_follow_the_seed_on_every_backend(tmp_path):
     rng = np.random.Generator(np.random.PCG64(stream_seed(1, "s/draw")))
     phase, phases = rng.uniform(0.0, 2.0 * np.pi), rng.uniform(0.0, 1.0, 3)
     assert runs[1, "python"][0] == pytest.approx(np.sin(phase) + np.sum(np.sin(phases)))
+
+
+STEP_STOP = """
+version: 1
+name: step_stop
+blocks:
+  - {id: s, type: step, params: {time: 0.5 s, after: 1, unit: "1"}}
+  - {id: b, type: "rftest_kit:StepStop"}
+connections:
+  - {from: s.y, to: b.u}
+simulation: {t_end: 2 s, solver: dopri5, log: {rate: 100 Hz}}
+"""
+
+
+def test_a_terminal_event_on_a_log_tick_ends_on_the_row_after_its_reset(tmp_path):
+    path = Files(tmp_path).write("s.yaml", STEP_STOP).path
+    last = {}
+    for backend in ("python", "numba"):
+        res = rastflow.simulate(rastflow.load(path), backend=backend)
+        assert res.t[-1] == pytest.approx(0.5) and np.all(np.diff(res.t) > 0)
+        last[backend] = res["b.hit"][-1]
+    assert last == {"python": 1.0, "numba": 1.0}
+
+
+def test_drawn_offsets_on_a_vector_state(tmp_path):
+    doc = """
+    version: 1
+    name: vec
+    blocks:
+      - {id: v, type: "rftest_kit:DrawnVector"}
+    simulation: {t_end: 10 ms, solver: rk4, dt: 1 ms}
+    """
+    path = Files(tmp_path).write("v.yaml", doc).path
+    res = rastflow.simulate(rastflow.load(path), seed=3, backend="python")
+    np.testing.assert_allclose([res["v.y"][0]], [6.0])     # 1 + 2 + 3 added to zeros

@@ -233,6 +233,10 @@ def _run_sequential(variants: list[CompiledModel], options) -> BatchResult:
         run(variant, rec, options)
         results.append(Result.from_recorder(rec))
     first = results[0]
+    if any(r.values.shape != first.values.shape for r in results):
+        raise RastflowError("the variants stopped at different times (a terminal event), so "
+                            "they share no time base; run them one by one, or as a sweep "
+                            "(rastflow sweep), whose rows each keep their own")
     values = np.stack([r.values for r in results])
     return BatchResult(first.t, values, tuple(first.names), {})
 

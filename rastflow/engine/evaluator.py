@@ -51,18 +51,28 @@ def draw_into(model: CompiledModel, seed: int, env: list,
         starts = {}
         cursor = blk.x_slice[0]
         for state in blk.block.states:
-            starts[state.name] = cursor
-            cursor += max(1, math.prod(state.shape))
+            size = max(1, math.prod(state.shape))
+            starts[state.name] = (cursor, size)
+            cursor += size
         for name, value in values.items():
+            given = np.asarray(value, dtype=float)
             if name in starts:
+                first, size = starts[name]
+                if given.size != size:
+                    raise RastflowError(f"block `{blk.path}`: draw() gave {given.size} "
+                                        f"value(s) for state `{name}`, which has {size}")
                 if x0 is not None:
-                    x0[starts[name]] += float(value)
+                    x0[first:first + size] += given.reshape(size)
                 continue
             if name not in slots:
                 continue    # drawn but read by no kernel
             old = env[slots[name]]
             if isinstance(old, np.ndarray):
-                new = np.asarray(value, dtype=float).reshape(old.shape)
+                if given.size != old.size:
+                    raise RastflowError(f"block `{blk.path}`: draw() gave {given.size} "
+                                        f"value(s) for `{name}`, whose derived value has "
+                                        f"{old.size}")
+                new = given.reshape(old.shape)
                 new.setflags(write=False)
                 env[slots[name]] = new
             else:

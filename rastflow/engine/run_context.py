@@ -150,7 +150,15 @@ class RunContext:
         t_ns = round(t * 1e9)
         self.state["t"] = t
         self.state["stopped"] = self.stopped
-        if self.next_log - self.log_period_ns < t_ns or self.next_log == 0:
+        last = self.next_log - self.log_period_ns
+        if last == t_ns and self.next_log > 0:
+            # a tick at the event itself was logged before the reset (at a major time, or
+            # from the dense output up to the event): the row after the reset replaces it
+            # while it is still buffered, so every driver ends on the same row
+            drop = getattr(self.log, "drop_last", None)
+            if drop is not None and drop(t_ns):
+                self.log(t_ns, self.ev.major_outputs(t, x, frozenset()))
+        elif last < t_ns or self.next_log == 0:
             self.log(t_ns, self.ev.major_outputs(t, x, frozenset()))
 
     def tick_progress(self, t_ns: int) -> None:

@@ -201,6 +201,14 @@ class _LogSink:
         if len(self._t) >= _LOG_BUFFER_TICKS:
             self.flush()
 
+    def drop_last(self, t_ns: int) -> bool:
+        """Take back the last buffered tick if it is at ``t_ns`` (True), else leave it."""
+        if self._t and self._t[-1] == t_ns:
+            self._t.pop()
+            self._v.pop()
+            return True
+        return False
+
     def rows(self, t_ns: np.ndarray, values: np.ndarray) -> None:
         self.flush()
         if t_ns.shape[0]:

@@ -57,7 +57,9 @@ def check_simulation(spec: DiagramSpec) -> None:
     from rastflow.errors import DiagramError, Location
     from rastflow.solvers.settings import check_settings
 
-    problems = check_settings(spec.simulation)
+    # the fixed-step grid is checked where the run's solver is known (rastflow run before
+    # its file opens, the engine at the start): a --solver may change the diagram's
+    problems = check_settings(spec.simulation, grid=False)
     if problems:
         key, message = problems[0]
         loc = spec.simulation_locs.get(key) or Location(spec.path)

@@ -148,6 +148,12 @@ def fast_path(spec, model, rows) -> tuple[bool, str]:
     if not spec.axes:
         # a Monte Carlo over seeds alone: every run is the loaded model, nothing is set
         return True, "the loaded model for every run (the runs differ by their seeds alone)"
+    drawing = {b.path for b in model.blocks if b.block.drawn}
+    for ax in spec.axes:
+        if "." in ax.name and ax.name.rsplit(".", 1)[0].replace(".", "/") in drawing:
+            # a block's draw() reads its parameters, which with_params does not change
+            return False, (f"every run reloads the diagram: `{ax.name}` is a parameter of a "
+                           f"block that draws per run")
     checked, first_error = 0, None
     for row in _check_rows(rows):
         try:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import numbers
 from collections.abc import Mapping
 from typing import Any
 
@@ -36,7 +37,7 @@ BACKENDS = ("auto", "python", "numba", "interpreted")
 
 
 def _number(value: Any) -> float | None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         return None
     return float(value)
 
@@ -100,8 +101,8 @@ def check_settings(values: Mapping[str, Any], grid: bool = True) -> list[tuple[s
             below = " and below 1" if key == "rtol" else ""
             bad(key, f"{key} must be a finite number above 0{below}, not {raw!r}")
     seed = values.get("seed")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
-                             or not 0 <= seed < 2**63):
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)
+                             or not 0 <= int(seed) < 2**63):
         bad("seed", f"seed must be an integer from 0 to 2^63 - 1, not {seed!r}")
     backend = values.get("backend")
     if backend is not None and backend not in BACKENDS:

@@ -21,7 +21,7 @@ def height_over_deck(px, py, pz, pu, pv, pw, tx, ty, tz, tu, tv, tw, roll, pitch
     """(h, dh/dt): the probe's height above the deck plane through the trap, and its rate
     (the relative velocity along the normal plus the normal's own turning)."""
     cf, sf, ct, st = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    nx, ny, nz = st * cf, -sf, ct * cf
+    nx, ny, nz = deck_normal(roll, pitch)
     rx, ry, rz = px - tx, py - ty, pz - tz
     h = -(rx * nx + ry * ny + rz * nz)
     dnx = -st * sf * roll_rate + ct * cf * pitch_rate

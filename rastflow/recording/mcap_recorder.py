@@ -150,6 +150,18 @@ def _refuse_non_regular(path: str) -> None:
                           f"regular files, and never over anything else")
 
 
+def _check_folder(path: str) -> None:
+    """The folder of ``path`` exists and is writable, else a one-line error naming it."""
+    from rastflow.files import OutputError
+
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise OutputError(f"{path}: the folder {folder} does not exist; create it or name a "
+                          f"file in an existing folder")
+    if not os.access(folder, os.W_OK):
+        raise OutputError(f"{path}: cannot write in {folder} (permission denied)")
+
+
 class McapRecorder:
     """Records a run into the MCAP file ``path`` (written as ``path + ".partial"`` until
     :meth:`close`).
@@ -189,16 +201,7 @@ class McapRecorder:
         self.partial_path = self.path + ".partial"
         for target in (self.path, self.partial_path):
             _refuse_non_regular(target)
-        folder = os.path.dirname(os.path.abspath(self.path))
-        if not os.path.isdir(folder):
-            from rastflow.files import OutputError
-
-            raise OutputError(f"{self.path}: the folder {folder} does not exist; create it "
-                              f"or name a file in an existing folder")
-        if not os.access(folder, os.W_OK):
-            from rastflow.files import OutputError
-
-            raise OutputError(f"{self.path}: cannot write in {folder} (permission denied)")
+        _check_folder(self.path)
         self.compression = compression
         self.chunk_size = int(chunk_size)
         self.info: RunInfo | None = None

@@ -121,3 +121,28 @@ class Interrupted(KeyboardInterrupt):
         except ValueError:
             self.signal_name = f"signal {self.signum}"
 
+
+
+def interrupt_in(exc: BaseException | None) -> KeyboardInterrupt | None:
+    """The Ctrl-C (or termination signal) carried by ``exc``, if any.
+
+    A signal that arrives while a compiled (numba) function runs is handled as that function
+    returns: CPython then reports ``SystemError: ... returned a result with an exception set``
+    with the ``KeyboardInterrupt`` as its cause. Every broad ``except`` around compiled code
+    asks this first, so an interrupt is never mistaken for a solver failure or a reason to
+    redo the step on the reference path.
+    """
+    for _ in range(16):  # a bounded walk: a cause chain may be circular
+        if exc is None:
+            return None
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def reraise_interrupt(exc: BaseException) -> None:
+    """Raise the interrupt carried by ``exc`` (see :func:`interrupt_in`); otherwise return."""
+    found = interrupt_in(exc)
+    if found is not None:
+        raise found.with_traceback(None) from None

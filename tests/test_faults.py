@@ -118,6 +118,47 @@ def test_a_termination_signal_leaves_a_valid_file_naming_it(tmp_path, sig, code,
     assert not os.path.exists(partial)
 
 
+
+# (t_end, log rate) per loop: a run of many seconds (adaptive runs end at 1e7 steps) in
+# compiled segments of a few ms (one per log tick), so a signal lands inside one
+_LONG_LOOPS = {"rk4": ("1e6", "0.01 Hz"), "dopri5": ("1.5e5", "0.01 Hz"),
+               "rosenbrock": ("1e5", "0.1 Hz")}
+
+
+@pytest.mark.parametrize("solver", sorted(_LONG_LOOPS))
+def test_ctrl_c_inside_a_compiled_loop_is_an_interruption(tmp_path, solver):
+    """A SIGINT that lands while a numba loop runs is raised as the loop returns, which
+    CPython reports as a SystemError; it must still end the run as ``interrupted``, 130."""
+    import random
+    import signal
+    import time
+
+    pytest.importorskip("numba")
+    t_end, rate = _LONG_LOOPS[solver]
+    code_text = "import sys; from rastflow.cli import main; sys.exit(main())"
+    base = [sys.executable, "-c", code_text, "run", MSD, "--backend", "numba",
+            "--solver", solver, "--set", f"simulation.log.rate={rate}",
+            "--set", "damper.c=0", "-q"]   # undamped: the adaptive steps stay small
+    warm = [*base, "--t-end", "1", "-o", str(tmp_path / "warm.mcap")]
+    for _ in range(2):                  # the first may compile; the second times a start-up
+        t0 = time.monotonic()
+        done = subprocess.run(warm, capture_output=True, text=True, timeout=300,
+                              check=False, cwd=ROOT)
+        assert done.returncode == 0, done.stderr
+    start_up = time.monotonic() - t0    # load, cached loop, write: all but the loop's run
+    out = tmp_path / "run.mcap"
+    proc = subprocess.Popen([*base, "--t-end", t_end, "-o", str(out)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.2 * start_up + random.Random(solver).uniform(0.5, 1.0))  # in the loop
+    proc.send_signal(signal.SIGINT)
+    _stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "SystemError" not in stderr
+    status, _result = _read_status(out)
+    assert status.state == "interrupted", status.reason
+    assert "Ctrl-C" in status.reason
+    assert 0 < status.t_stop < float(t_end)         # past the first segment: in the loop
+
 @pytest.mark.parametrize("value,says", [
     ("9**9**9 kg", "power of a power"), ("2**2**2**2**2 kg", "power of a power"),
     ("10**400 kg", "beyond"), ("2**x kg", "plain number"),

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from rastflow.engine.interrupts import SHIELD, hold_signals
 from rastflow.errors import RastflowError
 from rastflow.model.compiled import CompiledModel
 from rastflow.recording.result import Result, normalize_signal_name
@@ -270,8 +271,9 @@ def _run_compiled_batch(model: CompiledModel, variants: list[CompiledModel], opt
     cols = np.array([y_index[s] for s in plan.slots], dtype=np.int64)
     ticks = list(range(0, t_end_ns + 1, log_ns))
     out = np.empty((n_var, len(ticks), len(cols)))
-    X = jm.batch_run(X, dt_ns, log_ns // dt_ns, len(ticks), P, D, out, cols,
-                     len(jm.layout.signal_slots), 0 if options.solver == "rk4" else 1)
+    with hold_signals(), SHIELD:   # a Ctrl-C waits for the loop (see engine/interrupts.py)
+        X = jm.batch_run(X, dt_ns, log_ns // dt_ns, len(ticks), P, D, out, cols,
+                         len(jm.layout.signal_slots), 0 if options.solver == "rk4" else 1)
     if not np.all(np.isfinite(X)):
         bad = np.flatnonzero(~np.all(np.isfinite(X), axis=1))
         raise RastflowError(f"variants {bad.tolist()[:10]} became non-finite")

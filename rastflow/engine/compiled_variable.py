@@ -25,8 +25,9 @@ import math
 import numpy as np
 
 from rastflow.engine.evaluator import NOISE_AHEAD
+from rastflow.engine.interrupts import SHIELD
 from rastflow.engine.run_context import MAX_EVENTS_AT_ONE_TIME, RunContext, python_stretch
-from rastflow.errors import SolverError
+from rastflow.errors import SolverError, reraise_interrupt
 from rastflow.model.checks import state_sparsity
 from rastflow.model.compiled import CompiledModel
 
@@ -38,6 +39,10 @@ _LOG_ROWS_MAX = 65536
 _EVENT_ROWS = 1024
 #: the compiled loops' cap on steps in one segment
 _MAX_STEPS = 10_000_000
+# steps per call of a compiled loop: with the log written inside the loop, one stretch may be
+# the whole run, and Python (a Ctrl-C, the progress bar) gets control back only between
+# calls; 20,000 steps are a few ms to 0.2 s, and the return costs about 0.1 ms
+_SLICE_STEPS = 20_000
 
 
 def _compiled_hits_ok(ev, x0: np.ndarray) -> bool:
@@ -47,7 +52,8 @@ def _compiled_hits_ok(ev, x0: np.ndarray) -> bool:
     try:
         ev.jit.hit(0.0, x0, ev.p, ev.d.copy(), np.zeros(len(ev.model.blocks), dtype=np.bool_),
                    np.empty(len(ev.jit.layout.signal_slots)))
-    except Exception:  # noqa: BLE001 - numba typing errors have no common public base
+    except Exception as exc:  # noqa: BLE001 - numba typing errors have no common public base
+        reraise_interrupt(exc)
         return False
     return True
 
@@ -59,7 +65,8 @@ def compiled_events_ok(ev, x0: np.ndarray) -> bool:
         return True
     try:
         ev.jit.crossings(0.0, x0, ev.p, ev.d, np.zeros(len(ev.directions)))
-    except Exception:  # noqa: BLE001 - numba typing errors have no common public base
+    except Exception as exc:  # noqa: BLE001 - numba typing errors have no common public base
+        reraise_interrupt(exc)
         return False
     return True
 
@@ -70,7 +77,8 @@ def _compiled_resets_ok(ev, x0: np.ndarray) -> bool:
     try:
         for k in range(len(ev.directions)):
             ev.jit.reset_event(k, 0.0, x0.copy(), ev.p, ev.d.copy())
-    except Exception:  # noqa: BLE001 - numba typing errors have no common public base
+    except Exception as exc:  # noqa: BLE001 - numba typing errors have no common public base
+        reraise_interrupt(exc)
         return False
     return True
 
@@ -89,6 +97,7 @@ class _Segments:
         self.h = 0.0
         self.f0 = np.zeros(n)
         self.have_f0 = False
+        self.stretch_steps = 0     # steps since the last major time, at most _MAX_STEPS
         self.err_prev = 1.0  # the PI memory starts neutral, as ControllerState's
         if self.method == "ros34pw2":
             self.ros = _rosenbrock_setup(model, self.atol, controller.typical_scale(n))
@@ -164,21 +173,25 @@ class _Segments:
             for r in range(self.n_rates):
                 self.rnext[r] = run.schedule[r][1]
             common = (self.controller.h_min, self.h_max, ev.p, ev.d)
-            tail = (_MAX_STEPS, run.next_log, self.period, stop, self.cols, self.y,
+            budget = min(_SLICE_STEPS, _MAX_STEPS - self.stretch_steps)
+            tail = (budget, run.next_log, self.period, stop, self.cols, self.y,
                     self.ybuf, self.tbuf, g, self.dirs, self.terms, self.rnext, self.rperiod,
                     self.rate_blocks, self.mask, self.ev_inside, self.ebuf_k, self.ebuf_t,
                     self.evs, MAX_EVENTS_AT_ONE_TIME, *self.noise)
             if self.method == "dopri5":
+                with SHIELD:
+                    out = self.segment(x, t, t_stop, self.h, opt.rtol, self.atol, *common,
+                                       self.f0, self.have_f0, self.err_prev, *tail)
                 (x, t, self.h, self.f0, self.err_prev, steps, rejected, nfev, status, n_log,
-                 next_log, need, t_event) = self.segment(
-                    x, t, t_stop, self.h, opt.rtol, self.atol, *common, self.f0,
-                    self.have_f0, self.err_prev, *tail)
+                 next_log, need, t_event) = out
                 self.have_f0 = True
             else:
+                with SHIELD:
+                    out = self.segment(x, t, t_stop, self.h, opt.rtol, self.atol, *common,
+                                       self.J, self.ft, self.W, self.f0, self.cs, *self.ros,
+                                       *tail)
                 (x, t, self.h, steps, rejected, nfev, njev, nlu, status, n_log, next_log,
-                 need, t_event) = self.segment(
-                    x, t, t_stop, self.h, opt.rtol, self.atol, *common, self.J, self.ft,
-                    self.W, self.f0, self.cs, *self.ros, *tail)
+                 need, t_event) = out
                 stats.jac_evals += njev
                 stats.lu_decomps += nlu
             if self.n_rates:
@@ -187,11 +200,13 @@ class _Segments:
             if self.n_rates or self.evs[0]:
                 ev.pull_held()
         except Exception as exc:
+            reraise_interrupt(exc)
             raise SolverError(f"the compiled {self.method} loop failed between t = "
                               f"{t:.9g} s and {t_stop:.9g} s ({type(exc).__name__}: "
                               f"{exc}); run with backend: python to see which block",
                               t=t, step=stats.steps) from exc
         stats.steps += steps
+        self.stretch_steps += steps
         stats.rejected += rejected
         stats.rhs_evals += nfev
         if n_log:
@@ -278,6 +293,7 @@ def run_compiled_variable(run: RunContext, x: np.ndarray, controller, options,
         if seg.h == 0.0:
             seg.h = initial_step(ev.rhs, t, x, options.rtol, seg.atol, run.stats,
                                  5 if seg.method == "dopri5" else 3)
+        seg.stretch_steps = 0
         while t < t_stop:
             g = np.array(g_old, dtype=float)
             x, t, status, need, t_event = seg.step_until(x, t, t_stop, stop, g)
@@ -300,6 +316,8 @@ def run_compiled_variable(run: RunContext, x: np.ndarray, controller, options,
                 pass    # the event buffer was full: flushed, the step taken again
             elif status == 9:
                 ev.noise.refill_used()    # a noisy block's draws used up: the next ones
+            elif status == 3 and seg.stretch_steps < _MAX_STEPS:
+                pass    # a slice of the stretch done: Python runs, then the loop goes on
             elif status and status != 10:
                 _fail(run, seg.method, status, x, t)
             if run.stopped is not None:   # a terminal event (status 10, or in Python)

@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from rastflow.errors import BlockError, RastflowError, SolverError
+from rastflow.errors import BlockError, RastflowError, SolverError, reraise_interrupt
 from rastflow.model.compiled import CompiledBlock, CompiledModel
 from rastflow.recording.base import ChannelSpec
 
@@ -222,7 +222,8 @@ class Evaluator:
             def rhs(t, x):
                 try:
                     return gen_rhs(t, x, held)
-                except Exception:
+                except Exception as exc:
+                    reraise_interrupt(exc)
                     # the reference path raises the same error, with the block named
                     return interpreted(t, x)
 
@@ -240,7 +241,8 @@ class Evaluator:
             def rhs_jit(t, x):
                 try:
                     return jit_rhs(t, x, p, d)
-                except Exception:
+                except Exception as exc:
+                    reraise_interrupt(exc)
                     return interpreted(t, x)
 
             self.rhs = rhs_jit
@@ -347,8 +349,8 @@ class Evaluator:
             try:
                 self._gen_outputs(t, x, env)
                 return env
-            except Exception:  # redo on the reference path, which names the block
-                pass
+            except Exception as exc:  # redo on the reference path, which names the block
+                reraise_interrupt(exc)
         self._outputs(env, self.cont_out)
         return env
 
@@ -449,8 +451,8 @@ class Evaluator:
             try:
                 self._gen_major(t, x, env, mask)
                 done = True
-            except Exception:  # redo on the reference path, which names the block
-                pass
+            except Exception as exc:  # redo on the reference path, which names the block
+                reraise_interrupt(exc)
         if not done:
             plan = self._hit_plans.get(hits)
             if plan is None:
@@ -484,6 +486,7 @@ class Evaluator:
         return _flat([self.held[s.slot] for s in self.model.dstates])
 
     def _block_error(self, bi: int, kernel: str, env: list, exc: Exception) -> BlockError:
+        reraise_interrupt(exc)  # a Ctrl-C during a compiled kernel is not the block's fault
         if bi < 0:
             return BlockError(f"evaluation failed: {exc}")
         blk: CompiledBlock = self.model.blocks[bi]

@@ -30,8 +30,9 @@ from typing import Any
 import numpy as np
 
 from rastflow.engine.evaluator import LogPlan, stream_seed  # noqa: F401 - re-exported
+from rastflow.engine.interrupts import hold_signals
 from rastflow.engine.stepping import run_fixed, run_variable
-from rastflow.errors import RastflowError
+from rastflow.errors import RastflowError, reraise_interrupt
 from rastflow.model.compiled import CompiledModel
 from rastflow.recording.base import AuxChannelSpec, ChannelSpec, Recorder, RunInfo, RunStatus
 from rastflow.solvers import SolverStats, get_solver
@@ -265,7 +266,12 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
     errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")
     errstate.__enter__()  # non-finite states are detected and reported by the drivers
     try:
-        driver(model, solver, options, stats, log, state, progress, note)
+        try:
+            with hold_signals():  # none is raised inside a compiled call (see interrupts.py)
+                driver(model, solver, options, stats, log, state, progress, note)
+        except Exception as exc:
+            reraise_interrupt(exc)  # a Ctrl-C that surfaced inside a compiled function
+            raise
         log.flush()
         stopped = state.get("stopped")
         status = RunStatus("completed", stopped[0] if stopped else options.t_end,

@@ -21,10 +21,15 @@ import math
 import numpy as np
 
 from rastflow.engine.compiled_variable import compiled_events_ok, run_compiled_variable
+from rastflow.engine.interrupts import SHIELD
 from rastflow.engine.run_context import DEFAULT_LOG_PERIOD_NS, RunContext, python_stretch
-from rastflow.errors import SolverError
+from rastflow.errors import SolverError, reraise_interrupt
 from rastflow.model.checks import check_fixed_step, state_sparsity
 from rastflow.solvers import Status
+
+# fixed steps per call of a compiled loop, so that Python (a Ctrl-C, the progress bar) runs
+# every few ms to 0.2 s even when the next major time is far (a low log rate)
+_SLICE_STEPS = 200_000
 
 
 def run_fixed(model, solver, options, stats, log, state, progress, note) -> None:
@@ -65,11 +70,13 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
         if jit_steps is not None:
             # generated (or compiled) loop up to the next major time (hit, log tick, end)
             stop = min(run.next_hit_ns(), run.next_log, run.t_end_ns)
-            n = (stop - t_ns) // dt_ns
+            n = min((stop - t_ns) // dt_ns, _SLICE_STEPS)
             if n > 0:
                 try:
-                    x_new = jit_steps(x, t_ns, dt_ns, n, ev.p, ev.d)
-                except Exception:
+                    with SHIELD:
+                        x_new = jit_steps(x, t_ns, dt_ns, n, ev.p, ev.d)
+                except Exception as exc:
+                    reraise_interrupt(exc)
                     # redo this stretch step by step in Python, which names the block
                     jit_steps = None
                     continue

@@ -12,7 +12,7 @@ import os
 import time
 from typing import Any
 
-from rastflow.errors import RastflowError
+from rastflow.errors import RastflowError, reraise_interrupt
 from rastflow.runs.plan import Plan, fast_model, reload_model, row_values
 
 
@@ -57,6 +57,7 @@ def _run_row(plan: Plan, row) -> dict[str, Any]:
         out.update(failed=True, error=_one_line(exc), metrics={})
         out["mcap"] = save if save and os.path.isfile(save) else ""
     except Exception as exc:  # noqa: BLE001 - a run's bug is its row, not the sweep's end
+        reraise_interrupt(exc)
         out.update(failed=True, error=_one_line(exc), metrics={})
     if out["failed"] and plan.save_mcap == "failed":
         out["mcap"] = _record_failure(plan, row)
@@ -81,8 +82,8 @@ def _record_failure(plan: Plan, row) -> str:
         model = reload_model(plan.diagram, plan.sets, plan.scenario, row)
         simulate(model, seed=row.seed, log_signals=plan.signals or None,
                  backend=plan.backend, out=_safe_out(path))
-    except Exception:  # noqa: BLE001 - the failure is expected; its file is the point
-        pass
+    except Exception as exc:  # noqa: BLE001 - the failure is expected; its file is the point
+        reraise_interrupt(exc)
     return path if path and os.path.isfile(path) else ""
 
 
@@ -91,7 +92,8 @@ def run_batch(plan: Plan, rows: list) -> list[dict[str, Any]]:
     if plan.batch and plan.fast and len(rows) > 1 and plan.save_mcap != "all":
         try:
             entries = _run_compiled_batch(plan, rows)
-        except Exception:  # noqa: BLE001 - a variant went non-finite, or any error: one by one
+        except Exception as exc:  # noqa: BLE001 - a variant went non-finite, or any error: one by one
+            reraise_interrupt(exc)
             entries = None
         if entries is not None and all(not e["failed"] for e in entries):
             return entries

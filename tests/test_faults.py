@@ -287,3 +287,116 @@ def test_an_output_in_a_missing_folder_names_the_folder(tmp_path):
     assert proc.returncode == 1
     _one_line_error(proc, "does not exist", str(tmp_path / "nowhere"))
     assert "None" not in proc.stderr
+
+
+# -- item 2: a full disk -----------------------------------------------------------------------
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 300 kB tmpfs where the tests may mount one (root on Linux), else None."""
+    where = tmp_path / "disk"
+    where.mkdir()
+    if not (sys.platform.startswith("linux") and os.geteuid() == 0):
+        yield None
+        return
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(where)],
+                          capture_output=True, check=False)
+    if done.returncode:
+        yield None
+        return
+    try:
+        yield where
+    finally:
+        subprocess.run(["umount", str(where)], check=False)
+
+
+def _mcap_bytes(path) -> bytes:
+    with open(path, "rb") as f:
+        return f.read()
+
+
+def test_a_full_disk_stops_the_run_at_once_and_leaves_the_earlier_file(small_disk):
+    if small_disk is None:
+        pytest.skip("no tmpfs here (needs root on Linux); the fake-failure tests cover it")
+    out = small_disk / "run.mcap"
+    assert _run("run", MSD, "--t-end", "1", "-o", str(out), "-q").returncode == 0
+    before = _mcap_bytes(out)
+    proc = _run("run", MSD, "--t-end", "300", "-o", str(out))     # 10 MB into 300 kB
+    assert proc.returncode == 1
+    _one_line_error(proc, str(out), "no space left on device after", "s simulated",
+                    "is as it was")
+    assert _mcap_bytes(out) == before
+    assert sorted(os.listdir(small_disk)) == ["run.mcap"]          # no .partial left
+
+
+def test_a_disk_full_at_open_is_one_line_and_leaves_nothing(small_disk):
+    if small_disk is None:
+        pytest.skip("no tmpfs here (needs root on Linux); the fake-failure tests cover it")
+    with open(small_disk / "fill", "wb") as f:           # fill it up
+        try:
+            f.write(b"\0" * 400_000)
+        except OSError:
+            pass
+    out = small_disk / "run.mcap"
+    proc = _run("run", MSD, "--t-end", "300", "-o", str(out))
+    assert proc.returncode == 1
+    _one_line_error(proc, str(out), "no space left on device when the file was opened",
+                    "no file was left")
+    assert sorted(os.listdir(small_disk)) == ["fill"]
+
+
+class _Budget:
+    """A file whose writes fail (ENOSPC) once ``left`` bytes are used up."""
+
+    def __init__(self, f, left: int):
+        self.f, self.left = f, left
+
+    def write(self, data):
+        import errno
+
+        self.left -= len(data)
+        if self.left < 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return self.f.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self.f, name)
+
+
+def _failing_file(base, budget: int):
+    """The recorder's partial-file class on a disk that fills after ``budget`` bytes: a full
+    disk where no small one can be mounted."""
+
+    class Failing(base):
+        def __init__(self, path):
+            super().__init__(path)
+            self._f = _Budget(self._f, budget)
+
+    return Failing
+
+
+@pytest.mark.parametrize("writer", ["mcap", "foxglove"])
+@pytest.mark.parametrize("budget", [50, 200_000])        # at open; during the run
+def test_a_failed_write_is_one_error_and_no_partial_file(tmp_path, monkeypatch, capfd,
+                                                         writer, budget):
+    from rastflow.api import load, simulate
+    from rastflow.errors import RastflowError
+    from rastflow.recording import mcap_recorder
+
+    if writer == "foxglove":
+        pytest.importorskip("foxglove")
+    monkeypatch.setattr(mcap_recorder, "_GuardedFile",
+                        _failing_file(mcap_recorder._GuardedFile, budget))
+    out = tmp_path / "run.mcap"
+    out.write_bytes(b"the earlier file")
+    model = load(MSD)
+    rec = mcap_recorder.McapRecorder(out, writer=writer)
+    with pytest.raises(RastflowError) as info:
+        simulate(model, t_end=300.0, recorder=rec)
+    text = str(info.value)
+    assert "\n" not in text and "no space left on device" in text.lower()
+    assert ("when the file was opened" in text) == (budget == 50)
+    assert rec.failed and not rec.finished
+    assert out.read_bytes() == b"the earlier file"
+    assert sorted(os.listdir(tmp_path)) == ["run.mcap"]
+    assert capfd.readouterr().err.count("McapError") == 0   # the SDK's warnings are dropped

@@ -69,7 +69,8 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
         if bar:
             bar.close()
         click.echo(format_error(exc), err=True)
-        click.echo(f"partial results up to the failure are in {output}", err=True)
+        if recorder.finished:
+            click.echo(f"partial results up to the failure are in {output}", err=True)
         raise SystemExit(EXIT_FAILURE) from None
     except KeyboardInterrupt as exc:
         if bar:

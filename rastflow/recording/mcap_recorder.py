@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import difflib
 import json
+import logging
 import math
 import os
 import signal
@@ -64,13 +65,70 @@ DEFAULT_CHUNK_SIZE = 1 << 20
 CHANNELS_METADATA_NAME = "rastflow.channels"
 
 
+class WriteFailed(OSError):
+    """The output file could not be written (a full disk, a quota, an I/O error); raised as
+    :class:`~rastflow.files.OutputError` by the recorder."""
+
+
+class _GuardedFile:
+    """The ``.partial`` file, for either writer: remembers the first ``OSError`` of a write
+    (the Rust writer reports a failed write only on stderr, once per later message, and goes
+    on) so that the recorder stops the run at the first failure."""
+
+    def __init__(self, path: str):
+        self._f = open(path, "wb")  # noqa: SIM115 - closed by the recorder
+        self.error: OSError | None = None
+
+    def _do(self, op, *args):
+        if self.error is not None:
+            raise self.error
+        try:
+            return op(*args)
+        except OSError as exc:      # (seek and tell flush the buffer first)
+            self.error = exc
+            raise
+
+    def write(self, data) -> int:
+        return self._do(self._f.write, data)
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._do(self._f.seek, offset, whence)
+
+    def tell(self) -> int:
+        return self._do(self._f.tell)
+
+    def flush(self) -> None:
+        self._do(self._f.flush)
+
+    def fileno(self) -> int:
+        return self._f.fileno()
+
+    def close(self) -> None:
+        try:
+            self._f.close()
+        except OSError as exc:          # the buffered tail could not be written
+            self.error = self.error or exc
+
+
+_SDK_LOGGER = "foxglove.log_sink_set"
+
+
+class _DropAfterFailure(logging.Filter):
+    def __init__(self, stream: _GuardedFile):
+        super().__init__()
+        self.stream = stream
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return self.stream.error is None or "McapError" not in record.getMessage()
+
+
 class _FoxgloveWriter:
     """The subset of ``mcap.writer.Writer`` the recorder uses, on foxglove-sdk's Rust MCAP
     writer (3-6x the messages per second of the pure-Python writer; see
     benchmarks/bench_logging.py). A per-writer ``foxglove.Context`` keeps runs in one
     process apart; channels are closed with the writer."""
 
-    def __init__(self, path: str, compression: str, chunk_size: int):
+    def __init__(self, stream: _GuardedFile, compression: str, chunk_size: int):
         import foxglove
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
@@ -78,11 +136,15 @@ class _FoxgloveWriter:
         comp = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4, "none": None}
         self._context = foxglove.Context()
         self._writer = foxglove.open_mcap(
-            path, allow_overwrite=True, context=self._context,
+            stream, context=self._context,
             writer_options=MCAPWriteOptions(compression=comp[compression],
                                             chunk_size=chunk_size))
         self._schemas: list = []
         self._channels: list = []
+        # a failed write is reported once, by the recorder: the SDK's warning for each later
+        # message (logger foxglove.log_sink_set) is dropped once this file has failed
+        self._quiet = _DropAfterFailure(stream)
+        logging.getLogger(_SDK_LOGGER).addFilter(self._quiet)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._writer.write_metadata(name, {str(k): str(v) for k, v in data.items()})
@@ -120,9 +182,21 @@ class _FoxgloveWriter:
         return out
 
     def finish(self) -> None:
-        self._writer.close()
-        for ch in self._channels:
-            ch.close()
+        try:
+            self._writer.close()
+        finally:
+            for ch in self._channels:
+                ch.close()
+            logging.getLogger(_SDK_LOGGER).removeFilter(self._quiet)
+
+    def abandon(self) -> None:
+        """Close after a failed write, quietly: the file is removed by the caller; closing
+        here (not at interpreter exit) keeps the Rust writer from touching a finished
+        interpreter."""
+        try:
+            self.finish()
+        except (OSError, RuntimeError):
+            pass
 
 
 def _foxglove_available() -> bool:
@@ -216,6 +290,8 @@ class McapRecorder:
         self._row_bytes = 0
         self._n_fields = 0
         self._aux_ids: dict[str, int] = {}
+        self.failed = False      # a write failed: the partial file was removed
+        self.finished = False    # the file is at ``path``
 
     # -- Recorder protocol -------------------------------------------------------------------
 
@@ -226,21 +302,33 @@ class McapRecorder:
                                "use one recorder per run")
         _check_info(info)
         self.info = info
-        if self.writer == "foxglove":
-            stream = None
-            writer = _FoxgloveWriter(self.partial_path, self.compression, self.chunk_size)
-        else:
-            stream = open(self.partial_path, "wb")  # closed in close()
-            try:
+        try:
+            stream = _GuardedFile(self.partial_path)
+        except OSError as exc:
+            raise self._failure(exc, None) from None
+        self._file = stream      # from here on, a failed write removes the partial file
+        try:
+            if self.writer == "foxglove":
+                writer = _FoxgloveWriter(stream, self.compression, self.chunk_size)
+            else:
                 writer = Writer(stream, chunk_size=self.chunk_size,
                                 compression=COMPRESSIONS[self.compression])
                 writer.start(profile="", library=f"rastflow; {LIBRARY_IDENTIFIER}")
-            except BaseException:
-                stream.close()
-                os.remove(self.partial_path)
+            self._writer = writer    # from here on, close() finishes the file
+            self._write_header(info, writer)
+        except (OSError, RuntimeError) as exc:
+            if stream.error is None and not isinstance(exc, OSError):
+                self._abandon()
                 raise
-        self._file, self._writer = stream, writer  # from here on, close() finishes the file
+            raise self._failure(stream.error or exc, None) from None
+        except BaseException:
+            if self._writer is None:
+                self._abandon()
+            raise      # (an interrupt while the header is written: close() finishes it)
+        if stream.error is not None:
+            raise self._failure(stream.error, None)
 
+    def _write_header(self, info: RunInfo, writer) -> None:
         writer.add_metadata(RUN_METADATA_NAME, dict(info.metadata))
         # the channel list as data too: a writer may leave out channels that got no message
         # (foxglove-sdk registers channels on first use), and a run that failed before its
@@ -291,7 +379,13 @@ class McapRecorder:
                 topic=aux.topic, message_encoding="json", schema_id=sid)
 
     def write_signals(self, t_ns: np.ndarray, values: np.ndarray) -> None:
-        """Write a block of ticks: ``t_ns`` int64 (n,), ``values`` float64 (n, n_fields)."""
+        """Write a block of ticks: ``t_ns`` int64 (n,), ``values`` float64 (n, n_fields).
+
+        A failed write (a full disk) removes the partial file and raises
+        :class:`~rastflow.files.OutputError` naming the simulated time; later writes are
+        ignored, so the run's own error handling stops quietly."""
+        if self.failed:
+            return
         writer = self._require_open()
         rows = np.ascontiguousarray(values, dtype="<f8")
         ticks = np.asarray(t_ns, dtype=np.int64)
@@ -309,25 +403,34 @@ class McapRecorder:
         n = self._tick
         row_bytes = self._row_bytes
         start = 0
+        stream = self._file
+        t = int(ticks[0])
         with _HoldSigint():
             # the tick count moves with the ticks taken, so an interrupt between two ticks
             # leaves it where the file is
-            if isinstance(writer, _FoxgloveWriter):
-                logs = writer.loggers()
-                for t in ticks.tolist():
-                    for cid, first, end in phases[n % cycle]:
-                        logs[cid](raw[start + first:start + end], t)
-                    start += row_bytes
-                    n += 1
-                    self._tick = n
-                return
-            add = writer.add_message
-            for t in ticks.tolist():
-                for cid, first, end in phases[n % cycle]:
-                    add(cid, t, raw[start + first:start + end], t)
-                start += row_bytes
-                n += 1
-                self._tick = n
+            try:
+                if isinstance(writer, _FoxgloveWriter):
+                    logs = writer.loggers()
+                    for t in ticks.tolist():
+                        for cid, first, end in phases[n % cycle]:
+                            logs[cid](raw[start + first:start + end], t)
+                        if stream.error is not None:   # the Rust writer does not raise
+                            break
+                        start += row_bytes
+                        n += 1
+                        self._tick = n
+                else:
+                    add = writer.add_message
+                    for t in ticks.tolist():
+                        for cid, first, end in phases[n % cycle]:
+                            add(cid, t, raw[start + first:start + end], t)
+                        start += row_bytes
+                        n += 1
+                        self._tick = n
+            except OSError as exc:
+                raise self._failure(stream.error or exc, t) from None
+        if stream.error is not None:
+            raise self._failure(stream.error, t)
 
     def write_aux(self, topic: str, t_ns: int, record: dict[str, Any]) -> None:
         """Write one JSON record on an auxiliary channel declared in ``RunInfo.aux_channels``.
@@ -335,6 +438,8 @@ class McapRecorder:
         Non-finite floats are written as ``null`` (JSON has no NaN); numpy scalars and arrays
         are written as numbers and lists.
         """
+        if self.failed:
+            return
         writer = self._require_open()
         cid = self._aux_ids.get(topic)
         if cid is None:
@@ -346,7 +451,12 @@ class McapRecorder:
             raise ValueError(f"MCAP log times are unsigned; simulated time must be >= 0, got {t}")
         data = _json_bytes(record)
         with _HoldSigint():
-            writer.add_message(cid, t, data, t)
+            try:
+                writer.add_message(cid, t, data, t)
+            except OSError as exc:
+                raise self._failure(self._file.error or exc, t) from None
+        if self._file.error is not None:
+            raise self._failure(self._file.error, t)
 
     def close(self, status: RunStatus) -> None:
         """Write the ``rastflow.status`` record, finish the MCAP and rename it to ``path``.
@@ -358,20 +468,55 @@ class McapRecorder:
         self._closed = True
         self.status = status
         writer, stream = self._writer, self._file
-        if writer is None:
+        if writer is None or self.failed:
             return
-        self._writer = self._file = None
+        t = round(status.t_stop * 1e9)
         with _HoldSigint():
             try:
                 writer.add_metadata(STATUS_METADATA_NAME, status.as_metadata())
                 writer.finish()
-                if stream is not None:
-                    stream.flush()
-                    os.fsync(stream.fileno())
-            finally:
-                if stream is not None:
-                    stream.close()
+                stream.flush()
+                os.fsync(stream.fileno())
+                stream.close()
+            except (OSError, RuntimeError) as exc:   # the foxglove writer says RuntimeError
+                if stream.error is None and not isinstance(exc, OSError):
+                    self._abandon()
+                    raise
+                raise self._failure(stream.error or exc, t) from None
+            if stream.error is not None:
+                raise self._failure(stream.error, t)
+            self._writer = self._file = None
             os.replace(self.partial_path, self.path)
+            self.finished = True
+
+    # -- failures ----------------------------------------------------------------------------
+
+    def _failure(self, exc: OSError, t_ns: int | None):
+        """Abandon the file after a failed write: the error to raise, one line."""
+        from rastflow.files import OutputError
+
+        self._abandon()
+        what = (exc.strerror or str(exc) or type(exc).__name__).rstrip(".")
+        what = what[:1].lower() + what[1:]
+        when = " when the file was opened" if t_ns is None else \
+            f" after {t_ns / 1e9:.6g} s simulated"
+        kept = (f"; {self.path} is as it was" if os.path.lexists(self.path)
+                else "; no file was left")
+        return OutputError(f"{self.path}: {what}{when}{kept}")
+
+    def _abandon(self) -> None:
+        """Drop the writer and remove the partial file (a failed or refused run)."""
+        writer, stream = self._writer, self._file
+        self._writer = self._file = None
+        self.failed = True
+        if isinstance(writer, _FoxgloveWriter):
+            writer.abandon()
+        if stream is not None:
+            stream.close()
+        try:
+            os.remove(self.partial_path)
+        except FileNotFoundError:
+            pass
 
     # -- helpers -----------------------------------------------------------------------------
 

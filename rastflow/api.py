@@ -12,21 +12,23 @@ from rastflow.recording.base import MemoryRecorder, Recorder, RunInfo, RunStatus
 from rastflow.recording.result import Result
 
 
-def load(path: str, overrides: Sequence[str] = (), scenario: str | None = None
-         ) -> CompiledModel:
+def load(path: str, overrides: Sequence[str] = (), scenario: str | None = None, *,
+         confine_to: str | None = None) -> CompiledModel:
     """Load and compile a diagram; ``overrides`` are ``--set`` strings (``"k=120 N/m"``).
 
     With ``simulation: {initial: steady, pin: [...]}`` the model starts at its steady state
     (:func:`rastflow.analysis.steady.steady_state`, the states in ``pin`` as written).
+    ``confine_to``: read no file outside that folder and import no module (how a replay
+    loads a run file it does not trust).
     """
-    model = compile_model(load_diagram(path, tuple(overrides), scenario))
+    model = compile_model(load_diagram(path, tuple(overrides), scenario, confine_to))
     if model.simulation.get("initial") == "steady":
-        model = _start_steady(model, path, overrides, scenario)
+        model = _start_steady(model, path, overrides, scenario, confine_to)
     return model
 
 
 def _start_steady(model: CompiledModel, path: str, overrides: Sequence[str],
-                  scenario: str | None) -> CompiledModel:
+                  scenario: str | None, confine_to: str | None = None) -> CompiledModel:
     """``model`` from its steady state; with ``steady_set``, the rest of the model loaded with
     those settings too, e.g. a smooth friction law's rest for a non-smooth one, whose rest
     is a kink no Newton method can certify: each state of the model run takes the solved
@@ -43,7 +45,8 @@ def _start_steady(model: CompiledModel, path: str, overrides: Sequence[str],
         solved = model
         if extra:
             where = model.spec.simulation_locs.get("steady_set") or where
-            solved = compile_model(load_diagram(path, tuple(overrides) + extra, scenario))
+            solved = compile_model(load_diagram(path, tuple(overrides) + extra, scenario,
+                                                confine_to))
         point = steady_state(solved, pin=tuple(sim.get("pin") or ()))
     except SteadyStateError as exc:
         raise DiagramError(f"simulation.initial: steady: {exc.message}", where) from None

@@ -56,3 +56,11 @@ def atomic_write(path: str, write: Callable[[str], None],
         if os.path.lexists(tmp):
             os.unlink(tmp)
 
+
+def inside(path: str, folder: str) -> bool:
+    """Whether ``path`` (links resolved) is ``folder`` (already resolved) or below it."""
+    full = os.path.realpath(path)
+    try:
+        return os.path.commonpath([folder, full]) == folder
+    except ValueError:   # pragma: no cover - another drive on Windows
+        return False

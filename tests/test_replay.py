@@ -256,3 +256,193 @@ def test_broken_embedded_diagram_is_exit_1_located_in_the_attachment(msd_run, tm
     assert res.exit_code == 1, res.output
     assert f"{tampered}[input/mass_spring_damper.yaml]:" in res.output
     assert "did you mean `spring`" in res.output and "rastflow-replay-" not in res.output
+
+
+# -- a run file is data (issue 16 item 5): the crafted-file set --------------------------------
+
+PROBE = """
+import os
+open(os.environ["RF_PROBE_MARKER"], "w").close()      # the import itself is the harm
+from rastflow.registry import lookup
+Mass = lookup("mass")
+"""
+
+TABLE = """
+    version: 1
+    name: tabled
+    blocks:
+      - {id: drive, type: table, params: {file: data.csv, column: f, unit: N}}
+      - {id: mass, type: mass, params: {m: 1 kg}}
+    connections:
+      - {from: drive.y, to: mass.force}
+    simulation: {t_end: 0.1 s, dt: 1 ms}
+"""
+
+
+@pytest.fixture
+def table_run(tmp_path):
+    write(str(tmp_path), "data.csv", "t,f\n0,0\n1,1\n")
+    diagram = write(str(tmp_path), "tabled.yaml", TABLE)
+    out = tmp_path / "tabled.mcap"
+    assert invoke("run", diagram, "-o", out, "-q").exit_code == 0
+    return str(out), diagram
+
+
+def _crafted(src, dst, key, old: bytes, new: bytes):
+    data = {a.name: a.data for a in make_reader(open(src, "rb")).iter_attachments()}[key]
+    assert old in data
+    rewrite(src, dst, attachments={key: data.replace(old, new)})
+    return str(dst)
+
+
+def test_a_module_named_by_a_block_type_is_not_imported_without_trust(msd_run, tmp_path,
+                                                                      monkeypatch):
+    (tmp_path / "rf_probe_mod.py").write_text(PROBE)
+    marker = tmp_path / "imported"
+    monkeypatch.setenv("RF_PROBE_MARKER", str(marker))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    crafted = _crafted(msd_run, tmp_path / "c.mcap", "input/mass_spring_damper.yaml",
+                       b"type: mass", b'type: "rf_probe_mod:Mass"')
+    res = CliRunner().invoke(main, ["replay", crafted, "-o", str(tmp_path / "r.mcap")])
+    assert res.exit_code == 1, res.output
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and "would import Python code" in lines[0]
+    assert "--trust" in lines[0] and "[input/mass_spring_damper.yaml]:" in lines[0]
+    assert not marker.exists() and "rf_probe_mod" not in __import__("sys").modules
+    assert not (tmp_path / "r.mcap").exists()
+    # the user who wrote the file says so: the module is imported, the run replays
+    report = replay(crafted, tmp_path / "t.mcap", trust=True)
+    assert marker.exists() and not report.hash_matches
+
+
+@pytest.mark.parametrize("where", ["absolute", "up"])
+def test_a_table_outside_the_embedded_inputs_is_not_read(table_run, tmp_path, where):
+    run_file, _diagram = table_run
+    secret = tmp_path / "secret" / "host.csv"
+    secret.parent.mkdir()
+    secret.write_text("t,f\n0,5\n1,5\n")
+    path = str(secret) if where == "absolute" else "../" * 12 + str(secret).lstrip("/")
+    crafted = _crafted(run_file, tmp_path / "c.mcap", "input/tabled.yaml",
+                       b"file: data.csv", f"file: {path}".encode())
+    res = CliRunner().invoke(main, ["replay", crafted, "-o", str(tmp_path / "r.mcap")])
+    assert res.exit_code == 1, res.output
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and "outside the files the run file carries" in lines[0]
+    assert ":" in lines[0].split("error: ", 1)[1]           # located in the attachment
+    report = replay(crafted, tmp_path / "t.mcap", trust=True)   # told to: it reads it
+    assert not report.identical
+
+
+def test_the_embedded_table_itself_still_replays(table_run, tmp_path):
+    run_file, _ = table_run
+    assert replay(run_file, tmp_path / "r.mcap").identical
+
+
+def test_a_subsystem_outside_the_embedded_inputs_is_refused(noisy_run, tmp_path):
+    other = tmp_path / "elsewhere.yaml"
+    other.write_text(textwrap.dedent(OSC))
+    crafted = _crafted(noisy_run, tmp_path / "c.mcap", "input/noisy.yaml",
+                       b"file: parts/osc.yaml", f"file: {other}".encode())
+    with pytest.raises(ReplayError, match="subsystem file .* outside the files the run file"):
+        replay(crafted, tmp_path / "r.mcap")
+
+
+@pytest.mark.parametrize("attachments,metadata,says", [
+    ({"input/../../escape.yaml": b"version: 1\n"}, None, "points outside its folder"),
+    ({"input//etc/x.yaml": b"version: 1\n"}, None, ""),
+    (None, {"overrides": "not json"}, "not a JSON list"),
+    (None, {"overrides": '{"k": 1}'}, "not a list of strings"),
+    (None, {"overrides": '["k=9**9**9 N/m"]'}, "power of a power"),
+    (None, {"diagram": ""}, "names no diagram"),
+    (None, {"diagram": "../../../etc/passwd"}, "is not among the embedded inputs"),
+    (None, {"sim.t_end": "-1"}, ""),
+    (None, {"sim.dt": "{}"}, ""),
+    (None, {"sim.solver": "__import__('os')"}, ""),
+])
+def test_crafted_run_files_are_one_line_errors_or_differences(msd_run, tmp_path, attachments,
+                                                             metadata, says):
+    """Swapped or added attachments and metadata of the wrong type: exit 1 with one line
+    naming the file, or a replay that reports the difference (exit 4); no traceback, no
+    file outside the output."""
+    crafted = tmp_path / "c.mcap"
+    extra = dict(attachments or {})
+    rewrite(msd_run, crafted, metadata=metadata)
+    if extra:     # added attachments (rewrite only replaces): written by hand
+        from mcap.writer import Writer as _W  # noqa: F401 - same writer as rewrite
+        _add_attachments(crafted, extra)
+    before = set(os.listdir(tmp_path))
+    res = CliRunner().invoke(main, ["replay", str(crafted), "-o", str(tmp_path / "r.mcap")])
+    assert res.exit_code in (0, 1, 4), res.output
+    assert "Traceback" not in res.output
+    if res.exit_code == 1:
+        lines = res.output.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: ") and str(crafted) in lines[0]
+        assert says in lines[0]
+    else:
+        assert not says or says in res.output
+    assert set(os.listdir(tmp_path)) - before <= {"r.mcap"}
+    assert not os.path.exists(os.path.join(os.path.dirname(str(tmp_path)), "escape.yaml"))
+
+
+def _add_attachments(path, extra: dict[str, bytes]) -> None:
+    src = str(path) + ".src"
+    os.replace(path, src)
+    rewrite(src, path)
+    with open(src, "rb") as fh:
+        reader = make_reader(fh)
+        atts = list(reader.iter_attachments())
+    # rebuild with the extra attachments appended
+    rewrite_with = {a.name: a.data for a in atts}
+    rewrite_with.update(extra)
+    _rewrite_all(src, path, rewrite_with)
+    os.remove(src)
+
+
+def _rewrite_all(src, dst, attachments: dict[str, bytes]) -> None:
+    with open(src, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        messages = [(ch.id, m.log_time, m.data, m.publish_time)
+                    for _, ch, m in reader.iter_messages(log_time_order=False)]
+        metas = list(reader.iter_metadata())
+    with open(dst, "wb") as fh:
+        writer = Writer(fh)
+        writer.start()
+        sids = {sid: writer.register_schema(s.name, s.encoding, s.data)
+                for sid, s in sorted(summary.schemas.items())}
+        cids = {cid: writer.register_channel(c.topic, c.message_encoding, sids[c.schema_id],
+                                             c.metadata)
+                for cid, c in sorted(summary.channels.items())}
+        for rec in metas:
+            writer.add_metadata(rec.name, dict(rec.metadata))
+        for name, data in attachments.items():
+            writer.add_attachment(0, 0, name, "application/octet-stream", data)
+        for cid, log_time, data, publish_time in messages:
+            writer.add_message(cids[cid], log_time, data, publish_time)
+        writer.finish()
+
+
+def test_an_interrupted_recording_is_replayed_only_up_to_where_it_stopped(tmp_path):
+    from rastflow.api import load
+    from rastflow.engine.runner import RunOptions
+    from rastflow.engine.runner import run as run_engine
+
+    model = load(MSD, ["simulation.t_end=20 s"])
+    out = tmp_path / "cut.mcap"
+
+    def stop_early(fraction):
+        if fraction >= 0.25:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_engine(model, McapRecorder(out), RunOptions.from_model(model),
+                   progress=stop_early)
+    recorded = rastflow.read_mcap(out)
+    assert recorded.status.state == "interrupted"
+    report = replay(out, tmp_path / "r.mcap")
+    assert report.identical
+    replayed = rastflow.read_mcap(report.output)
+    assert replayed.status.state == "interrupted"
+    assert "end of the recorded run" in replayed.status.reason
+    # it stopped near where the recording did, not at t_end = 20 s
+    assert recorded.t[-1] <= replayed.t[-1] <= recorded.t[-1] + 1.0

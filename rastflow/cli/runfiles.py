@@ -208,11 +208,17 @@ def _replay_text(report) -> list[str]:
               help="MCAP file for the replay (default: a new temporary file).")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing; the exit code tells.")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON.")
+@click.option("--trust", is_flag=True,
+              help="Let the embedded diagram import the Python modules its block types name "
+                   "and read files outside what RUN_FILE carries (only for a file you "
+                   "trust).")
 @handles_errors
-def replay(run_file, output, quiet, as_json):
+def replay(run_file, output, quiet, as_json, trust):
     """Re-run RUN_FILE from the inputs and settings it embeds and compare bit for bit.
 
-    Exit code 0: identical; 4: the signals differ; 1: the file cannot be replayed.
+    A run file is data: the replay reads only the files it carries and uses only the
+    installed block registry, unless --trust. Exit code 0: identical; 4: the signals
+    differ; 1: the file cannot be replayed.
     """
     from rastflow.views.replay import recorded_t_end
     from rastflow.views.replay import replay as replay_run
@@ -221,7 +227,7 @@ def replay(run_file, output, quiet, as_json):
     bar = progress(quiet or as_json, t_end) if t_end else None
     try:
         report = read_run(replay_run, run_file, output,
-                          progress=bar.update if bar else None)
+                          progress=bar.update if bar else None, trust=trust)
     finally:
         if bar:
             bar.close()

@@ -26,6 +26,7 @@ from rastflow.diagram.spec import (
 )
 from rastflow.diagram.yamlio import LocDict, LocList, load_yaml_file, load_yaml_text
 from rastflow.errors import DiagramError, Location, UnitError
+from rastflow.files import inside
 
 _ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")   # used with fullmatch: no trailing newline
 _REF = re.compile(r"^\$([A-Za-z_][A-Za-z0-9_]*)$")
@@ -103,12 +104,17 @@ def parse_override(text: str, source: str = COMMAND_LINE) -> Override:
 
 
 def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
-                 scenario: str | None = None) -> DiagramSpec:
-    """Read ``path`` (and what it includes), apply ``scenario`` and ``--set`` ``overrides``."""
+                 scenario: str | None = None, confine_to: str | None = None) -> DiagramSpec:
+    """Read ``path`` (and what it includes), apply ``scenario`` and ``--set`` ``overrides``.
+
+    ``confine_to`` (a replay of a run file it does not trust): every file the diagram reads
+    must be inside that folder, and block types that import a module are refused (see
+    :attr:`DiagramSpec.confine_to`)."""
     path = os.fspath(path)
     files: dict[str, bytes] = {}
     root_dir = os.path.dirname(os.path.abspath(path))
-    ctx = _Context(files=files, root_dir=root_dir)
+    ctx = _Context(files=files, root_dir=root_dir,
+                   confine_to=os.path.realpath(confine_to) if confine_to else None)
     doc = ctx.read(path, kind="diagram")
     ovs: list[Override] = []
     metric: dict[str, Any] = {}
@@ -124,6 +130,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
         if not isinstance(ref, str) or not ref.strip():
             raise DiagramError("`variant_of` must name a diagram file", doc.loc_of("variant_of"))
         base_path = os.path.join(os.path.dirname(base_path), ref)
+        ctx.allowed(base_path, doc.loc_of("variant_of"), "`variant_of` diagram")
         if not os.path.isfile(base_path):
             raise DiagramError(f"`variant_of`: no diagram file {ref} (looked for "
                                f"{os.path.normpath(base_path)}, relative to this file)",
@@ -182,6 +189,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
         scenario=scenario,
         metric=metric,
         description=str(named.get("description") or doc.get("description") or ""),
+        confine_to=ctx.confine_to,
     )
 
 
@@ -206,6 +214,14 @@ def diagram_hash(spec: DiagramSpec) -> str:
 class _Context:
     files: dict[str, bytes]
     root_dir: str
+    confine_to: str | None = None
+
+    def allowed(self, path: str, loc: Location | None, what: str) -> None:
+        """Refuse ``path`` outside :attr:`confine_to` before anything looks at it."""
+        if self.confine_to is not None and not inside(path, self.confine_to):
+            raise DiagramError(f"{what} `{path}` is outside the files the run file carries; "
+                               f"a replay reads nothing else unless told to "
+                               f"(rastflow replay --trust)", loc)
 
     def key(self, path: str) -> str:
         full = os.path.abspath(path)
@@ -216,6 +232,7 @@ class _Context:
         return rel if not rel.startswith("..") else full
 
     def read(self, path: str, kind: str) -> LocDict:
+        self.allowed(path, None, f"{kind} file")
         doc, text = load_yaml_file(path)
         self.files[self.key(path)] = text.encode("utf-8")
         if not isinstance(doc, LocDict):
@@ -448,6 +465,7 @@ class _Flattener:
                 if not isinstance(fname, str):
                     raise DiagramError("`params` lists file names", floc, key="params")
                 fpath = os.path.join(base_dir, fname)
+                self.ctx.allowed(fpath, floc, "params file")
                 if not os.path.exists(fpath):
                     raise DiagramError(f"params file `{fname}` not found", floc, key="params")
                 pdoc = self.ctx.read(fpath, kind="params")
@@ -574,6 +592,7 @@ class _Flattener:
                                    f"not {chosen.raw!r}", chosen.loc, key="file")
             fname = chosen.raw
         fpath = os.path.normpath(os.path.join(base_dir, fname))
+        self.ctx.allowed(fpath, entry.loc_of("file"), "subsystem file")
         if not os.path.exists(fpath):
             raise DiagramError(f"subsystem file `{fname}` not found",
                                entry.loc_of("file"), key="file")

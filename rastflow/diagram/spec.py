@@ -91,3 +91,6 @@ class DiagramSpec:
     scenario: str | None = None
     metric: dict[str, Any] = field(default_factory=dict)
     description: str = ""
+    #: a replay of an untrusted run file: every file read (parameters of kind ``path``
+    #: too) must be inside this folder, and no block type may import a module
+    confine_to: str | None = None

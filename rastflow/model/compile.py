@@ -32,6 +32,7 @@ from rastflow.errors import (
     RegistryError,
     UnitError,
 )
+from rastflow.files import inside
 from rastflow.model.compiled import CompiledModel
 from rastflow.model.layout import layout_model
 from rastflow.registry import lookup
@@ -99,6 +100,11 @@ class _Compiler:
 
     # -- blocks -------------------------------------------------------------------------
     def _instantiate(self, bspec: BlockSpec) -> _Inst:
+        if self.spec.confine_to is not None and ":" in bspec.type:
+            raise CompileError(f"block `{bspec.path}`: type `{bspec.type}` would import Python "
+                               f"code, and the run file is not trusted: a replay uses only "
+                               f"the installed block registry unless told to "
+                               f"(rastflow replay --trust)", bspec.type_loc, key="type")
         try:
             cls = lookup(bspec.type)
         except RegistryError as exc:
@@ -221,6 +227,10 @@ class _Compiler:
             base = os.path.dirname(loc.file) if loc.file and os.path.exists(loc.file) else \
                 os.path.dirname(bspec.loc.file)
             full = os.path.normpath(os.path.join(base, raw))
+            if self.spec.confine_to is not None and not inside(full, self.spec.confine_to):
+                raise CompileError(f"{what}: file `{raw}` is outside the files the run file "
+                                   f"carries; a replay reads nothing else unless told to "
+                                   f"(rastflow replay --trust)", loc, key=name)
             if not os.path.exists(full):
                 raise CompileError(f"{what}: file `{raw}` not found", loc, key=name)
             with open(full, "rb") as fh:

@@ -111,6 +111,7 @@ class _Inputs:
     scenario: str | None         # extracted scenario file
     root: str                    # the temporary folder standing for the diagram's folder
     keys: dict[str, str]         # extracted path -> attachment key (for error messages)
+    base: str = ""               # the folder holding every extracted input
     guessed_root: bool = False   # outside inputs placed relative to the current folder
 
 
@@ -165,7 +166,7 @@ def _extract(source: str, attachments: dict[str, bytes], meta: dict[str, str],
     if scenario is not None:
         scenario_path = (_safe_join(base, os.path.relpath(scenario, common), source)
                          if os.path.isabs(scenario) else os.path.join(root, scenario))
-    return _Inputs(os.path.join(root, main_key), scenario_path, root, keys,
+    return _Inputs(os.path.join(root, main_key), scenario_path, root, keys, base=base,
                    guessed_root=bool(outside) and not os.path.isabs(diagram))
 
 
@@ -314,12 +315,27 @@ def recorded_t_end(path: str | os.PathLike[str]) -> float | None:
     return float(value) if isinstance(value, int | float) else None
 
 
+class _PrefixReached(KeyboardInterrupt):
+    """Ends the replay of an interrupted recording where the recording stopped (the replay's
+    file says ``interrupted by ...`` this)."""
+
+    signal_name = "the replay at the end of the recorded run"
+
+
 def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = None,
-           progress: Callable[[float], None] | None = None) -> ReplayReport:
+           progress: Callable[[float], None] | None = None, trust: bool = False
+           ) -> ReplayReport:
     """Re-run the run file ``path`` from its embedded inputs and compare (module docstring).
 
     ``out`` is the new MCAP file (default: ``<stem>.replay.mcap`` in a new temporary folder,
     kept for inspection). ``progress`` receives the fraction of simulated time done.
+
+    A run file is data: without ``trust`` the replay reads only the files it carries and
+    uses only the installed block registry. An embedded diagram whose block ``type`` names a
+    module (``package.module:Class``), or that reads a file outside the embedded set (an
+    absolute or ``../`` path), is refused with a located error; ``trust=True`` (``rastflow
+    replay --trust``) allows both, for a run file one wrote oneself. A recording that was
+    interrupted is replayed only up to where it stopped.
 
     Raises :class:`ReplayError` when ``path`` cannot be replayed; a run that fails in the
     replay is not an error (its status is compared with the recording's).
@@ -328,6 +344,7 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
     from rastflow.engine.runner import RunOptions
     from rastflow.engine.runner import run as run_engine
     from rastflow.recording import McapRecorder, read_attachments, read_mcap
+    from rastflow.solvers.settings import check_settings
     from rastflow.views.inspect import sim_settings
 
     source = os.fspath(path)
@@ -349,7 +366,8 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
                          f"and the diagram path `{meta.get('diagram')}` is relative; it was "
                          f"taken as relative to the current folder")
         try:
-            model = load(inputs.diagram, overrides, inputs.scenario)
+            model = load(inputs.diagram, overrides, inputs.scenario,
+                         confine_to=None if trust else inputs.base)
         except DiagramError as exc:
             raise ReplayError(f"cannot replay {source}: its embedded diagram does not load "
                               f"with this rastflow: {_relocated(exc, inputs, source)}") from None
@@ -358,7 +376,15 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
         settings = {k: v for k, v in sim_settings(meta).items() if k in fields}
         if settings.get("log_signals") is not None:
             settings["log_signals"] = tuple(settings["log_signals"])
-        options = dataclasses.replace(options, **settings)
+        try:
+            options = dataclasses.replace(options, **settings)
+        except (TypeError, ValueError) as exc:
+            raise ReplayError(f"{source}: the recorded run settings do not apply: "
+                              f"{exc}") from None
+        problems = check_settings(options.__dict__)
+        if problems:
+            raise ReplayError(f"{source}: the recorded run settings are invalid: "
+                              f"{problems[0][1]}")
         if out is None:  # only now: a file that cannot be replayed leaves nothing behind
             stem = os.path.splitext(os.path.basename(source))[0]
             out = os.path.join(tempfile.mkdtemp(prefix="rastflow-replay-out-"),
@@ -366,12 +392,28 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
         out = os.fspath(out)
         extra = {"replay_of": os.path.abspath(source), "diagram": meta.get("diagram", ""),
                  "scenario": meta.get("scenario", "")}
+        status = recorded.status
+        t_last = None
+        if status is not None and status.state == "interrupted":
+            t_last = float(recorded.t[-1]) if recorded.t.size else 0.0
+        t_end = float(options.t_end)
+
+        def tick(fraction: float) -> None:
+            if progress is not None:
+                progress(fraction)
+            if t_last is not None and fraction * t_end >= t_last:
+                raise _PrefixReached
+
         try:
-            run_engine(model, McapRecorder(out), options, progress=progress,
+            run_engine(model, McapRecorder(out), options, progress=tick,
                        extra_metadata=extra)
         except RastflowError as exc:  # compared below: the recording may have failed too
             notes.append(f"the replay failed: {exc}")
+        except _PrefixReached:
+            pass
 
+    if not os.path.isfile(out):
+        raise ReplayError(f"{source}: the replay wrote no file: {notes[-1] if notes else ''}")
     replayed = read_mcap(out)
     state_a = recorded.status.state if recorded.status else "unknown"
     state_b = replayed.status.state if replayed.status else "unknown"
@@ -379,8 +421,9 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
     t_stop_b = replayed.status.t_stop if replayed.status else None
     interrupted = state_a == "interrupted"
     if interrupted:
-        notes.append(f"the recording was interrupted at t = {t_stop_a:g} s; the ticks it "
-                     f"logged were compared with the start of the full replay")
+        notes.append(f"the recording was interrupted at t = {t_stop_a:g} s; the replay ran "
+                     f"to t = {t_stop_b:g} s and the ticks the recording logged were "
+                     f"compared")
     ticks_equal, diffs, missing, extra_sig = compare_results(recorded, replayed, interrupted)
     status_same = interrupted or (state_a == state_b and t_stop_a == t_stop_b)
     environment = {k: (meta.get(k, ""), replayed.metadata.get(k, "")) for k in ENVIRONMENT_KEYS

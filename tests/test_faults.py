@@ -400,3 +400,78 @@ def test_a_failed_write_is_one_error_and_no_partial_file(tmp_path, monkeypatch, 
     assert out.read_bytes() == b"the earlier file"
     assert sorted(os.listdir(tmp_path)) == ["run.mcap"]
     assert capfd.readouterr().err.count("McapError") == 0   # the SDK's warnings are dropped
+
+
+# -- item 9: salvage of a killed run -----------------------------------------------------------
+
+def _messages(path) -> dict:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        return {(ch.topic, m.log_time): m.data
+                for _, ch, m in make_reader(fh).iter_messages(log_time_order=False)}
+
+
+@pytest.mark.parametrize("backend", ["python", "numba"])
+def test_a_killed_run_is_recovered_message_for_message(tmp_path, backend):
+    import math
+    import random
+    import signal
+    import time
+
+    if backend == "numba":
+        pytest.importorskip("numba")
+    rng = random.Random(f"kill-{backend}")
+    out = tmp_path / "run.mcap"
+    code_text = "import sys; from rastflow.cli import main; sys.exit(main())"
+    proc = subprocess.Popen([sys.executable, "-c", code_text, "run", MSD, "--t-end", "3000",
+                             "--backend", backend, "-o", str(out), "-q"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    partial = tmp_path / "run.mcap.partial"
+    deadline = time.monotonic() + 120
+    while (not partial.exists() or partial.stat().st_size < 2_000_000) \
+            and time.monotonic() < deadline and proc.poll() is None:   # chunks are written
+        time.sleep(0.02)
+    time.sleep(rng.uniform(0.0, 0.5))
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert partial.exists() and not out.exists()
+    recovered = tmp_path / "recovered.mcap"
+    done = _run("recover", str(partial), "-o", str(recovered), "--json")
+    assert done.returncode == 0, done.stderr
+    import json
+
+    report = json.loads(done.stdout)
+    assert report["ticks"] > 0 and report["lost_bytes"] >= 0
+    status, result = _read_status(recovered)             # CRCs checked, status read back
+    assert status.state == "interrupted" and "recovered by `rastflow recover`" in status.reason
+    assert result.t[-1] == pytest.approx(report["t_stop"])
+    # the same run, not interrupted, a little past where the killed one got to
+    t_end = math.ceil(report["t_stop"] * 100 + 1) / 100
+    whole = tmp_path / "whole.mcap"
+    assert _run("run", MSD, "--t-end", str(t_end), "--backend", backend, "-o", str(whole),
+                "-q").returncode == 0
+    got, want = _messages(recovered), _messages(whole)
+    signals = {k: v for k, v in got.items() if not k[0].startswith("/_")}
+    assert len(signals) == report["ticks"] * 4           # msd: 4 block channels a tick
+    for key, data in signals.items():
+        assert want[key] == data, key
+    # and it replays, up to where it stopped
+    replayed = _run("replay", str(recovered), "-o", str(tmp_path / "replay.mcap"))
+    assert replayed.returncode == 0, replayed.stdout + replayed.stderr
+
+
+def test_recover_refuses_what_it_cannot_use(tmp_path):
+    foreign = tmp_path / "x.mcap.partial"
+    foreign.write_bytes(b"not an mcap at all")
+    proc = _run("recover", str(foreign), "-o", str(tmp_path / "x.mcap"))
+    _one_line_error(proc, "not an MCAP file")
+    assert proc.returncode == 1 and not (tmp_path / "x.mcap").exists()
+    header_only = tmp_path / "h.mcap.partial"
+    header_only.write_bytes(b"\x89MCAP0\r\n")
+    proc = _run("recover", str(header_only))
+    _one_line_error(proc, "nothing to recover")
+    existing = tmp_path / "h.mcap"
+    existing.write_text("keep")
+    proc = _run("recover", str(header_only))
+    assert proc.returncode == 2 and existing.read_text() == "keep"

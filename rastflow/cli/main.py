@@ -22,7 +22,7 @@ from rastflow.cli.common import EXIT_USAGE
 from rastflow.cli.diagram import blocks, check, graph, schema
 from rastflow.cli.ra import compare, report
 from rastflow.cli.run import run
-from rastflow.cli.runfiles import export, inspect_run, plot, replay
+from rastflow.cli.runfiles import export, inspect_run, plot, recover, replay
 from rastflow.cli.sweep import sweep
 
 
@@ -64,6 +64,7 @@ main.add_command(graph)
 main.add_command(inspect_run)
 main.add_command(linearize)
 main.add_command(plot)
+main.add_command(recover)
 main.add_command(replay)
 main.add_command(report)
 main.add_command(run)

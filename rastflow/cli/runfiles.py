@@ -237,3 +237,37 @@ def replay(run_file, output, quiet, as_json, trust):
         click.echo("\n".join(_replay_text(report)))
     if not report.identical:
         raise SystemExit(EXIT_DIFFERENT)
+
+
+@click.command()
+@click.argument("partial_file", type=click.Path(exists=True, dir_okay=False))
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+              help="The recovered MCAP file (default: PARTIAL_FILE without `.partial`, if "
+                   "no such file exists).")
+@click.option("--json", "as_json", is_flag=True, help="Print what was kept and lost as JSON.")
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing on success.")
+@handles_errors
+def recover(partial_file, output, as_json, quiet):
+    """Salvage a run file whose run was killed before it finished (RUN.mcap.partial).
+
+    Keeps every complete chunk, the whole log ticks in them, the run's metadata and inputs
+    (so the result replays), adds a status record saying it was recovered and up to when,
+    and reports what was lost. Exit 1 if nothing can be recovered.
+    """
+    import os
+
+    from rastflow.recording.recover import recover as recover_file
+    from rastflow.recording.recover import report_json, report_text
+
+    if output is None:
+        if not partial_file.endswith(".partial"):
+            raise click.UsageError("name the recovered file with -o (PARTIAL_FILE does not "
+                                   "end in .partial)")
+        output = partial_file[: -len(".partial")]
+        if os.path.lexists(output):
+            raise click.UsageError(f"{output} exists; name the recovered file with -o")
+    report = recover_file(partial_file, output)
+    if as_json:
+        click.echo(report_json(report))
+    elif not quiet:
+        click.echo(report_text(report))

@@ -265,7 +265,23 @@ def test_a_device_as_a_diagram_is_refused_without_reading_it_all():
         pytest.skip("no /dev/zero")
     proc = _run("check", "/dev/zero")
     assert proc.returncode == 3
-    _one_line_error(proc, "larger than 8 MB")
+    _one_line_error(proc, "larger than 1 MB")
+
+
+def test_a_large_yaml_file_is_refused_before_it_is_parsed(tmp_path):
+    """Item 10: PyYAML builds about 50,000 nodes a second here, so a 4 MB file took 40 s;
+    the limit (1 MB, about 4 s of parsing at worst) is enforced before parsing."""
+    from rastflow.diagram.yamlio import MAX_YAML_BYTES
+
+    with open(MSD, encoding="utf-8") as fh:
+        base = fh.read()
+    big = tmp_path / "big.yaml"
+    rows = "".join(f"  - {{a: {i}, b: [1, 2, 3]}}\n" for i in range(MAX_YAML_BYTES // 20))
+    big.write_text(base.replace("simulation:", "junk:\n" + rows + "simulation:"))
+    assert big.stat().st_size > MAX_YAML_BYTES
+    proc = _run("check", str(big))
+    assert proc.returncode == 3
+    _one_line_error(proc, "larger than 1 MB", str(big))
 
 
 def test_foreign_files_given_as_run_files_are_named_one_line_errors(tmp_path):

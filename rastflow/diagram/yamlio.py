@@ -182,7 +182,7 @@ def load_yaml_text(text: str, filename: str):
 #: the largest YAML file read (a diagram, params, scenario or sweep file): far above any
 #: hand-written one (the RA parameter set is 20 kB), so a stray binary or /dev/zero is
 #: refused at once instead of read until memory runs out
-MAX_YAML_BYTES = 8 * 1024 * 1024
+MAX_YAML_BYTES = 1024 * 1024
 
 
 def load_yaml_file(path: str):

@@ -267,7 +267,11 @@ def _to_si(value: str, unit: str, what: str) -> float:
         if not math.isfinite(magnitude):
             raise UnitError(f"{what}: {value!r} is not finite")
         return magnitude
-    target = ureg.Unit(unit) if unit not in ("", "1") else ureg.dimensionless
+    try:
+        target = ureg.Unit(unit) if unit not in ("", "1") else ureg.dimensionless
+    except Exception as exc:  # noqa: BLE001 - pint raises several unrelated types here
+        raise UnitError(f"{what}: the unit {unit!r} it is written against is not a unit "
+                        f"({_short(exc)})") from None
     try:
         magnitude = quantity.to(target).magnitude
     except Exception:

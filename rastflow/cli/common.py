@@ -28,13 +28,25 @@ def fail(message: str, code: int) -> None:
 
 
 def format_error(exc: Exception) -> str:
+    """The one line an error prints: located where it has a place; control characters and
+    line separators that came from the input (a NEL in a --set, a newline in a name) shown
+    escaped, so the message stays one line and prints nothing the terminal would act on."""
     from rastflow.errors import RastflowError
 
     if isinstance(exc, RastflowError):
         if exc.loc is not None:
-            return f"{exc.loc}: error: {exc.message}"
-        return f"error: {exc.message}"
-    return f"error: {type(exc).__name__}: {exc}"
+            return one_line(f"{exc.loc}: error: {exc.message}")
+        return one_line(f"error: {exc.message}")
+    return one_line(f"error: {type(exc).__name__}: {exc}")
+
+
+def one_line(text: str) -> str:
+    """``text`` with every control, line- or paragraph-separator character escaped."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() or c == " " else
+                   c.encode("unicode_escape", "backslashreplace").decode("ascii")
+                   for c in text)
 
 
 def handles_errors(fn):

@@ -18,7 +18,7 @@ import sys
 import click
 
 from rastflow.cli.analysis import linearize
-from rastflow.cli.common import EXIT_USAGE
+from rastflow.cli.common import EXIT_USAGE, one_line
 from rastflow.cli.diagram import blocks, check, graph, schema
 from rastflow.cli.ra import compare, report
 from rastflow.cli.run import run
@@ -32,7 +32,7 @@ class _UsageLine(click.ClickException):
     exit_code = EXIT_USAGE
 
     def show(self, file=None) -> None:
-        click.echo(f"error: {self.format_message()}", err=True)
+        click.echo(one_line(f"error: {self.format_message()}"), err=True)
 
 
 class _Main(click.Group):

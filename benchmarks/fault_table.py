@@ -40,6 +40,7 @@ LIMIT_S = 20
 def _env() -> dict:
     env = dict(os.environ)
     env.pop("PYTHONPATH", None)
+    env["PYTHONSAFEPATH"] = "1"     # the tests run from this checkout: never import it from cwd
     env["RASTFLOW_BACKEND"] = "python"
     return env
 
@@ -170,7 +171,7 @@ def main() -> None:
         rows += [(f"fuzz: {k}", v) for k, v in by_format.items()]
     version = subprocess.run([python, "-c", "import rastflow, os; print(os.path.dirname("
                               "os.path.dirname(rastflow.__file__)))"], capture_output=True,
-                             text=True, check=False).stdout.strip()
+                             text=True, check=False, env=_env()).stdout.strip()
     print(f"rastflow from: {version}")
     print("| suite | tried | clean | traceback | hang | other |")
     print("|---|---|---|---|---|---|")

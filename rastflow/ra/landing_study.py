@@ -184,15 +184,18 @@ def run_landing_study(out: str, *, diagram_dir: str, which: str = "main", runs: 
     base = load_sweep(os.path.join(diagram_dir, "study.yaml"))
     # before any Monte Carlo: the closed loop at the trimmed hover, still air and with the
     # wind and cable of condition 6 (the study's extremes of trim)
-    checks = {}
-    for key in ("1", "6"):
-        checks[key] = closed_loop(os.path.join(diagram_dir, "landing.yaml"),
-                                  os.path.join(diagram_dir, "scenarios", f"c{key}.yaml"))
     executor = make_executor(jobs=jobs, dask=dask)
+    start = getattr(executor, "start", None)
+    if start is not None:
+        start()                      # the workers import the engine during the checks
+    checks = {}
     rows: dict[str, dict[str, Any]] = {}
     tables = []
     timing = {}
     try:
+        for key in ("1", "6"):
+            checks[key] = closed_loop(os.path.join(diagram_dir, "landing.yaml"),
+                                      os.path.join(diagram_dir, "scenarios", f"c{key}.yaml"))
         for i, cond in enumerate(chosen):
             spec = dataclasses.replace(
                 base, scenario=os.path.join(diagram_dir, "scenarios", cond.scenario),

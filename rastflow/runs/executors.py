@@ -142,6 +142,18 @@ def _init_pool_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # also when started outside the above
 
 
+def _warm_worker() -> None:
+    """Import what a worker's first run would (see :meth:`LocalPool.start`)."""
+    import importlib
+
+    for name in ("numpy", "scipy.linalg", "scipy.optimize", "rastflow.engine.runner",
+                 "rastflow.runs.worker", "numba", "rastflow.codegen.jit"):
+        try:
+            importlib.import_module(name)
+        except ImportError:          # numba is optional
+            pass
+
+
 def _call_with_shared(fn: BatchFn, token: str, payload: bytes, batch: Any) -> list:
     """A task: ``fn(shared, batch)``, ``shared`` unpickled from ``payload`` the first time
     this worker sees the run's ``token`` (once per worker and run; the previous run's
@@ -170,6 +182,7 @@ class LocalPool:
         self.workers = workers
         self.name = f"local pool of {workers} workers"
         self._pool: ProcessPoolExecutor | None = None
+        self._warming: list = []
 
     def _executor(self) -> ProcessPoolExecutor:
         if self._pool is None:
@@ -178,6 +191,16 @@ class LocalPool:
                                              mp_context=multiprocessing.get_context("spawn"),
                                              initializer=_init_pool_worker)
         return self._pool
+
+    def start(self) -> None:
+        """Start the worker processes now and have each import what a run needs (numpy,
+        scipy, numba, the engine: about 1.5 s a process on the 2-core development VM), so
+        that this happens while the caller plans, not after its first submit."""
+        if self._pool is not None:
+            return
+        pool = self._executor()
+        with _children_deaf_to_ctrl_c():
+            self._warming = [pool.submit(_warm_worker) for _ in range(self.workers)]
 
     def run(self, fn: BatchFn, shared: Any, batches: Sequence[Any], on_done: OnDone) -> None:
         batches = list(batches)

@@ -132,8 +132,12 @@ def run_sweep(spec_or_path, *, out: str | None = None, executor=None, jobs: int 
 
         if dask is None and len(design_rows(spec)) <= 1:
             jobs = 1                    # one run: no pool to start
-        # made before planning, so a Dask cluster starts while this process plans
+        # made before planning, so a Dask cluster or the pool's processes start (and
+        # import the engine) while this process plans
         executor = make_executor(jobs=jobs, dask=dask)
+    start = getattr(executor, "start", None)
+    if start is not None:
+        start()
     try:
         return _run(spec, out, executor, backend, batch_size, progress, wall0)
     finally:

@@ -5,10 +5,11 @@ closing note can show the same cases before and after a change (issue 16).
 Two parts:
 
 * **fault suite**: ``tests/test_faults.py`` and the crafted-run-file tests of
-  ``tests/test_replay.py`` of *this* checkout, run by pytest under ``--python``; each test
-  is one case: passed = clean; a failure whose checked output shows a traceback or a crash
-  = traceback; a subprocess timeout = hang; any other failure (a wrong exit code, a
-  replaced file, an unreadable output, a command the old code lacks) = other.
+  ``tests/test_replay.py`` of *this* checkout, each test in its own pytest process under
+  ``--python`` with a 120 s limit; passed = clean; a failure whose output shows a
+  traceback or a crash = traceback; no answer, or a subprocess timeout inside the test =
+  hang; any other failure (a wrong exit code, a replaced file, an unreadable output, a
+  command the old code lacks) = other.
 * **fuzz campaign**: ``--cases`` inputs per format drawn (derandomized, so the same for
   every interpreter) from the strategies of ``tests/test_fuzz.py``, each run as its own
   ``rastflow`` process under ``--python`` with a 20 s limit: clean = exit 0-4 with at most
@@ -29,7 +30,6 @@ import subprocess
 import sys
 import tempfile
 import textwrap
-import xml.etree.ElementTree as ET
 from collections import Counter
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -45,36 +45,40 @@ def _env() -> dict:
     return env
 
 
+_SUITE = ["tests/test_faults.py", "tests/test_replay.py"]
+_NOT_FAULTS = ("msd_with", "white_noise", "scenario_is", "inputs_outside", "tampered",
+               "failed_run", "file_without", "broken_embedded")   # replay's ordinary tests
+
+
 def fault_suite(python: str) -> Counter:
-    with tempfile.TemporaryDirectory() as tmp:
-        xml = os.path.join(tmp, "junit.xml")
-        subprocess.run([python, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                        "tests/test_faults.py", "tests/test_replay.py", "-k",
-                        "not msd_with and not white_noise and not scenario_is and not "
-                        "inputs_outside and not tampered and not failed_run and not "
-                        "file_without and not broken_embedded", f"--junitxml={xml}",
-                        f"--rootdir={ROOT}"],
-                       cwd=ROOT, env=_env(), capture_output=True, check=False)
-        out: Counter = Counter()
-        for case in ET.parse(xml).iter("testcase"):
-            bad = case.find("failure") if case.find("failure") is not None else \
-                case.find("error")
-            if case.find("skipped") is not None:
-                out["skipped"] += 1
-                continue
-            out["tried"] += 1
-            if bad is None:
-                out["clean"] += 1
-                continue
-            message = bad.get("message") or ""
-            if "TimeoutExpired" in message + (bad.text or "") or "no answer within" in message:
-                out["hang"] += 1
-            elif any(w in message for w in ("Traceback", "SystemError", "Segmentation",
-                                            "returncode: -")):
-                out["traceback"] += 1       # the output checked by the test showed one
-            else:
-                out["other"] += 1
-        return out
+    """Each test of the suite in its own pytest process with a time limit (an old build may
+    hang inside C code, where no in-process timer reaches)."""
+    listed = subprocess.run([python, "-m", "pytest", "-q", "--collect-only", "-p",
+                             "no:cacheprovider", *_SUITE], cwd=ROOT, env=_env(),
+                            capture_output=True, text=True, check=False).stdout
+    ids = [line.strip() for line in listed.splitlines() if "::" in line
+           and not any(k in line for k in _NOT_FAULTS)]
+    out: Counter = Counter()
+    for test_id in ids:
+        out["tried"] += 1
+        try:
+            proc = subprocess.run([python, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
+                                   test_id], cwd=ROOT, env=_env(), capture_output=True,
+                                  text=True, timeout=120, check=False, errors="replace")
+        except subprocess.TimeoutExpired:
+            out["hang"] += 1
+            continue
+        text = proc.stdout + proc.stderr
+        if proc.returncode == 0 or " skipped" in text and " failed" not in text:
+            out["clean" if " passed" in text else "skipped"] += 1
+        elif "TimeoutExpired" in text:
+            out["hang"] += 1
+        elif any(w in text for w in ("Traceback (most recent call last)", "SystemError",
+                                     "Segmentation", "returncode: -")):
+            out["traceback"] += 1
+        else:
+            out["other"] += 1
+    return out
 
 
 def _fuzz_module():

@@ -125,10 +125,18 @@ _LONG_LOOPS = {"rk4": ("1e6", "0.01 Hz"), "dopri5": ("1.5e5", "0.01 Hz"),
                "rosenbrock": ("1e5", "0.1 Hz")}
 
 
-@pytest.mark.parametrize("solver", sorted(_LONG_LOOPS))
-def test_ctrl_c_inside_a_compiled_loop_is_an_interruption(tmp_path, solver):
-    """A SIGINT that lands while a numba loop runs is raised as the loop returns, which
-    CPython reports as a SystemError; it must still end the run as ``interrupted``, 130."""
+# every loop with SIGINT; SIGTERM and SIGHUP on one loop each (all nine with RASTFLOW_LONG=1)
+_LOOP_SIGNALS = [(loop, "SIGINT") for loop in sorted(_LONG_LOOPS)] + [
+    ("rk4", "SIGTERM"), ("rosenbrock", "SIGHUP")] + [
+    pytest.param(loop, sig, marks=pytest.mark.long) for loop, sig in (
+        ("dopri5", "SIGTERM"), ("dopri5", "SIGHUP"), ("rk4", "SIGHUP"), ("rosenbrock", "SIGTERM"))]
+
+
+@pytest.mark.parametrize("solver,sig", _LOOP_SIGNALS)
+def test_a_signal_inside_a_compiled_loop_is_an_interruption(tmp_path, solver, sig):
+    """A signal that lands while a numba loop runs is held until the loop returns (raised
+    inside numba's result boxing, it was a SystemError or a segmentation fault); the run
+    ends as ``interrupted`` naming it, 130, 143 or 129."""
     import random
     import signal
     import time
@@ -149,14 +157,14 @@ def test_ctrl_c_inside_a_compiled_loop_is_an_interruption(tmp_path, solver):
     out = tmp_path / "run.mcap"
     proc = subprocess.Popen([*base, "--t-end", t_end, "-o", str(out)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(1.2 * start_up + random.Random(solver).uniform(0.5, 1.0))  # in the loop
-    proc.send_signal(signal.SIGINT)
+    time.sleep(1.2 * start_up + random.Random(solver + sig).uniform(0.5, 1.0))  # in the loop
+    proc.send_signal(getattr(signal, sig))
     _stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, stderr
+    assert proc.returncode == {"SIGINT": 130, "SIGTERM": 143, "SIGHUP": 129}[sig], stderr
     assert "Traceback" not in stderr and "SystemError" not in stderr
     status, _result = _read_status(out)
     assert status.state == "interrupted", status.reason
-    assert "Ctrl-C" in status.reason
+    assert ("Ctrl-C" if sig == "SIGINT" else sig) in status.reason
     assert 0 < status.t_stop < float(t_end)         # past the first segment: in the loop
 
 @pytest.mark.parametrize("value,says", [

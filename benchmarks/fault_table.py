@@ -53,7 +53,7 @@ _NOT_FAULTS = ("msd_with", "white_noise", "scenario_is", "inputs_outside", "tamp
 def fault_suite(python: str) -> Counter:
     """Each test of the suite in its own pytest process with a time limit (an old build may
     hang inside C code, where no in-process timer reaches)."""
-    listed = subprocess.run([python, "-m", "pytest", "-q", "--collect-only", "-p",
+    listed = subprocess.run([python, "-m", "pytest", "-o", "addopts=", "-q", "--collect-only", "-p",
                              "no:cacheprovider", *_SUITE], cwd=ROOT, env=_env(),
                             capture_output=True, text=True, check=False).stdout
     ids = [line.strip() for line in listed.splitlines() if "::" in line

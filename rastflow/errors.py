@@ -137,7 +137,7 @@ def interrupt_in(exc: BaseException | None) -> KeyboardInterrupt | None:
             return None
         if isinstance(exc, KeyboardInterrupt):
             return exc
-        exc = exc.__cause__ or exc.__context__
+        exc = exc.__cause__ or (None if exc.__suppress_context__ else exc.__context__)
     return None
 
 

@@ -23,7 +23,7 @@ EXIT_DIFFERENT = 4
 
 
 def fail(message: str, code: int) -> None:
-    click.echo(message, err=True)
+    click.echo(one_line(message), err=True)
     raise SystemExit(code)
 
 

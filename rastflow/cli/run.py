@@ -76,8 +76,9 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
         if bar:
             bar.close()
         name = getattr(exc, "signal_name", None)
-        click.echo(f"interrupted{f' by {name}' if name else ''}; results up to then are in "
-                   f"{output}", err=True)
+        where = (f"; results up to then are in {output}" if recorder.finished else
+                 "; no file was written")
+        click.echo(f"interrupted{f' by {name}' if name else ''}{where}", err=True)
         raise SystemExit(128 + exc.signum if name else EXIT_INTERRUPTED) from None
     if bar:
         bar.close()

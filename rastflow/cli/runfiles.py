@@ -252,7 +252,8 @@ def recover(partial_file, output, as_json, quiet):
 
     Keeps every complete chunk, the whole log ticks in them, the run's metadata and inputs
     (so the result replays), adds a status record saying it was recovered and up to when,
-    and reports what was lost. Exit 1 if nothing can be recovered.
+    and reports what was lost. PARTIAL_FILE is only read. Exit 1 if it is not an MCAP file
+    or holds no rastflow run metadata.
     """
     import os
 

@@ -97,7 +97,7 @@ class _Segments:
         self.h = 0.0
         self.f0 = np.zeros(n)
         self.have_f0 = False
-        self.stretch_steps = 0     # steps since the last major time, at most _MAX_STEPS
+        self.stretch_steps = 0     # steps over consecutive slices, at most _MAX_STEPS
         self.err_prev = 1.0  # the PI memory starts neutral, as ControllerState's
         if self.method == "ros34pw2":
             self.ros = _rosenbrock_setup(model, self.atol, controller.typical_scale(n))
@@ -206,7 +206,8 @@ class _Segments:
                               f"{exc}); run with backend: python to see which block",
                               t=t, step=stats.steps) from exc
         stats.steps += steps
-        self.stretch_steps += steps
+        # steps without another reason to return than the slice: at most _MAX_STEPS
+        self.stretch_steps = self.stretch_steps + steps if status == 3 else 0
         stats.rejected += rejected
         stats.rhs_evals += nfev
         if n_log:

@@ -11,8 +11,9 @@ call, only notes the signal; the previous handler (``KeyboardInterrupt``, or the
 :class:`~rastflow.errors.Interrupted`) is called as the block ends. Outside such blocks the
 previous handler is called at once.
 
-The state is per process, as signal handlers are; only the main thread installs handlers (a
-Dask worker thread runs with whatever its process has).
+The state is per process, as signal handlers are, and only the main thread counts: Python
+runs handlers there, and a compiled call in another thread (a Dask worker thread) neither
+holds nor delivers a signal.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+_MAIN = threading.main_thread().ident
 _HELD = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
 
@@ -34,10 +36,13 @@ class _Shield:
         self.previous: dict[int, object] = {}
 
     def __enter__(self) -> _Shield:
-        self.depth += 1
+        if threading.get_ident() == _MAIN:     # handlers run in the main thread only
+            self.depth += 1
         return self
 
     def __exit__(self, *exc) -> None:
+        if threading.get_ident() != _MAIN:
+            return
         self.depth -= 1
         if self.depth == 0 and self.pending is not None:
             signum, self.pending = self.pending, None

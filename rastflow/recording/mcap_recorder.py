@@ -304,8 +304,9 @@ class McapRecorder:
         self.info = info
         try:
             stream = _GuardedFile(self.partial_path)
-        except OSError as exc:
-            raise self._failure(exc, None) from None
+        except OSError as exc:       # nothing of ours to remove (it may be another run's)
+            self.failed = True
+            raise self._failure(exc, None, abandon=False) from None
         self._file = stream      # from here on, a failed write removes the partial file
         try:
             if self.writer == "foxglove":
@@ -317,9 +318,6 @@ class McapRecorder:
             self._writer = writer    # from here on, close() finishes the file
             self._write_header(info, writer)
         except (OSError, RuntimeError) as exc:
-            if stream.error is None and not isinstance(exc, OSError):
-                self._abandon()
-                raise
             raise self._failure(stream.error or exc, None) from None
         except BaseException:
             if self._writer is None:
@@ -479,9 +477,6 @@ class McapRecorder:
                 os.fsync(stream.fileno())
                 stream.close()
             except (OSError, RuntimeError) as exc:   # the foxglove writer says RuntimeError
-                if stream.error is None and not isinstance(exc, OSError):
-                    self._abandon()
-                    raise
                 raise self._failure(stream.error or exc, t) from None
             if stream.error is not None:
                 raise self._failure(stream.error, t)
@@ -491,12 +486,16 @@ class McapRecorder:
 
     # -- failures ----------------------------------------------------------------------------
 
-    def _failure(self, exc: OSError, t_ns: int | None):
+    def _failure(self, exc: BaseException, t_ns: int | None, abandon: bool = True):
         """Abandon the file after a failed write: the error to raise, one line."""
         from rastflow.files import OutputError
 
-        self._abandon()
-        what = (exc.strerror or str(exc) or type(exc).__name__).rstrip(".")
+        if abandon:
+            self._abandon()
+        if isinstance(exc, OSError):
+            what = (exc.strerror or str(exc) or type(exc).__name__).rstrip(".")
+        else:                        # the Rust writer's own error, no OSError behind it
+            what = f"the MCAP writer failed ({str(exc).splitlines()[0][:200]})"
         what = what[:1].lower() + what[1:]
         when = " when the file was opened" if t_ns is None else \
             f" after {t_ns / 1e9:.6g} s simulated"
@@ -515,7 +514,7 @@ class McapRecorder:
             stream.close()
         try:
             os.remove(self.partial_path)
-        except FileNotFoundError:
+        except OSError:              # best effort: the error being reported is the write's
             pass
 
     # -- helpers -----------------------------------------------------------------------------
@@ -530,29 +529,37 @@ class McapRecorder:
         return f"McapRecorder({self.path!r}, compression={self.compression!r})"
 
 
+_TERMINATING = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
+                     if hasattr(signal, n))
+
+
 class _HoldSigint:
-    """Delay SIGINT to the end of the ``with`` block, then deliver it to whatever handler is
-    installed. A no-op outside the main thread, where Python never runs signal handlers."""
+    """Delay SIGINT (and SIGTERM and SIGHUP where Python handles them) to the end of the
+    ``with`` block, then deliver it to whatever handler is installed, so a record is never
+    torn. A no-op outside the main thread, where Python never runs signal handlers."""
 
     __slots__ = ("_previous", "_pending")
 
     def __enter__(self) -> None:
-        self._pending = False
-        self._previous = None
+        self._pending: int | None = None
+        self._previous: dict = {}
         if threading.current_thread() is threading.main_thread():
-            previous = signal.getsignal(signal.SIGINT)
-            if previous is not None:  # None: a handler set outside Python; leave it alone
-                signal.signal(signal.SIGINT, self._hold)
-                self._previous = previous
+            for s in _TERMINATING:
+                previous = signal.getsignal(s)
+                # None: a handler set outside Python; SIG_DFL/SIG_IGN: not Python's to hold
+                if callable(previous):
+                    signal.signal(s, self._hold)
+                    self._previous[s] = previous
 
     def _hold(self, signum: int, frame: Any) -> None:
-        self._pending = True
+        if self._pending is None:
+            self._pending = signum
 
     def __exit__(self, *exc: object) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            if self._pending:
-                signal.raise_signal(signal.SIGINT)
+        for s, previous in self._previous.items():
+            signal.signal(s, previous)
+        if self._pending is not None:
+            signal.raise_signal(self._pending)
 
 
 def _check_info(info: RunInfo) -> None:

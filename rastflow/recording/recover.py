@@ -45,94 +45,104 @@ class RecoverReport:
         return dict(self.__dict__)
 
 
-def _scan(source: str):
-    """The records of ``source`` up to the first incomplete or corrupt one."""
-    from mcap.records import Attachment, Channel, Message, Metadata, Schema
+def _records(fh, size: int):
+    """``(record, end offset)`` of each record up to the first incomplete or corrupt one,
+    then ``(None, why)``."""
     from mcap.stream_reader import StreamReader
 
-    schemas, channels, metas, atts, messages = {}, {}, [], [], []
+    reader = StreamReader(fh, validate_crcs=True, record_size_limit=size)
+    try:
+        for rec in reader.records:
+            yield rec, fh.tell()
+    except Exception as exc:  # noqa: BLE001 - any unreadable record ends the readable part
+        text = str(exc)
+        yield None, ("an unfinished chunk" if "18446744073709551615" in text else
+                     f"{type(exc).__name__}: {text}".splitlines()[0][:200])
+        return
+    yield None, "the end of the file"
+
+
+def _scan(source: str):
+    """First pass: schemas, channels, metadata, attachments and each channel's last log
+    time (message data is not kept: a long run's file may be larger than memory)."""
+    from mcap.records import Attachment, Channel, Message, Metadata, Schema
+
+    schemas, channels, metas, atts, last = {}, {}, [], [], {}
+    count = 0
     size = os.path.getsize(source)
+    good, why = 0, "the end of the file"
     with open(source, "rb") as fh:
-        reader = StreamReader(fh, validate_crcs=True, record_size_limit=size)
-        good = 0
-        why = "the end of the file"
-        try:
-            for rec in reader.records:
-                if isinstance(rec, Schema):
-                    schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    channels[rec.id] = rec
-                elif isinstance(rec, Message):
-                    messages.append(rec)
-                elif isinstance(rec, Metadata):
-                    metas.append(rec)
-                elif isinstance(rec, Attachment):
-                    atts.append(rec)
-                good = fh.tell()
-        except Exception as exc:  # noqa: BLE001 - any unreadable record ends the readable part
-            text = str(exc)
-            why = ("an unfinished chunk" if "18446744073709551615" in text else
-                   f"{type(exc).__name__}: {text}".splitlines()[0][:200])
-    return schemas, channels, metas, atts, messages, size - good, why
+        for rec, end in _records(fh, size):
+            if rec is None:
+                why = end
+                break
+            good = end
+            if isinstance(rec, Message):
+                last[rec.channel_id] = rec.log_time
+                count += 1
+            elif isinstance(rec, Schema):
+                schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                channels[rec.id] = rec
+            elif isinstance(rec, Metadata):
+                metas.append(rec)
+            elif isinstance(rec, Attachment):
+                atts.append(rec)
+    return schemas, channels, metas, atts, last, count, size - good, why
 
 
-def _cut_time(channels: dict, messages: list) -> int | None:
+def _cut_time(channels: dict, last: dict) -> int | None:
     """The last log tick that every per-tick signal channel reached (ns)."""
-    last: dict[int, int] = {}
-    for m in messages:
-        last[m.channel_id] = m.log_time
     per_tick = [cid for cid, ch in channels.items()
                 if not ch.topic.startswith("/_") and ch.metadata.get("every", "1") == "1"]
     signal = [cid for cid, ch in channels.items() if not ch.topic.startswith("/_")]
     chosen = per_tick or signal
-    if not chosen:
-        return None
-    if any(cid not in last for cid in chosen):
+    if not chosen or any(cid not in last for cid in chosen):
         return None
     return min(last[cid] for cid in chosen)
 
 
+def _same_file(a: str, b: str) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
 def recover(source: str | os.PathLike[str], out: str | os.PathLike[str]) -> RecoverReport:
     """Write what ``source`` (an unfinished run file) still holds to ``out`` (module
-    docstring). ``out`` must not exist or be a regular file; it is written as
-    ``out.partial`` and renamed."""
+    docstring). ``out`` must be absent or a regular file, and not ``source``; it is written
+    as a temporary file beside it and renamed. ``source`` is only read."""
+    import tempfile
+
+    from mcap.records import Message
     from mcap.writer import CompressionType, Writer
 
     from rastflow.recording.mcap_recorder import _check_folder, _refuse_non_regular
     from rastflow.recording.schemas import RUN_METADATA_NAME, STATUS_METADATA_NAME
 
     source, out = os.fspath(source), os.fspath(out)
-    if os.path.abspath(source) == os.path.abspath(out):
+    if _same_file(source, out):
         raise RecoverError(f"{out}: the recovered file would replace the one it is read "
                            f"from; choose another -o file")
-    for target in (out, out + ".partial"):
-        _refuse_non_regular(target)
+    _refuse_non_regular(out)
     _check_folder(out)
     with open(source, "rb") as fh:
         if fh.read(8) != b"\x89MCAP0\r\n":
             raise RecoverError(f"{source}: not an MCAP file (no MCAP magic at the start)")
-    schemas, channels, metas, atts, messages, lost, why = _scan(source)
+    schemas, channels, metas, atts, last, count, lost, why = _scan(source)
     if not any(m.name == RUN_METADATA_NAME for m in metas):
         raise RecoverError(f"{source}: no rastflow run metadata was written before the file "
                            f"ended ({why}); nothing to recover")
-    cut = _cut_time(channels, messages)
-    kept = [m for m in messages if cut is not None and m.log_time <= cut]
+    cut = _cut_time(channels, last)
     signal_ids = {cid for cid, ch in channels.items() if not ch.topic.startswith("/_")}
-    ticks = len({m.log_time for m in kept if m.channel_id in signal_ids})
-    t_stop = (cut or 0) / 1e9
-    dropped = len(messages) - len(kept)
-    what_lost = (f"the last {lost} bytes of the file were unreadable ({why})" if lost
-                 else "the file ended after whole records")
-    reason = (f"recovered by `rastflow recover` from {os.path.basename(source)}: the run "
-              f"ended without finishing its file; kept {ticks} whole log ticks up to "
-              f"t = {t_stop:.9g} s; {what_lost}"
-              + (f"; {dropped} messages of an incomplete tick were dropped" if dropped else ""))
-    status = {"state": "interrupted", "t_stop": repr(t_stop), "reason": reason,
-              "wall_s": "0.000000"}
 
-    partial = out + ".partial"
+    folder = os.path.dirname(os.path.abspath(out))
+    fd, temp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(out)}.",
+                                suffix=".recovering")
+    kept = ticks = 0
     try:
-        with open(partial, "wb") as fh:
+        with os.fdopen(fd, "wb") as fh:
             writer = Writer(fh, compression=CompressionType.ZSTD)
             writer.start(profile="", library="rastflow recover")
             sids = {sid: writer.register_schema(s.name, s.encoding, s.data)
@@ -146,26 +156,48 @@ def recover(source: str | os.PathLike[str], out: str | os.PathLike[str]) -> Reco
             for att in atts:
                 writer.add_attachment(att.create_time, att.log_time, att.name,
                                       att.media_type, att.data)
-            for m in kept:
-                writer.add_message(cids[m.channel_id], m.log_time, m.data, m.publish_time)
-            writer.add_metadata(STATUS_METADATA_NAME, status)
+            tick = None
+            if cut is not None:      # second pass: the kept messages, streamed
+                with open(source, "rb") as src:
+                    for rec, _end in _records(src, os.path.getsize(source)):
+                        if rec is None:
+                            break
+                        if isinstance(rec, Message) and rec.log_time <= cut:
+                            writer.add_message(cids[rec.channel_id], rec.log_time, rec.data,
+                                               rec.publish_time)
+                            kept += 1
+                            if rec.channel_id in signal_ids and rec.log_time != tick:
+                                tick = rec.log_time
+                                ticks += 1
+            t_stop = (cut or 0) / 1e9
+            dropped = count - kept
+            what_lost = (f"the last {lost} bytes of the file were unreadable ({why})" if lost
+                         else "the file ended after whole records")
+            reason = (f"recovered by `rastflow recover` from {os.path.basename(source)}: the "
+                      f"run ended without finishing its file; kept {ticks} whole log ticks "
+                      f"up to t = {t_stop:.9g} s; {what_lost}"
+                      + (f"; {dropped} messages of an incomplete tick were dropped"
+                         if dropped else ""))
+            writer.add_metadata(STATUS_METADATA_NAME, {
+                "state": "interrupted", "t_stop": repr(t_stop), "reason": reason,
+                "wall_s": "0.000000"})
             writer.finish()
             fh.flush()
             os.fsync(fh.fileno())
-    except OSError as exc:
+    except BaseException as exc:
         try:
-            os.remove(partial)
-        except FileNotFoundError:
+            os.remove(temp)
+        except OSError:
             pass
-        raise RecoverError(f"{out}: {exc.strerror or exc}; nothing was written") from None
-    except BaseException:
-        try:
-            os.remove(partial)
-        except FileNotFoundError:
-            pass
+        if isinstance(exc, OSError):
+            raise RecoverError(f"{out}: {exc.strerror or exc}; nothing was written, "
+                               f"{source} is as it was") from None
         raise
-    os.replace(partial, out)
-    return RecoverReport(source, out, ticks, t_stop, len(kept), dropped, lost, why)
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(temp, 0o666 & ~mask)       # as open() would have made it, not mkstemp's 0600
+    os.replace(temp, out)
+    return RecoverReport(source, out, ticks, t_stop, kept, dropped, lost, why)
 
 
 def report_text(report: RecoverReport) -> str:

@@ -99,8 +99,8 @@ def _param_units(types: dict[str, str], params: dict[str, dict[str, Any]]
     units: dict[str, dict[str, str]] = {}
     for path, values in params.items():
         type_name = types.get(path)
-        if not type_name:
-            continue
+        if not type_name or ":" in type_name:
+            continue    # a run file is data: `module:Class` types would import code
         try:
             fields = {f.name: f for f in dataclasses.fields(lookup(type_name).Params)}
         except Exception:  # an uninstalled plugin type: units stay unknown

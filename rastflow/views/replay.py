@@ -393,15 +393,17 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
         extra = {"replay_of": os.path.abspath(source), "diagram": meta.get("diagram", ""),
                  "scenario": meta.get("scenario", "")}
         status = recorded.status
-        t_last = None
+        last_ns = None
         if status is not None and status.state == "interrupted":
-            t_last = float(recorded.t[-1]) if recorded.t.size else 0.0
-        t_end = float(options.t_end)
+            last_ns = int(recorded.t_ns[-1]) if recorded.t_ns.size else -1
+        end_ns = round(float(options.t_end) * 1e9)
 
         def tick(fraction: float) -> None:
             if progress is not None:
                 progress(fraction)
-            if t_last is not None and fraction * t_end >= t_last:
+            # strictly past the recording's last tick: progress at a time comes before the
+            # tick logged there, so stopping at it would lose that tick
+            if last_ns is not None and round(fraction * end_ns) > last_ns:
                 raise _PrefixReached
 
         try:

@@ -62,15 +62,20 @@ def fault_suite(python: str) -> Counter:
     for test_id in ids:
         out["tried"] += 1
         try:
-            proc = subprocess.run([python, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
-                                   test_id], cwd=ROOT, env=_env(), capture_output=True,
+            proc = subprocess.run([python, "-m", "pytest", "-o", "addopts=", "-q", "-x", "-p",
+                                   "no:cacheprovider", test_id], cwd=ROOT, env=_env(),
+                                  capture_output=True,
                                   text=True, timeout=120, check=False, errors="replace")
         except subprocess.TimeoutExpired:
             out["hang"] += 1
             continue
         text = proc.stdout + proc.stderr
-        if proc.returncode == 0 or " skipped" in text and " failed" not in text:
-            out["clean" if " passed" in text else "skipped"] += 1
+        if proc.returncode == 0:
+            if " passed" in text:
+                out["clean"] += 1
+            else:
+                out["tried"] -= 1
+                out["skipped"] += 1
         elif "TimeoutExpired" in text:
             out["hang"] += 1
         elif any(w in text for w in ("Traceback (most recent call last)", "SystemError",
@@ -177,11 +182,11 @@ def main() -> None:
                               "os.path.dirname(rastflow.__file__)))"], capture_output=True,
                              text=True, check=False, env=_env()).stdout.strip()
     print(f"rastflow from: {version}")
-    print("| suite | tried | clean | traceback | hang | other |")
-    print("|---|---|---|---|---|---|")
+    print("| suite | tried | clean | traceback | hang | other | skipped |")
+    print("|---|---|---|---|---|---|---|")
     for name, c in rows:
         print(f"| {name} | {c['tried']} | {c['clean']} | {c['traceback']} | {c['hang']} | "
-              f"{c['other']} |")
+              f"{c['other']} | {c['skipped']} |")
 
 
 if __name__ == "__main__":

@@ -147,17 +147,17 @@ def test_a_signal_inside_a_compiled_loop_is_an_interruption(tmp_path, solver, si
     base = [sys.executable, "-c", code_text, "run", MSD, "--backend", "numba",
             "--solver", solver, "--set", f"simulation.log.rate={rate}",
             "--set", "damper.c=0", "-q"]   # undamped: the adaptive steps stay small
-    warm = [*base, "--t-end", "1", "-o", str(tmp_path / "warm.mcap")]
-    for _ in range(2):                  # the first may compile; the second times a start-up
-        t0 = time.monotonic()
-        done = subprocess.run(warm, capture_output=True, text=True, timeout=300,
-                              check=False, cwd=ROOT)
-        assert done.returncode == 0, done.stderr
-    start_up = time.monotonic() - t0    # load, cached loop, write: all but the loop's run
+    warm = subprocess.run([*base, "--t-end", "1", "-o", str(tmp_path / "warm.mcap")],
+                          capture_output=True, text=True, timeout=300, check=False, cwd=ROOT)
+    assert warm.returncode == 0, warm.stderr              # the loop is compiled and cached
     out = tmp_path / "run.mcap"
+    partial = tmp_path / "run.mcap.partial"
     proc = subprocess.Popen([*base, "--t-end", t_end, "-o", str(out)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(1.2 * start_up + random.Random(solver + sig).uniform(0.5, 1.0))  # in the loop
+    deadline = time.monotonic() + 120
+    while not partial.exists() and time.monotonic() < deadline:   # the run has begun: the
+        time.sleep(0.01)         # loop is next, and a signal during its first call is held
+    time.sleep(random.Random(solver + sig).uniform(0.5, 1.0))
     proc.send_signal(getattr(signal, sig))
     _stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == {"SIGINT": 130, "SIGTERM": 143, "SIGHUP": 129}[sig], stderr

@@ -179,7 +179,7 @@ SET_TEXT = st.one_of(
 # -- running a case ----------------------------------------------------------------------------
 
 
-class _Hang(Exception):
+class _Hang(BaseException):     # not an Exception: no broad `except` in rastflow takes it
     pass
 
 
@@ -219,10 +219,19 @@ def _cli(args: list[str]) -> None:
         assert len(errors) <= 1 and len(lines) <= 2, (args, result.stderr)
 
 
+def _reset(folder) -> None:
+    """Every base file as it is: each example starts from them (hypothesis reuses the
+    fixture's folder across examples)."""
+    for name, text in FILES.items():
+        (folder / name).write_text(textwrap.dedent(text).lstrip(), encoding="utf-8")
+    for extra in ("o.mcap", "o.mcap.partial"):
+        if (folder / extra).exists():
+            (folder / extra).unlink()
+
+
 @pytest.fixture
 def folder(tmp_path):
-    for name, text in FILES.items():
-        (tmp_path / name).write_text(textwrap.dedent(text).lstrip(), encoding="utf-8")
+    _reset(tmp_path)
     return tmp_path
 
 
@@ -249,6 +258,7 @@ def _write(folder, name: str, text: str) -> str:
 @FUZZ
 @given(st.data())
 def test_fuzzed_diagrams(folder, data):
+    _reset(folder)
     which = data.draw(st.sampled_from(["main.yaml", "osc.yaml"]))
     _write(folder, which, data.draw(mutated(FILES[which])))
     _cli(["check", str(folder / "main.yaml")])
@@ -259,6 +269,7 @@ def test_fuzzed_diagrams(folder, data):
 @FUZZ
 @given(st.data())
 def test_fuzzed_params_and_scenario_files(folder, data):
+    _reset(folder)
     which = data.draw(st.sampled_from(["p.yaml", "s.yaml"]))
     _write(folder, which, data.draw(mutated(FILES[which])))
     _cli(["run", str(folder / "main.yaml"), "--scenario", str(folder / "s.yaml"),
@@ -268,6 +279,7 @@ def test_fuzzed_params_and_scenario_files(folder, data):
 @FUZZ
 @given(st.data())
 def test_fuzzed_sweep_files(folder, data):
+    _reset(folder)
     _write(folder, "sweep.yaml", data.draw(mutated(SWEEP)))
     _cli(["sweep", str(folder / "sweep.yaml"), "--dry-run"])
 
@@ -275,6 +287,7 @@ def test_fuzzed_sweep_files(folder, data):
 @FUZZ
 @given(st.lists(SET_TEXT, min_size=1, max_size=3))
 def test_fuzzed_set_strings(folder, sets):
+    _reset(folder)
     args = ["run", str(folder / "main.yaml"), "--t-end", "0.01", "-o", str(folder / "o.mcap"),
             "-q"]
     for s in sets:

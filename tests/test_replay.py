@@ -338,6 +338,34 @@ def test_the_embedded_table_itself_still_replays(table_run, tmp_path):
     assert replay(run_file, tmp_path / "r.mcap").identical
 
 
+def test_params_scenario_and_variant_files_outside_the_inputs_are_refused(tmp_path):
+    """Every kind of file a diagram names is confined, not only tables and subsystems."""
+    folder = str(tmp_path / "d")
+    write(folder, "p.yaml", "version: 1\nparameters:\n  f: 1 N\n")
+    write(folder, "parts/osc.yaml", OSC)
+    write(folder, "base.yaml", NOISY.replace("subsystems:", "params: [p.yaml]\n    subsystems:"))
+    write(folder, "main.yaml", "version: 1\nvariant_of: base.yaml\nset: {osc.k: 210 N/m}\n")
+    write(folder, "s.yaml", SCENARIO)
+    out = tmp_path / "m.mcap"
+    res = invoke("run", os.path.join(folder, "main.yaml"), "--scenario",
+                 os.path.join(folder, "s.yaml"), "-o", out, "-q")
+    assert res.exit_code == 0, res.output
+    assert replay(out, tmp_path / "ok.mcap").identical        # as carried: it replays
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    for name in ("p.yaml", "base.yaml"):
+        (elsewhere / name).write_bytes(open(os.path.join(folder, name), "rb").read())
+    for key, old, new, what in [
+            ("input/base.yaml", b"params: [p.yaml]", f"params: [{elsewhere}/p.yaml]".encode(),
+             "params file"),
+            ("input/main.yaml", b"variant_of: base.yaml", f"variant_of: {elsewhere}/base.yaml"
+             .encode(), "`variant_of` diagram")]:
+        crafted = _crafted(out, tmp_path / "c.mcap", key, old, new)
+        with pytest.raises(ReplayError, match=f"{what} .* outside the files the run file"):
+            replay(crafted, tmp_path / "r.mcap")
+        assert not (tmp_path / "r.mcap").exists()
+
+
 def test_a_subsystem_outside_the_embedded_inputs_is_refused(noisy_run, tmp_path):
     other = tmp_path / "elsewhere.yaml"
     other.write_text(textwrap.dedent(OSC))
@@ -349,28 +377,33 @@ def test_a_subsystem_outside_the_embedded_inputs_is_refused(noisy_run, tmp_path)
 
 @pytest.mark.parametrize("attachments,metadata,says", [
     ({"input/../../escape.yaml": b"version: 1\n"}, None, "points outside its folder"),
-    ({"input//etc/x.yaml": b"version: 1\n"}, None, ""),
+    # an added input by absolute path is laid out inside the replay's folder, not at /etc
+    ({"input//etc/x.yaml": b"version: 1\n"}, None, "do not hash to the recorded"),
     (None, {"overrides": "not json"}, "not a JSON list"),
     (None, {"overrides": '{"k": 1}'}, "not a list of strings"),
     (None, {"overrides": '["k=9**9**9 N/m"]'}, "power of a power"),
     (None, {"diagram": ""}, "names no diagram"),
     (None, {"diagram": "../../../etc/passwd"}, "is not among the embedded inputs"),
-    (None, {"sim.t_end": "-1"}, ""),
-    (None, {"sim.dt": "{}"}, ""),
-    (None, {"sim.solver": "__import__('os')"}, ""),
+    (None, {"sim.t_end": "-1"}, "t_end must be a finite time above 0 s"),
+    (None, {"sim.dt": "{}"}, "dt must be a finite step"),
+    (None, {"sim.solver": "__import__('os')"}, "unknown solver"),
 ])
 def test_crafted_run_files_are_one_line_errors_or_differences(msd_run, tmp_path, attachments,
                                                              metadata, says):
     """Swapped or added attachments and metadata of the wrong type: exit 1 with one line
     naming the file, or a replay that reports the difference (exit 4); no traceback, no
     file outside the output."""
+    import tempfile
+
     crafted = tmp_path / "c.mcap"
     extra = dict(attachments or {})
     rewrite(msd_run, crafted, metadata=metadata)
-    if extra:     # added attachments (rewrite only replaces): written by hand
-        from mcap.writer import Writer as _W  # noqa: F401 - same writer as rewrite
+    if extra:     # added attachments (rewrite only replaces them)
         _add_attachments(crafted, extra)
     before = set(os.listdir(tmp_path))
+    # where `input/../../escape.yaml` would land from the replay's temporary folder
+    escape = os.path.join(tempfile.gettempdir(), "escape.yaml")
+    assert not os.path.exists(escape)
     res = CliRunner().invoke(main, ["replay", str(crafted), "-o", str(tmp_path / "r.mcap")])
     assert res.exit_code in (0, 1, 4), res.output
     assert "Traceback" not in res.output
@@ -379,22 +412,20 @@ def test_crafted_run_files_are_one_line_errors_or_differences(msd_run, tmp_path,
         assert len(lines) == 1 and lines[0].startswith("error: ") and str(crafted) in lines[0]
         assert says in lines[0]
     else:
-        assert not says or says in res.output
+        assert says in res.output
     assert set(os.listdir(tmp_path)) - before <= {"r.mcap"}
-    assert not os.path.exists(os.path.join(os.path.dirname(str(tmp_path)), "escape.yaml"))
+    assert not os.path.exists(escape)
+    assert not os.path.exists("/etc/x.yaml")
 
 
 def _add_attachments(path, extra: dict[str, bytes]) -> None:
+    """Rewrite the MCAP ``path`` with ``extra`` attachments added to its own."""
     src = str(path) + ".src"
     os.replace(path, src)
-    rewrite(src, path)
     with open(src, "rb") as fh:
-        reader = make_reader(fh)
-        atts = list(reader.iter_attachments())
-    # rebuild with the extra attachments appended
-    rewrite_with = {a.name: a.data for a in atts}
-    rewrite_with.update(extra)
-    _rewrite_all(src, path, rewrite_with)
+        attachments = {a.name: a.data for a in make_reader(fh).iter_attachments()}
+    attachments.update(extra)
+    _rewrite_all(src, path, attachments)
     os.remove(src)
 
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -61,15 +62,23 @@ def fault_suite(python: str) -> Counter:
     out: Counter = Counter()
     for test_id in ids:
         out["tried"] += 1
+        proc = subprocess.Popen([python, "-m", "pytest", "-o", "addopts=", "-q", "-x", "-p",
+                                 "no:cacheprovider", test_id], cwd=ROOT, env=_env(),
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                errors="replace", start_new_session=True)
         try:
-            proc = subprocess.run([python, "-m", "pytest", "-o", "addopts=", "-q", "-x", "-p",
-                                   "no:cacheprovider", test_id], cwd=ROOT, env=_env(),
-                                  capture_output=True,
-                                  text=True, timeout=120, check=False, errors="replace")
+            text, _ = proc.communicate(timeout=120)
         except subprocess.TimeoutExpired:
+            text = None
+        finally:   # the test's own processes too (an old build may leave a run going)
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait()
+        if text is None:
             out["hang"] += 1
             continue
-        text = proc.stdout + proc.stderr
         if proc.returncode == 0:
             if " passed" in text:
                 out["clean"] += 1

@@ -3,6 +3,8 @@
 * :class:`Files` / :class:`Doc`: write small YAML (or CSV) files into a temporary folder and
   compute the ``path:line:col:`` prefix an error about some piece of their text must start
   with, so tests state *what* is blamed instead of hard-coding line numbers.
+* :data:`OSC`: a spring-mass subsystem file (input port ``force``, output ``x``), the part
+  the replay and fuzz tests build their diagrams from.
 * Test-only blocks, used from diagrams as ``type: "rftest_kit:<Class>"``: a vector source, a
   vector sink, a block whose output kernel raises and a ball whose event function numba
   cannot compile.
@@ -20,6 +22,23 @@ import pytest
 import rastflow
 from rastflow.block import ZeroCrossing
 
+#: a subsystem: a mass on a spring, driven through its ``force`` input; ``k`` a parameter
+OSC = """
+    version: 1
+    parameters:
+      k: 100 N/m
+    blocks:
+      - {id: mass, type: mass, params: {m: 1 kg}}
+      - {id: spring, type: spring, params: {k: $k}}
+      - {id: net, type: sum, params: {signs: "+-", unit: N}}
+    connections:
+      - {from: mass.x, to: spring.x}
+      - {from: spring.force, to: net.in2}
+      - {from: net.y, to: mass.force}
+    ports:
+      inputs: {force: net.in1}
+      outputs: {x: mass.x}
+"""
 
 @dataclass(frozen=True)
 class Doc:

@@ -21,6 +21,7 @@ import textwrap
 
 import pytest
 import yaml
+from rftest_kit import OSC
 
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
@@ -37,23 +38,6 @@ FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=not LONG,
                                        HealthCheck.too_slow, HealthCheck.data_too_large])
 
 # -- the files mutated -------------------------------------------------------------------------
-
-OSC = """
-    version: 1
-    parameters:
-      k: 100 N/m
-    blocks:
-      - {id: mass, type: mass, params: {m: 1 kg}}
-      - {id: spring, type: spring, params: {k: $k}}
-      - {id: net, type: sum, params: {signs: "+-", unit: N}}
-    connections:
-      - {from: mass.x, to: spring.x}
-      - {from: spring.force, to: net.in2}
-      - {from: net.y, to: mass.force}
-    ports:
-      inputs: {force: net.in1}
-      outputs: {x: mass.x}
-"""
 
 MAIN = """
     version: 1

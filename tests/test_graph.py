@@ -9,6 +9,7 @@ import shutil
 import networkx as nx
 import pytest
 from click.testing import CliRunner
+from rftest_kit import OSC
 
 import rastflow
 from rastflow.cli import main
@@ -17,23 +18,6 @@ from rastflow.views.graph import diagram_dot, wires
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MSD = os.path.join(ROOT, "diagrams", "examples", "mass_spring_damper.yaml")
 WINCH = os.path.join(ROOT, "diagrams", "benchmarks", "winch_servo.yaml")
-
-OSC = """
-    version: 1
-    parameters:
-      k: 100 N/m
-    blocks:
-      - {id: mass, type: mass, params: {m: 1 kg}}
-      - {id: spring, type: spring, params: {k: $k}}
-      - {id: net, type: sum, params: {signs: "+-", unit: N}}
-    connections:
-      - {from: mass.x, to: spring.x}
-      - {from: spring.force, to: net.in2}
-      - {from: net.y, to: mass.force}
-    ports:
-      inputs: {force: net.in1}
-      outputs: {x: mass.x}
-"""
 
 PARENT = """
     version: 1

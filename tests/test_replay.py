@@ -12,6 +12,7 @@ import pytest
 from click.testing import CliRunner
 from mcap.reader import make_reader
 from mcap.writer import Writer
+from rftest_kit import OSC
 
 import rastflow
 from rastflow.cli import main
@@ -21,24 +22,8 @@ from rastflow.views.replay import ReplayError, replay
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MSD = os.path.join(ROOT, "diagrams", "examples", "mass_spring_damper.yaml")
 
-# a subsystem in a subfolder, so the replay must rebuild the relative layout
-OSC = """
-    version: 1
-    parameters:
-      k: 100 N/m
-    blocks:
-      - {id: mass, type: mass, params: {m: 1 kg}}
-      - {id: spring, type: spring, params: {k: $k}}
-      - {id: net, type: sum, params: {signs: "+-", unit: N}}
-    connections:
-      - {from: mass.x, to: spring.x}
-      - {from: spring.force, to: net.in2}
-      - {from: net.y, to: mass.force}
-    ports:
-      inputs: {force: net.in1}
-      outputs: {x: mass.x}
-"""
-
+# NOISY uses OSC as a subsystem in a subfolder, so the replay must rebuild the relative
+# layout
 NOISY = """
     version: 1
     name: noisy
@@ -82,8 +67,9 @@ def write(folder, name, text):
     return path
 
 
-def rewrite(src, dst, attachments=None, metadata=None):
-    """Copy the MCAP ``src`` to ``dst`` with some attachments / run metadata replaced."""
+def rewrite(src, dst, attachments=None, metadata=None, added=None):
+    """Copy the MCAP ``src`` to ``dst`` with some attachments / run metadata replaced and
+    the ``added`` attachments appended."""
     with open(src, "rb") as fh:
         reader = make_reader(fh)
         summary = reader.get_summary()
@@ -107,6 +93,8 @@ def rewrite(src, dst, attachments=None, metadata=None):
         for att in atts:
             data = (attachments or {}).get(att.name, att.data)
             writer.add_attachment(att.create_time, att.log_time, att.name, att.media_type, data)
+        for name, data in (added or {}).items():
+            writer.add_attachment(0, 0, name, "application/octet-stream", data)
         for cid, log_time, data, publish_time in messages:
             writer.add_message(channel_ids[cid], log_time, data, publish_time)
         writer.finish()
@@ -396,10 +384,7 @@ def test_crafted_run_files_are_one_line_errors_or_differences(msd_run, tmp_path,
     import tempfile
 
     crafted = tmp_path / "c.mcap"
-    extra = dict(attachments or {})
-    rewrite(msd_run, crafted, metadata=metadata)
-    if extra:     # added attachments (rewrite only replaces them)
-        _add_attachments(crafted, extra)
+    rewrite(msd_run, crafted, metadata=metadata, added=attachments)
     before = set(os.listdir(tmp_path))
     # where `input/../../escape.yaml` would land from the replay's temporary folder
     escape = os.path.join(tempfile.gettempdir(), "escape.yaml")
@@ -416,41 +401,6 @@ def test_crafted_run_files_are_one_line_errors_or_differences(msd_run, tmp_path,
     assert set(os.listdir(tmp_path)) - before <= {"r.mcap"}
     assert not os.path.exists(escape)
     assert not os.path.exists("/etc/x.yaml")
-
-
-def _add_attachments(path, extra: dict[str, bytes]) -> None:
-    """Rewrite the MCAP ``path`` with ``extra`` attachments added to its own."""
-    src = str(path) + ".src"
-    os.replace(path, src)
-    with open(src, "rb") as fh:
-        attachments = {a.name: a.data for a in make_reader(fh).iter_attachments()}
-    attachments.update(extra)
-    _rewrite_all(src, path, attachments)
-    os.remove(src)
-
-
-def _rewrite_all(src, dst, attachments: dict[str, bytes]) -> None:
-    with open(src, "rb") as fh:
-        reader = make_reader(fh)
-        summary = reader.get_summary()
-        messages = [(ch.id, m.log_time, m.data, m.publish_time)
-                    for _, ch, m in reader.iter_messages(log_time_order=False)]
-        metas = list(reader.iter_metadata())
-    with open(dst, "wb") as fh:
-        writer = Writer(fh)
-        writer.start()
-        sids = {sid: writer.register_schema(s.name, s.encoding, s.data)
-                for sid, s in sorted(summary.schemas.items())}
-        cids = {cid: writer.register_channel(c.topic, c.message_encoding, sids[c.schema_id],
-                                             c.metadata)
-                for cid, c in sorted(summary.channels.items())}
-        for rec in metas:
-            writer.add_metadata(rec.name, dict(rec.metadata))
-        for name, data in attachments.items():
-            writer.add_attachment(0, 0, name, "application/octet-stream", data)
-        for cid, log_time, data, publish_time in messages:
-            writer.add_message(cids[cid], log_time, data, publish_time)
-        writer.finish()
 
 
 def test_an_interrupted_recording_is_replayed_only_up_to_where_it_stopped(tmp_path):

@@ -341,6 +341,14 @@ def _dimension(dims) -> str:
     return "dimensionless" if text == "dimensionless" else text
 
 
+def unit_hint(unit: str) -> str:
+    """The hint for a unit string that is often a slip (``lbs`` for a force, ...), or ""."""
+    try:
+        return _hint(registry().Quantity(1.0, unit))
+    except Exception:  # noqa: BLE001 - not a unit: no hint
+        return ""
+
+
 def _hint(quantity) -> str:
     units = str(quantity.units)
     for key, hint in _HINTS.items():

@@ -131,3 +131,27 @@ def test_help_is_fast_and_imports_nothing_heavy():
     if os.path.exists(exe):
         proc = subprocess.run([exe, "--help"], capture_output=True, text=True)
         assert proc.returncode == 0 and "run" in proc.stdout
+
+
+def test_an_unquoted_set_value_gets_a_hint_to_quote_it():
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    res = CliRunner().invoke(main, ["run", MSD, "--set", "damper.c=2", "N*s/m"])
+    assert res.exit_code == 2
+    assert "unexpected extra argument (N*s/m)" in res.output
+    assert 'must be quoted, e.g. --set "tau=20 ms"' in res.output
+
+
+def test_plot_in_pounds_of_a_force_says_lbf(tmp_path):
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    run = tmp_path / "m.mcap"
+    assert CliRunner().invoke(main, ["run", MSD, "-o", str(run), "-q", "--t-end", "0.1"]
+                              ).exit_code == 0
+    res = CliRunner().invoke(main, ["plot", str(run), "spring.force", "--unit", "N:lbs",
+                                    "-o", str(tmp_path / "p.png")])
+    assert res.exit_code != 0 and "write `lbf` for a force" in res.output

@@ -37,12 +37,17 @@ class _UsageLine(click.ClickException):
 
 class _Main(click.Group):
     def invoke(self, ctx):
+        given = list(ctx.args)       # the sub-command's arguments, before they are parsed
         try:
             return super().invoke(ctx)
         except click.UsageError as exc:
             where = exc.ctx.command_path if exc.ctx is not None else ctx.command_path
-            raise _UsageLine(f"{where}: {exc.format_message()} (see `{where} --help`)") \
-                from None
+            message = exc.format_message()
+            if "unexpected extra argument" in message and "--set" in given:
+                # `--set tau=20 ms`: the shell split the value at its space
+                message += ('; a --set value with a space must be quoted, e.g. '
+                            '--set "tau=20 ms"')
+            raise _UsageLine(f"{where}: {message} (see `{where} --help`)") from None
 
 
 @click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})

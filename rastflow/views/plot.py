@@ -167,8 +167,11 @@ def _convert(values: np.ndarray, unit: str, target: str, what: str) -> np.ndarra
         return np.asarray(src.to(ureg.dimensionless if target in ("", "1") else target)
                           .magnitude, dtype=float)
     except Exception as exc:
+        from rastflow.units import unit_hint
+
+        hint = unit_hint(target)
         raise UnitError(f"cannot show {what} (in {unit or '1'}) in {target}: "
-                        f"{str(exc).splitlines()[0]}") from None
+                        f"{str(exc).splitlines()[0]}{'; ' + hint if hint else ''}") from None
 
 
 def _bound_si(bound: Bound, unit: str, what: str) -> float | None:

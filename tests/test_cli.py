@@ -155,3 +155,22 @@ def test_plot_in_pounds_of_a_force_says_lbf(tmp_path):
     res = CliRunner().invoke(main, ["plot", str(run), "spring.force", "--unit", "N:lbs",
                                     "-o", str(tmp_path / "p.png")])
     assert res.exit_code != 0 and "write `lbf` for a force" in res.output
+
+
+def test_check_names_the_loop_the_diagrams_solver_runs():
+    """`check`'s execution line speaks of the diagram's own solver (an rk4 diagram's text
+    mentioned the compiled rosenbrock loop) and of discrete blocks only where there are."""
+    pytest.importorskip("numba")
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    msd = CliRunner().invoke(main, ["check", MSD]).output
+    line = next(x for x in msd.splitlines() if x.startswith("execution:"))
+    assert "fixed-step rk4 loop" in line and "rosenbrock" not in line
+    assert "discrete" not in line
+    sec = os.path.join(ROOT, "diagrams", "secondary_control.yaml")
+    out = CliRunner().invoke(main, ["check", sec, "--set", "controller_period=0.5 ms"]).output
+    line = next(x for x in out.splitlines() if x.startswith("execution:"))
+    assert "the rosenbrock loop compiled" in line
+    assert "6 discrete blocks run inside the compiled rosenbrock loop" in line

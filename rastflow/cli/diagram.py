@@ -76,22 +76,35 @@ def _execution(model) -> dict[str, Any]:
     continuous = [b.path for b in model.blocks if not b.discrete]
     discrete = [b.path for b in model.blocks if b.discrete]
     if backend == "numba":
+        from rastflow.solvers.settings import FIXED_STEP
+
+        solver = str(model.simulation.get("solver") or "")
+        compiled_loop = solver in ("dopri5", "rosenbrock", "ros34pw2")
         events = [b.path for b in model.blocks if b.crossings is not None]
-        loops = ("right-hand side and the rosenbrock/dopri5 loops compiled; zero-crossing "
-                 f"events ({', '.join(events[:4])}{' ...' if len(events) > 4 else ''}) "
-                 f"located and applied inside those loops where the resets compile, else "
-                 f"in Python; the fixed-step loops run compiled only without events"
-                 if events else "right-hand side and stepping loops compiled")
+        if solver in FIXED_STEP:
+            loops = (f"right-hand side compiled; the fixed-step {solver} loop compiled "
+                     + ("only without events: with this diagram's events it steps from Python"
+                        if events else "between major times (sample hits, log ticks)"))
+        elif compiled_loop:
+            loops = (f"right-hand side and the {solver} loop compiled"
+                     + (f"; zero-crossing events ({', '.join(events[:4])}"
+                        f"{' ...' if len(events) > 4 else ''}) located and applied inside "
+                        f"the loop where the resets compile, else in Python" if events else ""))
+        else:
+            loops = f"right-hand side compiled, called from scipy's {solver} loop"
         noisy = [b.path for b in model.blocks if b.discrete and b.block.noise]
-        where = ("inside the compiled rosenbrock/dopri5 loops if their kernels compile with "
-                 "numba (tried when a run starts; noisy ones, " + ", ".join(noisy) + ", from "
-                 "buffered seeded streams), else in Python at their sample hits"
-                 if noisy else "inside the compiled rosenbrock/dopri5 loops if their kernels "
-                 "compile with numba (tried when a run starts), else in Python at their "
-                 "sample hits")
-        summary = (f"{len(continuous)} continuous blocks in compiled code ({loops}); "
-                   f"{len(discrete)} discrete blocks run {where}"
-                   + (f": {', '.join(discrete)}" if discrete else ""))
+        if not discrete:
+            where = ""
+        elif compiled_loop:
+            where = (f"; {len(discrete)} discrete blocks run inside the compiled {solver} loop "
+                     f"if their kernels compile with numba (checked when a run starts"
+                     + (f"; noisy ones, {', '.join(noisy)}, from buffered seeded streams"
+                        if noisy else "") + f"), else in Python at their sample hits: "
+                     f"{', '.join(discrete)}")
+        else:
+            where = (f"; {len(discrete)} discrete blocks run in Python at their sample hits: "
+                     f"{', '.join(discrete)}")
+        summary = f"{len(continuous)} continuous blocks in compiled code ({loops}){where}"
     else:
         why = "numba is not installed" if not numba_available() else "; ".join(code.reasons)
         summary = (f"generated Python code for all {len(model.blocks)} blocks ({why})")

@@ -174,3 +174,19 @@ def test_check_names_the_loop_the_diagrams_solver_runs():
     line = next(x for x in out.splitlines() if x.startswith("execution:"))
     assert "the rosenbrock loop compiled" in line
     assert "6 discrete blocks run inside the compiled rosenbrock loop" in line
+
+
+def test_check_lists_event_modes_and_aligns_long_names():
+    """The header counted event modes as discrete states no block listed; the table's
+    columns drifted after a long type name."""
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    sec = os.path.join(ROOT, "diagrams", "secondary_control.yaml")
+    out = CliRunner().invoke(main, ["check", sec]).output.splitlines()
+    assert "0 discrete states, 3 event modes, 0 discrete rate(s)" in out[0]
+    rows = [line for line in out[3:] if line[:5].strip().isdigit()]
+    assert any("stop (event mode)" in r for r in rows)
+    starts = {r.index("continuous") for r in rows}
+    assert len(starts) == 1                      # the rate column lines up on every row

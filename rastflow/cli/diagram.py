@@ -33,15 +33,23 @@ def check(diagram, overrides, scenario, as_json, show_code, backend):
     if as_json:
         click.echo(json.dumps(info, indent=2))
         return
+    n_discrete = sum(len(b["discrete_states"]) for b in info["blocks"])
+    n_modes = sum(len(b["modes"]) for b in info["blocks"])
     click.echo(f"{model.path}: `{model.name}` is valid: {len(model.blocks)} blocks, "
-               f"{model.n_states} continuous states, {len(model.xd0)} discrete states, "
-               f"{len(model.rates)} discrete rate(s).")
+               f"{model.n_states} continuous states, {n_discrete} discrete states"
+               + (f", {n_modes} event modes" if n_modes else "")
+               + f", {len(model.rates)} discrete rate(s).")
     click.echo("")
-    click.echo(f"{'order':>5}  {'block':<28} {'type':<18} {'rate':<16} states / feedthrough")
+    wb = max([len("block"), *(len(b["path"]) for b in info["blocks"])])
+    wt = max([len("type"), *(len(b["type"]) for b in info["blocks"])])
+    wr = max([len("rate"), *(len(b["rate"]) for b in info["blocks"])])
+    click.echo(f"{'order':>5}  {'block':<{wb}}  {'type':<{wt}}  {'rate':<{wr}}  "
+               f"states / feedthrough")
     for i, b in enumerate(info["blocks"]):
-        states = ", ".join(b["states"] + [f"{d} (discrete)" for d in b["discrete_states"]])
+        states = ", ".join(b["states"] + [f"{d} (discrete)" for d in b["discrete_states"]]
+                           + [f"{m} (event mode)" for m in b["modes"]])
         ft = ", ".join(b["feedthrough"]) or "-"
-        click.echo(f"{i:>5}  {b['path']:<28} {b['type']:<18} {b['rate']:<16} "
+        click.echo(f"{i:>5}  {b['path']:<{wb}}  {b['type']:<{wt}}  {b['rate']:<{wr}}  "
                    f"{states or '-'} / {ft}")
     where = info["execution"]
     click.echo("")
@@ -121,6 +129,7 @@ def _describe_model(model) -> dict[str, Any]:
             "path": blk.path, "type": blk.type_name, "rate": rate,
             "states": [s.name for s in blk.block.states],
             "discrete_states": [s.name for s in blk.block.discrete_states],
+            "modes": [s.name for s in blk.block.modes],
             "feedthrough": list(blk.block.feedthrough),
             "inputs": [p.name for p in blk.block.inputs],
             "outputs": [p.name for p in blk.block.outputs],

@@ -160,3 +160,13 @@ def test_catalogue_imports_no_plotting_or_integration():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_the_catalogue_is_plain_text():
+    """No reST literal-block markers (`::`) and no internal wording in `rastflow blocks`."""
+    from rastflow.model.catalogue import format_catalogue
+
+    text = format_catalogue()
+    assert "::" not in text and "``" not in text
+    assert "default instance" not in text
+    assert "air_wake" in text and "sampled at `period`:" in text

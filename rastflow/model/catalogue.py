@@ -163,8 +163,8 @@ def format_catalogue() -> str:
         rows.append([name, ports, _plain(d["summary"])])
     lines = _columns(rows)
     if any(r[1].endswith("*") for r in rows):
-        lines.append("* ports of the class attributes: no default instance could be built "
-                     "(see `rastflow blocks TYPE`)")
+        lines.append("* the ports the type declares: its actual ports depend on parameters it "
+                     "has no default for (a file, a size); see `rastflow blocks TYPE`")
     return "\n".join(lines)
 
 
@@ -301,8 +301,14 @@ def _state_row(state: dict[str, Any]) -> list[str]:
 
 
 def _plain(text: str) -> str:
-    """reST inline literals (````x````) as plain-text `x`."""
-    return text.replace("``", "`")
+    """reST as plain text: inline literals (````x````) as `x`; a literal-block marker
+    ``text::`` as ``text:`` (``text ::`` as ``text``), as reST itself renders them."""
+    text = text.replace("``", "`")
+    if text.endswith(" ::"):
+        return text[:-3]
+    if text.endswith("::"):
+        return text[:-1]
+    return text
 
 
 def _section(title: str, rows: list[list[str]]) -> list[str]:

@@ -190,3 +190,19 @@ def test_check_lists_event_modes_and_aligns_long_names():
     assert any("stop (event mode)" in r for r in rows)
     starts = {r.index("continuous") for r in rows}
     assert len(starts) == 1                      # the rate column lines up on every row
+
+
+def test_inspect_lists_attachments_and_agrees_with_the_run_on_wall_time(tmp_path):
+    import json as _json
+
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    run = tmp_path / "m.mcap"
+    done = CliRunner().invoke(main, ["run", MSD, "-o", str(run), "--t-end", "0.5", "--json"])
+    summary = _json.loads(done.output)
+    text = CliRunner().invoke(main, ["inspect", str(run)]).output
+    assert "attached   input/mass_spring_damper.yaml (" in text
+    info = _json.loads(CliRunner().invoke(main, ["inspect", str(run), "--json"]).output)
+    assert summary["wall_s"] == pytest.approx(info["status"]["wall_s"], abs=1e-4)

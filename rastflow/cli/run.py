@@ -82,7 +82,8 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
         raise SystemExit(128 + exc.signum if name else EXIT_INTERRUPTED) from None
     if bar:
         bar.close()
-    wall = time.perf_counter() - wall0
+    # the run's own wall time, as its status record (and so `inspect`) gives it
+    wall = status.wall_s if status.wall_s > 0 else time.perf_counter() - wall0
     summary = _summary(model, options, status, output, wall)
     if as_json:
         click.echo(json.dumps(summary, indent=2))

@@ -72,6 +72,9 @@ def _inspect_text(info: dict[str, Any]) -> list[str]:
     rows.append(("log", f"{log['events']} events" + (f" ({levels})" if levels else "")))
     if status["wall_s"] is not None:
         rows.append(("wall time", f"{status['wall_s']:.3g} s"))
+    if info["attachments"]:
+        rows.append(("attached", ", ".join(f"{name} ({_size(n)})" for name, n in
+                                           info["attachments"].items())))
     lines += [f"  {k:<11}{v}" for k, v in rows]
     for note in log["notable"]:
         lines.append(f"  {'':<11}t = {note['t']:g} s {note['level']}: {note['message']}")
@@ -272,3 +275,8 @@ def recover(partial_file, output, as_json, quiet):
         click.echo(report_json(report))
     elif not quiet:
         click.echo(report_text(report))
+
+
+def _size(n: int) -> str:
+    return f"{n} B" if n < 1000 else f"{n / 1000:.1f} kB" if n < 1_000_000 else \
+        f"{n / 1e6:.1f} MB"

@@ -76,8 +76,12 @@ def test_describe_run_metadata_parameters_status_solver_log(msd_run):
     assert info["parameter_units"]["spring"]["k"] == "N/m"
     assert info["status"]["state"] == "completed"
     assert info["status"]["t_stop"] == pytest.approx(0.2)
-    assert info["solver"]["stats"]["steps"] == 200 and info["solver"]["records"] == 1
-    assert info["log"]["events"] == 0
+    # the statistics through the run (issue 17 item 14), the last the final ones
+    assert info["solver"]["stats"]["steps"] == 200 and info["solver"]["records"] > 100
+    assert info["log"]["events"] == 0      # the run's start and end records are not events
+    log = rastflow.read_mcap(msd_run).aux["/_log"]
+    assert [r["message"].split(":")[0] for _t, r in log] == ["run started", "run completed at "
+                                                             "t = 0.2 s"]
     assert "input/mass_spring_damper.yaml" in info["attachments"]
     json.dumps(info)  # JSON-able as a whole
 

@@ -197,8 +197,9 @@ def test_foxglove_layout_is_valid_and_names_the_ra_topics():
     written = {f"/{name}" for name in run.names}
     assert [p for p in paths_of(tabs["Landing"]) if p not in written] == []
     for pid, cfg in panels.items():   # Lichtblick reads its own title key
-        if pid.startswith("Plot!landing"):
-            assert cfg["lichtblickPanelTitle"] == cfg["foxglovePanelTitle"]
+        if "foxglovePanelTitle" in cfg:
+            assert cfg["lichtblickPanelTitle"] == cfg["foxglovePanelTitle"], pid
+        if pid.startswith("Plot!"):
             assert all("[" in p["label"] for p in cfg["paths"])   # units in the labels
     assert all(p["timestampMethod"] == "receiveTime"  # log time = simulated time
                for cfg in panels.values() for p in cfg.get("paths", []))

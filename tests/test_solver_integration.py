@@ -195,9 +195,14 @@ def test_rejected_steps_are_counted_with_their_evaluations(files, tmp_path):
     # side evaluations, plus the first one and restarts after the breakpoint.
     assert stats["rhs_evals"] >= 6 * (stats["steps"] + stats["rejected"]) + 1
     assert stats["jac_evals"] == stats["lu_decomps"] == stats["events"] == 0
-    # The same counters land in the MCAP file on /_solver, once, stamped at t_end.
+    # The same counters land in the MCAP file on /_solver: through the run, growing, and
+    # last at t_end.
     back = rastflow.read_mcap(out)
-    assert back.aux["/_solver"] == [(50_000_000, stats)]
+    records = back.aux["/_solver"]
+    assert records[-1] == (50_000_000, stats) and len(records) > 1
+    assert [t for t, _ in records] == sorted(t for t, _ in records)
+    steps = [rec["steps"] for _, rec in records]
+    assert steps == sorted(steps)
     assert back.status.stats == stats and back.status.state == "completed"
 
 
@@ -206,7 +211,7 @@ def test_solver_statistics_in_the_mcap_match_the_run(tmp_path):
     r = rastflow.simulate(rastflow.load(MSD), solver="rosenbrock", rtol=1e-6, t_end=1.0,
                           out=out)
     back = rastflow.read_mcap(out)
-    ((t_ns, record),) = back.aux["/_solver"]
+    t_ns, record = back.aux["/_solver"][-1]
     assert t_ns == 1_000_000_000 and record == r.stats
     assert all(isinstance(v, int) for v in record.values())
     assert record["steps"] > 0 and record["jac_evals"] >= 1 and record["lu_decomps"] >= 1
@@ -244,7 +249,7 @@ def test_cli_solver_option_selects_the_solver(tmp_path):
     assert summary["solver"] == "dopri5" and summary["status"] == "completed"
     back = rastflow.read_mcap(str(out))
     same = rastflow.simulate(rastflow.load(MSD), solver="dopri5", t_end=1.0)
-    assert summary["stats"] == same.stats == back.aux["/_solver"][0][1]
+    assert summary["stats"] == same.stats == back.aux["/_solver"][-1][1]
     assert np.array_equal(back.t_ns, same.t_ns) and np.array_equal(back.values, same.values)
     assert back.metadata["sim.solver"] == "dopri5"
     # Without --solver the diagram's rk4 at 1 ms runs.

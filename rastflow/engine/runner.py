@@ -38,6 +38,9 @@ from rastflow.recording.base import AuxChannelSpec, ChannelSpec, Recorder, RunIn
 from rastflow.solvers import SolverStats, get_solver
 from rastflow.solvers.settings import FIXED_STEP, check_settings  # noqa: F401 - re-exported
 
+#: the ``name`` of the run's start and end records on ``/_log``
+RUN_LOG_NAME = "rastflow.run"
+
 SOLVER_SCHEMA = {
     "type": "object",
     "properties": {k: {"type": "integer"} for k in SolverStats().as_dict()},
@@ -257,9 +260,21 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
     state = {"t": 0.0}
     recorder.open(info)
     log = _LogSink(plan, recorder)
-    def note(t_ns: int, message: str, level=LogLevel.INFO) -> None:
+    def note(t_ns: int, message: str, level=LogLevel.INFO, name="rastflow.engine") -> None:
         recorder.write_aux("/_log", t_ns, foxglove_log_record(t_ns, level, message,
-                                                              name="rastflow.engine"))
+                                                              name=name))
+
+    # the run's start and end on /_log (name RUN_LOG_NAME, not counted as events by
+    # `inspect`), so the channel exists in every file, for the viewer's Log panel
+    note(0, f"run started: `{model.name}`, {options.solver}, t_end = {options.t_end:g} s, "
+            f"seed {options.seed}", name=RUN_LOG_NAME)
+    t_end_ns = round(options.t_end * 1e9)
+
+    def on_progress(fraction: float) -> None:
+        # the solver statistics through the run (about 200 records), not only at its end
+        recorder.write_aux("/_solver", round(fraction * t_end_ns), stats.as_dict())
+        if progress is not None:
+            progress(fraction)
 
     driver = run_variable if solver.adaptive and options.solver not in FIXED_STEP else run_fixed
     status: RunStatus | None = None
@@ -268,7 +283,7 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
     try:
         try:
             with hold_signals():  # none is raised inside a compiled call (see interrupts.py)
-                driver(model, solver, options, stats, log, state, progress, note)
+                driver(model, solver, options, stats, log, state, on_progress, note)
         except Exception as exc:
             reraise_interrupt(exc)  # a Ctrl-C that surfaced inside a compiled function
             raise
@@ -304,5 +319,7 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
                                time.perf_counter() - wall0)
         t_stop_ns = round(status.t_stop * 1e9)
         recorder.write_aux("/_solver", t_stop_ns, status.stats)
+        note(t_stop_ns, f"run {status.state} at t = {status.t_stop:.9g} s"
+                        + (f": {status.reason}" if status.reason else ""), name=RUN_LOG_NAME)
         recorder.close(status)
     return status

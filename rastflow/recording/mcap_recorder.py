@@ -64,6 +64,10 @@ DEFAULT_CHUNK_SIZE = 1 << 20
 
 CHANNELS_METADATA_NAME = "rastflow.channels"
 
+#: the MCAP header's profile: ros1msg signal channels (one per block) and JSON auxiliary
+#: channels (``/_log`` as foxglove.Log, ``/_solver``), with the ``rastflow.*`` metadata
+PROFILE = "rastflow"
+
 
 class WriteFailed(OSError):
     """The output file could not be written (a full disk, a quota, an I/O error); raised as
@@ -138,7 +142,7 @@ class _FoxgloveWriter:
         self._writer = foxglove.open_mcap(
             stream, context=self._context,
             writer_options=MCAPWriteOptions(compression=comp[compression],
-                                            chunk_size=chunk_size))
+                                            chunk_size=chunk_size, profile=PROFILE))
         self._schemas: list = []
         self._channels: list = []
         # a failed write is reported once, by the recorder: the SDK's warning for each later
@@ -314,7 +318,7 @@ class McapRecorder:
             else:
                 writer = Writer(stream, chunk_size=self.chunk_size,
                                 compression=COMPRESSIONS[self.compression])
-                writer.start(profile="", library=f"rastflow; {LIBRARY_IDENTIFIER}")
+                writer.start(profile=PROFILE, library=f"rastflow; {LIBRARY_IDENTIFIER}")
             self._writer = writer    # from here on, close() finishes the file
             self._write_header(info, writer)
         except (OSError, RuntimeError) as exc:

@@ -206,3 +206,24 @@ def test_inspect_lists_attachments_and_agrees_with_the_run_on_wall_time(tmp_path
     assert "attached   input/mass_spring_damper.yaml (" in text
     info = _json.loads(CliRunner().invoke(main, ["inspect", str(run), "--json"]).output)
     assert summary["wall_s"] == pytest.approx(info["status"]["wall_s"], abs=1e-4)
+
+
+def test_heun_is_fixed_step_and_dt_with_an_adaptive_solver_is_refused(tmp_path):
+    """`heun` was listed as fixed-step but ran adaptive and ignored --dt (issue 17 item 6):
+    it now takes --dt; the adaptive pair is `heun_euler`, and --dt with it is an error."""
+    import json as _json
+
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    out = str(tmp_path / "h.mcap")
+    res = CliRunner().invoke(main, ["run", MSD, "--solver", "heun", "--dt", "2 ms",
+                                    "--t-end", "1", "-o", out, "--json"])
+    assert res.exit_code == 0, res.output
+    stats = _json.loads(res.output)["stats"]
+    assert stats["steps"] == 500 and stats["rhs_evals"] == 1000
+    res = CliRunner().invoke(main, ["run", MSD, "--solver", "heun_euler", "--dt", "2 ms",
+                                    "-o", str(tmp_path / "e.mcap")])
+    assert res.exit_code == 2 and "--dt is the step of a fixed-step solver" in res.output
+    assert not (tmp_path / "e.mcap").exists()

@@ -119,10 +119,13 @@ EXPECTED = {
     "trbdf2": (True, 1e-5),
     # fourth order: ~ x0 * (omega dt)^4 * omega t / 120 ~ 4e-12 (observed 3e-11 at 1 s)
     "rk4": (True, 1e-9),
-    # adaptive at rtol 1e-8 (heun 1e-7, see RTOL; the mass states declare atol 1e-9):
+    # Heun at dt = 1 ms, second order: ~ x0 * (omega dt)^2 * omega t / 6 ~ 8e-6 at 0.5 s
+    # (observed 4.9e-6)
+    "heun": (True, 2e-5),
+    # adaptive at rtol 1e-8 (heun_euler 1e-7, see RTOL; the mass states declare atol 1e-9):
     # the local errors of 100-16000 steps add up to 1e-9 .. 3e-8 observed; 1e-7 bounds
     # ~100 local errors of rtol * x0 * 100 (the error is measured against |x| << x0 too).
-    "heun": (False, 1e-7),
+    "heun_euler": (False, 1e-7),
     "dopri5": (False, 1e-7),
     "ros34pw2": (False, 1e-7),
     "rosenbrock": (False, 1e-7),
@@ -132,12 +135,12 @@ EXPECTED = {
     "radau": (False, 1e-7),
     "rk45": (False, 1e-7),
 }
-#: rtol of the adaptive runs: 1e-8, but Heun (order 2) needs (1/rtol)^(1/2) steps, 80000
-#: per simulated second at 1e-8; at 1e-7 it takes 16000 steps for 0.5 s (error 5e-9).
-RTOL = {"heun": 1e-7}
+#: rtol of the adaptive runs: 1e-8, but Heun-Euler (order 2) needs (1/rtol)^(1/2) steps,
+#: 80000 per simulated second at 1e-8; at 1e-7 it takes 16000 steps for 0.5 s (error 5e-9).
+RTOL = {"heun_euler": 1e-7}
 #: a lower bound on the error of the low-order fixed-step methods: they must really be
 #: the method the name says (RK4 at the same dt is 1e-11).
-AT_LEAST = {"euler": 1e-4, "backward_euler": 1e-4, "trbdf2": 1e-8}
+AT_LEAST = {"euler": 1e-4, "backward_euler": 1e-4, "trbdf2": 1e-8, "heun": 1e-7}
 
 
 def test_every_registered_solver_has_an_expected_accuracy():
@@ -163,6 +166,8 @@ def test_every_solver_runs_the_mass_spring_damper_to_its_accuracy(name):
         assert stats["rhs_evals"] == 4 * stats["steps"]
     if name == "euler":
         assert stats["rhs_evals"] == stats["steps"]
+    if name == "heun":          # fixed-step Heun: two evaluations a step, dt honoured
+        assert stats["rhs_evals"] == 2 * stats["steps"]
     if name in ("backward_euler", "trbdf2", "ros34pw2", "rosenbrock", "stiff"):
         assert stats["jac_evals"] >= 1 and stats["lu_decomps"] >= 1
 

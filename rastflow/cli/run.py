@@ -56,6 +56,14 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
     problems = check_settings(options.__dict__, grid=False)
     if problems:   # the diagram's own settings passed at load: the command line's did not
         fail(f"error: rastflow run: {problems[0][1]}", EXIT_USAGE)
+    from rastflow.engine.runner import fixed_steps
+    from rastflow.solvers.settings import FIXED_STEP
+
+    if dt is not None and fixed_steps(options) is None:
+        fail(f"error: rastflow run: --dt is the step of a fixed-step solver "
+             f"({', '.join(FIXED_STEP)}); `{options.solver}` chooses its own steps from "
+             f"rtol and atol (--set simulation.rtol=...), so --dt would be ignored",
+             EXIT_USAGE)
     _check_grid(model, options)
     output = output or f"{model.name}.mcap"
     recorder = McapRecorder(output)

@@ -21,7 +21,7 @@ _WHERE = {
     "Crossing": "events", "find_event": "events",
     "TRBDF2": "implicit", "BackwardEuler": "implicit", "Ros34PW2": "implicit",
     "AdaptiveIntegrator": "integrator", "make_integrator": "integrator",
-    "Dopri5": "rk", "Heun": "rk",
+    "Dopri5": "rk", "Heun": "rk", "HeunEuler": "rk",
     "ScipyBDF": "scipy_ivp", "ScipyIntegrator": "scipy_ivp", "ScipyLSODA": "scipy_ivp",
     "ScipyRadau": "scipy_ivp", "ScipyRK45": "scipy_ivp",
 }
@@ -31,6 +31,7 @@ _SOLVER_NAMES = {
     "euler": "ForwardEuler",
     "rk4": "RK4",
     "heun": "Heun",
+    "heun_euler": "HeunEuler",
     "dopri5": "Dopri5",
     "backward_euler": "BackwardEuler",
     "trbdf2": "TRBDF2",

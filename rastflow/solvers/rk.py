@@ -1,7 +1,7 @@
 """Explicit Runge-Kutta methods as tableaus over :meth:`ExplicitRungeKutta.step`.
 
-* :class:`Heun` ("heun"): Heun's second-order method with forward Euler embedded
-  (error order 1).
+* :class:`Heun` ("heun"): Heun's second-order method at a fixed step; :class:`HeunEuler`
+  ("heun_euler"): the same with forward Euler embedded (error order 1), adaptive.
 * :class:`Dopri5` ("dopri5"): Dormand & Prince 5(4), FSAL, with the fourth-order continuous
   extension of Hairer, Norsett & Wanner (Solving ODEs I, 2nd ed., Sec. II.6, and the
   ``dopri5`` code). Local extrapolation: the fifth-order solution is propagated and
@@ -19,9 +19,24 @@ from rastflow.solvers.dense import DenseOutput
 
 
 class Heun(ExplicitRungeKutta):
-    """Heun's method (explicit trapezoidal rule), order 2, Euler embedded (order 1)."""
+    """Heun's method (explicit trapezoidal rule), order 2, at a fixed step ``dt``."""
 
     name = "heun"
+    order = 2
+
+    def __init__(self):
+        super().__init__(
+            a=np.array([[0.0, 0.0], [1.0, 0.0]]),
+            b=np.array([0.5, 0.5]),
+            c=np.array([0.0, 1.0]),
+        )
+
+
+class HeunEuler(ExplicitRungeKutta):
+    """Heun's method with forward Euler embedded (error order 1): an adaptive 2(1) pair,
+    stepped by the error controller (``rtol``/``atol``), not by ``dt``."""
+
+    name = "heun_euler"
     order = 2
     error_order = 1
 

@@ -28,7 +28,7 @@ from collections.abc import Mapping
 from typing import Any
 
 #: solvers that always run fixed-step (no error estimate; or implicit fixed-step methods)
-FIXED_STEP = ("euler", "rk4", "heun_fixed", "backward_euler", "trbdf2")
+FIXED_STEP = ("euler", "rk4", "heun", "backward_euler", "trbdf2")
 #: the longest run: times are integer nanoseconds in int64 (9.2e9 s), kept well inside
 MAX_T_END = 1e9
 #: the most log ticks one run may write (10^8 ticks of a few signals is gigabytes already)

@@ -17,7 +17,7 @@ from rastflow.solvers import (
     AdaptiveIntegrator,
     ConstantStep,
     Dopri5,
-    Heun,
+    HeunEuler,
     Ros34PW2,
     SolverStats,
     get_solver,
@@ -84,7 +84,7 @@ def one_step(method, problem, t0, h):
     return x0, res, stats
 
 
-@pytest.mark.parametrize("method", [Heun(), Dopri5(), Ros34PW2()], ids=lambda m: m.name)
+@pytest.mark.parametrize("method", [HeunEuler(), Dopri5(), Ros34PW2()], ids=lambda m: m.name)
 def test_error_estimate_tracks_the_embedded_local_error(forced_linear, method):
     """``error`` estimates the local error of the embedded solution ``x - error``: its size
     falls like h^(error_order + 1), and it matches the true local error of the embedded
@@ -141,7 +141,8 @@ def test_hermite_fallback_dense_output_order(forced_linear):
     assert abs(fitted_slope(hs, errs) - 4.0) < SLOPE_TOL
 
 
-@pytest.mark.parametrize("name,rtol", [("dopri5", 1e-8), ("heun", 1e-5), ("rosenbrock", 1e-7)])
+@pytest.mark.parametrize("name,rtol", [("dopri5", 1e-8), ("heun_euler", 1e-5),
+                                       ("rosenbrock", 1e-7)])
 def test_adaptive_global_error_follows_tolerance(forced_linear, name, rtol):
     """Adaptive runs: the global error at T stays within a small multiple of the tolerance
     and shrinks when the tolerance does (tolerance proportionality)."""

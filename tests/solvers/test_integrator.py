@@ -31,7 +31,7 @@ X0 = np.array([1.0, 2.0])
 @pytest.mark.parametrize("name,controller", [
     ("dopri5", PIController(rtol=1e-6, atol=1e-9)),
     ("rosenbrock", PIController(rtol=1e-6, atol=1e-9)),
-    ("heun", PIController(rtol=1e-4, atol=1e-7)),
+    ("heun_euler", PIController(rtol=1e-4, atol=1e-7)),
     ("rk4", ConstantStep(0.03)),
     ("trbdf2", ConstantStep(0.03)),
 ])
@@ -45,7 +45,7 @@ def test_lands_exactly_on_every_stop(name, controller):
         assert integ.t == t_stop  # bit for bit
     # Accuracy survives all the truncated steps (tolerance: 100x rtol of a 1.4 s run).
     exact1 = 2.0 * math.exp(-2.0 * integ.t)
-    assert abs(integ.x[1] - exact1) < (1e-2 if name == "heun" else 1e-4)
+    assert abs(integ.x[1] - exact1) < (1e-2 if name == "heun_euler" else 1e-4)
 
 
 def test_fixed_step_times_come_from_ticks_not_sums():

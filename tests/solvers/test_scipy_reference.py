@@ -75,8 +75,8 @@ def test_bdf_with_sparsity(forced_linear):
 
 
 def test_registry():
-    expected = {"euler", "rk4", "heun", "dopri5", "backward_euler", "trbdf2", "ros34pw2",
-                "rosenbrock", "stiff", "lsoda", "bdf", "radau", "rk45"}
+    expected = {"euler", "rk4", "heun", "heun_euler", "dopri5", "backward_euler", "trbdf2",
+                "ros34pw2", "rosenbrock", "stiff", "lsoda", "bdf", "radau", "rk45"}
     assert expected <= set(SOLVERS)
     for key, cls in SOLVERS.items():
         solver = get_solver(key)

@@ -14,7 +14,7 @@ from functools import cache
 import numpy as np
 import pytest
 
-from rastflow.solvers import RK4, TRBDF2, Dopri5, Heun, Ros34PW2
+from rastflow.solvers import RK4, TRBDF2, Dopri5, Heun, HeunEuler, Ros34PW2
 from rastflow.solvers.rk import DOPRI5_DENSE_D
 
 TOL = 1e-14
@@ -99,7 +99,7 @@ def test_explicit_order_conditions(method):
     assert max_order_residual(method.a, method.b, method.order + 1) > 1e-6
 
 
-@pytest.mark.parametrize("method", [Heun(), Dopri5()], ids=lambda m: m.name)
+@pytest.mark.parametrize("method", [HeunEuler(), Dopri5()], ids=lambda m: m.name)
 def test_embedded_order_conditions(method):
     b_hat = method.b - method.b_err
     assert max_order_residual(method.a, b_hat, method.error_order) < TOL

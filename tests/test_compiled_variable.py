@@ -22,7 +22,7 @@ G, H0, E = 9.81, 10.0, 0.8
 
 
 def impacts(result) -> np.ndarray:
-    return np.array([t for t, rec in result.aux.get("/_log", [])
+    return np.array([t for t, rec in result.events
                      if rec["message"].startswith("event ")]) / 1e9
 
 
@@ -96,7 +96,7 @@ def test_event_functions_numba_cannot_compile_fall_back_to_python_events(tmp_pat
     res = rastflow.simulate(rastflow.load(str(path)), solver="rosenbrock", backend="numba")
     got = impacts(res)
     assert len(got) == 7 and np.max(np.abs(got - closed_form_impacts(10.0))) < 1e-6
-    notes = [rec["message"] for _t, rec in res.aux["/_log"]]
+    notes = [rec["message"] for _t, rec in res.events]
     assert any("do not compile with numba" in m for m in notes)
 
 
@@ -169,8 +169,8 @@ def test_sample_hits_inside_the_compiled_loop_match_hits_run_from_python(solver,
     assert inside.stats["steps"] == outside.stats["steps"]
     assert np.array_equal(inside.t_ns, outside.t_ns)
     np.testing.assert_allclose(inside.values, outside.values, rtol=1e-12, atol=1e-12)
-    msgs = [(t, rec["message"]) for t, rec in inside.aux["/_log"]]
-    assert msgs == [(t, rec["message"]) for t, rec in outside.aux["/_log"]]
+    msgs = [(t, rec["message"]) for t, rec in inside.events]
+    assert msgs == [(t, rec["message"]) for t, rec in outside.events]
     # the held value is the sine sampled every 10 ms; the clamp holds it to [-1, 1]
     k = np.floor(inside.t / 0.01 + 1e-9) * 0.01
     np.testing.assert_allclose(inside["hold.y"], 2.0 * np.sin(2 * np.pi * 3.0 * k),
@@ -262,8 +262,8 @@ def test_a_full_event_buffer_is_flushed_and_the_step_taken_again(monkeypatch):
     monkeypatch.setattr(compiled_variable, "_EVENT_ROWS", 3)   # the ball's 3 functions
     small = rastflow.simulate(model, solver="rosenbrock", backend="numba")
     assert np.array_equal(ref.values, small.values)
-    assert [r["message"] for _t, r in ref.aux["/_log"]] == \
-        [r["message"] for _t, r in small.aux["/_log"]]
+    assert [r["message"] for _t, r in ref.events] == \
+        [r["message"] for _t, r in small.events]
 
 
 def test_events_at_one_instant_beyond_the_bound_stop_the_compiled_loop(monkeypatch):

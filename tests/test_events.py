@@ -22,7 +22,7 @@ G, H0, E = 9.81, 10.0, 0.8  # bouncing_ball.yaml: weight -9.81 N on 1 kg, from 1
 
 def events(result, name: str | None = None) -> list[tuple[int, str]]:
     """(t_ns, message) of the engine's event records, optionally of one event only."""
-    out = [(t, rec["message"]) for t, rec in result.aux.get("/_log", [])
+    out = [(t, rec["message"]) for t, rec in result.events
            if rec["message"].startswith("event ")]
     return [e for e in out if name is None or e[1].startswith(f"event {name} ")]
 

@@ -99,6 +99,14 @@ class Result:
     def names(self) -> list[str]:
         return list(self._index)
 
+    @property
+    def events(self) -> list[tuple[int, dict[str, Any]]]:
+        """The ``/_log`` records of what happened in the run (events, notes, failures), as
+        ``(t_ns, record)``; the run's own start and end records (name ``rastflow.run``)
+        are left out."""
+        return [(t, rec) for t, rec in self.aux.get("/_log", [])
+                if rec.get("name") != "rastflow.run"]
+
     def __contains__(self, name: str) -> bool:
         return normalize_signal_name(self.aliases.get(name, name)) in self._index
 

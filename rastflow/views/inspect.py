@@ -188,10 +188,7 @@ def describe_run(path: str | os.PathLike[str]) -> dict[str, Any]:
     solver_stats = dict(solver_records[-1][1]) if solver_records else \
         (dict(status.stats) if status else {})
 
-    # the run's own start and end records (engine/runner.py, name "rastflow.run") are not
-    # events
-    log_records = [(t, rec) for t, rec in result.aux.get("/_log", [])
-                   if rec.get("name") != "rastflow.run"]
+    log_records = result.events     # without the run's own start and end records
     by_level: dict[str, int] = {}
     notable = []
     for t, rec in log_records:

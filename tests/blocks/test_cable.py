@@ -66,7 +66,7 @@ def test_slack_cable_carries_no_load_and_never_pushes(files):
     expected = np.where(stretch > 0, np.maximum(0.0, K_F * stretch + C_F * rate), 0.0)
     np.testing.assert_allclose(tension, expected, rtol=0, atol=1e-3)
     assert np.any(stretch < -0.2) and tension[-1] > 0.0
-    events = [m["message"] for _, m in result.aux["/_log"]]
+    events = [m["message"] for _, m in result.events]
     assert [e.split()[1] for e in events] == ["cable.slack", "cable.taut"]
     # slack where k s + c s' = 0 while unloading (the damper stops pushing first);
     # taut again where the stretch returns through 0 (t = 1 - acos(1 - 0.05 w)/w)

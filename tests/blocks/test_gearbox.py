@@ -85,7 +85,7 @@ def test_linear_backlash_dead_band(files):
     assert np.all(torque[gap] == 0.0)            # no torque anywhere in the gap, exactly
     expected = 1e5 * (twist - np.sign(twist) * 0.005)
     np.testing.assert_allclose(torque[~gap], expected[~gap], rtol=0, atol=1e-4)
-    events = [m["message"] for _, m in result.aux["/_log"] if "event" in m["message"]]
+    events = [m["message"] for _, m in result.events if "event" in m["message"]]
     assert [e.split()[1] for e in events] == ["gear.separation", "gear.contact"]
     assert events[0].endswith("t = 0.5 s") and events[1].endswith("t = 1.5 s")
 

@@ -33,7 +33,7 @@ def _run(files, text):
 def _events(result, name=None):
     """(t in s, name) of the engine's event records."""
     out = []
-    for t_ns, rec in result.aux.get("/_log", []):
+    for t_ns, rec in result.events:
         words = rec["message"].split()
         if words[0] == "event" and (name is None or words[1] == name):
             out.append((t_ns / 1e9, words[1]))

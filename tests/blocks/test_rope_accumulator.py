@@ -31,7 +31,7 @@ def _accel(x_p, v_p, tension, F_set=0.0, code=0.0, **kw):
 
 
 def _events(result):
-    return [(t_ns / 1e9, rec["message"].split()[1]) for t_ns, rec in result.aux["/_log"]
+    return [(t_ns / 1e9, rec["message"].split()[1]) for t_ns, rec in result.events
             if rec["message"].startswith("event ")]
 
 

@@ -33,7 +33,7 @@ def _drum(files, torque, tension, params, initial="{}", t_end="0.5 s", solver="d
 
 
 def _events(result):
-    return [m["message"].split()[1] for _, m in result.aux.get("/_log", [])
+    return [m["message"].split()[1] for _, m in result.events
             if m["message"].startswith("event")]
 
 

@@ -299,8 +299,8 @@ def test_check_runs_the_estimator_in_python_and_the_plant_compiled(files):
     res = CliRunner().invoke(main, ["check", doc.path], catch_exceptions=False)
     assert res.exit_code == 0, res.output
     line = next(t for t in res.output.splitlines() if t.startswith("execution:"))
-    # filterpy is not numba code: the hits fall back to Python when the run tries to
-    # compile them, and with scalar discrete states the continuous cable stays compiled
+    # rk4 runs its sample hits from Python (filterpy is not numba code anyway); the
+    # continuous cable's right-hand side stays compiled
     assert "backend auto -> numba" in line, line
-    assert "else in Python at their sample hits: load_cell, est" in line, line
-    assert "noisy ones, load_cell, from buffered seeded streams" in line, line
+    assert "2 discrete blocks run in Python at their sample hits: load_cell, est" in line, line
+    assert "right-hand side compiled" in line, line

@@ -52,7 +52,7 @@ def _run(files, params, f_set, tension, theta_dot, initial, t_end, solver="lsoda
 
 def _events(result):
     return [(t_ns / 1e9, rec["message"].split()[1])
-            for t_ns, rec in result.aux.get("/_log", [])
+            for t_ns, rec in result.events
             if rec["message"].startswith("event ")]
 
 

@@ -39,8 +39,10 @@ class PI(Block):
 
     @dataclass(frozen=True)
     class Params(Params):
-        Kp: float = param("1", "proportional gain (output unit per error unit)", 1.0)
-        Ki: float = param("1/s", "integral gain (output unit per error unit and second)", 0.0)
+        Kp: float = param("@out_unit/@unit", "proportional gain (output unit per error unit; "
+                          "a bare number is SI)", 1.0)
+        Ki: float = param("@out_unit/@unit/s", "integral gain (output unit per error unit "
+                          "and second; a bare number is SI)", 0.0)
         u_min: float = param("@out_unit", "lower command limit", -1e300)
         u_max: float = param("@out_unit", "upper command limit", 1e300)
         period: float = param("s", "sample period; 0 runs the controller continuous", 0.0,

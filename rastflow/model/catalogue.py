@@ -41,8 +41,12 @@ def unit_text(unit: str) -> str:
     """
     if unit == WILDCARD:
         return "any (to SI base units)"
-    if unit.startswith("@"):
+    if unit.startswith("@") and "/" not in unit:
         return f"unit of `{unit[1:]}`"
+    if "@" in unit:          # `@out_unit/@unit/s`: the units those parameters name
+        import re
+
+        return "units " + re.sub(r"@(\w+)", r"`\1`", unit)
     return unit or "1"
 
 

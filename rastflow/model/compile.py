@@ -117,6 +117,26 @@ class _Compiler:
         resolved = {f: getattr(params, f) for f in fields}
         return _Inst(bspec, block, resolved, initial)
 
+    @staticmethod
+    def _referenced_unit(text: str, kwargs: dict, fields: dict) -> str:
+        """A unit written with references to the block's unit parameters: ``@unit``,
+        ``@out_unit/@unit/s`` (each ``@name`` the unit that parameter has, or its default);
+        a wildcard if any of them is one."""
+        units = []
+
+        def sub(match: re.Match) -> str:
+            unit = kwargs.get(match.group(1), fields[match.group(1)].default)
+            unit = unit if isinstance(unit, str) else WILDCARD
+            units.append(unit)
+            return f"({unit})"
+
+        out = re.sub(r"@(\w+)", sub, text)
+        if any(u == WILDCARD for u in units):
+            return WILDCARD
+        if out.startswith("(") and out.endswith(")") and out.count("(") == 1:
+            out = out[1:-1]                 # `@unit` alone: that unit as written
+        return out
+
     def _params(self, bspec: BlockSpec, cls: type[Block],
                 fields: dict[str, dataclasses.Field]) -> Any:
         """The block's ``Params``: names checked, values converted to SI, defaults filled."""
@@ -134,13 +154,8 @@ class _Compiler:
                          ("float", "array"))
         for name in ordered:
             meta = param_meta(fields[name])
-            if meta["unit"].startswith("@"):
-                ref, _, suffix = meta["unit"][1:].partition("/")
-                unit = kwargs.get(ref, fields[ref].default)
-                unit = unit if isinstance(unit, str) else WILDCARD
-                if suffix and unit != WILDCARD:
-                    unit = f"({unit})/{suffix}" if unit != "1" else f"1/{suffix}"
-                meta = dict(meta, unit=unit)
+            if "@" in meta["unit"]:
+                meta = dict(meta, unit=self._referenced_unit(meta["unit"], kwargs, fields))
             kwargs[name] = self._convert(bspec, name, bspec.params[name], meta)
         missing = [n for n, f in fields.items() if n not in kwargs and
                    f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]

@@ -511,3 +511,28 @@ def test_simulation_values_are_converted_to_si(files):
     sim = rastflow.load_diagram(doc.path).simulation
     assert sim["t_end"] == 60.0 and sim["dt"] == 5e-4 and sim["seed"] == 10
     assert sim["log_rate"] == 100.0 and sim["log_signals"] == ("a.y", "b")
+
+
+def test_what_the_format_doc_says_of_params_files_holds(tmp_path):
+    """docs/diagram-format.md said a parameter's `unit:` was ignored and an unknown block
+    id in a params file silently ignored; both are false (issue 17 item 11)."""
+    import rastflow
+    from rastflow.errors import RastflowError
+
+    (tmp_path / "p.yaml").write_text("version: 1\nparameters:\n  f: {value: 2, unit: kN}\n"
+                                     "blocks:\n  src: {value: 5 N}\n")
+    (tmp_path / "d.yaml").write_text(
+        "version: 1\nparams: [p.yaml]\nblocks:\n"
+        "  - {id: src, type: constant, params: {value: $f, unit: N}}\n"
+        "simulation: {t_end: 0.01 s, dt: 1 ms}\n")
+    assert rastflow.load(str(tmp_path / "d.yaml")).resolved_params["src"]["value"] == 2000.0
+    (tmp_path / "p.yaml").write_text("version: 1\nparameters:\n  f: 2 N\n"
+                                     "blocks:\n  nosuch: {k: 3}\n")
+    with pytest.raises(RastflowError, match="names block `nosuch`"):
+        rastflow.load(str(tmp_path / "d.yaml"))
+    import os
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(root, "docs", "diagram-format.md"), encoding="utf-8") as fh:
+        doc = fh.read()
+    assert "silently ignored" not in doc and "**ignored**" not in doc

@@ -119,10 +119,16 @@ def test_a_termination_signal_leaves_a_valid_file_naming_it(tmp_path, sig, code,
 
 
 
-# (t_end, log rate) per loop: a run of many seconds (adaptive runs end at 1e7 steps) in
-# compiled segments of a few ms (one per log tick), so a signal lands inside one
-_LONG_LOOPS = {"rk4": ("1e6", "0.01 Hz"), "dopri5": ("1.5e5", "0.01 Hz"),
-               "rosenbrock": ("1e5", "0.1 Hz")}
+# (diagram, t_end, settings) per loop: a run of a minute or more (adaptive runs end at 1e7
+# steps without a return; dopri5 on the undamped spring would take 4 s, on the RA winch
+# 90 s) in compiled calls of a few ms to 0.2 s, so a signal lands inside one
+_SECONDARY = os.path.join(ROOT, "diagrams", "secondary_control.yaml")
+_LONG_LOOPS = {
+    "rk4": (MSD, "1e6", ["simulation.log.rate=0.01 Hz", "damper.c=0"]),
+    "dopri5": (_SECONDARY, "1000", ["simulation.log.rate=1 Hz",
+                                    "simulation.log.slow_rate=1 Hz"]),
+    "rosenbrock": (MSD, "1e5", ["simulation.log.rate=0.1 Hz", "damper.c=0"]),
+}
 
 
 # every loop with SIGINT; SIGTERM and SIGHUP on one loop each (all nine with RASTFLOW_LONG=1)
@@ -142,11 +148,12 @@ def test_a_signal_inside_a_compiled_loop_is_an_interruption(tmp_path, solver, si
     import time
 
     pytest.importorskip("numba")
-    t_end, rate = _LONG_LOOPS[solver]
+    diagram, t_end, sets = _LONG_LOOPS[solver]
     code_text = "import sys; from rastflow.cli import main; sys.exit(main())"
-    base = [sys.executable, "-c", code_text, "run", MSD, "--backend", "numba",
-            "--solver", solver, "--set", f"simulation.log.rate={rate}",
-            "--set", "damper.c=0", "-q"]   # undamped: the adaptive steps stay small
+    base = [sys.executable, "-c", code_text, "run", diagram, "--backend", "numba",
+            "--solver", solver, "-q"]
+    for item in sets:
+        base += ["--set", item]
     warm = subprocess.run([*base, "--t-end", "1", "-o", str(tmp_path / "warm.mcap")],
                           capture_output=True, text=True, timeout=300, check=False, cwd=ROOT)
     assert warm.returncode == 0, warm.stderr              # the loop is compiled and cached
@@ -155,9 +162,9 @@ def test_a_signal_inside_a_compiled_loop_is_an_interruption(tmp_path, solver, si
     proc = subprocess.Popen([*base, "--t-end", t_end, "-o", str(out)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while not partial.exists() and time.monotonic() < deadline:   # the run has begun: the
-        time.sleep(0.01)         # loop is next, and a signal during its first call is held
-    time.sleep(random.Random(solver + sig).uniform(0.5, 1.0))
+    while not partial.exists() and time.monotonic() < deadline:   # the run has begun;
+        time.sleep(0.01)      # past the loop's set-up (its compiled parts load in ~1 s)
+    time.sleep(random.Random(solver + sig).uniform(2.5, 3.0))
     proc.send_signal(getattr(signal, sig))
     _stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == {"SIGINT": 130, "SIGTERM": 143, "SIGHUP": 129}[sig], stderr

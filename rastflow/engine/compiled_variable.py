@@ -166,8 +166,13 @@ class _Segments:
 
     def step_until(self, x: np.ndarray, t: float, t_stop: float, stop: int, g: np.ndarray):
         """One call of the compiled loop from ``t`` towards ``t_stop``; the statistics,
-        the sample schedule and the log buffer are brought up to date. Returns
+        the sample schedule, the log and the run's time are brought up to date (a signal
+        held during the call is raised only then, so the slice's work is kept). Returns
         ``(x, t, status, need, t_event)``."""
+        with SHIELD:
+            return self._step_until(x, t, t_stop, stop, g)
+
+    def _step_until(self, x: np.ndarray, t: float, t_stop: float, stop: int, g: np.ndarray):
         run, ev, stats, opt = self.run, self.run.ev, self.run.stats, self.options
         try:
             for r in range(self.n_rates):
@@ -179,19 +184,16 @@ class _Segments:
                     self.rate_blocks, self.mask, self.ev_inside, self.ebuf_k, self.ebuf_t,
                     self.evs, MAX_EVENTS_AT_ONE_TIME, *self.noise)
             if self.method == "dopri5":
-                with SHIELD:
-                    out = self.segment(x, t, t_stop, self.h, opt.rtol, self.atol, *common,
-                                       self.f0, self.have_f0, self.err_prev, *tail)
                 (x, t, self.h, self.f0, self.err_prev, steps, rejected, nfev, status, n_log,
-                 next_log, need, t_event) = out
+                 next_log, need, t_event) = self.segment(
+                    x, t, t_stop, self.h, opt.rtol, self.atol, *common, self.f0,
+                    self.have_f0, self.err_prev, *tail)
                 self.have_f0 = True
             else:
-                with SHIELD:
-                    out = self.segment(x, t, t_stop, self.h, opt.rtol, self.atol, *common,
-                                       self.J, self.ft, self.W, self.f0, self.cs, *self.ros,
-                                       *tail)
                 (x, t, self.h, steps, rejected, nfev, njev, nlu, status, n_log, next_log,
-                 need, t_event) = out
+                 need, t_event) = self.segment(
+                    x, t, t_stop, self.h, opt.rtol, self.atol, *common, self.J, self.ft,
+                    self.W, self.f0, self.cs, *self.ros, *tail)
                 stats.jac_evals += njev
                 stats.lu_decomps += nlu
             if self.n_rates:
@@ -213,6 +215,7 @@ class _Segments:
         if n_log:
             run.log.rows(self.tbuf[:n_log].copy(), self.ybuf[:n_log].copy())
         run.next_log = next_log
+        run.state["t"] = t
         self._flush_events()
         return x, t, status, need, t_event
 

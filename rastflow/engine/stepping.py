@@ -73,17 +73,19 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
             n = min((stop - t_ns) // dt_ns, _SLICE_STEPS)
             if n > 0:
                 try:
+                    # a signal held during the call is raised after the bookkeeping, so the
+                    # run stops where the slice got to
                     with SHIELD:
-                        x_new = jit_steps(x, t_ns, dt_ns, n, ev.p, ev.d)
+                        x = jit_steps(x, t_ns, dt_ns, n, ev.p, ev.d)
+                        stats.steps += n
+                        stats.rhs_evals += evals * n
+                        t_ns += n * dt_ns
+                        state["t"] = t_ns / 1e9
                 except Exception as exc:
                     reraise_interrupt(exc)
                     # redo this stretch step by step in Python, which names the block
                     jit_steps = None
                     continue
-                x = x_new
-                stats.steps += n
-                stats.rhs_evals += evals * n
-                t_ns += n * dt_ns
                 if not math.isfinite(float(np.sum(x))):
                     state["t"] = t_ns / 1e9
                     raise run.nonfinite(x, t_ns / 1e9)

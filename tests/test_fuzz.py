@@ -239,25 +239,31 @@ def _write(folder, name: str, text: str) -> str:
     return str(path)
 
 
+def _mutate_one(folder, data, names: list[str]) -> None:
+    """The base files, then one of ``names`` replaced by a mutation of itself."""
+    _reset(folder)
+    which = data.draw(st.sampled_from(names))
+    _write(folder, which, data.draw(mutated(FILES[which])))
+
+
+def _run_args(folder) -> list[str]:
+    return ["run", str(folder / "main.yaml"), "--t-end", "0.01", "-o", str(folder / "o.mcap"),
+            "-q"]
+
+
 @FUZZ
 @given(st.data())
 def test_fuzzed_diagrams(folder, data):
-    _reset(folder)
-    which = data.draw(st.sampled_from(["main.yaml", "osc.yaml"]))
-    _write(folder, which, data.draw(mutated(FILES[which])))
+    _mutate_one(folder, data, ["main.yaml", "osc.yaml"])
     _cli(["check", str(folder / "main.yaml")])
-    _cli(["run", str(folder / "main.yaml"), "--t-end", "0.01", "-o", str(folder / "o.mcap"),
-          "-q"])
+    _cli(_run_args(folder))
 
 
 @FUZZ
 @given(st.data())
 def test_fuzzed_params_and_scenario_files(folder, data):
-    _reset(folder)
-    which = data.draw(st.sampled_from(["p.yaml", "s.yaml"]))
-    _write(folder, which, data.draw(mutated(FILES[which])))
-    _cli(["run", str(folder / "main.yaml"), "--scenario", str(folder / "s.yaml"),
-          "--t-end", "0.01", "-o", str(folder / "o.mcap"), "-q"])
+    _mutate_one(folder, data, ["p.yaml", "s.yaml"])
+    _cli([*_run_args(folder), "--scenario", str(folder / "s.yaml")])
 
 
 @FUZZ
@@ -272,8 +278,7 @@ def test_fuzzed_sweep_files(folder, data):
 @given(st.lists(SET_TEXT, min_size=1, max_size=3))
 def test_fuzzed_set_strings(folder, sets):
     _reset(folder)
-    args = ["run", str(folder / "main.yaml"), "--t-end", "0.01", "-o", str(folder / "o.mcap"),
-            "-q"]
+    args = _run_args(folder)
     for s in sets:
         args += ["--set", s]
     _cli(args)

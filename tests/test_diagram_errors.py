@@ -536,3 +536,18 @@ def test_what_the_format_doc_says_of_params_files_holds(tmp_path):
     with open(os.path.join(root, "docs", "diagram-format.md"), encoding="utf-8") as fh:
         doc = fh.read()
     assert "silently ignored" not in doc and "**ignored**" not in doc
+
+
+@pytest.mark.parametrize("key", ["''", "'..'", "'a b'", "'1x'"])
+def test_a_scenario_set_key_that_names_nothing_is_located(tmp_path, key):
+    """Found by the fuzz test: an empty `set:` key in a scenario was an IndexError."""
+    import rastflow
+    from rastflow.errors import DiagramError
+
+    (tmp_path / "d.yaml").write_text(
+        "version: 1\nblocks:\n  - {id: src, type: constant, params: {value: 1, unit: N}}\n"
+        "simulation: {t_end: 0.01 s, dt: 1 ms}\n")
+    (tmp_path / "s.yaml").write_text(f"version: 1\nset:\n  src.value: 2\n  {key}: 3\n")
+    with pytest.raises(DiagramError, match="scenario `set` key .* must be NAME") as info:
+        rastflow.load(str(tmp_path / "d.yaml"), scenario=str(tmp_path / "s.yaml"))
+    assert str(info.value.loc).startswith(f"{tmp_path / 's.yaml'}:4:")

@@ -88,6 +88,17 @@ class OverrideSyntaxError(DiagramError):
     exit_code = 2
 
 
+def _set_target(sets: LocDict, key, what: str) -> tuple[str, ...]:
+    """The target of a ``set:`` key (``k``, ``block.param``, ``sub.block.param``,
+    ``simulation.key``), or a located error for a key that names nothing."""
+    parts = tuple(p for p in re.split(r"[./]", str(key)) if p)
+    if not parts or not all(_ID.fullmatch(p) for p in parts):
+        raise DiagramError(f"{what} key `{key}` must be NAME, block.param, sub.block.param "
+                           f"or simulation.key", sets.key_locs.get(key, sets.loc),
+                           key=str(key))
+    return parts
+
+
 def parse_override(text: str, source: str = COMMAND_LINE) -> Override:
     """Parse ``NAME=value`` as given to ``--set`` (the value is read as a YAML scalar)."""
     loc = Location(f"{source} (--set {text})")
@@ -139,7 +150,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
             raise DiagramError(f"`variant_of` cycle through {ref}", doc.loc_of("variant_of"))
         seen.append(os.path.abspath(base_path))
         sets = _need_mapping(doc.get("set"), doc.loc_of("set"), "variant `set`")
-        ovs = [Override(tuple(p for p in re.split(r"[./]", str(key)) if p),
+        ovs = [Override(_set_target(sets, key, "variant `set`"),
                         Value(raw, sets.loc_of(key)), f"{key}={raw}")
                for key, raw in sets.items()] + ovs
         doc = ctx.read(base_path, kind="diagram")
@@ -150,7 +161,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
         _need_mapping(scen.get("metric"), scen.loc_of("metric"), "scenario `metric`")
         for key, raw in sets.items():
             loc = sets.loc_of(key)
-            parts = tuple(p for p in re.split(r"[./]", str(key)) if p)
+            parts = _set_target(sets, key, "scenario `set`")
             ovs.append(Override(parts, Value(raw, loc), f"{key}={raw}"))
         sim = _need_mapping(scen.get("simulation"), scen.loc_of("simulation"),
                             "scenario `simulation`")

@@ -215,7 +215,8 @@ def test_a_hostile_set_is_a_located_one_line_error(tmp_path):
     (["--t-end", "1e300"], "beyond the longest run"),
     (["--seed", "-1"], "seed must be an integer"),
     (["--solver", "bogus"], "unknown solver `bogus`"),
-    (["--dt", "1e-12"], "at least 1 ns")])
+    (["--dt", "1e-12"], "at least 1 ns"),
+    (["--dt", "1e300"], "beyond the longest run")])          # found by the fuzz test
 def test_bad_run_settings_on_the_command_line_exit_2_before_any_file(tmp_path, args, says):
     out = tmp_path / "run.mcap"
     proc = _run("run", MSD, *args, "-o", str(out))
@@ -228,7 +229,8 @@ def test_bad_run_settings_on_the_command_line_exit_2_before_any_file(tmp_path, a
     ("simulation.t_end=1e300 s", "beyond the longest run"),
     ("simulation.log.rate=1e-300 Hz", "log rate must be from"),   # not an overflow
     ("simulation.log.rate=1e12 Hz", "to 1 GHz"),
-    ("simulation.rtol=2", "below 1")])
+    ("simulation.rtol=2", "below 1"),
+    ("simulation.dt=1e300 s", "beyond the longest run")])      # an overflow, found by fuzzing
 def test_bad_run_settings_in_the_diagram_exit_3_located(tmp_path, setting, says):
     out = tmp_path / "run.mcap"
     proc = _run("run", MSD, "--set", setting, "-o", str(out))

@@ -8,7 +8,7 @@ The limits, stated once (README "Exit codes"):
 setting        allowed
 =============  =====================================================================
 ``t_end``      finite, above 0, at most :data:`MAX_T_END` (1e9 s: integer-nanosecond time)
-``dt``         finite, at least 1 ns
+``dt``         finite, at least 1 ns, at most :data:`MAX_T_END`
 ``log_rate``   from 1e-9 Hz to 1 GHz (a 1 ns period); at most
                :data:`MAX_LOG_TICKS` ticks over the run; fixed-step: at most one tick per
                step, the log period a whole number of steps
@@ -67,6 +67,9 @@ def check_settings(values: Mapping[str, Any], grid: bool = True) -> list[tuple[s
     if values.get("dt") is not None:
         if dt is None or not math.isfinite(dt) or not dt >= 1e-9:
             bad("dt", f"dt must be a finite step of at least 1 ns, not {values['dt']!r}")
+            dt = None
+        elif dt > MAX_T_END:
+            bad("dt", f"dt {dt:g} s is beyond the longest run, {MAX_T_END:g} s")
             dt = None
     solver = values.get("solver")
     if solver is not None and solver not in SOLVERS:

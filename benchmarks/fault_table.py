@@ -96,6 +96,9 @@ def fault_suite(python: str) -> Counter:
 
 
 def _fuzz_module():
+    tests = os.path.join(ROOT, "tests")
+    if tests not in sys.path:
+        sys.path.insert(0, tests)       # test_fuzz imports the tests' own kit
     spec = importlib.util.spec_from_file_location("rf_fuzz", os.path.join(ROOT, "tests",
                                                                          "test_fuzz.py"))
     module = importlib.util.module_from_spec(spec)

@@ -227,3 +227,18 @@ def test_heun_is_fixed_step_and_dt_with_an_adaptive_solver_is_refused(tmp_path):
                                     "-o", str(tmp_path / "e.mcap")])
     assert res.exit_code == 2 and "--dt is the step of a fixed-step solver" in res.output
     assert not (tmp_path / "e.mcap").exists()
+
+
+def test_the_summary_does_not_claim_scipy_rejected_no_step(tmp_path):
+    """scipy's solvers do not report rejected steps; the summary said `0 rejected`
+    (issue 17 item 8)."""
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    res = CliRunner().invoke(main, ["run", MSD, "--solver", "lsoda", "--t-end", "0.5",
+                                    "-o", str(tmp_path / "l.mcap")])
+    assert res.exit_code == 0 and "rejected steps not reported by scipy" in res.output
+    res = CliRunner().invoke(main, ["run", MSD, "--solver", "dopri5", "--t-end", "0.5",
+                                    "-o", str(tmp_path / "d.mcap")])
+    assert " rejected, " in res.output and "not reported" not in res.output

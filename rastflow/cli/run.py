@@ -180,6 +180,13 @@ def _summary_text(s: dict[str, Any]) -> str:
     return (f"Simulated {s['t_stop']:g} s of `{s['name']}`{stopped} ({s['blocks']} blocks, "
             f"{s['states']} states) with {s['solver']} ({step}, {s['backend']} backend) in "
             f"{s['wall_s']:.3g} s wall ({speed}): {st.get('steps', 0)} steps, "
-            f"{st.get('rejected', 0)} rejected, {st.get('rhs_evals', 0)} RHS evaluations, "
+            f"{_rejected(s['solver'], st)}, {st.get('rhs_evals', 0)} RHS evaluations, "
             f"{st.get('jac_evals', 0)} Jacobians, {st.get('events', 0)} events. "
             f"Signals written to {s['output']}.")
+
+
+def _rejected(solver: str, stats: dict[str, Any]) -> str:
+    """scipy's solvers do not report their rejected steps: say so rather than print 0."""
+    if solver in ("lsoda", "bdf", "radau", "rk45"):
+        return "rejected steps not reported by scipy"
+    return f"{stats.get('rejected', 0)} rejected"

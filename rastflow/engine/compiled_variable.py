@@ -300,9 +300,8 @@ def run_compiled_variable(run: RunContext, x: np.ndarray, controller, options,
         seg.stretch_steps = 0
         while t < t_stop:
             g = np.array(g_old, dtype=float)
-            x, t, status, need, t_event = seg.step_until(x, t, t_stop, stop, g)
+            x, t, status, need, t_event = seg.step_until(x, t, t_stop, stop, g)  # sets t
             g_old = g
-            state["t"] = t
             if status == 4:  # the next step covers more ticks than the buffer holds
                 seg.grow_log_buffer(need)
             elif status == 6:

@@ -69,11 +69,6 @@ CHANNELS_METADATA_NAME = "rastflow.channels"
 PROFILE = "rastflow"
 
 
-class WriteFailed(OSError):
-    """The output file could not be written (a full disk, a quota, an I/O error); raised as
-    :class:`~rastflow.files.OutputError` by the recorder."""
-
-
 class _GuardedFile:
     """The ``.partial`` file, for either writer: remembers the first ``OSError`` of a write
     (the Rust writer reports a failed write only on stderr, once per later message, and goes

@@ -160,3 +160,21 @@ def test_a_tab_is_read_alike_on_every_pyyaml_build():
 
     with pytest.raises(DiagramError, match="cannot start any token"):
         load_yaml_text("a:\t1\n", "t.yaml")
+
+
+def test_a_text_parsed_again_is_copied_not_shared():
+    """The per-process parse cache hands out copies: what one load changes in its tree is
+    not what the next load of the same text reads, and locations come back alike."""
+    from rastflow.diagram.yamlio import LocDict, LocList, load_yaml_text
+
+    text = "a: {b: [1, 2.5, x]}\nc: 3\n"
+    first = load_yaml_text(text, "f.yaml")
+    first["a"]["b"].append("changed")
+    first["a"]["new"] = 1
+    first["c"] = 4
+    second = load_yaml_text(text, "f.yaml")
+    assert second == {"a": {"b": [1, 2.5, "x"]}, "c": 3}
+    assert isinstance(second["a"], LocDict) and isinstance(second["a"]["b"], LocList)
+    assert second.loc_of("c").line == 2 and second["a"]["b"].loc_of(2).col == 17
+    # the same text under another name is located in that file
+    assert str(load_yaml_text(text, "g.yaml").loc_of("c")).startswith("g.yaml:2")

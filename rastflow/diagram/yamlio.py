@@ -11,7 +11,10 @@
 
 from __future__ import annotations
 
+import hashlib
 import re
+import threading
+from collections import OrderedDict
 
 import yaml
 
@@ -128,8 +131,51 @@ for _cls in _LOADERS:
     _cls.add_constructor("tag:yaml.org,2002:seq", _construct_sequence)
 
 
+#: parsed texts kept per process, keyed by file name and the text's hash: a sweep, a report
+#: or a comparison loads the same dozen files once per run (the RA diagrams: 18 files,
+#: a third of a load's time in PyYAML's constructor), and a copy costs a fifth of a parse
+_CACHE: OrderedDict[tuple[str, str], object] = OrderedDict()
+_CACHE_SIZE = 128
+_CACHE_LOCK = threading.Lock()
+
+
+def _clone(value):
+    """A deep copy of parsed YAML (LocDict, LocList, scalars; locations are immutable)."""
+    if isinstance(value, LocDict):
+        out = LocDict((k, _clone(v)) for k, v in value.items())
+        out.loc, out.key_locs, out.value_locs = value.loc, dict(value.key_locs), \
+            dict(value.value_locs)
+        return out
+    if isinstance(value, LocList):
+        out = LocList(_clone(v) for v in value)
+        out.loc, out.item_locs = value.loc, list(value.item_locs)
+        return out
+    if isinstance(value, dict):
+        return {k: _clone(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_clone(v) for v in value]
+    return value
+
+
 def load_yaml_text(text: str, filename: str):
-    """Parse YAML ``text`` (from ``filename``, used in error locations)."""
+    """Parse YAML ``text`` (from ``filename``, used in error locations). Every call returns
+    its own objects (a parse seen before in this process is copied, not re-parsed)."""
+    key = (filename, hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest())
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key, _CACHE)
+        if hit is not _CACHE:
+            _CACHE.move_to_end(key)
+    if hit is not _CACHE:
+        return _clone(hit)
+    data = _parse(text, filename)
+    with _CACHE_LOCK:
+        _CACHE[key] = data
+        while len(_CACHE) > _CACHE_SIZE:
+            _CACHE.popitem(last=False)
+    return _clone(data)
+
+
+def _parse(text: str, filename: str):
     if _FastLoader is not None and "\t" not in text:
         # (libyaml accepts tabs where PyYAML's own scanner refuses them: such text goes to
         # the pure-Python parser, so a file loads alike on every build)

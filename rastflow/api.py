@@ -29,28 +29,45 @@ def load(path: str, overrides: Sequence[str] = (), scenario: str | None = None, 
 
 def _start_steady(model: CompiledModel, path: str, overrides: Sequence[str],
                   scenario: str | None, confine_to: str | None = None) -> CompiledModel:
-    """``model`` from its steady state; with ``steady_set``, the rest of the model loaded with
-    those settings too, e.g. a smooth friction law's rest for a non-smooth one, whose rest
-    is a kink no Newton method can certify: each state of the model run takes the solved
-    value of the state of the same name, and one the solved model does not have keeps the
-    diagram's value."""
+    """``model`` from its steady state (see :func:`start_steady`)."""
+    return start_steady(model, steady_companion(model, path, overrides, scenario, confine_to))
+
+
+def steady_companion(model: CompiledModel, path: str, overrides: Sequence[str],
+                     scenario: str | None, confine_to: str | None = None
+                     ) -> CompiledModel | None:
+    """The model whose steady state ``model`` starts from when the diagram names
+    ``simulation.steady_set`` (the diagram loaded with those settings added), else None
+    (``model`` itself is solved)."""
+    extra = tuple(model.simulation.get("steady_set") or ())
+    if not extra:
+        return None
+    return compile_model(load_diagram(path, tuple(overrides) + extra, scenario, confine_to))
+
+
+def start_steady(model: CompiledModel, companion: CompiledModel | None = None
+                 ) -> CompiledModel:
+    """``model`` (compiled, not yet started) from its steady state
+    (:func:`rastflow.analysis.steady.steady_state`, the states in ``simulation.pin`` as
+    written). With a ``companion`` (:func:`steady_companion`: ``steady_set``, e.g. a smooth
+    friction law's rest for a non-smooth one, whose rest is a kink no Newton method can
+    certify) the companion is solved and each state of ``model`` takes the solved value of
+    the state of the same name; one the companion does not have keeps the diagram's value.
+    A function of the two models alone, so a sweep may call it on models made in place."""
     from rastflow.analysis.equivalent import state_names, with_z
     from rastflow.analysis.steady import SteadyStateError, steady_state
     from rastflow.errors import DiagramError, Location
 
     sim = model.simulation
-    extra = tuple(sim.get("steady_set") or ())
     where = model.spec.simulation_locs.get("initial") or Location(model.path)
+    if companion is not None:
+        where = model.spec.simulation_locs.get("steady_set") or where
+    solved = companion if companion is not None else model
     try:
-        solved = model
-        if extra:
-            where = model.spec.simulation_locs.get("steady_set") or where
-            solved = compile_model(load_diagram(path, tuple(overrides) + extra, scenario,
-                                                confine_to))
         point = steady_state(solved, pin=tuple(sim.get("pin") or ()))
     except SteadyStateError as exc:
         raise DiagramError(f"simulation.initial: steady: {exc.message}", where) from None
-    if not extra:
+    if companion is None:
         return point.model
     from rastflow.analysis.equivalent import z_of
 

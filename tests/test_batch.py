@@ -78,3 +78,36 @@ def test_compiled_batch_matches_single_runs():
         # the same compiled RK4 arithmetic per variant: identical samples
         assert np.array_equal(batch["mass.x"][i], single["mass.x"])
         assert np.max(np.abs(batch["mass.x"][i] - analytic(batch.t, k))) < 1e-6
+
+
+def test_with_params_sets_an_initial_state_written_as_a_diagram_parameter(files):
+    """An initial state given as a top-level parameter, passed down through a subsystem's
+    parameters, changes with that parameter in place exactly as a reload changes it (the
+    state, and its slot in the parameter table), so a sweep over it need not reload."""
+    from rftest_kit import OSC
+
+    from rastflow.runs.plan import same_run
+
+    files.write("osc.yaml", OSC.replace("parameters:\n      k: 100 N/m",
+                                        "parameters:\n      k: 100 N/m\n      x_start: 0 m")
+                .replace("{id: mass, type: mass, params: {m: 1 kg}}",
+                         "{id: mass, type: mass, params: {m: 1 kg}, initial: {x: $x_start}}"))
+    doc = files.write("d.yaml", """
+        version: 1
+        parameters:
+          offset: 2 cm
+        subsystems:
+          - {id: osc, file: osc.yaml, parameters: {x_start: $offset}}
+        blocks:
+          - {id: push, type: constant, params: {value: 0, unit: N}}
+        connections:
+          - {from: push.y, to: osc.force}
+        simulation: {solver: rk4, dt: 1 ms, t_end: 0.2}
+    """)
+    model = rastflow.load(doc.path)
+    assert model.x0[0] == pytest.approx(0.02) or model.x0[1] == pytest.approx(0.02)
+    variant = rastflow.with_params(model, {"offset": "5 cm"})
+    reloaded = rastflow.load(doc.path, ["offset=5 cm"])
+    assert same_run(variant, reloaded) is None
+    a, b = rastflow.simulate(variant), rastflow.simulate(reloaded)
+    assert a["osc/mass.x"][0] == 0.05 and np.array_equal(a.values, b.values)

@@ -9,6 +9,7 @@ parameters stay as written until compile time, where each field's unit is known.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import hashlib
 import os
@@ -389,7 +390,12 @@ class _Flattener:
                                "diagram's settings apply", doc.key_locs["simulation"],
                                key="simulation")
         for name, value in param_over.items():
-            parameters[name] = Value(value.raw, value.loc, note=f"overridden at {value.loc}")
+            parameters[name] = Value(value.raw, value.loc, note=f"overridden at {value.loc}",
+                                     origins=value.origins)
+        if not prefix:
+            # the top level's parameters are the names --set and with_params take
+            parameters = {name: dataclasses.replace(value, origins=(name,))
+                          for name, value in parameters.items()}
         parameters = self._resolve_parameters(parameters)
 
         flat = _Flat([], [], parameters, {}, {}, {}, [])
@@ -527,7 +533,8 @@ class _Flattener:
                     raise self._unknown_ref(target, parameters, value.loc)
                 inner = resolve(target, chain + (target,))
                 value = Value(inner.raw, inner.loc, used_at=value.loc, note=value.note or
-                              inner.note, via=f"${target}")
+                              inner.note, via=f"${target}",
+                              origins=value.origins + inner.origins)
             resolved[name] = value
             return value
 
@@ -549,7 +556,7 @@ class _Flattener:
                     raise self._unknown_ref(name, parameters, loc)
                 target = parameters[name]
                 return Value(target.raw, target.loc, used_at=loc, note=target.note,
-                             via=f"${name}")
+                             via=f"${name}", origins=target.origins)
             if "$" in raw:
                 raise DiagramError(f"{raw!r}: a parameter reference must be the whole value, "
                                    f"like `$tension_set`", loc)
@@ -572,7 +579,7 @@ class _Flattener:
             params[name] = self._value(value.raw, value.loc, parameters)
             if value.note:
                 params[name] = Value(params[name].raw, params[name].loc, params[name].used_at,
-                                     value.note, params[name].via)
+                                     value.note, params[name].via, params[name].origins)
         raw_params = _need_mapping(entry.get("params"), entry.loc_of("params"),
                                    f"`params` of block `{bid}`")
         for name, raw in raw_params.items():

@@ -48,9 +48,9 @@ def parameter_targets(model: CompiledModel, name: str, slots: dict[str, int]) ->
             return [key]
     else:
         uses = [f"{b.path}.{pname}" for b in model.spec.blocks
-                for pname, value in b.params.items() if value.via == f"${name}"]
+                for pname, value in b.params.items() if name in value.origins]
         uses = [u for u in uses if u in slots]
-        if uses:
+        if uses or initial_targets(model, name):
             return uses
     known = sorted(slots) + [p.name for p in model.spec.parameters]
     near = difflib.get_close_matches(name, known, n=1)
@@ -59,10 +59,44 @@ def parameter_targets(model: CompiledModel, name: str, slots: dict[str, int]) ->
                         f"used by one{hint}")
 
 
+def initial_targets(model: CompiledModel, name: str) -> list[tuple[str, Any]]:
+    """(``block/path.state``, its Value) for every scalar initial state written as diagram
+    parameter ``name`` (directly or through subsystem parameters)."""
+    if "." in name:
+        return []
+    return [(f"{b.path}.{sname}", value) for b in model.spec.blocks
+            for sname, value in b.initial.items()
+            if name in value.origins and not isinstance(value.raw, list)]
+
+
+def _set_initial(model: CompiledModel, values: Mapping[str, Any], template: list) -> dict:
+    """The initial states written as a diagram parameter in ``values`` set to its new value,
+    as a reload converts it: in ``x0``/``xd0`` and in the state's slot of ``template``
+    (changed in place). Returns the replaced ``x0``/``xd0`` (empty when none is)."""
+    from rastflow.units import to_si
+
+    modes = {slot for blk in model.blocks for slot in blk.mode_slots}
+    where = {info.name: ("x0", info) for info in model.states if not info.shape}
+    where.update({info.name: ("xd0", info) for info in model.dstates
+                  if not info.shape and info.slot not in modes})
+    out: dict[str, np.ndarray] = {}
+    for name, raw in values.items():
+        for state, _value in initial_targets(model, name):
+            if state not in where:
+                continue
+            field_name, info = where[state]
+            vec = out.setdefault(field_name, np.array(getattr(model, field_name), dtype=float))
+            value = float(to_si(raw, info.unit, what=f"initial `{state}` (via ${name})"))
+            vec[info.start] = value
+            template[info.slot] = value
+    return out
+
+
 def with_params(model: CompiledModel, values: Mapping[str, Any]) -> CompiledModel:
     """A copy of ``model`` with numeric parameters replaced (SI numbers or unit strings).
 
-    ``values`` maps ``"k"`` (a diagram parameter: every use) or ``"cable.k"`` to a value.
+    ``values`` maps ``"k"`` (a diagram parameter: every use, initial states written as
+    ``$k`` included) or ``"cable.k"`` to a value.
     Parameters that shape the diagram (ports, kernels, derived tables) cannot change here;
     reload the diagram with overrides for those.
     """
@@ -91,8 +125,9 @@ def with_params(model: CompiledModel, values: Mapping[str, Any]) -> CompiledMode
         spec = dataclasses.replace(spec, parameters=tuple(
             dataclasses.replace(p, value=dataclasses.replace(p.value, raw=changed[p.name]))
             if p.name in changed else p for p in spec.parameters))
+    started = _set_initial(model, values, template)
     return dataclasses.replace(model, env_template=tuple(template), resolved_params=resolved,
-                               spec=spec)
+                               spec=spec, **started)
 
 
 def _validate(model: CompiledModel, changes: dict[str, dict[str, tuple[float, str]]]) -> None:
@@ -124,6 +159,9 @@ def parameter_units(model: CompiledModel) -> dict[str, str]:
             if unit.startswith("@"):
                 unit = "?"
             units[f"{blk.path}.{fld.name}"] = unit
+        own = getattr(blk.block, "param_units", None)      # an expression's constants
+        if own is not None:
+            units.update({f"{blk.path}.{name}": unit for name, unit in own().items()})
     return units
 
 

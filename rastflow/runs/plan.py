@@ -37,6 +37,11 @@ class Plan:
     save_mcap: str                            # none | failed | all
     mcap_dir: str | None
     backend: str | None = None
+    # ``simulation.initial: steady``: ``model`` is compiled but not started, and a fast row
+    # is started from its own steady state (``api.start_steady``), solved on ``companion``
+    # (the ``steady_set`` model, made in place alike) or on the row's model itself
+    steady: bool = False
+    companion: Any = None
 
 
 def _file_hash(data: bytes) -> str:
@@ -74,10 +79,33 @@ def reload_model(diagram: str, sets: Sequence[str], scenario: str | None, row):
     return load(diagram, tuple(sets) + tuple(row.overrides()), scenario)
 
 
-def fast_model(model, row):
+def _compiled(diagram: str, sets: Sequence[str], scenario: str | None, row=None):
+    """(model, companion) as ``load`` makes them before a steady start: the diagram with
+    the row's overrides, compiled, and its ``steady_set`` model (None without one)."""
+    from rastflow.api import steady_companion
+    from rastflow.diagram import load_diagram
+    from rastflow.model.compile import compile_model
+
+    overrides = tuple(sets) + (tuple(row.overrides()) if row is not None else ())
+    model = compile_model(load_diagram(diagram, overrides, scenario))
+    return model, steady_companion(model, diagram, overrides, scenario)
+
+
+def fast_model(plan: Plan, row):
+    """The row's model made in place from the plan's: its values set into the slots, then
+    (a steady-start diagram) started from the steady state of those values, as a reload
+    would start it."""
     from rastflow.engine.batch import with_params
 
-    return with_params(model, row_values(row))
+    values = row_values(row)
+    model = with_params(plan.model, values)
+    if plan.steady:
+        from rastflow.api import start_steady
+
+        companion = (with_params(plan.companion, values) if plan.companion is not None
+                     else None)
+        model = start_steady(model, companion)
+    return model
 
 
 def _same_value(a: Any, b: Any) -> bool:
@@ -141,8 +169,12 @@ def _check_rows(rows) -> list:
     return [rows[i] for i in sorted(picked)]
 
 
-def fast_path(spec, model, rows) -> tuple[bool, str]:
-    """Can rows be applied with ``with_params``? (yes/no, why)."""
+def fast_path(spec, model, rows, companion=None) -> tuple[bool, str]:
+    """Can rows be applied with ``with_params``? (yes/no, why). ``model`` and ``companion``
+    are :func:`_compiled`'s, before any steady start: what a steady start then does is a
+    function of those two models alone, so they are what is compared with a reload."""
+    from rastflow.engine.batch import with_params
+
     if any(ax.name.startswith("simulation.") for ax in spec.axes):
         return False, "a `simulation.*` axis changes run settings: every run reloads"
     if not spec.axes:
@@ -156,12 +188,14 @@ def fast_path(spec, model, rows) -> tuple[bool, str]:
                            f"block that draws per run")
     checked, first_error = 0, None
     for row in _check_rows(rows):
+        values = row_values(row)
         try:
-            fast = fast_model(model, row)
+            fast = with_params(model, values)
+            fast_c = with_params(companion, values) if companion is not None else None
         except RastflowError as exc:
             fast, fast_error = None, exc
         try:
-            ref = reload_model(spec.diagram, spec.sets, spec.scenario, row)
+            ref, ref_c = _compiled(spec.diagram, spec.sets, spec.scenario, row)
         except RastflowError as exc:
             ref, first_error = None, first_error or (row, exc)
         if ref is None or fast is None:
@@ -173,6 +207,11 @@ def fast_path(spec, model, rows) -> tuple[bool, str]:
             return False, why
         checked += 1
         diff = same_run(fast, ref)
+        if diff is None and (fast_c is None) != (ref_c is None):
+            diff = "`simulation.steady_set`"
+        if diff is None and fast_c is not None:
+            diff = same_run(fast_c, ref_c)
+            diff = None if diff is None else f"the steady_set model's {diff.strip('`')}"
         if diff is not None:
             return False, (f"every run reloads the diagram: for run {row.index}, setting the "
                            f"parameters in place differs from a reload in {diff}")
@@ -225,16 +264,23 @@ def plan_sweep(spec, *, backend: str | None = None, out: str | None = None,
 
     ``finished(model, rows)`` names the rows already done (a resumed sweep); when that is
     all of them, the fast-path check and its reloads are skipped."""
-    from rastflow.api import load
     from rastflow.runs.design import design_rows
 
     rows = design_rows(spec)
-    model = load(spec.diagram, spec.sets, spec.scenario)
+    model, companion = _compiled(spec.diagram, spec.sets, spec.scenario)
+    steady = model.simulation.get("initial") == "steady"
     if finished is not None and len(finished(model, rows)) == len(rows):
         fast, why = False, "every run was already done"
     else:
-        fast, why = fast_path(spec, model, rows)
-    batch = fast and _batch_ok(model, backend)
+        fast, why = fast_path(spec, model, rows, companion)
+    if steady and not spec.axes:
+        # every run is the loaded model: started once, here
+        from rastflow.api import start_steady
+
+        model, companion, steady = start_steady(model, companion), None, False
+    if fast and steady:
+        why += "; each run starts from its own steady state"
+    batch = fast and not steady and _batch_ok(model, backend)
     if batch:
         why += "; runs of a task advance together in the compiled batch loop"
     mcap_dir = None
@@ -242,7 +288,8 @@ def plan_sweep(spec, *, backend: str | None = None, out: str | None = None,
         mcap_dir = os.path.abspath(os.path.join(out, MCAP_DIR))
     plan = Plan(model=model, diagram=spec.diagram, scenario=spec.scenario, sets=spec.sets,
                 fast=fast, batch=batch, signals=_signals(spec, model), metrics=spec.metrics,
-                save_mcap=spec.save.mcap, mcap_dir=mcap_dir, backend=backend)
+                save_mcap=spec.save.mcap, mcap_dir=mcap_dir, backend=backend,
+                steady=fast and steady, companion=companion if fast and steady else None)
     return rows, plan, why
 
 

@@ -44,7 +44,7 @@ def _run_row(plan: Plan, row) -> dict[str, Any]:
                            "mcap": ""}
     save = _mcap_path(plan, row.index) if plan.save_mcap == "all" else None
     try:
-        model = (fast_model(plan.model, row) if plan.fast and save is None
+        model = (fast_model(plan, row) if plan.fast and save is None
                  else reload_model(plan.diagram, plan.sets, plan.scenario, row))
         result = simulate(model, seed=row.seed, log_signals=plan.signals or None,
                           backend=plan.backend, out=_safe_out(save))
@@ -117,7 +117,7 @@ def _run_compiled_batch(plan: Plan, rows: list) -> list[dict[str, Any]]:
         t0 = time.perf_counter()
         entry = {"run": row.index, "seed": row.seed, "error": "", "mcap": "",
                  "failed": False}
-        model = fast_model(plan.model, row)
+        model = fast_model(plan, row)
         try:
             entry["metrics"] = _measure(plan, variant_result(batch, plan.model, i), model)
         except Exception as exc:  # noqa: BLE001 - the row's error, rerun alone above

@@ -70,3 +70,30 @@ def test_two_points_of_the_mil_envelope_match_single_runs(tmp_path):
         t, f = single.t, single["tension"]
         assert df["tension_max"][row.index] == np.max(f[t >= 25.26 - 1e-12])
     assert os.path.isfile(tmp_path / "out" / "deviation.png")
+
+
+@pytest.mark.skipif(not numba_available(), reason="the RA runs take 38 s of model time")
+def test_tension_points_start_from_their_own_steady_state_as_single_runs_do(tmp_path):
+    """tension_set is also the sensing filter's initial state (through the subsystem's
+    tension0) and the diagram starts at rest: rows set it in place, each is started from
+    its own steady state, and each equals `rastflow run --set ...` bit for bit."""
+    with open(os.path.join(SWEEPS, "mil_envelope.yaml"), encoding="utf-8") as fh:
+        text = fh.read()
+    text = text.replace("{start: 850 lbf, stop: 4000 lbf, num: 8}",
+                        '{values: ["850 lbf", "1300 lbf"]}')
+    text = text.replace("{start: 6 ft/s, stop: 18 ft/s, num: 8}", '{values: ["10 ft/s"]}')
+    path = str(tmp_path / "two_tensions.yaml")
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(absolute_paths(text))
+    out = run_sweep(path, jobs=1, backend="numba")
+    assert out.how.startswith("parameters set in place") and "own steady state" in out.how
+    df = out.table
+    for row in design_rows(load_sweep(path)):
+        model = rastflow.load(os.path.join(ROOT, "diagrams", "secondary_control.yaml"),
+                              list(row.overrides()),
+                              os.path.join(ROOT, "diagrams", "scenarios", "table1_850.yaml"))
+        single = rastflow.simulate(model, seed=row.seed, backend="numba",
+                                   log_signals=["tension"])
+        t, f = single.t, single["tension"]
+        assert df["tension_max"][row.index] == np.max(f[t >= 25.26 - 1e-12])
+    assert df["tension_max"][1] > df["tension_max"][0] + 400 * LBF

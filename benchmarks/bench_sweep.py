@@ -10,13 +10,14 @@ the run is busy with its events (70-94 s when every event step went back to Pyth
 since the compiled loops apply them; 2-core VM, load about 1), so the scaling is measured
 first on the points inside the specification, then on the whole grid.
 
-Every executor's wall time includes starting its workers (the pool's processes, the Dask
-cluster) and their first load of the model; the numba cache is warmed first, so no row pays
-a compile. The shell loop runs ``rastflow run`` (a new process each: imports, load,
-compile, the run, an MCAP file) on the first ``--shell`` rows and is scaled to the whole
-grid by its mean. Overhead per run = (wall x workers - sum of the runs' own wall times) / N,
-the time a run costs beyond itself; it is also given inside the run phase alone (the
-executor from start to stop, without the fixed cost of planning and of the outputs).
+Every executor's wall time includes starting its workers (the pool's forkserver and
+processes, the Dask cluster) and their first load of the model; the numba cache is warmed
+first, so no row pays a compile. The shell loop runs ``rastflow run`` (a new process each:
+imports, load, compile, the run, an MCAP file) on the first ``--shell`` rows and is scaled
+to the whole grid by its mean. Overhead per run = (wall x workers - sum of the runs' own
+wall times) / N, the time a run costs beyond itself; it is also given inside the run phase
+alone (the executor from start to stop, without the fixed cost of planning and of the
+outputs).
 Targets (issue 12): 2 workers >= 1.8x one worker, Dask within 15 % of the local pool,
 overhead < 5 % of a run, the sweep >= 5x the shell loop.
 """
@@ -67,8 +68,20 @@ def _variant(kind: str) -> str:
     return path
 
 
+def _cold_pools() -> None:
+    """Stop this process's forkserver (the pools' workers fork from it, see
+    rastflow.runs.preload), so that every executor measured pays its own start, as a new
+    ``rastflow sweep`` process does. (Benchmark only: a private multiprocessing call.)"""
+    import multiprocessing.forkserver as fs
+
+    stop = getattr(getattr(fs, "_forkserver", None), "_stop", None)
+    if stop is not None:
+        stop()
+
+
 def timed(label: str, sweep_file: str, executor, workers: int) -> dict:
     out = tempfile.mkdtemp(prefix="rastflow-bench-sweep-")
+    _cold_pools()
     t0 = time.perf_counter()
     try:
         if callable(executor):

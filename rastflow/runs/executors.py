@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import multiprocessing
 import os
 import pickle
 import re
@@ -41,6 +40,7 @@ from typing import Any, Protocol
 
 from rastflow.errors import RastflowError
 from rastflow.runs.pool import WorkerError
+from rastflow.runs.preload import context as worker_context
 
 BatchFn = Callable[[Any, Any], list]
 OnDone = Callable[[int, list], None]
@@ -143,15 +143,11 @@ def _init_pool_worker() -> None:
 
 
 def _warm_worker() -> None:
-    """Import what a worker's first run would (see :meth:`LocalPool.start`)."""
-    import importlib
+    """Import what a worker's first run would (see :meth:`LocalPool.start`); a no-op in a
+    worker forked from the preloaded forkserver."""
+    from rastflow.runs.preload import warm
 
-    for name in ("numpy", "scipy.linalg", "scipy.optimize", "rastflow.engine.runner",
-                 "rastflow.runs.worker", "numba", "rastflow.codegen.jit"):
-        try:
-            importlib.import_module(name)
-        except ImportError:          # numba is optional
-            pass
+    warm()
 
 
 def _call_with_shared(fn: BatchFn, token: str, payload: bytes, batch: Any) -> list:
@@ -188,19 +184,28 @@ class LocalPool:
         if self._pool is None:
             # workers start on demand, as tasks are submitted (none idle)
             self._pool = ProcessPoolExecutor(max_workers=self.workers,
-                                             mp_context=multiprocessing.get_context("spawn"),
+                                             mp_context=worker_context(),
                                              initializer=_init_pool_worker)
         return self._pool
 
     def start(self) -> None:
         """Start the worker processes now and have each import what a run needs (numpy,
-        scipy, numba, the engine: about 1.5 s a process on the 2-core development VM), so
-        that this happens while the caller plans, not after its first submit."""
+        scipy, numba, the engine: about 1.1 s on the 2-core development VM, idle; once for
+        all workers where they fork from the preloaded forkserver, see
+        :mod:`rastflow.runs.preload`), so that this happens while the caller plans, not
+        after its first submit."""
         if self._pool is not None:
             return
         pool = self._executor()
         with _children_deaf_to_ctrl_c():
-            self._warming = [pool.submit(_warm_worker) for _ in range(self.workers)]
+            if pool._mp_context.get_start_method() == "forkserver":
+                # launch the server (it imports the engine) and return at once: a worker's
+                # start waits for that import, so it is left to the first submit
+                import multiprocessing.forkserver
+
+                multiprocessing.forkserver.ensure_running()
+            else:
+                self._warming = [pool.submit(_warm_worker) for _ in range(self.workers)]
 
     def run(self, fn: BatchFn, shared: Any, batches: Sequence[Any], on_done: OnDone) -> None:
         batches = list(batches)

@@ -1,9 +1,10 @@
 """Run independent jobs on a process pool, with progress reported from inside the workers.
 
 :func:`run_jobs` calls ``fn(job, progress)`` for every job and returns the values in job
-order. ``fn`` must be a module-level function and the jobs picklable (the pool uses the
-``spawn`` start method on every platform: no forked copies of numba or matplotlib state,
-and the same behaviour on Linux, macOS and Windows). Inside ``fn``, ``progress(fraction)``
+order. ``fn`` must be a module-level function and the jobs picklable (workers are forked
+from a fresh, preloaded forkserver where the platform has one, else spawned; either way no
+worker holds a forked copy of this process's numba, matplotlib or thread state, see
+:mod:`rastflow.runs.preload`). Inside ``fn``, ``progress(fraction)``
 sends 0..1 to the parent, which calls ``on_progress(index, fraction)`` there. With one
 worker, or one job, everything runs in this process and no pool is started.
 
@@ -13,7 +14,6 @@ that want every job's outcome catch errors inside ``fn`` and return them as valu
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import queue as queue_mod
 from collections.abc import Callable, Sequence
@@ -22,6 +22,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from rastflow.errors import RastflowError
+from rastflow.runs.preload import context as worker_context
 
 Progress = Callable[[float], None]
 
@@ -78,7 +79,7 @@ def run_jobs(fn: Callable[[Any, Progress], Any], jobs: Sequence[Any],
             report(i, 1.0)
         return values
 
-    context = multiprocessing.get_context("spawn")
+    context = worker_context()
     progress_queue = context.Queue()
     results: dict[int, Any] = {}
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,

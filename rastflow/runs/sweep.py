@@ -111,6 +111,27 @@ def _batches(rows: list, pending: list, workers: int, size: int | None) -> list[
     return out
 
 
+def _prefetch_outputs() -> None:
+    """Import what the outputs need (pandas, pyarrow, matplotlib: 0.5-1 s on the 2-core
+    development VM) on a daemon thread while the workers run, so the figures and the
+    table follow the last run at once. An import that fails here fails again, reported, when
+    the outputs are written."""
+    import threading
+
+    def work() -> None:
+        try:
+            import matplotlib
+
+            matplotlib.use("Agg")
+            import matplotlib.pyplot  # noqa: F401
+            import pandas  # noqa: F401
+            import pyarrow.parquet  # noqa: F401
+        except Exception:  # noqa: BLE001, S110 - see the docstring
+            pass
+
+    threading.Thread(target=work, name="rastflow-prefetch", daemon=True).start()
+
+
 def run_sweep(spec_or_path, *, out: str | None = None, executor=None, jobs: int | None = None,
               dask: str | None = None, backend: str | None = None,
               batch_size: int | None = None,
@@ -184,6 +205,8 @@ def _run(spec, out, executor, backend, batch_size, progress, wall0) -> SweepOutc
             last_table[0] = time.monotonic()
 
     t_runs = time.perf_counter()
+    if out is not None:
+        _prefetch_outputs()
     try:
         batches = _batches(rows, pending, executor.workers, batch_size)
         executor.run(run_batch, plan, batches, on_done)

@@ -1,0 +1,57 @@
+"""What a worker process needs before its first run, imported once per pool.
+
+Where the platform has the ``forkserver`` start method (Linux), the pools start one server
+process that imports this module, and fork their workers from it: a worker then starts in
+milliseconds with numpy, scipy, numba and the engine loaded, where a ``spawn`` worker spends
+about 1.1 s importing them (2-core development VM, idle), once per worker. The server is a
+fresh interpreter that imports only this (no matplotlib, no Dask, no compiled model, no
+thread but those of the BLAS library), so a forked worker holds no state a spawned one
+would not. Elsewhere (macOS, Windows) each spawned worker calls :func:`warm` itself.
+
+Set ``RASTFLOW_START_METHOD=spawn`` to spawn every worker anyway.
+"""
+
+from __future__ import annotations
+
+import importlib
+import multiprocessing
+import os
+
+MODULES = ("numpy", "scipy.linalg", "scipy.optimize", "rastflow.engine.runner",
+           "rastflow.runs.worker", "rastflow.analysis.steady", "numba",
+           "rastflow.codegen.jit")
+
+
+def warm() -> None:
+    """Import :data:`MODULES` and load numba's typing and target registries (0.2 s that
+    the first load of a cached kernel would otherwise pay inside a run)."""
+    for name in MODULES:
+        try:
+            importlib.import_module(name)
+        except ImportError:          # numba is optional
+            pass
+    try:
+        from numba.core.registry import cpu_target
+    except ImportError:
+        return
+    cpu_target.target_context.refresh()
+    cpu_target.typing_context.refresh()
+
+
+def start_method() -> str:
+    """``forkserver`` where the platform has it, else ``spawn`` (see the module docstring)."""
+    wanted = os.environ.get("RASTFLOW_START_METHOD", "").strip()
+    methods = multiprocessing.get_all_start_methods()
+    if wanted in ("spawn", "forkserver") and wanted in methods:
+        return wanted
+    return "forkserver" if "forkserver" in methods else "spawn"
+
+
+def context():
+    """The multiprocessing context the pools start their workers with; a forkserver's
+    server imports :mod:`rastflow.runs._server_preload`, which calls :func:`warm`."""
+    method = start_method()
+    ctx = multiprocessing.get_context(method)
+    if method == "forkserver":
+        ctx.set_forkserver_preload(["rastflow.runs._server_preload"])
+    return ctx

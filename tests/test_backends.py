@@ -103,3 +103,25 @@ def test_simple_kernels_are_inlined_with_their_exact_operations():
     assert inline_expression(spring, ["s3", "e[9]", "e[10]"]) == "(e[9] * (s3 - e[10]))"
     # calls, attributes and branches are left as kernel calls
     assert inline_expression(lambda x: abs(x), ["s1"]) is None
+
+
+def test_two_sums_that_differ_only_in_signs_do_not_share_generated_code(files):
+    """A sum's signs are written into the generated Python code (inlined), so they are part
+    of its structure key: the second diagram in a process must not reuse the first's code
+    (it did, silently: `-+` ran as `+-`)."""
+    text = """
+        version: 1
+        blocks:
+          - {id: one, type: constant, params: {value: 1}}
+          - {id: two, type: constant, params: {value: 2}}
+          - {id: s, type: sum, params: {signs: "+-"}}
+        connections:
+          - {from: one.y, to: s.in1}
+          - {from: two.y, to: s.in2}
+        simulation: {solver: rk4, dt: 0.1, t_end: 0.2}
+    """
+    a = files.write("a.yaml", text)
+    b = files.write("b.yaml", text.replace('"+-"', '"-+"'))
+    ra = rastflow.simulate(rastflow.load(a.path), backend="python")
+    rb = rastflow.simulate(rastflow.load(b.path), backend="python")
+    assert ra["s.y"][-1] == -1.0 and rb["s.y"][-1] == 1.0

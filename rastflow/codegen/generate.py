@@ -219,6 +219,11 @@ def structure_key(model: CompiledModel, dialect: str) -> str:
             h.update(f"{kernel.spec.fn.__module__}:{kernel.spec.fn.__qualname__}:"
                      f"{kernel_source_hash(kernel.spec.fn)}:{kernel.arg_slots}:"
                      f"{kernel.out_slots}".encode())
+            # a block's own inlined source (a sum's signs) is code, not a slot value
+            hook = getattr(blk.block, "inline_source", None)
+            if hook is not None:
+                refs = [f"r{i}" for i in range(len(kernel.arg_slots))]
+                h.update(repr(hook(kernel.spec.name, refs)).encode())
     h.update(repr(model.x_slots).encode())
     h.update(repr([(s.slot, s.start, s.shape) for s in model.states]).encode())
     for slot, value in enumerate(model.env_template):
@@ -274,8 +279,13 @@ def _generate(model: CompiledModel, dialect: str) -> GeneratedCode:
 
     def call(kernel, blk=None) -> str:
         refs = [ref(s) for s in kernel.arg_slots]
+        hook = getattr(blk.block, "inline_source", None) if blk is not None else None
+        if dialect == "numba" and hook is not None and getattr(blk.block, "inline_numba",
+                                                               False):
+            inlined = hook(kernel.spec.name, refs)
+            if inlined is not None:
+                return inlined
         if dialect == "python":
-            hook = getattr(blk.block, "inline_source", None) if blk is not None else None
             inlined = hook(kernel.spec.name, refs) if hook is not None else None
             if inlined is None and not kernel.spec.varargs:
                 inlined = inline_expression(kernel.spec.fn, refs)

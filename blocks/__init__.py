@@ -9,6 +9,7 @@ from rastflow.blocks import (  # noqa: F401 - registers
     cable,
     contact,
     discrete,
+    expressions,
     fixed_motor,
     gearbox,
     heave,

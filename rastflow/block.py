@@ -42,7 +42,9 @@ from rastflow.errors import RegistryError
 #: parameter kinds. ``float`` and ``array`` are numeric and reach kernels; the others are
 #: structural (they shape ports or pick kernels) and never reach a kernel.
 NUMERIC_KINDS = ("float", "array")
-STRUCTURAL_KINDS = ("choice", "int", "bool", "str", "path")
+STRUCTURAL_KINDS = ("choice", "int", "bool", "str", "path", "extra")
+#: ``extra``: the block's undeclared parameters, gathered by the compiler (a block class
+#: names the field in ``extra_params``); never written in a diagram by this name
 
 
 @dataclass(frozen=True)
@@ -170,6 +172,9 @@ class Params:
                 raise ValueError(f"`{fld.name}` must be true or false, not {value!r}")
             elif kind in ("str", "path") and not isinstance(value, str):
                 raise ValueError(f"`{fld.name}` must be a string, not {value!r}")
+            elif kind == "extra" and not isinstance(value, tuple):
+                raise ValueError(f"`{fld.name}` is gathered from the block's other "
+                                 f"parameters; it is not written by name")
             if kind == "int":
                 _check_bounds(fld.name, value, meta)
         self.validate()
@@ -223,6 +228,11 @@ class Block:
     zero_crossings: tuple[ZeroCrossing, ...] = ()
     #: derived kernel arguments drawn afresh in every run by :meth:`draw`
     drawn: tuple[str, ...] = ()
+    #: the name of a ``kind="extra"`` field that takes every parameter the block does not
+    #: declare, as (name, SI value, SI unit) (the ``expr`` block's named constants)
+    extra_params: ClassVar[str | None] = None
+    #: ``inline_source`` gives valid numba code too (else it serves generated Python only)
+    inline_numba: ClassVar[bool] = False
 
     def __init__(self, params: Params | None = None):
         self.params = params if params is not None else self.Params()

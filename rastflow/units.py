@@ -289,6 +289,25 @@ def _to_si(value: str, unit: str, what: str) -> float:
     return magnitude
 
 
+def si_quantity(value: object, *, what: str = "value") -> tuple[float, str]:
+    """(SI magnitude, SI base unit text) of a number (dimensionless, ``"1"``) or a quantity
+    string: ``"1000 1/s"`` -> (1000.0, ``"1/s"``), ``"20 ms"`` -> (0.02, ``"s"``)."""
+    if is_plain_number(value) or (isinstance(value, str) and _NUMBER.match(value)):
+        return to_si(value, "1", what=what), "1"
+    if not isinstance(value, str):
+        raise UnitError(f"{what} must be a number or a quantity string like \"850 lbf\", "
+                        f"not {type(value).__name__}")
+    check_quantity_text(value, what)
+    try:
+        quantity = registry().Quantity(value)
+    except Exception as exc:  # noqa: BLE001 - pint raises several unrelated types here
+        raise UnitError(f"{what}: cannot read quantity {value!r} ({_short(exc)})") from None
+    base = quantity.to_base_units()
+    text = f"{base.units:~C}"
+    unit = text if text and text != "dimensionless" else "1"
+    return to_si(value, unit, what=what), unit
+
+
 def check_unit(unit: str) -> None:
     """Raise :class:`UnitError` if ``unit`` is not a unit pint knows (or is beyond the
     bounds of :func:`check_quantity_text`)."""

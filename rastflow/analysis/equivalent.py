@@ -281,8 +281,9 @@ def _output_fn(blk):
     source = hook(kernel.spec.name, refs)
     if source is None:
         return kernel.spec.fn
-    return eval(compile(f"lambda {', '.join(refs)}: {source}", "<inline>", "eval"),
-                {"__builtins__": {}})
+    # the names inlined sources call (an expression's numpy functions, min, max, abs)
+    names = {"__builtins__": {}, "np": np, "abs": abs, "min": min, "max": max}
+    return eval(compile(f"lambda {', '.join(refs)}: {source}", "<inline>", "eval"), names)
 
 
 def _slots(kernel, remap: dict[str, int]) -> tuple[int, ...]:

@@ -141,8 +141,13 @@ class _Compiler:
                 fields: dict[str, dataclasses.Field]) -> Any:
         """The block's ``Params``: names checked, values converted to SI, defaults filled."""
         kwargs: dict[str, Any] = {}
+        extra = getattr(cls, "extra_params", None)
+        if extra is not None:
+            kwargs[extra] = self._extra_params(bspec, fields)
         for name, value in bspec.params.items():
-            if name not in fields:
+            if extra is not None and name not in fields:
+                continue
+            if name not in fields or param_meta(fields[name])["kind"] == "extra":
                 near = difflib.get_close_matches(name, fields, n=1)
                 hint = f"; did you mean `{near[0]}`?" if near else \
                     (f"; it has {', '.join(fields)}" if fields else "; it has no parameters")
@@ -150,8 +155,8 @@ class _Compiler:
                                    f"`{name}`{hint}", value.used_at or value.loc, key=name)
         # Structural parameters first: a numeric field may take its unit from one of them
         # (declared as unit="@name", e.g. a constant whose unit the user chooses).
-        ordered = sorted(bspec.params, key=lambda n: param_meta(fields[n])["kind"] in
-                         ("float", "array"))
+        ordered = sorted((n for n in bspec.params if n in fields),
+                         key=lambda n: param_meta(fields[n])["kind"] in ("float", "array"))
         for name in ordered:
             meta = param_meta(fields[name])
             if "@" in meta["unit"]:
@@ -174,6 +179,29 @@ class _Compiler:
                 via = f" (via {bspec.params[name].via})" if bspec.params[name].via else ""
             raise CompileError(f"block `{bspec.path}` ({bspec.type}): {exc}{via}", loc,
                                key=name) from None
+
+    @staticmethod
+    def _extra_params(bspec: BlockSpec, fields: dict[str, dataclasses.Field]) -> tuple:
+        """The parameters a block with ``extra_params`` does not declare, each a number or
+        a quantity: (name, SI value, SI unit), in the order written."""
+        from rastflow.units import si_quantity
+
+        out = []
+        for name, value in bspec.params.items():
+            if name in fields:
+                continue
+            if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+                raise CompileError(f"block `{bspec.path}` ({bspec.type}): parameter name "
+                                   f"`{name}` must be letters, digits and `_`",
+                                   value.used_at or value.loc, key=name)
+            via = f" (via {value.via})" if value.via else ""
+            try:
+                si, unit = si_quantity(value.raw, what=f"block `{bspec.path}` ({bspec.type}) "
+                                                       f"parameter `{name}`{via}")
+            except UnitError as exc:
+                raise UnitError(exc.message, value.loc, key=name) from None
+            out.append((name, si, unit))
+        return tuple(out)
 
     def _block(self, bspec: BlockSpec, cls: type[Block], params: Any) -> Block:
         """The block instance, its port units checked."""

@@ -428,7 +428,10 @@ def _number(p: dict[str, Any]) -> dict[str, Any]:
 
 def _params_schema(desc: dict[str, Any]) -> dict[str, Any]:
     props = {}
+    extra = any(p["kind"] == "extra" for p in desc["params"])
     for p in desc["params"]:
+        if p["kind"] == "extra":
+            continue              # gathered from the undeclared parameters, never named
         if p["kind"] in NUMERIC_KINDS:
             meaning = f"{p['doc']} [{p['unit_text']}]"
         else:
@@ -441,6 +444,9 @@ def _params_schema(desc: dict[str, Any]) -> dict[str, Any]:
         props[p["name"]] = schema
     out: dict[str, Any] = {"type": "object", "description": f"parameters of `{desc['type']}`",
                            "properties": props, "additionalProperties": False}
+    if extra:
+        # an expression's named constants: any other name, a number or a quantity
+        out["additionalProperties"] = {"anyOf": [{"type": "number"}, _QUANTITY, _REF_STRING]}
     required = [p["name"] for p in desc["params"] if p["required"]]
     if required:
         out["required"] = required

@@ -1,0 +1,266 @@
+"""The expression, product and divide blocks (issue 17 item 1).
+
+Van der Pol (mu = 1000) and Robertson's kinetics written in YAML with ``expr`` and
+``product``, solved by rastflow's own rosenbrock and dopri5, against scipy's Radau at rtol
+1e-11 on right-hand sides written by hand here (not through the diagram); and the
+expression's rules: a whitelisted tree, dimensions checked at load, located errors.
+"""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+from rftest_kit import raises_at
+
+import rastflow
+from rastflow.codegen.jit import numba_available
+from rastflow.errors import CompileError, RastflowError
+from rastflow.expr import MAX_EXPR_CHARS, ExprError, parse_expression
+
+MU = 1000.0
+
+VDP = """
+    version: 1
+    parameters:
+      mu: {value: 1000, chosen: "the stiff Van der Pol of the test sets (Hairer, Wanner)"}
+    blocks:
+      - id: accel
+        type: expr
+        params: {expr: "mu*(1 - x**2)*v - x", inputs: "x [1], v [1]", mu: $mu}
+      - {id: vel, type: integrator, initial: {x: 0}}
+      - {id: pos, type: integrator, initial: {x: 2}}
+    connections:
+      - {from: accel.y, to: vel.u}
+      - {from: vel.y, to: pos.u}
+      - {from: pos.y, to: accel.x}
+      - {from: vel.y, to: accel.v}
+    simulation: {solver: rosenbrock, t_end: 3000, rtol: 1e-8, log: {rate: 0.1 Hz}}
+"""
+
+ROBERTSON = """
+    version: 1
+    blocks:
+      - {id: r1, type: expr, params: {expr: "k1*a", inputs: "a", k1: 0.04}}
+      - {id: k2, type: constant, params: {value: 1e4}}
+      - {id: r2, type: product, params: {ops: "***"}}
+      - {id: r3, type: expr, params: {expr: "k3*b**2", inputs: "b", k3: 3e7}}
+      - {id: da, type: expr, params: {expr: "-p + q", inputs: "p, q"}}
+      - {id: db, type: expr, params: {expr: "p - q - s", inputs: "p, q, s"}}
+      - {id: a, type: integrator, params: {atol: 1e-14}, initial: {x: 1}}
+      - {id: b, type: integrator, params: {atol: 1e-14}}
+      - {id: c, type: integrator, params: {atol: 1e-14}}
+    connections:
+      - {from: a.y, to: r1.a}
+      - {from: k2.y, to: r2.in1}
+      - {from: b.y, to: r2.in2}
+      - {from: c.y, to: r2.in3}
+      - {from: b.y, to: r3.b}
+      - {from: r1.y, to: da.p}
+      - {from: r2.y, to: da.q}
+      - {from: r1.y, to: db.p}
+      - {from: r2.y, to: db.q}
+      - {from: r3.y, to: db.s}
+      - {from: da.y, to: a.u}
+      - {from: db.y, to: b.u}
+      - {from: r3.y, to: c.u}
+    simulation: {solver: rosenbrock, t_end: 1e5, rtol: 1e-8, log: {rate: 0.01 Hz}}
+"""
+
+
+def _radau(f, jac, y0, t_end, atol):
+    from scipy.integrate import solve_ivp
+
+    sol = solve_ivp(f, (0.0, t_end), y0, method="Radau", rtol=1e-11, atol=atol, jac=jac)
+    assert sol.success
+    return sol.y[:, -1]
+
+
+def _vdp_reference():
+    def f(_t, y):
+        return [y[1], MU * (1.0 - y[0] ** 2) * y[1] - y[0]]
+
+    def jac(_t, y):
+        return [[0.0, 1.0], [-2.0 * MU * y[0] * y[1] - 1.0, MU * (1.0 - y[0] ** 2)]]
+
+    return _radau(f, jac, [2.0, 0.0], 3000.0, 1e-13)
+
+
+def _relative(got, want):
+    return np.abs((np.asarray(got) - want) / want)
+
+
+@pytest.fixture(scope="module")
+def vdp_reference():
+    return _vdp_reference()
+
+
+def test_van_der_pol_in_yaml_matches_radau_with_rosenbrock(files, vdp_reference):
+    model = rastflow.load(files.write("vdp.yaml", VDP).path)
+    r = rastflow.simulate(model)
+    assert r.status.state == "completed"
+    got = [r["pos.y"][-1], r["vel.y"][-1]]
+    assert np.all(_relative(got, vdp_reference) <= 1e-5), (got, vdp_reference)
+
+
+@pytest.mark.skipif(not numba_available(), reason="1.7 M explicit steps: the numba loop")
+def test_van_der_pol_in_yaml_matches_radau_with_dopri5(files, vdp_reference):
+    model = rastflow.load(files.write("vdp.yaml", VDP).path, ["simulation.solver=dopri5"])
+    r = rastflow.simulate(model, backend="numba")
+    assert r.status.state == "completed"
+    got = [r["pos.y"][-1], r["vel.y"][-1]]
+    assert np.all(_relative(got, vdp_reference) <= 1e-5), (got, vdp_reference)
+
+
+def test_robertson_in_yaml_matches_radau(files):
+    def f(_t, y):
+        return [-0.04 * y[0] + 1e4 * y[1] * y[2],
+                0.04 * y[0] - 1e4 * y[1] * y[2] - 3e7 * y[1] ** 2,
+                3e7 * y[1] ** 2]
+
+    def jac(_t, y):
+        return [[-0.04, 1e4 * y[2], 1e4 * y[1]],
+                [0.04, -1e4 * y[2] - 6e7 * y[1], -1e4 * y[1]],
+                [0.0, 6e7 * y[1], 0.0]]
+
+    want = _radau(f, jac, [1.0, 0.0, 0.0], 1e5, 1e-20)
+    model = rastflow.load(files.write("rob.yaml", ROBERTSON).path)
+    r = rastflow.simulate(model)
+    got = [r["a.y"][-1], r["b.y"][-1], r["c.y"][-1]]
+    assert np.all(_relative(got, want) <= 1e-5), (got, want)
+    # mass is conserved by the kinetics: a + b + c = 1
+    assert abs(sum(got) - 1.0) < 1e-7
+
+
+@pytest.mark.skipif(not numba_available(), reason="compares the numba backend")
+def test_the_compiled_code_computes_what_the_python_code_does(files):
+    """The expression and the product are inlined in the numba code too (not called as
+    Python): the compiled RK4 run follows the Python one to rounding."""
+    text = ROBERTSON.replace("solver: rosenbrock, t_end: 1e5, rtol: 1e-8, log: {rate: 0.01 Hz}",
+                             "solver: rk4, dt: 1e-4, t_end: 0.05")
+    model = rastflow.load(files.write("rob.yaml", text).path)
+    a = rastflow.simulate(model, backend="python")
+    b = rastflow.simulate(model, backend="numba")
+    assert np.allclose(a.values, b.values, rtol=1e-12, atol=1e-15)
+    assert b.status.stats.get("backend", "numba") == "numba"
+
+
+def test_product_and_divide_values(files):
+    doc = files.write("p.yaml", """
+        version: 1
+        blocks:
+          - {id: a, type: constant, params: {value: 6}}
+          - {id: b, type: constant, params: {value: 4}}
+          - {id: c, type: constant, params: {value: 8}}
+          - {id: p, type: product, params: {ops: "*/*"}}
+          - {id: q, type: product, params: {ops: "/*"}}
+          - {id: d, type: divide}
+        connections:
+          - {from: a.y, to: p.in1}
+          - {from: b.y, to: p.in2}
+          - {from: c.y, to: p.in3}
+          - {from: a.y, to: q.in1}
+          - {from: b.y, to: q.in2}
+          - {from: a.y, to: d.num}
+          - {from: c.y, to: d.den}
+        simulation: {solver: rk4, dt: 0.1, t_end: 0.2}
+    """)
+    r = rastflow.simulate(rastflow.load(doc.path))
+    assert r["p.y"][-1] == 6.0 / 4.0 * 8.0
+    assert r["q.y"][-1] == 4.0 / 6.0
+    assert r["d.y"][-1] == 0.75
+
+
+def test_an_expression_computes_its_output_unit_and_constants_are_si(files):
+    doc = files.write("u.yaml", """
+        version: 1
+        blocks:
+          - {id: x, type: constant, params: {value: 2 cm, unit: m}}
+          - id: f
+            type: expr
+            params: {expr: "k*x + where(x > x0, 1, 0)*f0", inputs: "x [m]",
+                     k: 3 N/mm, x0: 1 cm, f0: 0.5 kN}
+          - {id: g, type: gain, params: {k: 1, unit: N}}
+        connections:
+          - {from: x.y, to: f.x}
+          - {from: f.y, to: g.u}
+        simulation: {solver: rk4, dt: 0.1, t_end: 0.2}
+    """)
+    model = rastflow.load(doc.path)
+    r = rastflow.simulate(model)
+    assert r["f.y"][-1] == pytest.approx(3000.0 * 0.02 + 500.0)
+    assert model.signal("f.y").unit in ("kg*m/s**2", "N")
+    # a constant is a parameter like any other: set in place, in its own unit
+    variant = rastflow.with_params(model, {"f.k": "1 N/m"})
+    assert rastflow.simulate(variant)["f.y"][-1] == pytest.approx(0.02 + 500.0)
+    with pytest.raises(RastflowError, match="dimension"):
+        rastflow.with_params(model, {"f.k": "1 s"})
+    reloaded = rastflow.load(doc.path, ["f.k=1 N/m"])
+    assert rastflow.simulate(reloaded)["f.y"][-1] == rastflow.simulate(variant)["f.y"][-1]
+
+
+def test_a_model_with_expressions_pickles_for_worker_processes(files):
+    model = rastflow.load(files.write("rob.yaml", ROBERTSON.replace(
+        "solver: rosenbrock, t_end: 1e5, rtol: 1e-8, log: {rate: 0.01 Hz}",
+        "solver: rk4, dt: 1e-4, t_end: 0.01")).path)
+    again = pickle.loads(pickle.dumps(model))
+    a, b = rastflow.simulate(model), rastflow.simulate(again)
+    assert np.array_equal(a.values, b.values)
+
+
+BAD = """
+    version: 1
+    blocks:
+      - {id: src, type: constant, params: {value: 1, unit: m}}
+      - id: e
+        type: expr
+        params:
+          expr: "EXPR"
+          inputs: "x [m], v [m/s]"
+          k: 2 s
+    connections:
+      - {from: src.y, to: e.x}
+      - {from: src.y, to: e.v}
+    simulation: {solver: rk4, dt: 0.1, t_end: 1}
+"""
+
+
+@pytest.mark.parametrize("expr,message", [
+    ("x + v", "`expr`: a sum of m and m/s: the dimensions differ"),
+    ("x*exp(v)", "exp() takes a dimensionless argument, not m/s"),
+    ("x**k", "a power's exponent must be dimensionless"),
+    ("x + v*kk", "unknown name `kk`; did you mean `k`?"),
+    ("x + (v*k", "invalid expression: '(' was never closed"),
+    ("__import__('os')", "`__import__` cannot be called"),
+    ("x.real", "attribute access is not allowed"),
+    ("x ^ 2", "write powers as **"),
+    ("[x, v]", "a list is not allowed"),
+    ("sqrt(x, v)", "sqrt() takes 1 argument, not 2"),
+    ("x if v > k else 2*x", "a comparison of m/s and s: the dimensions differ"),
+])
+def test_a_bad_expression_is_a_located_error(files, expr, message):
+    doc = files.write("bad.yaml", BAD.replace("EXPR", expr))
+    with raises_at(CompileError, f"{doc.path}:{doc.line_of('expr: ')}:", "block `e` (expr)",
+                   message):
+        rastflow.load(doc.path)
+
+
+def test_the_output_unit_must_match_what_the_expression_computes(files):
+    doc = files.write("bad.yaml", BAD.replace("EXPR", "x + v*k").replace(
+        "          k: 2 s", "          k: 2 s\n          unit: N"))
+    with raises_at(CompileError, f"{doc.path}:", "computes m, but `unit` is N"):
+        rastflow.load(doc.path)
+
+
+def test_an_expression_is_bounded_and_never_evaluated_as_written():
+    with pytest.raises(ExprError, match="characters long"):
+        parse_expression("x+" * MAX_EXPR_CHARS + "x", ["x"])
+    with pytest.raises(ExprError, match="parts"):
+        parse_expression("+".join(["x"] * 600), ["x"])
+    expr = parse_expression("where(x > 0, x, -x) + max(x, 1, 2) + pi", ["x"])
+    assert set(expr.names) == {"x", "pi"}
+    # the source that runs is written from the checked tree: no name of the text but the
+    # declared ones, numpy's functions and Python's conditional
+    assert expr.source == ("((x if (x > 0.0) else (-x)) + max(x, 1.0, 2.0)) + "
+                           "3.141592653589793").join("()")

@@ -8,6 +8,7 @@ expression's rules: a whitelisted tree, dimensions checked at load, located erro
 
 from __future__ import annotations
 
+import os
 import pickle
 
 import numpy as np
@@ -21,52 +22,12 @@ from rastflow.expr import MAX_EXPR_CHARS, ExprError, parse_expression
 
 MU = 1000.0
 
-VDP = """
-    version: 1
-    parameters:
-      mu: {value: 1000, chosen: "the stiff Van der Pol of the test sets (Hairer, Wanner)"}
-    blocks:
-      - id: accel
-        type: expr
-        params: {expr: "mu*(1 - x**2)*v - x", inputs: "x [1], v [1]", mu: $mu}
-      - {id: vel, type: integrator, initial: {x: 0}}
-      - {id: pos, type: integrator, initial: {x: 2}}
-    connections:
-      - {from: accel.y, to: vel.u}
-      - {from: vel.y, to: pos.u}
-      - {from: pos.y, to: accel.x}
-      - {from: vel.y, to: accel.v}
-    simulation: {solver: rosenbrock, t_end: 3000, rtol: 1e-8, log: {rate: 0.1 Hz}}
-"""
-
-ROBERTSON = """
-    version: 1
-    blocks:
-      - {id: r1, type: expr, params: {expr: "k1*a", inputs: "a", k1: 0.04}}
-      - {id: k2, type: constant, params: {value: 1e4}}
-      - {id: r2, type: product, params: {ops: "***"}}
-      - {id: r3, type: expr, params: {expr: "k3*b**2", inputs: "b", k3: 3e7}}
-      - {id: da, type: expr, params: {expr: "-p + q", inputs: "p, q"}}
-      - {id: db, type: expr, params: {expr: "p - q - s", inputs: "p, q, s"}}
-      - {id: a, type: integrator, params: {atol: 1e-14}, initial: {x: 1}}
-      - {id: b, type: integrator, params: {atol: 1e-14}}
-      - {id: c, type: integrator, params: {atol: 1e-14}}
-    connections:
-      - {from: a.y, to: r1.a}
-      - {from: k2.y, to: r2.in1}
-      - {from: b.y, to: r2.in2}
-      - {from: c.y, to: r2.in3}
-      - {from: b.y, to: r3.b}
-      - {from: r1.y, to: da.p}
-      - {from: r2.y, to: da.q}
-      - {from: r1.y, to: db.p}
-      - {from: r2.y, to: db.q}
-      - {from: r3.y, to: db.s}
-      - {from: da.y, to: a.u}
-      - {from: db.y, to: b.u}
-      - {from: r3.y, to: c.u}
-    simulation: {solver: rosenbrock, t_end: 1e5, rtol: 1e-8, log: {rate: 0.01 Hz}}
-"""
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+VDP = os.path.join(ROOT, "diagrams", "examples", "van_der_pol.yaml")
+ROBERTSON = os.path.join(ROOT, "diagrams", "examples", "robertson.yaml")
+#: a short fixed-step run of Robertson's kinetics, every part of the model exercised
+SHORT = ["simulation.solver=rk4", "simulation.dt=1e-4", "simulation.t_end=0.05",
+         "simulation.log.rate=1000 Hz"]
 
 
 def _radau(f, jac, y0, t_end, atol):
@@ -96,8 +57,8 @@ def vdp_reference():
     return _vdp_reference()
 
 
-def test_van_der_pol_in_yaml_matches_radau_with_rosenbrock(files, vdp_reference):
-    model = rastflow.load(files.write("vdp.yaml", VDP).path)
+def test_van_der_pol_in_yaml_matches_radau_with_rosenbrock(vdp_reference):
+    model = rastflow.load(VDP, ["simulation.log.rate=0.1 Hz"])
     r = rastflow.simulate(model)
     assert r.status.state == "completed"
     got = [r["pos.y"][-1], r["vel.y"][-1]]
@@ -105,15 +66,15 @@ def test_van_der_pol_in_yaml_matches_radau_with_rosenbrock(files, vdp_reference)
 
 
 @pytest.mark.skipif(not numba_available(), reason="1.7 M explicit steps: the numba loop")
-def test_van_der_pol_in_yaml_matches_radau_with_dopri5(files, vdp_reference):
-    model = rastflow.load(files.write("vdp.yaml", VDP).path, ["simulation.solver=dopri5"])
+def test_van_der_pol_in_yaml_matches_radau_with_dopri5(vdp_reference):
+    model = rastflow.load(VDP, ["simulation.solver=dopri5", "simulation.log.rate=0.1 Hz"])
     r = rastflow.simulate(model, backend="numba")
     assert r.status.state == "completed"
     got = [r["pos.y"][-1], r["vel.y"][-1]]
     assert np.all(_relative(got, vdp_reference) <= 1e-5), (got, vdp_reference)
 
 
-def test_robertson_in_yaml_matches_radau(files):
+def test_robertson_in_yaml_matches_radau():
     def f(_t, y):
         return [-0.04 * y[0] + 1e4 * y[1] * y[2],
                 0.04 * y[0] - 1e4 * y[1] * y[2] - 3e7 * y[1] ** 2,
@@ -125,7 +86,7 @@ def test_robertson_in_yaml_matches_radau(files):
                 [0.0, 6e7 * y[1], 0.0]]
 
     want = _radau(f, jac, [1.0, 0.0, 0.0], 1e5, 1e-20)
-    model = rastflow.load(files.write("rob.yaml", ROBERTSON).path)
+    model = rastflow.load(ROBERTSON)
     r = rastflow.simulate(model)
     got = [r["a.y"][-1], r["b.y"][-1], r["c.y"][-1]]
     assert np.all(_relative(got, want) <= 1e-5), (got, want)
@@ -134,12 +95,10 @@ def test_robertson_in_yaml_matches_radau(files):
 
 
 @pytest.mark.skipif(not numba_available(), reason="compares the numba backend")
-def test_the_compiled_code_computes_what_the_python_code_does(files):
+def test_the_compiled_code_computes_what_the_python_code_does():
     """The expression and the product are inlined in the numba code too (not called as
     Python): the compiled RK4 run follows the Python one to rounding."""
-    text = ROBERTSON.replace("solver: rosenbrock, t_end: 1e5, rtol: 1e-8, log: {rate: 0.01 Hz}",
-                             "solver: rk4, dt: 1e-4, t_end: 0.05")
-    model = rastflow.load(files.write("rob.yaml", text).path)
+    model = rastflow.load(ROBERTSON, SHORT)
     a = rastflow.simulate(model, backend="python")
     b = rastflow.simulate(model, backend="numba")
     assert np.allclose(a.values, b.values, rtol=1e-12, atol=1e-15)
@@ -200,10 +159,8 @@ def test_an_expression_computes_its_output_unit_and_constants_are_si(files):
     assert rastflow.simulate(reloaded)["f.y"][-1] == rastflow.simulate(variant)["f.y"][-1]
 
 
-def test_a_model_with_expressions_pickles_for_worker_processes(files):
-    model = rastflow.load(files.write("rob.yaml", ROBERTSON.replace(
-        "solver: rosenbrock, t_end: 1e5, rtol: 1e-8, log: {rate: 0.01 Hz}",
-        "solver: rk4, dt: 1e-4, t_end: 0.01")).path)
+def test_a_model_with_expressions_pickles_for_worker_processes():
+    model = rastflow.load(ROBERTSON, SHORT)
     again = pickle.loads(pickle.dumps(model))
     a, b = rastflow.simulate(model), rastflow.simulate(again)
     assert np.array_equal(a.values, b.values)

@@ -30,6 +30,7 @@ RANKS = {
     "block": 2,           # block toolkit: the Block protocol, ports, states, params
     "numerics": 2,        # block toolkit: njit-able helpers (friction, saturation, ...)
     "tables": 2,          # block toolkit: lookup tables read at build time
+    "expr": 2,            # block toolkit: checked expressions (the expr block), dimensions
     "registry": 3,        # block toolkit: @register and type lookup (entry points)
     "diagram": 4,         # YAML -> DiagramSpec
     "solvers": 5,         # fixed-step and variable-step integrators (model-agnostic)
@@ -44,7 +45,7 @@ RANKS = {
     "ra": 13,             # the RA paper's application: a client of the engine
     "cli": 14,            # argv -> the library calls; the only place that prints
 }
-TOOLKIT = {"block", "numerics", "tables", "registry", "errors", "units", "cache"}
+TOOLKIT = {"block", "numerics", "tables", "registry", "errors", "units", "cache", "expr"}
 PLUGIN_PACKAGES = {"blocks", "controllers"}        # installed as rastflow.blocks / .controllers
 # A block knows nothing of YAML, MCAP or the command line (STYLE.md, the brief's standards).
 PLUGIN_FORBIDDEN_THIRD_PARTY = {"yaml", "mcap", "foxglove", "click", "networkx", "matplotlib"}

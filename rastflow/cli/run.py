@@ -181,8 +181,10 @@ def _summary_text(s: dict[str, Any]) -> str:
             f"{s['states']} states) with {s['solver']} ({step}, {s['backend']} backend) in "
             f"{s['wall_s']:.3g} s wall ({speed}): {st.get('steps', 0)} steps, "
             f"{_rejected(s['solver'], st)}, {st.get('rhs_evals', 0)} RHS evaluations, "
-            f"{st.get('jac_evals', 0)} Jacobians, {st.get('events', 0)} events. "
-            f"Signals written to {s['output']}.")
+            f"{st.get('jac_evals', 0)} Jacobians, {st.get('events', 0)} events"
+            + (f", {st['newton_substeps']} Newton recovery sub-steps"
+               if st.get("newton_substeps") else "")
+            + f". Signals written to {s['output']}.")
 
 
 def _rejected(solver: str, stats: dict[str, Any]) -> str:

@@ -59,6 +59,9 @@ class SolverStats:
     jac_evals: int = 0
     lu_decomps: int = 0
     events: int = 0
+    #: sub-steps a fixed-step implicit method took where the Newton iteration of a whole
+    #: step failed with a fresh Jacobian (each step so recovered still ends on the grid)
+    newton_substeps: int = 0
 
     def as_dict(self) -> dict[str, int]:
         return {k: int(v) for k, v in self.__dict__.items()}

@@ -145,8 +145,13 @@ class SingleDiagonallyImplicitRK(_ImplicitBase):
     Newton stops when ``faccon * ||dX|| <= 1`` in the norm scaled by
     ``newton_tol * max(|x|, x_typ)`` (Hairer & Wanner II, Sec. IV.8, with ``faccon`` carried
     over between stages and steps). A divergent or too slow iteration with a Jacobian from
-    an earlier point recomputes the Jacobian and retries once; then ``NEWTON_FAILED``.
-    A contraction rate above ``jac_rate_limit`` refreshes the Jacobian for the next step.
+    an earlier point recomputes the Jacobian and retries once. If that fails too, the step
+    is taken as 2, 4, ... up to ``2**max_halvings`` equal sub-steps, each from a fresh
+    Jacobian at its start (counted in ``SolverStats.newton_substeps``): the step still ends
+    on the fixed grid, the method's order holds, and only where the whole step's Newton
+    iteration cannot converge (a fast transient, a start far from rest) is it paid; then
+    ``NEWTON_FAILED``. A contraction rate above ``jac_rate_limit`` refreshes the Jacobian
+    for the next step.
     """
 
     a: np.ndarray
@@ -155,10 +160,11 @@ class SingleDiagonallyImplicitRK(_ImplicitBase):
     gamma: float
 
     def __init__(self, *, newton_tol: float = 1e-8, max_newton_iter: int = 10,
-                 jac_rate_limit: float = 0.3):
+                 jac_rate_limit: float = 0.3, max_halvings: int = 10):
         self.newton_tol = float(newton_tol)
         self.max_newton_iter = int(max_newton_iter)
         self.jac_rate_limit = float(jac_rate_limit)
+        self.max_halvings = int(max_halvings)
 
     def __repr__(self):
         return (f"{type(self).__name__}(newton_tol={self.newton_tol}, "
@@ -175,9 +181,48 @@ class SingleDiagonallyImplicitRK(_ImplicitBase):
         res = self._attempt(f, t, x, h, cache, stats)
         if res.status is Status.NEWTON_FAILED and not res.cache.retry.jac_fresh:
             res = self._attempt(f, t, x, h, replace(res.cache.retry, refresh=True), stats)
+        if res.status is Status.NEWTON_FAILED:
+            # full Newton (a Jacobian at every iterate), then sub-steps of it
+            res = self._attempt(f, t, x, h, replace(res.cache.retry, refresh=True), stats,
+                                full=True)
+            if res.status is Status.NEWTON_FAILED:
+                res = self._substeps(f, t, x, h, res.cache.retry, stats)
         return res
 
-    def _attempt(self, f, t, x, h, cache, stats) -> StepResult:
+    def _substeps(self, f, t, x, h, cache, stats) -> StepResult:
+        """The step as 2**k equal sub-steps, k = 1 .. max_halvings, each with a fresh
+        Jacobian; the first k whose sub-steps all converge gives the result (its stages those
+        of the last sub-step, for the dense output over it)."""
+        failed = None
+        for k in range(1, self.max_halvings + 1):
+            n = 2 ** k
+            sub_h = h / n
+            xs, sub, done = x, replace(cache, refresh=True, f0=None, f_start=None), 0
+            res = None
+            for j in range(n):
+                res = self._attempt(f, t + j * sub_h, xs, sub_h,
+                                    replace(sub, refresh=True), stats, full=True)
+                if res.status is not Status.SUCCESS:
+                    break
+                done += 1
+                xs, sub = res.x, res.cache
+            stats.newton_substeps += done
+            if done == n:
+                # the whole step's stages are not those of one step of h: linear dense
+                # output across it, exact at both ends
+                x_end = res.x
+                return StepResult(x=x_end, error=None, cache=replace(res.cache, f_start=None),
+                                  stages=None)
+            failed = res
+            if res.status is Status.NONFINITE:
+                break
+        return StepResult(x=x, status=failed.status if failed is not None
+                          else Status.NEWTON_FAILED, cache=replace(cache, retry=cache))
+
+    def _attempt(self, f, t, x, h, cache, stats, full: bool = False) -> StepResult:
+        """One step by simplified Newton on the cache's LU; ``full``: the Jacobian is
+        evaluated again at every iterate after the first (Newton's own method, for the
+        recovery of a step whose simplified iteration failed)."""
         a, c = self.a, self.c
         s, n = len(self.b), x.shape[0]
         key = h * self.gamma
@@ -202,15 +247,23 @@ class SingleDiagonallyImplicitRK(_ImplicitBase):
             faccon = max(faccon, _EPS) ** 0.8
             nrm_old = -1.0
             converged = False
-            for _ in range(self.max_newton_iter):
+            lu = cache.lu
+            for it in range(self.max_newton_iter):
                 fx = f(t + c[i] * h, xs)
                 stats.rhs_evals += 1
                 if not np.all(np.isfinite(fx)):
                     return StepResult(x=x, status=Status.NONFINITE, cache=replace(cache,
                                       retry=retry))
-                dx = lu_solve(cache.lu, -(xs - base - key * fx), check_finite=False)
+                if full and (it > 0 or i > 0):
+                    jac = evaluate_jacobian(f, t + c[i] * h, xs, fx, cache.setup, stats)
+                    stats.lu_decomps += 1
+                    lu = lu_factor(np.eye(n) - key * jac, check_finite=False)
+                dx = lu_solve(lu, -(xs - base - key * fx), check_finite=False)
                 xs = xs + dx
-                nrm = rms_norm(dx, scale)
+                # scaled by the larger of the step's start and the stage: a state that
+                # starts at 0 (a species not yet formed) is measured by what it becomes,
+                # not by x_typ alone, which can ask more than rounding gives
+                nrm = rms_norm(dx, np.maximum(scale, self.newton_tol * np.abs(xs)))
                 if nrm_old > 0.0:
                     rate = nrm / nrm_old
                     worst_rate = max(worst_rate, rate)
@@ -235,7 +288,7 @@ class SingleDiagonallyImplicitRK(_ImplicitBase):
         """Cubic Hermite with the stage derivatives at both ends (no ``f`` calls) when the
         method has an explicit first stage and is stiffly accurate; otherwise linear."""
         big_f = result.stages
-        if self.a[0, 0] == 0.0 and self.stiffly_accurate:
+        if big_f is not None and self.a[0, 0] == 0.0 and self.stiffly_accurate:
             return hermite_dense(f, t, h, x, result.x, big_f[0], big_f[-1], stats)
         x1 = result.x
         return DenseOutput(t, h, lambda th: x + th[:, None] * (x1 - x))

@@ -135,6 +135,37 @@ def test_fixed_step_implicit_is_stable_and_accurate_on_stiff_linear(name, dt, to
         assert stats.rhs_evals <= 3 + 2 * stages * stats.steps + 2
 
 
+@pytest.mark.parametrize("name,tol", [("backward_euler", 2e-3), ("trbdf2", 1e-4)])
+def test_a_step_whose_newton_iteration_fails_is_recovered_on_the_grid(name, tol,
+                                                                       robertson_reference):
+    """Robertson at dt = 1 s from [1, 0, 0]: the simplified Newton iteration of the first
+    step diverges (the Jacobian at the start has no 3e7 B**2 curvature, B being 0), which
+    ended the run at t = 0. Now the step is retried with full Newton, then as sub-steps, and
+    counted; the run stays on its 1 s grid and ends near Radau (first- and second-order
+    errors at this step)."""
+    stats = SolverStats()
+    integ = AdaptiveIntegrator(get_solver(name), ConstantStep(1.0), robertson, 0.0, ROB_Y0,
+                               stats=stats)
+    integ.advance(ROB_T[2])
+    assert stats.newton_substeps > 0
+    assert stats.steps == int(ROB_T[2])
+    ref = robertson_reference[2]
+    assert np.all(np.abs(integ.x - ref) / ref <= tol), (integ.x, ref)
+
+
+def test_a_newton_failure_that_sub_steps_cannot_cure_still_fails_plainly():
+    """No sub-step helps a right-hand side with no solution (x' = 1 + x**2 past its pole):
+    the step fails with the Newton status after the halvings, not a hang."""
+    from rastflow.solvers.base import Status
+
+    solver = get_solver("backward_euler")
+    stats = SolverStats()
+    x = np.array([0.0])
+    res = solver.step(lambda t, y: np.array([1e6 + y[0] ** 2]), 0.0, x, 1.0, None, stats)
+    assert res.status in (Status.NEWTON_FAILED, Status.NONFINITE)
+    assert np.array_equal(res.x, x)
+
+
 def test_explicit_method_is_unstable_on_the_same_problem():
     integ = AdaptiveIntegrator(get_solver("rk4"), ConstantStep(1e-3), lambda t, x: A_STIFF @ x,
                                0.0, X0_STIFF)

@@ -221,3 +221,18 @@ def test_an_expression_is_bounded_and_never_evaluated_as_written():
     # declared ones, numpy's functions and Python's conditional
     assert expr.source == ("((x if (x > 0.0) else (-x)) + max(x, 1.0, 2.0)) + "
                            "3.141592653589793").join("()")
+
+
+@pytest.mark.long
+@pytest.mark.parametrize("solver", ["trbdf2", "backward_euler"])
+def test_van_der_pol_at_a_fixed_10_ms_step_passes_the_first_relaxation(solver):
+    """The implicit fixed-step solvers failed at t = 807 s here (the first fast jump of x)
+    with "the Newton iteration did not converge"; the recovery (full Newton, sub-steps)
+    carries them through. (100,000 steps on the Python backend: 15 s each.) The short
+    always-on version is Robertson at dt = 1 s in tests/solvers/test_stiff.py."""
+    model = rastflow.load(VDP, [f"simulation.solver={solver}", "simulation.dt=10 ms",
+                                "simulation.t_end=1000", "simulation.log.rate=1 Hz"])
+    r = rastflow.simulate(model, backend="python")
+    assert r.status.state == "completed" and r.status.stats["newton_substeps"] > 0
+    # past the jump x is on the lower branch, near -1.5 (Radau: -1.54 at t = 1000)
+    assert -1.7 < r["pos.y"][-1] < -1.4

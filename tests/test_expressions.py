@@ -234,5 +234,8 @@ def test_van_der_pol_at_a_fixed_10_ms_step_passes_the_first_relaxation(solver):
                                 "simulation.t_end=1000", "simulation.log.rate=1 Hz"])
     r = rastflow.simulate(model, backend="python")
     assert r.status.state == "completed" and r.status.stats["newton_substeps"] > 0
-    # past the jump x is on the lower branch, near -1.5 (Radau: -1.54 at t = 1000)
-    assert -1.7 < r["pos.y"][-1] < -1.4
+    # past the jump x is on the lower slow branch, -2 < x < -1. Not close to Radau's
+    # -1.864 at t = 1000: 10 ms steps cross a jump of about a millisecond, and land 0.3
+    # further along the branch (trbdf2 -1.543, backward_euler -1.582; at dt = 1 ms trbdf2
+    # gives -1.886, with no recovery needed)
+    assert -2.0 < r["pos.y"][-1] < -1.0

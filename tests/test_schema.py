@@ -318,8 +318,10 @@ def test_every_parameter_of_every_type_is_in_the_schema_with_its_unit():
     for name in block_types():
         props = defs[f"params.{name}"]["properties"]
         desc = describe_block(name)
-        assert set(props) == {p["name"] for p in desc["params"]}, name
-        for p in desc["params"]:
+        # an `extra` field (the expr block's constants) is every undeclared parameter
+        named = [p for p in desc["params"] if p["kind"] != "extra"]
+        assert set(props) == {p["name"] for p in named}, name
+        for p in named:
             text = props[p["name"]]["description"]
             assert text.startswith(p["doc"]), (name, p["name"])
             if p["kind"] in ("float", "array"):

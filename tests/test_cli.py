@@ -242,3 +242,39 @@ def test_the_summary_does_not_claim_scipy_rejected_no_step(tmp_path):
     res = CliRunner().invoke(main, ["run", MSD, "--solver", "dopri5", "--t-end", "0.5",
                                     "-o", str(tmp_path / "d.mcap")])
     assert " rejected, " in res.output and "not reported" not in res.output
+
+
+def test_params_lists_every_name_set_takes_with_its_value_unit_note_and_uses():
+    result = invoke("params", MSD)
+    assert result.exit_code == 0, result.output
+    lines = {line.split()[0]: line for line in result.output.splitlines()
+             if line.startswith("  ") and line.split()}
+    assert "100 N/m" in lines["k"] and "chosen: textbook example" in lines["k"]
+    assert "used by spring.k" in lines["k"]
+    assert "used by mass.x (initial)" in lines["x0"]
+    assert "spring.x_rest" in lines and "simulation.t_end" in lines
+    rows = json.loads(invoke("params", MSD, "--json").output)
+    by_name = {r["name"]: r for r in rows}
+    assert by_name["k"]["si"] == 100.0 and by_name["k"]["unit"] == "N/m"
+    assert by_name["spring.k"]["via"] == "$k"
+    # every listed name is one --set takes: a number in SI for each numeric one
+    for row in rows:
+        value = row["si"]
+        if isinstance(value, float):
+            rastflow.load(MSD, [f"{row['name']}={value}"])
+    assert by_name["simulation.log.rate"]["written"] is None
+
+
+def test_params_of_an_expression_lists_its_constants(files):
+    doc = files.write("e.yaml", """
+        version: 1
+        blocks:
+          - {id: x, type: constant, params: {value: 2, unit: m}}
+          - {id: f, type: expr, params: {expr: "k*x", inputs: "x [m]", k: 3 N/mm}}
+        connections:
+          - {from: x.y, to: f.x}
+        simulation: {solver: rk4, dt: 0.1, t_end: 0.2}
+    """)
+    rows = {r["name"]: r for r in json.loads(invoke("params", doc.path, "--json").output)}
+    assert rows["f.k"]["si"] == 3000.0 and rows["f.k"]["unit"] == "kg/s**2"
+    assert "f.constants" not in rows

@@ -1,5 +1,5 @@
 """The commands that read a diagram or the block library: ``check`` (with the model
-description it prints), ``graph``, ``blocks`` and ``schema``."""
+description it prints), ``params``, ``graph``, ``blocks`` and ``schema``."""
 
 from __future__ import annotations
 
@@ -72,6 +72,31 @@ def check(diagram, overrides, scenario, as_json, show_code, backend):
                        f"{st['lambda_max']:.3g} 1/s (spread {st['spread']:.3g}); fastest "
                        f"mode in {', '.join(f'`{n}`' for n in st['fastest_states'])}")
         click.echo(f"suggestion: {st['suggestion']}")
+
+
+@click.command()
+@click.argument("diagram", type=click.Path(exists=True, dir_okay=False))
+@common_run_options
+@click.option("--written", is_flag=True,
+              help="Block parameters only where a file (or --set) writes them.")
+@click.option("--json", "as_json", is_flag=True, help="Every row and field as JSON.")
+@handles_errors
+def params(diagram, overrides, scenario, written, as_json):
+    """List every name --set takes: diagram parameters, block.param, simulation.key.
+
+    Each with its value as written and in SI, its unit, its source/chosen/calibrated note,
+    where it is written, and which block parameters and initial states a diagram parameter
+    feeds.
+    """
+    from rastflow.api import load
+    from rastflow.views.params import parameter_rows, parameter_text
+
+    model = load(diagram, overrides, scenario_path(diagram, scenario))
+    rows = parameter_rows(model)
+    if as_json:
+        click.echo(json.dumps(rows, indent=2, default=str))
+        return
+    click.echo(parameter_text(model, rows, written_only=written))
 
 
 def _execution(model) -> dict[str, Any]:

@@ -19,7 +19,7 @@ import click
 
 from rastflow.cli.analysis import linearize
 from rastflow.cli.common import EXIT_USAGE, one_line
-from rastflow.cli.diagram import blocks, check, graph, schema
+from rastflow.cli.diagram import blocks, check, graph, params, schema
 from rastflow.cli.ra import compare, report
 from rastflow.cli.run import run
 from rastflow.cli.runfiles import export, inspect_run, plot, recover, replay
@@ -68,6 +68,7 @@ main.add_command(export)
 main.add_command(graph)
 main.add_command(inspect_run)
 main.add_command(linearize)
+main.add_command(params)
 main.add_command(plot)
 main.add_command(recover)
 main.add_command(replay)

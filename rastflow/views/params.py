@@ -1,0 +1,139 @@
+"""``rastflow params``: every name a diagram lets ``--set`` (and a sweep) change.
+
+One row per settable name: the diagram's parameters (``NAME``), every block parameter
+(``block.param``, ``sub.block.param``) and the run settings (``simulation.key``), each with
+its value as written, in SI, its unit, its note (``source:``/``chosen:``/``calibrated:``),
+where it was written, and, for a diagram parameter, the block parameters and initial states
+that read it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from rastflow.model.compiled import CompiledModel
+
+
+def _si(raw: Any) -> tuple[Any, str]:
+    """(SI value, SI unit) of a number or quantity string; (None, "") otherwise."""
+    from rastflow.errors import RastflowError
+    from rastflow.units import si_quantity
+
+    if isinstance(raw, bool):
+        return None, ""
+    try:
+        return si_quantity(raw)
+    except RastflowError:
+        return None, ""
+
+
+def _dotted(path: str) -> str:
+    return path.replace("/", ".")
+
+
+def parameter_rows(model: CompiledModel) -> list[dict[str, Any]]:
+    """The rows described in the module docstring, diagram parameters first."""
+    from rastflow.block import param_meta
+    from rastflow.engine.batch import parameter_units
+
+    spec = model.spec
+    uses: dict[str, list[str]] = {}
+    for b in spec.blocks:
+        for pname, value in b.params.items():
+            for origin in value.origins:
+                uses.setdefault(origin, []).append(f"{_dotted(b.path)}.{pname}")
+        for sname, value in b.initial.items():
+            for origin in value.origins:
+                uses.setdefault(origin, []).append(f"{_dotted(b.path)}.{sname} (initial)")
+    units = parameter_units(model)
+    rows: list[dict[str, Any]] = []
+    for p in spec.parameters:
+        si, unit = _si(p.value.raw)
+        # the unit its first use declares (Pa, not kg/m/s**2), where one is declared
+        declared = [units.get(u.replace(".", "/", u.count(".") - 1)) for u in
+                    uses.get(p.name, []) if not u.endswith("(initial)")]
+        declared = [u for u in declared if u and u not in ("?", "1")]
+        if si is not None and declared and unit != "1":
+            unit = declared[0]
+        rows.append({"name": p.name, "kind": "diagram parameter", "written": p.value.raw,
+                     "si": si, "unit": unit, "note": p.value.note or p.doc,
+                     "at": str(p.value.loc), "used_by": uses.get(p.name, [])})
+    by_path = {b.path: b for b in spec.blocks}
+    for blk in model.blocks:
+        bspec = by_path.get(blk.path)
+        written = bspec.params if bspec is not None else {}
+        own = getattr(blk.block, "param_units", None)
+        extra = own() if own is not None else {}
+        names = [f.name for f in dataclasses.fields(blk.block.params)
+                 if param_meta(f)["kind"] != "extra"] + list(extra)
+        for pname in names:
+            value = written.get(pname)
+            if pname in extra:
+                si = blk.block.derived().get(pname)
+                kind = "float"
+            else:
+                fld = next(f for f in dataclasses.fields(blk.block.params) if f.name == pname)
+                kind = param_meta(fld)["kind"]
+                si = getattr(blk.block.params, pname)
+            if hasattr(si, "tolist"):
+                si = si.tolist()
+            rows.append({
+                "name": f"{_dotted(blk.path)}.{pname}", "kind": f"{blk.block.type_name} "
+                f"parameter ({kind})", "written": value.raw if value is not None else None,
+                "si": si, "unit": units.get(f"{blk.path}.{pname}", "") if kind in
+                ("float", "array") else "", "note": value.note if value is not None else "",
+                "at": str(value.used_at or value.loc) if value is not None else "(default)",
+                "used_by": [], "via": value.via if value is not None else ""})
+    locs = spec.simulation_locs
+    for key, value in model.simulation.items():
+        # the flat keys of `simulation.log: {...}` are set as simulation.log.<key>
+        shown = "log." + key[4:] if key.startswith("log_") else key
+        rows.append({"name": f"simulation.{shown}", "kind": "run setting", "written": value,
+                     "si": value, "unit": "", "note": "",
+                     "at": str(locs[key]) if key in locs else "(default)", "used_by": []})
+    return rows
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple)):
+        text = ", ".join(_cell(v) for v in value[:4])
+        return f"[{text}{', ...' if len(value) > 4 else ''}]"
+    return str(value)
+
+
+def parameter_text(model: CompiledModel, rows: list[dict[str, Any]],
+                   written_only: bool = False) -> str:
+    """The table ``rastflow params`` prints: one section per kind of name."""
+    out = [f"{model.path}: the names `--set` takes ({len(rows)}; `--json` for every "
+           f"field)"]
+    sections = (("diagram parameters", lambda r: r["kind"] == "diagram parameter"),
+                ("block parameters" + (" (as written in the files)" if written_only else ""),
+                 lambda r: r["kind"].endswith(")") and (not written_only
+                                                       or r["written"] is not None)),
+                ("run settings", lambda r: r["kind"] == "run setting"))
+    for title, keep in sections:
+        chosen = [r for r in rows if keep(r)]
+        if not chosen:
+            continue
+        out += ["", f"{title}:"]
+        table = [[r["name"], _cell(r["written"]), _cell(r["si"]) if r["si"] != r["written"]
+                  else "", r["unit"] if r["unit"] not in ("", "1", "?") else "",
+                  (r["note"] or "") + (f"; used by {', '.join(r['used_by'][:6])}"
+                                       + (" ..." if len(r["used_by"]) > 6 else "")
+                                       if r["used_by"] else "")
+                  + (f" (via {r['via']})" if r.get("via") else "")]
+                 for r in chosen]
+        head = ["name", "as written", "SI", "unit", "note / used by"]
+        widths = [max(len(head[i]), *(len(row[i]) for row in table)) for i in range(4)]
+        out.append("  " + "  ".join(h.ljust(w) for h, w in zip(head, widths, strict=False))
+                   + "  " + head[4])
+        for row in table:
+            out.append("  " + "  ".join(c.ljust(w) for c, w in zip(row, widths,
+                                                                     strict=False))
+                       + "  " + row[4])
+    return "\n".join(line.rstrip() for line in out)

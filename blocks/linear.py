@@ -117,7 +117,8 @@ class Integrator(Block):
 
 @register
 class FirstOrderLag(Block):
-    """First-order lag ``tau * dy/dt = u - y`` (a measurement filter, an actuator lag).
+    """First-order lag ``tau * dy/dt = u - y``: a first-order low-pass filter (a
+    measurement filter, an actuator lag).
 
     Ports: input ``u``; output ``y``. State ``y``.
     """

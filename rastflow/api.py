@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 
 from rastflow.diagram import load_diagram
@@ -21,10 +22,68 @@ def load(path: str, overrides: Sequence[str] = (), scenario: str | None = None, 
     ``confine_to``: read no file outside that folder and import no module (how a replay
     loads a run file it does not trust).
     """
-    model = compile_model(load_diagram(path, tuple(overrides), scenario, confine_to))
+    from rastflow.errors import DiagramError
+
+    try:
+        spec = load_diagram(path, tuple(overrides), scenario, confine_to)
+    except DiagramError as exc:
+        better = _described_override(exc, path, tuple(overrides), scenario, confine_to)
+        if better is None:
+            raise
+        raise better from None
+    model = compile_model(spec)
     if model.simulation.get("initial") == "steady":
         model = _start_steady(model, path, overrides, scenario, confine_to)
     return model
+
+
+def _described_override(exc, path: str, overrides: tuple[str, ...], scenario: str | None,
+                        confine_to: str | None):
+    """For ``--set NAME=...`` naming no diagram parameter and no near name: the parameters
+    whose note, or the meaning of a block parameter they set, holds every word of NAME
+    (``cable_stiffness`` finds ``k_f``, which sets the cable's "cable stiffness (EA /
+    length)"). The error with that hint, or None to keep the original."""
+    import dataclasses as dc
+
+    from rastflow.block import param_meta
+    from rastflow.errors import RastflowError
+    from rastflow.registry import lookup
+
+    name = getattr(exc, "key", None)
+    if not name or not exc.message.startswith("unknown diagram parameter") or \
+            "did you mean" in exc.message:
+        return None
+    rest = tuple(o for o in overrides if o.split("=", 1)[0].strip() != name)
+    if len(rest) == len(overrides):
+        return None
+    try:
+        spec = load_diagram(path, rest, scenario, confine_to)
+    except RastflowError:
+        return None
+    words = [w for w in name.lower().replace("-", "_").split("_") if len(w) > 2]
+    if not words:
+        return None
+    hits = []
+    for p in spec.parameters:
+        texts = [p.name, p.value.note, p.doc]
+        for b in spec.blocks:
+            for pname, value in b.params.items():
+                if p.name not in value.origins:
+                    continue
+                try:
+                    fields = {f.name: f for f in dc.fields(lookup(b.type).Params)}
+                except RastflowError:
+                    continue
+                if pname in fields:
+                    texts.append(param_meta(fields[pname])["doc"])
+        text = " ".join(t for t in texts if t).lower()
+        if all(w in text for w in words):
+            hits.append(p.name)
+    if not hits:
+        return None
+    names = ", ".join(f"`{h}`" for h in hits[:3])
+    return type(exc)(f"{exc.message}; did you mean {names} (by description)? `rastflow "
+                     f"params {os.path.basename(path)}` lists every name", exc.loc, key=name)
 
 
 def _start_steady(model: CompiledModel, path: str, overrides: Sequence[str],

@@ -92,8 +92,38 @@ def lookup(type_name: str) -> type[Block]:
         return _TYPES[type_name]
     except KeyError:
         near = difflib.get_close_matches(type_name, _TYPES, n=1)
-        hint = f"; did you mean `{near[0]}`?" if near else ""
+        described = [t for t in types_described_by(type_name) if t not in near]
+        by_doc = ", ".join(f"`{t}`" for t in described)
+        if near and described:
+            hint = (f"; did you mean `{near[0]}` (by name) or {by_doc} (by description)? "
+                    f"`rastflow blocks` lists the types")
+        elif near:
+            hint = f"; did you mean `{near[0]}`?"
+        elif described:
+            hint = (f"; did you mean {by_doc} (by description)? `rastflow blocks` lists "
+                    f"the types")
+        else:
+            hint = "; `rastflow blocks` lists the types"
         raise RegistryError(f"unknown block type `{type_name}`{hint}") from None
+
+
+def _plain(text: str) -> str:
+    return "".join(ch for ch in text.lower() if ch.isalnum() or ch == " ")
+
+
+def types_described_by(words: str, limit: int = 3) -> list[str]:
+    """Registered types whose docstring holds every word of ``words`` (``low_pass`` and
+    ``lowpass`` both find "low-pass"), for the hint of an unknown type."""
+    wanted = [w for w in _plain(words.replace("_", " ")).split() if len(w) > 2]
+    if not wanted:
+        return []
+    hits = []
+    for name, cls in sorted(_TYPES.items()):
+        doc = _plain((cls.__doc__ or "").replace("-", ""))
+        squeezed = doc.replace(" ", "")
+        if all(w in doc or w in squeezed for w in wanted):
+            hits.append(name)
+    return hits[:limit]
 
 
 def block_types() -> dict[str, type[Block]]:

@@ -21,6 +21,19 @@ from rastflow.errors import (
 # -- block types and parameters ---------------------------------------------------------
 
 
+@pytest.mark.parametrize("name", ["low_pass_filter", "lowpass"])
+def test_an_unknown_block_type_is_searched_in_the_descriptions(files, name):
+    """No type is named like `low_pass_filter`; the first-order lag says it is one."""
+    doc = files.write("d.yaml", f"""
+        version: 1
+        blocks:
+          - {{id: s, type: {name}}}
+    """)
+    with raises_at(CompileError, doc.at(name), f"`{name}`", "`first_order_lag`",
+                   "(by description)", "`rastflow blocks`"):
+        rastflow.load(doc.path)
+
+
 def test_unknown_block_type_with_did_you_mean(files):
     doc = files.write("d.yaml", """
         version: 1

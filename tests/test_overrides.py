@@ -252,3 +252,14 @@ def test_malformed_override(springs, override):
 def test_override_with_invalid_yaml_value(springs):
     with raises_at(DiagramError, "command line (--set k=[1):", "invalid YAML"):
         rastflow.load(springs.path, overrides=["k=[1"])
+
+
+def test_an_unknown_set_name_is_searched_in_the_meanings_of_what_parameters_set():
+    """`cable_stiffness` is no parameter and near no name, but `k_f` sets the cable's
+    `k_f`, "cable stiffness (EA / length)": the error names it."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    diagram = os.path.join(root, "diagrams", "secondary_control.yaml")
+    with raises_at(DiagramError, "command line (--set cable_stiffness=1)",
+                   "unknown diagram parameter `cable_stiffness`",
+                   "did you mean `k_f` (by description)?", "rastflow params"):
+        rastflow.load(diagram, ["cable_stiffness=1"])

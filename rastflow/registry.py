@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import os
 import re
 import threading
 from importlib.metadata import entry_points
@@ -67,6 +68,34 @@ def _load_entry_points() -> None:
 #: ``package.module:Class``: dotted identifiers, then one identifier (full match: a trailing
 #: newline or a relative `.module` is refused before anything is imported)
 _MODULE_CLASS = re.compile(r"[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*:[A-Za-z_]\w*")
+
+
+def lookup_file(path: str, data: bytes, attr: str) -> type[Block]:
+    """The block class ``attr`` of the Python file at absolute ``path`` (its bytes
+    ``data``): ``type: "myblocks.py:Product"``, see :mod:`rastflow._user`."""
+    from rastflow._user import import_file
+
+    try:
+        module = import_file(path, data)
+    except Exception as exc:  # noqa: BLE001 - the user's file: any error is its own
+        where = ""
+        tb = exc.__traceback__
+        while tb is not None:
+            if tb.tb_frame.f_code.co_filename.startswith(path + " @"):
+                where = f" (line {tb.tb_lineno})"
+            tb = tb.tb_next
+        raise RegistryError(f"block file `{os.path.basename(path)}` does not import: "
+                            f"{type(exc).__name__}: {exc}{where}") from None
+    cls = getattr(module, attr, None)
+    if not (isinstance(cls, type) and issubclass(cls, Block)):
+        near = difflib.get_close_matches(attr, [n for n, v in vars(module).items()
+                                                if isinstance(v, type)
+                                                and issubclass(v, Block)], n=1)
+        hint = f"; did you mean `{near[0]}`?" if near else ""
+        raise RegistryError(f"`{attr}` in `{os.path.basename(path)}` is not a rastflow "
+                            f"Block class{hint}")
+    check_block_class(cls)
+    return cls
 
 
 def lookup(type_name: str) -> type[Block]:

@@ -31,6 +31,7 @@ RANKS = {
     "numerics": 2,        # block toolkit: njit-able helpers (friction, saturation, ...)
     "tables": 2,          # block toolkit: lookup tables read at build time
     "expr": 2,            # block toolkit: checked expressions (the expr block), dimensions
+    "_user": 2,           # block toolkit: block classes from Python files beside a diagram
     "registry": 3,        # block toolkit: @register and type lookup (entry points)
     "diagram": 4,         # YAML -> DiagramSpec
     "solvers": 5,         # fixed-step and variable-step integrators (model-agnostic)

@@ -81,7 +81,9 @@ def _jitify(fn, memo: dict, numba):
             globs[name] = _jitify(obj, memo, numba)
     copy = types.FunctionType(fn.__code__, globs, fn.__name__, fn.__defaults__,
                               fn.__closure__)
-    compiled = numba.njit(cache=True)(copy)
+    # a kernel of a block file beside a diagram is compiled under a name of its own (see
+    # rastflow._user), which numba's cache cannot locate: compiled afresh per process
+    compiled = numba.njit(cache=os.path.isfile(fn.__code__.co_filename))(copy)
     memo[fn] = compiled
     globs[fn.__name__] = compiled
     return compiled

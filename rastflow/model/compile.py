@@ -38,6 +38,9 @@ from rastflow.model.layout import layout_model
 from rastflow.registry import lookup
 from rastflow.units import check_unit, conversion_factor, same_dimension, to_si
 
+#: ``type: "myblocks.py:Product"``: a block class from a Python file beside the diagram
+_FILE_TYPE = re.compile(r"([^:\s][^:]*\.py):([A-Za-z_]\w*)")
+
 __all__ = ["compile_model"]
 
 WILDCARD = "?"
@@ -106,7 +109,9 @@ class _Compiler:
                                f"the installed block registry unless told to "
                                f"(rastflow replay --trust)", bspec.type_loc, key="type")
         try:
-            cls = lookup(bspec.type)
+            file_type = _FILE_TYPE.fullmatch(bspec.type)
+            cls = self._file_type(bspec, *file_type.groups()) if file_type else \
+                lookup(bspec.type)
         except RegistryError as exc:
             raise CompileError(f"block `{bspec.path}`: {exc.message}", bspec.type_loc,
                                key="type") from None
@@ -116,6 +121,23 @@ class _Compiler:
         initial = self._initial(bspec, block)
         resolved = {f: getattr(params, f) for f in fields}
         return _Inst(bspec, block, resolved, initial)
+
+    def _file_type(self, bspec: BlockSpec, fname: str, attr: str) -> type[Block]:
+        """``type: "myblocks.py:Product"``: the class from the Python file named relative
+        to the file where the type is written; the file joins the run's inputs."""
+        from rastflow.registry import lookup_file
+
+        where = bspec.type_loc.file if bspec.type_loc and bspec.type_loc.file else \
+            self.spec.path
+        full = os.path.normpath(os.path.join(os.path.dirname(where), fname))
+        if not os.path.isfile(full):
+            raise RegistryError(f"block file `{fname}` not found (looked for {full})")
+        with open(full, "rb") as fh:
+            data = fh.read()
+        root = os.path.dirname(os.path.abspath(self.spec.path))
+        rel = os.path.relpath(os.path.abspath(full), root)
+        self.input_files[rel if not rel.startswith("..") else full] = data
+        return lookup_file(os.path.abspath(full), data, attr)
 
     @staticmethod
     def _referenced_unit(text: str, kwargs: dict, fields: dict) -> str:

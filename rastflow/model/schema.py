@@ -57,6 +57,7 @@ _ENDPOINT = rf"^{_NAME}\.{_NAME}$"              # block.port or sub.port
 _TARGET = rf"^{_NAME}(?:[./]{_NAME})*$"         # an override target, dots or slashes
 _BLOCK_PARAM = rf"^{_NAME}(?:[./]{_NAME})+$"    # block.param, sub.block.param
 _MODULE_CLASS = rf"^{_NAME}(?:\.{_NAME})*:{_NAME}$"
+_FILE_CLASS = rf"^[^:]+\.py:{_NAME}$"
 _NUMBER = r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
 
 _REF_STRING = {"type": "string", "pattern": _REF.pattern,
@@ -184,6 +185,9 @@ def diagram_schema() -> dict[str, Any]:
         {"enum": list(blocks), "description": "a registered block type"},
         {"type": "string", "pattern": _MODULE_CLASS,
          "description": "a block class by import path, `package.module:Class`"},
+        {"type": "string", "pattern": _FILE_CLASS,
+         "description": "a block class from a Python file beside the diagram, "
+                        "`myblocks.py:Class`"},
     ]}
     block_props = {
         "id": {"type": "string", "pattern": _ID.pattern},

@@ -1,0 +1,124 @@
+"""Block classes from a Python file beside the diagram: ``type: "myblocks.py:Twice"``
+(issue 17 item 2): found relative to the diagram, attached to the run file, shipped to
+worker processes, refused by an untrusted replay and replayed bit for bit with --trust."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from rftest_kit import raises_at
+
+import rastflow
+from rastflow.errors import CompileError
+from rastflow.views.replay import ReplayError, replay
+
+BLOCKS = '''
+from dataclasses import dataclass
+
+from rastflow import Block, Port, param
+from rastflow.block import Params
+
+
+class Twice(Block):
+    """y = 2 * gain * u."""
+
+    type_name = "twice_user"
+    inputs = (Port("u", "?"),)
+    outputs = (Port("y", "?"),)
+    feedthrough = ("u",)
+
+    @dataclass(frozen=True)
+    class Params(Params):
+        gain: float = param("1", "gain", 1.0)
+
+    @staticmethod
+    def output(u, gain):
+        return 2.0 * gain * u
+'''
+
+DIAGRAM = """
+    version: 1
+    blocks:
+      - {id: src, type: constant, params: {value: 3}}
+      - {id: t, type: "lib/myblocks.py:Twice", params: {gain: 1.5}}
+    connections:
+      - {from: src.y, to: t.u}
+    simulation: {solver: rk4, dt: 0.1, t_end: 0.2}
+"""
+
+
+@pytest.fixture
+def user_diagram(files):
+    os.makedirs(os.path.join(files.root, "lib"), exist_ok=True)
+    with open(os.path.join(files.root, "lib", "myblocks.py"), "w", encoding="utf-8") as fh:
+        fh.write(BLOCKS)
+    return files.write("d.yaml", DIAGRAM)
+
+
+def test_a_block_from_a_file_beside_the_diagram_runs_and_is_an_input(user_diagram, tmp_path,
+                                                                     monkeypatch):
+    monkeypatch.chdir(tmp_path.parent)          # named relative to the diagram, not here
+    model = rastflow.load(user_diagram.path)
+    assert rastflow.simulate(model)["t.y"][-1] == 9.0
+    assert os.path.join("lib", "myblocks.py") in model.input_files
+
+
+def test_an_edited_block_file_is_a_new_module(user_diagram, files):
+    first = rastflow.load(user_diagram.path)
+    with open(os.path.join(files.root, "lib", "myblocks.py"), "w", encoding="utf-8") as fh:
+        fh.write(BLOCKS.replace("2.0 * gain * u", "3.0 * gain * u"))
+    second = rastflow.load(user_diagram.path)
+    assert rastflow.simulate(first)["t.y"][-1] == 9.0
+    assert rastflow.simulate(second)["t.y"][-1] == 13.5
+
+
+@pytest.mark.parametrize("change,message", [
+    (("lib/myblocks.py:Twice", "lib/nothere.py:Twice"), "block file `lib/nothere.py` not found"),
+    (("lib/myblocks.py:Twice", "lib/myblocks.py:Twise"),
+     "`Twise` in `myblocks.py` is not a rastflow Block class; did you mean `Twice`?"),
+])
+def test_a_bad_block_file_reference_is_a_located_error(user_diagram, files, change, message):
+    doc = files.write("d.yaml", DIAGRAM.replace(*change))
+    with raises_at(CompileError, doc.at(chr(34) + change[1]), "block `t`", message):
+        rastflow.load(doc.path)
+
+
+def test_a_block_file_that_does_not_import_names_its_line(user_diagram, files):
+    with open(os.path.join(files.root, "lib", "myblocks.py"), "w", encoding="utf-8") as fh:
+        fh.write(BLOCKS + "\nraise RuntimeError('broken on purpose')\n")
+    with raises_at(CompileError, user_diagram.at("\"lib/myblocks.py"),
+                   "block file `myblocks.py` does not import: RuntimeError: broken on purpose",
+                   f"(line {BLOCKS.count(chr(10)) + 2})"):
+        rastflow.load(user_diagram.path)
+
+
+def test_a_sweep_ships_the_block_file_to_its_workers(user_diagram, files):
+    from rastflow.runs.sweep import run_sweep
+
+    sweep = files.write("s.yaml", f"""
+        version: 1
+        diagram: {user_diagram.path}
+        design: list
+        parameters:
+          t.gain: {{values: [1, 2, 3]}}
+        metrics:
+          y: {{final: t.y}}
+    """)
+    table = run_sweep(sweep.path, jobs=2).table
+    assert list(table["y"]) == [6.0, 12.0, 18.0]
+
+
+def test_a_run_file_with_a_block_file_replays_only_with_trust(user_diagram, tmp_path):
+    out = str(tmp_path / "run.mcap")
+    rastflow.simulate(rastflow.load(user_diagram.path), out=out)
+    with pytest.raises(ReplayError, match="would import Python code.*--trust"):
+        replay(out, out=str(tmp_path / "untrusted.mcap"))
+    report = replay(out, out=str(tmp_path / "trusted.mcap"), trust=True)
+    assert report.identical
+
+
+def test_a_block_file_kernel_runs_on_the_numba_backend(user_diagram):
+    pytest.importorskip("numba")
+    model = rastflow.load(user_diagram.path)
+    assert rastflow.simulate(model, backend="numba")["t.y"][-1] == 9.0

@@ -239,3 +239,15 @@ def test_van_der_pol_at_a_fixed_10_ms_step_passes_the_first_relaxation(solver):
     # further along the branch (trbdf2 -1.543, backward_euler -1.582; at dt = 1 ms trbdf2
     # gives -1.886, with no recovery needed)
     assert -2.0 < r["pos.y"][-1] < -1.0
+
+
+def test_the_stiffness_hint_says_it_is_a_t0_figure():
+    """Robertson is not stiff at t0 (B and C are 0) and stiffens within a millisecond: the
+    hint must not promise dopri5 without saying it only looked at t0 (issue 17 item 8)."""
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    out = CliRunner().invoke(main, ["check", ROBERTSON]).output
+    hint = next(line for line in out.splitlines() if line.startswith("suggestion:"))
+    assert "not stiff at t0" in hint and "A t0 figure only" in hint and "rosenbrock" in hint

@@ -43,7 +43,8 @@ def jacobian(model: CompiledModel, t: float = 0.0, x: np.ndarray | None = None,
 
 
 def stiffness_report(model: CompiledModel) -> dict[str, Any]:
-    """Eigenvalue spread at t0, the fastest states and a solver suggestion."""
+    """Eigenvalue spread at t0, the fastest states and a solver suggestion (a t0 figure,
+    and the suggestion says so: the model's start is not sampled)."""
     if model.n_states == 0:
         return {"n_states": 0, "suggestion": "no continuous states: any solver"}
     jac = jacobian(model)
@@ -66,8 +67,11 @@ def stiffness_report(model: CompiledModel) -> dict[str, Any]:
                       f"reference solvers `radau`/`bdf`); explicit RK4 would need dt < "
                       f"{dt_rk4:.3g} s")
     else:
-        suggestion = (f"not stiff: `dopri5`, or `rk4` with dt below {dt_rk4:.3g} s "
-                      f"(stability limit; accuracy may ask for less)")
+        suggestion = (f"not stiff at t0: `dopri5`, or `rk4` with dt below {dt_rk4:.3g} s "
+                      f"(stability limit; accuracy may ask for less). A t0 figure only: a "
+                      f"model that stiffens as it runs (a species still at 0, a valve "
+                      f"still shut) is not seen here; if dopri5 takes many steps, use "
+                      f"`rosenbrock`")
     return {
         "n_states": model.n_states,
         "lambda_max": lam_max,

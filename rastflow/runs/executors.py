@@ -41,6 +41,7 @@ from typing import Any, Protocol
 from rastflow.errors import RastflowError
 from rastflow.runs.pool import WorkerError
 from rastflow.runs.preload import context as worker_context
+from rastflow.runs.preload import environment
 
 BatchFn = Callable[[Any, Any], list]
 OnDone = Callable[[int, list], None]
@@ -150,11 +151,15 @@ def _warm_worker() -> None:
     warm()
 
 
-def _call_with_shared(fn: BatchFn, token: str, payload: bytes, batch: Any) -> list:
+def _call_with_shared(fn: BatchFn, token: str, payload: bytes, batch: Any,
+                      env: dict[str, str] | None = None) -> list:
     """A task: ``fn(shared, batch)``, ``shared`` unpickled from ``payload`` the first time
     this worker sees the run's ``token`` (once per worker and run; the previous run's
-    object is dropped)."""
+    object is dropped), the caller's environment ``env`` taken then too."""
     if token not in _SHARED:
+        from rastflow.runs.preload import apply_environment
+
+        apply_environment(env)
         _SHARED.clear()
         _SHARED[token] = pickle.loads(payload)
     return fn(_SHARED[token], batch)
@@ -217,7 +222,8 @@ class LocalPool:
         pool = self._executor()
         try:
             with _children_deaf_to_ctrl_c():       # submit() starts the worker processes
-                futures = {pool.submit(_call_with_shared, fn, token, payload, batch): index
+                env = environment()
+                futures = {pool.submit(_call_with_shared, fn, token, payload, batch, env): index
                            for index, batch in enumerate(batches)}
             for future in as_completed(futures):
                 index = futures[future]

@@ -23,6 +23,7 @@ from typing import Any
 
 from rastflow.errors import RastflowError
 from rastflow.runs.preload import context as worker_context
+from rastflow.runs.preload import environment
 
 Progress = Callable[[float], None]
 
@@ -38,8 +39,11 @@ def default_workers(n_jobs: int) -> int:
     return max(1, min(n_jobs, os.cpu_count() or 1))
 
 
-def _init_worker(progress_queue: Any) -> None:
+def _init_worker(progress_queue: Any, env: dict[str, str] | None = None) -> None:
     global _QUEUE
+    from rastflow.runs.preload import apply_environment
+
+    apply_environment(env)          # a forked worker has the server's environment
     _QUEUE = progress_queue
 
 
@@ -83,7 +87,8 @@ def run_jobs(fn: Callable[[Any, Progress], Any], jobs: Sequence[Any],
     progress_queue = context.Queue()
     results: dict[int, Any] = {}
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
-                               initializer=_init_worker, initargs=(progress_queue,))
+                               initializer=_init_worker,
+                               initargs=(progress_queue, environment()))
     try:
         futures: dict[Future, int] = {pool.submit(_call, fn, i, job): i
                                       for i, job in enumerate(jobs)}

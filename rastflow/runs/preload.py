@@ -8,6 +8,13 @@ fresh interpreter that imports only this (no matplotlib, no Dask, no compiled mo
 thread but those of the BLAS library), so a forked worker holds no state a spawned one
 would not. Elsewhere (macOS, Windows) each spawned worker calls :func:`warm` itself.
 
+The environment: a forked worker starts with the server's, taken when the server started
+(the first pool of the process), not the caller's of now. So every pool hands its workers
+the caller's environment with their work (:func:`environment`, applied by
+:func:`apply_environment`), as a spawned worker would have it; and a change to the
+variables read when numba is imported (``NUMBA_*``), which no later assignment reaches,
+makes that pool spawn its workers instead.
+
 Set ``RASTFLOW_START_METHOD=spawn`` to spawn every worker anyway.
 """
 
@@ -38,20 +45,47 @@ def warm() -> None:
     cpu_target.typing_context.refresh()
 
 
+#: the NUMBA_* variables the forkserver started with (None: not started by a pool here)
+_SERVER_NUMBA: dict[str, str] | None = None
+
+
+def _numba_env() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k.startswith("NUMBA_")}
+
+
 def start_method() -> str:
     """``forkserver`` where the platform has it, else ``spawn`` (see the module docstring)."""
     wanted = os.environ.get("RASTFLOW_START_METHOD", "").strip()
     methods = multiprocessing.get_all_start_methods()
     if wanted in ("spawn", "forkserver") and wanted in methods:
         return wanted
-    return "forkserver" if "forkserver" in methods else "spawn"
+    if "forkserver" not in methods:
+        return "spawn"
+    if _SERVER_NUMBA is not None and _numba_env() != _SERVER_NUMBA:
+        return "spawn"          # numba in the server was imported under other settings
+    return "forkserver"
+
+
+def environment() -> dict[str, str]:
+    """The caller's environment, for :func:`apply_environment` in a worker."""
+    return dict(os.environ)
+
+
+def apply_environment(env: dict[str, str] | None) -> None:
+    """In a worker: take the caller's environment (see the module docstring)."""
+    if env is not None and env != os.environ:
+        os.environ.clear()
+        os.environ.update(env)
 
 
 def context():
     """The multiprocessing context the pools start their workers with; a forkserver's
     server imports :mod:`rastflow.runs._server_preload`, which calls :func:`warm`."""
+    global _SERVER_NUMBA
     method = start_method()
     ctx = multiprocessing.get_context(method)
     if method == "forkserver":
         ctx.set_forkserver_preload(["rastflow.runs._server_preload"])
+        if _SERVER_NUMBA is None:
+            _SERVER_NUMBA = _numba_env()
     return ctx

@@ -85,3 +85,8 @@ if __name__ == "__main__":
     import sys
 
     sys.exit(main(sys.argv[1:]))
+
+
+def env_of_worker(shared, batch: list[str]) -> list[str | None]:
+    """The worker's value of each environment variable named in ``batch``."""
+    return [os.environ.get(name) for name in batch]

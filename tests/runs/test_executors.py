@@ -335,3 +335,33 @@ def test_a_real_ctrl_c_stops_quickly_and_quietly(target):
     assert out.split() == ["interrupted"] and driver.returncode == 0
     assert err == ""
     assert seconds < 3.0          # observed 0.1-0.3 s (pool), 0.2-0.5 s (Dask), 2 cores
+
+
+def test_pool_workers_see_the_callers_environment_of_now(monkeypatch):
+    """Workers fork from a server started with the environment of the first pool's time;
+    each run hands them the caller's environment as it is now (a test's monkeypatched
+    RASTFLOW_BACKEND reached the in-process runs but not the workers: the landing study's
+    pool ran on another backend than its in-process twin)."""
+    from rastflow.runs.pool import run_jobs
+
+    monkeypatch.delenv("RF_ENV_PROBE", raising=False)
+    first = LocalPool(2)
+    try:
+        first.start()                       # the forkserver starts now, without the probe
+        seen: list = []
+        first.run(jobs.env_of_worker, None, [["RF_ENV_PROBE"]] * 2,
+                  lambda _i, r: seen.extend(r))
+        assert seen == [None, None]
+        monkeypatch.setenv("RF_ENV_PROBE", "set later")
+        seen.clear()
+        first.run(jobs.env_of_worker, None, [["RF_ENV_PROBE"]] * 2,
+                  lambda _i, r: seen.extend(r))
+        assert seen == ["set later", "set later"]
+    finally:
+        first.close()
+    out = run_jobs(_probe_job, [0, 1], max_workers=2)
+    assert out == ["set later", "set later"]
+
+
+def _probe_job(_job, _progress):
+    return os.environ.get("RF_ENV_PROBE")

@@ -79,8 +79,8 @@ class Divide(Block):
     """Quotient of two signals: ``y = num / den``.
 
     Ports: inputs ``num`` and ``den``; output ``y`` in ``unit`` (by default the unit of
-    what it is wired to). A zero ``den`` gives an infinite or undefined value, which the run
-    reports as non-finite.
+    what it is wired to). A zero ``den`` stops the run with a division error (the python
+    backend) or a non-finite value (numba).
     """
 
     type_name = "divide"
@@ -115,8 +115,20 @@ def _inputs(text: str) -> tuple[tuple[str, str], ...]:
         name, unit = match.group(1), (match.group(2) or "?")
         if name in [n for n, _ in out]:
             raise ValueError(f"`inputs`: `{name}` is named twice")
+        _check_unit(unit or "1", f"`inputs`: `{name}`")
         out.append((name, unit or "1"))
     return tuple(out)
+
+
+def _check_unit(unit: str, what: str) -> None:
+    """A unit string within the bounds of a quantity and known to pint, or ValueError."""
+    from rastflow.errors import RastflowError
+    from rastflow.units import check_unit
+
+    try:
+        check_unit(unit)
+    except RastflowError as exc:
+        raise ValueError(f"{what}: {exc.message}") from None
 
 
 @register
@@ -156,13 +168,19 @@ class Expr(Block):
                                       "the expression", (), kind="extra")
 
         def validate(self):
-            from rastflow.expr import ExprError, dimension_of, parse_expression
+            from rastflow.expr import ExprError, check_name, dimension_of, parse_expression
 
             ports = _inputs(self.inputs)
+            _check_unit(self.unit, "`unit`")
             names = [n for n, _ in ports]
             for name, _value, _unit in self.constants:
                 if name in names:
                     raise ValueError(f"`{name}` is both an input and a parameter")
+            try:
+                for name in names + [n for n, _v, _u in self.constants]:
+                    check_name(name)
+            except ExprError as exc:
+                raise ValueError(f"`expr`: {exc.message}") from None
             names += [n for n, _v, _u in self.constants]
             try:
                 expr = parse_expression(self.expr, names)

@@ -51,8 +51,8 @@ def _described_override(exc, path: str, overrides: tuple[str, ...], scenario: st
 
     name = getattr(exc, "key", None)
     if not name or not exc.message.startswith("unknown diagram parameter") or \
-            "did you mean" in exc.message:
-        return None
+            "did you mean" in exc.message or confine_to is not None:
+        return None         # (an untrusted replay: the hint would look up block types)
     rest = tuple(o for o in overrides if o.split("=", 1)[0].strip() != name)
     if len(rest) == len(overrides):
         return None
@@ -68,8 +68,8 @@ def _described_override(exc, path: str, overrides: tuple[str, ...], scenario: st
         texts = [p.name, p.value.note, p.doc]
         for b in spec.blocks:
             for pname, value in b.params.items():
-                if p.name not in value.origins:
-                    continue
+                if p.name not in value.origins or ":" in b.type:
+                    continue            # registered types only: a hint imports no module
                 try:
                     fields = {f.name: f for f in dc.fields(lookup(b.type).Params)}
                 except RastflowError:

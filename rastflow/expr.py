@@ -23,11 +23,15 @@ from __future__ import annotations
 
 import ast
 import difflib
+import keyword
+import math
 from dataclasses import dataclass
 from typing import Any
 
 MAX_EXPR_CHARS = 4000
 MAX_EXPR_NODES = 1000
+#: nesting of operations (the written source parenthesizes each: Python reads 200 levels)
+MAX_EXPR_DEPTH = 100
 
 #: callable name -> (source it becomes, number of arguments; None: two or more)
 FUNCTIONS: dict[str, tuple[str, int | None]] = {
@@ -95,6 +99,10 @@ def parse_expression(text: str, names: tuple[str, ...] | list[str]) -> Expressio
     count = sum(1 for _ in ast.walk(tree))
     if count > MAX_EXPR_NODES:
         raise ExprError(f"the expression has {count} parts; at most {MAX_EXPR_NODES} are read")
+    if _depth(tree.body) > MAX_EXPR_DEPTH:
+        raise ExprError(f"the expression nests more than {MAX_EXPR_DEPTH} operations deep")
+    for name in names:
+        check_name(name)
     allowed = set(names)
     used: list[str] = []
     called = {id(n.func) for n in ast.walk(tree) if isinstance(n, ast.Call)}
@@ -104,6 +112,32 @@ def parse_expression(text: str, names: tuple[str, ...] | list[str]) -> Expressio
         _check_node(node, allowed, used)
     source = _emit(tree.body, {n: n for n in allowed})
     return Expression(text, tuple(used), source, tree)
+
+
+#: names an input or a constant may not take: Python's words and what the source calls
+RESERVED = frozenset(keyword.kwlist) | {"np", "abs", "min", "max", "True", "False",
+                                        "None"} | set(FUNCTIONS) | set(CONSTANTS)
+
+
+def check_name(name: str) -> None:
+    """Refuse an input or constant name the expression's source could not carry."""
+    if not name.isidentifier() or name in RESERVED or name.startswith("__"):
+        raise ExprError(f"`{name}` cannot name an input or a parameter of an expression "
+                        f"(a Python word or a name the expression's functions use)")
+
+
+def _depth(node: ast.AST) -> int:
+    """How deeply operations nest (iteratively: a deep tree is refused, not recursed)."""
+    deepest, stack = 0, [(node, 1)]
+    while stack:
+        item, level = stack.pop()
+        deepest = max(deepest, level)
+        if level > MAX_EXPR_DEPTH:
+            break
+        stack.extend((child, level + 1) for child in ast.iter_child_nodes(item)
+                     if not isinstance(child, (ast.expr_context, ast.operator, ast.unaryop,
+                                               ast.cmpop, ast.boolop)))
+    return deepest
 
 
 def _check_node(node: ast.AST, allowed: set[str], used: list[str]) -> None:
@@ -128,6 +162,12 @@ def _check_node(node: ast.AST, allowed: set[str], used: list[str]) -> None:
         if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
             raise ExprError(f"{node.value!r}: only numbers are allowed as constants",
                             _col(node))
+        try:
+            finite = math.isfinite(float(node.value))
+        except OverflowError:
+            finite = False
+        if not finite:
+            raise ExprError("a number beyond the range of a float", _col(node))
         return
     if isinstance(node, ast.Name):
         if node.id in allowed or node.id in CONSTANTS:
@@ -170,6 +210,10 @@ def _emit(node: ast.AST, refs: dict[str, str]) -> str:
     if isinstance(node, ast.Name):
         return refs[node.id] if node.id in refs else CONSTANTS[node.id]
     if isinstance(node, ast.BinOp):
+        if isinstance(node.op, ast.Pow):
+            # numpy's power: a negative base to a fractional power is NaN (reported as a
+            # non-finite run), as in the numba code, not Python's complex number
+            return f"np.power({_emit(node.left, refs)}, {_emit(node.right, refs)})"
         return f"({_emit(node.left, refs)} {_BINOPS[type(node.op)]} {_emit(node.right, refs)})"
     if isinstance(node, ast.UnaryOp):
         op = {ast.USub: "-", ast.UAdd: "+", ast.Not: "not "}[type(node.op)]

@@ -153,8 +153,13 @@ def test_an_expression_computes_its_output_unit_and_constants_are_si(files):
     # a constant is a parameter like any other: set in place, in its own unit
     variant = rastflow.with_params(model, {"f.k": "1 N/m"})
     assert rastflow.simulate(variant)["f.y"][-1] == pytest.approx(0.02 + 500.0)
-    with pytest.raises(RastflowError, match="dimension"):
+    with pytest.raises(RastflowError, match="is in s, but the constant is in kg/s"):
         rastflow.with_params(model, {"f.k": "1 s"})
+    # a plain number is dimensionless, as a reload reads it: not 3 of the constant's unit
+    with pytest.raises(RastflowError, match="is in 1, but the constant is in kg/s"):
+        rastflow.with_params(model, {"f.k": 3})
+    # what a run file and the metrics read changes with the slot
+    assert dict((n, v) for n, v, _u in variant.resolved_params["f"]["constants"])["k"] == 1.0
     reloaded = rastflow.load(doc.path, ["f.k=1 N/m"])
     assert rastflow.simulate(reloaded)["f.y"][-1] == rastflow.simulate(variant)["f.y"][-1]
 
@@ -195,12 +200,46 @@ BAD = """
     ("[x, v]", "a list is not allowed"),
     ("sqrt(x, v)", "sqrt() takes 1 argument, not 2"),
     ("x if v > k else 2*x", "a comparison of m/s and s: the dimensions differ"),
+    ("x + 1e400", "a number beyond the range of a float"),
+    ("x + " + "9" * 400, "a number beyond the range of a float"),
+    ("+".join(["x"] * 210), "nests more than 100 operations deep"),
+    ("-" * 300 + "x", "nests more than 100 operations deep"),
 ])
 def test_a_bad_expression_is_a_located_error(files, expr, message):
     doc = files.write("bad.yaml", BAD.replace("EXPR", expr))
     with raises_at(CompileError, f"{doc.path}:{doc.line_of('expr: ')}:", "block `e` (expr)",
                    message):
         rastflow.load(doc.path)
+
+
+@pytest.mark.parametrize("change,message", [
+    (('"x [m], v [m/s]"', '"x [m**(9**9**9)], v [m/s]"'), "a power of a power is not read"),
+    (('"x [m], v [m/s]"', '"x [furlongz], v [m/s]"'), "`inputs`: `x`: unknown unit"),
+    (('"x [m], v [m/s]"', '"x [m], lambda [m/s]"'), "`lambda` cannot name an input"),
+    (("k: 2 s", "np: 2 s"), "`np` cannot name an input or a parameter"),
+])
+def test_bad_names_and_units_of_an_expression_are_located_errors(files, change, message):
+    """Refused before pint or Python sees them (a unit like m**(9**9**9) hung pint)."""
+    doc = files.write("bad.yaml", BAD.replace("EXPR", "x").replace(*change))
+    with raises_at(CompileError, f"{doc.path}:", "block `e` (expr)", message):
+        rastflow.load(doc.path)
+
+
+def test_a_negative_base_to_a_fractional_power_is_a_non_finite_run(files):
+    """numpy's power: NaN, a non-finite run as with numba, not Python's complex number."""
+    doc = files.write("neg.yaml", """
+        version: 1
+        blocks:
+          - {id: x, type: constant, params: {value: -4}}
+          - {id: e, type: expr, params: {expr: "x**0.5", inputs: "x [1]"}}
+          - {id: i, type: integrator}
+        connections:
+          - {from: x.y, to: e.x}
+          - {from: e.y, to: i.u}
+        simulation: {solver: rk4, dt: 0.1, t_end: 0.2}
+    """)
+    with pytest.raises(RastflowError, match="non-finite"):
+        rastflow.simulate(rastflow.load(doc.path), backend="python")
 
 
 def test_the_output_unit_must_match_what_the_expression_computes(files):

@@ -303,6 +303,29 @@ def test_a_module_named_by_a_block_type_is_not_imported_without_trust(msd_run, t
     assert marker.exists() and not report.hash_matches
 
 
+def test_the_hint_of_an_unknown_set_name_imports_nothing_in_an_untrusted_load(tmp_path,
+                                                                            monkeypatch):
+    """The did-you-mean of an unknown --set name reads the meanings of the block
+    parameters a diagram parameter sets; in an untrusted load it must not look up (import)
+    a `module:Class` type to do so (a crafted run file's overrides reached it)."""
+    (tmp_path / "rf_probe_hint_mod.py").write_text(PROBE)
+    marker = tmp_path / "imported"
+    monkeypatch.setenv("RF_PROBE_MARKER", str(marker))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    folder = tmp_path / "inputs"
+    diagram = write(str(folder), "d.yaml", """
+        version: 1
+        parameters:
+          m: 1 kg
+        blocks:
+          - {id: mass, type: "rf_probe_hint_mod:Mass", params: {m: $m}}
+        simulation: {t_end: 0.1 s, dt: 1 ms}
+    """)
+    with pytest.raises(rastflow.RastflowError, match="unknown diagram parameter"):
+        rastflow.load(diagram, ["zebra_quux=1"], confine_to=str(folder))
+    assert not marker.exists() and "rf_probe_hint_mod" not in __import__("sys").modules
+
+
 @pytest.mark.parametrize("where", ["absolute", "up"])
 def test_a_table_outside_the_embedded_inputs_is_not_read(table_run, tmp_path, where):
     run_file, _diagram = table_run

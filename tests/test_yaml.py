@@ -178,3 +178,16 @@ def test_a_text_parsed_again_is_copied_not_shared():
     assert second.loc_of("c").line == 2 and second["a"]["b"].loc_of(2).col == 17
     # the same text under another name is located in that file
     assert str(load_yaml_text(text, "g.yaml").loc_of("c")).startswith("g.yaml:2")
+
+
+def test_nested_aliases_stay_small_when_a_parsed_text_is_copied(files):
+    """Ten levels of aliases, each node ten times the one below: the parse shares them,
+    and so must the copy the parse cache hands out (it expanded them into a tree of 10**10
+    nodes and ran out of memory); the diagram is then refused for its key, at once."""
+    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
+    lines += [f"a{i}: &a{i} [*a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}, "
+              f"*a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}, *a{i - 1}]" for i in range(1, 10)]
+    doc = files.write("bomb.yaml", "version: 1\n" + "\n".join(lines) + "\n")
+    for _ in range(2):                      # the second load is the cache's copy
+        with raises_at(DiagramError, f"{doc.path}:2:1:", "unknown key `a0`"):
+            rastflow.load_diagram(doc.path)

@@ -139,22 +139,34 @@ _CACHE_SIZE = 128
 _CACHE_LOCK = threading.Lock()
 
 
-def _clone(value):
-    """A deep copy of parsed YAML (LocDict, LocList, scalars; locations are immutable)."""
+def _clone(value, memo: dict | None = None):
+    """A deep copy of parsed YAML (LocDict, LocList, scalars; locations are immutable).
+    A node reached twice (a YAML alias) is copied once and shared, as the parse shared it:
+    a file of nested aliases stays as small in the copy as in the parse."""
+    memo = {} if memo is None else memo
+    if not isinstance(value, (dict, list)):
+        return value
+    known = memo.get(id(value))
+    if known is not None:
+        return known
     if isinstance(value, LocDict):
-        out = LocDict((k, _clone(v)) for k, v in value.items())
+        out = memo[id(value)] = LocDict()
+        out.update((k, _clone(v, memo)) for k, v in value.items())
         out.loc, out.key_locs, out.value_locs = value.loc, dict(value.key_locs), \
             dict(value.value_locs)
         return out
     if isinstance(value, LocList):
-        out = LocList(_clone(v) for v in value)
+        out = memo[id(value)] = LocList()
+        out.extend(_clone(v, memo) for v in value)
         out.loc, out.item_locs = value.loc, list(value.item_locs)
         return out
     if isinstance(value, dict):
-        return {k: _clone(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_clone(v) for v in value]
-    return value
+        out = memo[id(value)] = {}
+        out.update((k, _clone(v, memo)) for k, v in value.items())
+        return out
+    out = memo[id(value)] = []
+    out.extend(_clone(v, memo) for v in value)
+    return out
 
 
 def load_yaml_text(text: str, filename: str):

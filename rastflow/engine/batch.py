@@ -59,6 +59,41 @@ def parameter_targets(model: CompiledModel, name: str, slots: dict[str, int]) ->
                         f"used by one{hint}")
 
 
+def _own_units(model: CompiledModel) -> dict[str, str]:
+    """``block/path.name`` -> SI unit of the parameters a block declares itself (an
+    expression's constants, whose unit is what their written value says)."""
+    out: dict[str, str] = {}
+    for blk in model.blocks:
+        hook = getattr(blk.block, "param_units", None)
+        if hook is not None:
+            out.update({f"{blk.path}.{n}": u for n, u in hook().items()})
+    return out
+
+
+def _own_value(raw: Any, unit: str, target: str) -> float:
+    """A new value of such a parameter as a reload reads it: its own unit decides (a plain
+    number is dimensionless), and that must be the parameter's dimension, or the reload's
+    expression would compute another unit."""
+    from rastflow.units import same_dimension, si_quantity
+
+    value, written = si_quantity(raw, what=f"parameter `{target}`")
+    if not same_dimension(written, unit):
+        raise RastflowError(f"parameter `{target}`: {raw!r} is in {written}, but the "
+                            f"constant is in {unit}; give it in {unit}")
+    return value
+
+
+def _set_own(resolved: dict, path: str, pname: str, value: float) -> None:
+    """The new value in the block's recorded constants (what a run file and the metrics
+    read), ``(name, SI value, unit)`` entries of its ``extra`` field."""
+    for field_name, entries in resolved.get(path, {}).items():
+        if isinstance(entries, tuple) and entries and all(
+                isinstance(e, tuple) and len(e) == 3 for e in entries):
+            if any(e[0] == pname for e in entries):
+                resolved[path][field_name] = tuple(
+                    (e[0], value, e[2]) if e[0] == pname else e for e in entries)
+
+
 def initial_targets(model: CompiledModel, name: str) -> list[tuple[str, Any]]:
     """(``block/path.state``, its Value) for every scalar initial state written as diagram
     parameter ``name`` (directly or through subsystem parameters)."""
@@ -106,15 +141,21 @@ def with_params(model: CompiledModel, values: Mapping[str, Any]) -> CompiledMode
     template = list(model.env_template)
     resolved = {k: dict(v) for k, v in model.resolved_params.items()}
     units = parameter_units(model)
+    own = _own_units(model)
     changes: dict[str, dict[str, tuple[float, str]]] = {}
     for name, raw in values.items():
         for target in parameter_targets(model, name, slots):
-            value = to_si(raw, units.get(target, "?"), what=f"parameter `{target}`")
+            if target in own:
+                value = _own_value(raw, own[target], target)
+            else:
+                value = to_si(raw, units.get(target, "?"), what=f"parameter `{target}`")
             template[slots[target]] = float(value)
             path, pname = target.rsplit(".", 1)
             changes.setdefault(path, {})[pname] = (float(value), name)
             if pname in resolved.get(path, {}):
                 resolved[path][pname] = float(value)
+            elif target in own:
+                _set_own(resolved, path, pname, float(value))
     _validate(model, changes)
     # a diagram parameter's declared value changes with its uses, so what reads the
     # parameters of a model (a report's or a sweep's metrics) sees the value it runs with

@@ -202,14 +202,14 @@ class LocalPool:
         if self._pool is not None:
             return
         pool = self._executor()
-        with _children_deaf_to_ctrl_c():
-            if pool._mp_context.get_start_method() == "forkserver":
-                # launch the server (it imports the engine) and return at once: a worker's
-                # start waits for that import, so it is left to the first submit
-                import multiprocessing.forkserver
+        if pool._mp_context.get_start_method() == "forkserver":
+            # launch the server (it imports the engine) and return at once: a worker's
+            # start waits for that import, so it is left to the first submit
+            from rastflow.runs.preload import start_server
 
-                multiprocessing.forkserver.ensure_running()
-            else:
+            start_server()
+        else:
+            with _children_deaf_to_ctrl_c():
                 self._warming = [pool.submit(_warm_worker) for _ in range(self.workers)]
 
     def run(self, fn: BatchFn, shared: Any, batches: Sequence[Any], on_done: OnDone) -> None:

@@ -66,6 +66,29 @@ def start_method() -> str:
     return "forkserver"
 
 
+def start_server() -> bool:
+    """Launch the forkserver now, if the pools will use one, and return at once: its import
+    of the engine (1.3 s on the 2-core development VM, idle) then runs beside the caller's
+    own imports and planning. The server ignores Ctrl-C from birth (the parent stops the
+    workers). True if a server is (now) running."""
+    import signal
+    import threading
+
+    ctx = context()
+    if ctx.get_start_method() != "forkserver":
+        return False
+    import multiprocessing.forkserver
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        multiprocessing.forkserver.ensure_running()
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
+    return True
+
+
 def environment() -> dict[str, str]:
     """The caller's environment, for :func:`apply_environment` in a worker."""
     return dict(os.environ)

@@ -147,3 +147,42 @@ def test_decode_setting_reads_back_repr():
     assert decode_setting("0.001") == 1e-3 and decode_setting("None") is None
     assert decode_setting("('a.x', 'b.y')") == ("a.x", "b.y")
     assert decode_setting("rk4") == "rk4"
+
+
+@pytest.mark.parametrize("backend", ["python", "numba"])
+def test_inspect_events_lists_each_event_with_its_state_change(tmp_path, backend):
+    """`inspect --events`: every event's time, block, event and the states and modes its
+    reset changed, alike from the Python driver and from inside the compiled loop."""
+    if backend == "numba":
+        pytest.importorskip("numba")
+    out = str(tmp_path / "ball.mcap")
+    ball = os.path.join(ROOT, "diagrams", "examples", "bouncing_ball.yaml")
+    result = rastflow.simulate(rastflow.load(ball), out=out, backend=backend)
+    res = CliRunner().invoke(main, ["inspect", out, "--events", "--json"])
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.output)["events"]
+    assert len(rows) == result.status.stats["events"] > 2
+    for row in rows:
+        assert row["block"] == "ball" and row["event"] == "lower_stop"
+        # "ball.x a -> b; ball.v c -> d": name -> (before, after)
+        change = {words[0]: (float(words[1]), float(words[3]))
+                  for words in (part.split(" ") for part in row["change"].split("; "))}
+        before, after = change["ball.v"]
+        assert before < 0 < after               # the bounce: downward before, upward after
+    text = CliRunner().invoke(main, ["inspect", out, "--events"]).output
+    assert text.splitlines()[0].endswith(f"{len(rows)} events")
+    assert "ball.v" in text.splitlines()[2]
+
+
+def test_inspect_events_shows_the_modes_a_reset_sets(files, tmp_path):
+    doc = files.write("fall.yaml", """
+        version: 1
+        blocks:
+          - {id: body, type: "rftest_kit:TerminalFall"}
+        simulation: {solver: dopri5, t_end: 5 s}
+    """)
+    out = str(tmp_path / "fall.mcap")
+    rastflow.simulate(rastflow.load(doc.path), out=out, backend="python")
+    rows = describe_run(out)["events"]
+    assert len(rows) == 1 and rows[0]["event"] == "floor"
+    assert "body.t_hit 0 -> 1.42" in rows[0]["change"]

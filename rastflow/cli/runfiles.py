@@ -103,14 +103,29 @@ def _inspect_text(info: dict[str, Any]) -> list[str]:
 @click.argument("run_file", type=click.Path(exists=True, dir_okay=False))
 @click.option("--json", "as_json", is_flag=True, help="Print the description as JSON.")
 @click.option("-q", "--quiet", is_flag=True, help="Print only the one-line status.")
+@click.option("--events", "events", is_flag=True,
+              help="List every event: time, block, event and the state change of its reset.")
 @handles_errors
-def inspect_run(run_file, as_json, quiet):
+def inspect_run(run_file, as_json, quiet, events):
     """Describe a run file: channels, units, statistics, metadata, status, solver, log."""
     from rastflow.views.inspect import describe_run
 
     info = read_run(describe_run, run_file)
     if as_json:
+        if events:
+            info = {"path": info["path"], "events": info["events"]}
         click.echo(json.dumps(info, indent=2))
+        return
+    if events:
+        rows = info["events"]
+        click.echo(f"{info['path']}: {len(rows)} event{'s' if len(rows) != 1 else ''}")
+        wb = max([len("block"), *(len(r["block"]) for r in rows)])
+        we = max([len("event"), *(len(r["event"]) for r in rows)])
+        if rows:
+            click.echo(f"  {'t [s]':>14}  {'block':<{wb}}  {'event':<{we}}  state change")
+        for r in rows:
+            click.echo(f"  {r['t']:>14.9g}  {r['block']:<{wb}}  {r['event']:<{we}}  "
+                       f"{r['change'] or '-'}")
         return
     lines = _inspect_text(info)
     click.echo("\n".join(lines[:1] if quiet else lines))

@@ -271,10 +271,18 @@ def apply_located(kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, ebuf
     else:
         dense_at(kind, M, x, t, hh, t_hit, xq)
         xe = xq.copy()
+    nx = xe.shape[0]
+    nd = d.shape[0]
     for w in range(nw):
+        row = evs[0]
+        # the time, then the state and held values before and after the reset
+        ebuf_t[row, 0] = t_hit
+        ebuf_t[row, 1:1 + nx] = xe
+        ebuf_t[row, 1 + nx:1 + nx + nd] = d
         xe = reset_event(which[w], t_hit, xe, p, d)
-        ebuf_k[evs[0]] = which[w]
-        ebuf_t[evs[0]] = t_hit
+        ebuf_t[row, 1 + nx + nd:1 + 2 * nx + nd] = xe
+        ebuf_t[row, 1 + 2 * nx + nd:1 + 2 * nx + 2 * nd] = d
+        ebuf_k[row] = which[w]
         evs[0] += 1
     crossings(t_hit, xe, p, d, g)
     return xe
@@ -371,7 +379,8 @@ def rosenbrock_segment(x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W
     With ``ev_inside`` the loop locates a crossing itself on the step's continuous
     extension (:func:`find_crossing`), logs the ticks before it, rolls the step back to it,
     applies the resets (generated ``reset_event``) and goes on; each event is recorded in
-    ``ebuf_k``/``ebuf_t`` (evs[0] of them), evs[1] counting those at one instant. Without
+    ``ebuf_k``/``ebuf_t`` (evs[0] of them; a row of ``ebuf_t`` holds the time, then x and
+    d before the reset and after it), evs[1] counting those at one instant. Without
     it the step is handed back (status 5).
     """
     n = x.shape[0]

@@ -123,7 +123,10 @@ class _Segments:
         # room for every function firing at once, so a flushed buffer always takes a step
         self.ebuf_k = np.zeros(max(_EVENT_ROWS, len(ev.directions)) if self.ev_inside else 1,
                                dtype=np.int64)
-        self.ebuf_t = np.zeros(self.ebuf_k.shape[0])
+        # a row: the time, then x and d before the reset and after it (the event's state
+        # change, noted on /_log)
+        n_d = 0 if ev.d is None else int(np.asarray(ev.d).shape[0])
+        self.ebuf_t = np.zeros((self.ebuf_k.shape[0], 1 + 2 * (x.shape[0] + n_d)))
         self.evs = np.zeros(3, dtype=np.int64)   # [recorded, at one instant, chattering k]
 
     def _log_buffers(self, run: RunContext, jit) -> None:
@@ -225,9 +228,12 @@ class _Segments:
         if not count:
             return
         run = self.run
-        for k, t in zip(self.ebuf_k[:count].tolist(), self.ebuf_t[:count].tolist(),
-                        strict=True):
-            run.event_noted(k, t)
+        nd = 0 if run.ev.d is None else int(np.asarray(run.ev.d).shape[0])
+        nx = (self.ebuf_t.shape[1] - 1) // 2 - nd
+        for k, row in zip(self.ebuf_k[:count].tolist(), self.ebuf_t[:count], strict=True):
+            xb, db = row[1:1 + nx], row[1 + nx:1 + nx + nd]
+            xa, da = row[1 + nx + nd:1 + 2 * nx + nd], row[1 + 2 * nx + nd:]
+            run.event_noted(k, float(row[0]), change=run.compiled_change(k, xb, db, xa, da))
         self.evs[0] = 0
 
     def chatter(self, t: float) -> SolverError:

@@ -129,15 +129,54 @@ class RunContext:
 
     def apply_events(self, ks, t: float, x: np.ndarray) -> np.ndarray:
         for k in ks:
+            before = (x, self._modes(int(k)))
             x = self.ev.apply_event(int(k), t, x)
-            self.event_noted(int(k), t)
+            self.event_noted(int(k), t, change=self._change(int(k), before[0], before[1], x,
+                                                             self._modes(int(k))))
         return x
 
-    def event_noted(self, k: int, t: float) -> None:
-        """Count and note an applied event; a ``terminal`` one stops the run there."""
+    def _modes(self, k: int) -> list[float]:
+        """The event modes of event ``k``'s block, as held now."""
+        bi, _j, _d = self.ev.event_index[k]
+        return [float(self.ev.held[slot]) for slot in self.model.blocks[bi].mode_slots]
+
+    def _change(self, k: int, x0, m0, x1, m1) -> str:
+        """``block.state a -> b`` for each state and mode of event ``k``'s block that the
+        reset changed ("" when none did)."""
+        bi, _j, _d = self.ev.event_index[k]
+        blk = self.model.blocks[bi]
+        lo, hi = blk.x_slice
+        parts = []
+        for info in self.model.states:
+            n = int(np.prod(info.shape)) if info.shape else 1
+            if lo <= info.start < hi:
+                for i in range(n):
+                    a, b = float(x0[info.start + i]), float(x1[info.start + i])
+                    if a != b or (a != a) != (b != b):
+                        label = info.name if n == 1 else f"{info.name}[{i}]"
+                        parts.append(f"{label} {a:.9g} -> {b:.9g}")
+        for mode, a, b in zip(blk.block.modes, m0, m1, strict=False):
+            if a != b:
+                parts.append(f"{blk.path}.{mode.name} {a:g} -> {b:g}")
+        return "; ".join(parts)
+
+    def compiled_change(self, k: int, xb, db, xa, da) -> str:
+        """:meth:`_change` from a compiled loop's event row (x and the held vector d)."""
+        bi, _j, _d = self.ev.event_index[k]
+        slots = self.model.blocks[bi].mode_slots
+        index = ({s: i for i, s in enumerate(self.ev.jit.layout.d_slots)}
+                 if self.ev.jit is not None else {})
+        m0 = [float(db[index[s]]) for s in slots if s in index]
+        m1 = [float(da[index[s]]) for s in slots if s in index]
+        return self._change(k, xb, m0, xa, m1)
+
+    def event_noted(self, k: int, t: float, change: str = "") -> None:
+        """Count and note an applied event (with the state change of its reset, if any); a
+        ``terminal`` one stops the run there."""
         self.stats.events += 1
         name = self.ev.event_name(k)
-        self.note(round(t * 1e9), f"event {name} at t = {t:.9g} s")
+        self.note(round(t * 1e9), f"event {name} at t = {t:.9g} s"
+                                  + (f": {change}" if change else ""))
         if self.ev.terminal[k] and self.stopped is None:
             self.stopped = (t, name)
             self.note(round(t * 1e9), f"run stopped by the terminal event {name} at "

@@ -24,6 +24,7 @@ import ast
 import json
 import math
 import os
+import re
 from typing import Any
 
 import numpy as np
@@ -126,6 +127,24 @@ def _param_units(types: dict[str, str], params: dict[str, dict[str, Any]]
     return units
 
 
+_EVENT = re.compile(r"^event (?P<name>\S+) at t = (?P<t>\S+) s(?:: (?P<change>.*))?$")
+
+
+def event_rows(log_records) -> list[dict[str, Any]]:
+    """The events of a run from its ``/_log`` records: time, block, event (the block's
+    zero crossing) and the state change its reset made (``block.state a -> b; ...``,
+    empty when the reset changed nothing)."""
+    rows = []
+    for t_ns, rec in log_records:
+        match = _EVENT.match(str(rec.get("message", "")))
+        if match is None:
+            continue
+        block, _, event = match.group("name").rpartition(".")
+        rows.append({"t": t_ns / 1e9, "block": block, "event": event,
+                     "change": match.group("change") or ""})
+    return rows
+
+
 def describe_run(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Summarize the run file ``path`` (see the module docstring for the keys).
 
@@ -209,5 +228,6 @@ def describe_run(path: str | os.PathLike[str]) -> dict[str, Any]:
         "solver": {"name": sim.get("solver"), "records": len(solver_records),
                    "stats": solver_stats},
         "log": {"events": len(log_records), "by_level": by_level, "notable": notable},
+        "events": event_rows(log_records),
         "attachments": {name: len(data) for name, data in sorted(attachments.items())},
     }

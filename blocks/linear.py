@@ -98,13 +98,15 @@ class Integrator(Block):
     @dataclass(frozen=True)
     class Params(Params):
         unit: str = param("1", "SI unit of the output (and state)", "?", kind="str")
-        atol: float = param("@unit", "absolute tolerance scale of the state", 1e-9,
-                            positive=True)
+        atol: float = param("@unit", "absolute tolerance of the state in variable-step "
+                            "runs (0: the diagram's simulation.atol)", 0.0, nonnegative=True)
 
     def __init__(self, params=None):
         super().__init__(params)
         self.outputs = (Port("y", self.params.unit, doc="the integral"),)
-        self.states = (State("x", self.params.unit, atol=self.params.atol, doc="integral"),)
+        written = self.params.atol > 0.0
+        self.states = (State("x", self.params.unit, atol=self.params.atol if written else None,
+                             atol_absolute=written, doc="integral"),)
 
     @staticmethod
     def output(x):

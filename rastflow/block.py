@@ -63,13 +63,19 @@ class Port:
 
 @dataclass(frozen=True)
 class State:
-    """A continuous or discrete state; ``atol`` is its absolute-tolerance scale (same unit)."""
+    """A continuous or discrete state; ``atol`` is its absolute-tolerance scale (same unit):
+    the tolerance a variable-step run uses is ``atol * simulation.atol / 1e-9`` (1e-9, the
+    default ``simulation.atol``, is the reference a block author declares against), so the
+    diagram's ``atol`` tightens or loosens every state. ``atol_absolute``: ``atol`` is the
+    tolerance itself (a value the user wrote, e.g. an integrator's ``atol`` parameter).
+    None: the diagram's ``simulation.atol``."""
 
     name: str
     unit: str = "1"
     shape: tuple[int, ...] = ()
     atol: float | None = None
     doc: str = ""
+    atol_absolute: bool = False
 
     @property
     def size(self) -> int:

@@ -366,7 +366,7 @@ def test_unit_delay_after_a_hold_of_the_same_rate(files):
     ("sine", "frequency", "-1 Hz", "negative"),
     ("step", "time", "-1 s", "negative"),
     ("ramp", "start", "-1 s", "negative"),
-    ("integrator", "atol", "0", "positive"),
+    ("integrator", "atol", "-1e-9", "negative"),
     ("gain", "k", ".nan", "finite"),
 ])
 def test_bad_parameter_is_one_located_line(files, block, param, value, word):

@@ -290,3 +290,27 @@ def test_the_stiffness_hint_says_it_is_a_t0_figure():
     out = CliRunner().invoke(main, ["check", ROBERTSON]).output
     hint = next(line for line in out.splitlines() if line.startswith("suggestion:"))
     assert "not stiff at t0" in hint and "A t0 figure only" in hint and "rosenbrock" in hint
+
+
+def test_the_diagram_atol_reaches_integrator_states_and_scales_declared_ones(files):
+    """simulation.atol was ignored for integrator states (their default 1e-9 counted as
+    declared and won): now an integrator without an `atol` takes the diagram's, a block's
+    declared tolerance is a scale of it, and `check` prints each state's (issue 17 item 5)."""
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    steps = {}
+    for atol in ("1e-6", "1e-12"):
+        model = rastflow.load(VDP, [f"simulation.atol={atol}", "simulation.t_end=50",
+                                    "simulation.log.rate=1 Hz", "simulation.rtol=1e-3"])
+        steps[atol] = rastflow.simulate(model).status.stats["steps"]
+        out = CliRunner().invoke(main, ["check", VDP, "--set", f"simulation.atol={atol}"])
+        assert (f"absolute tolerance per state (variable-step runs): {float(atol):g} for "
+                f"`vel.x`, `pos.x`") in out.output
+    assert steps["1e-12"] > steps["1e-6"]
+    ball = os.path.join(ROOT, "diagrams", "examples", "bouncing_ball.yaml")
+    out = CliRunner().invoke(main, ["check", ball]).output      # atol 1e-12; contact 1e-9
+    assert "1e-12 for `ball.x`, `ball.v`" in out
+    out = CliRunner().invoke(main, ["check", ROBERTSON]).output  # written: as written
+    assert "1e-14 for `a.x`, `b.x`, `c.x`" in out

@@ -64,6 +64,14 @@ def check(diagram, overrides, scenario, as_json, show_code, backend):
     click.echo("")
     click.echo("simulation: " + ", ".join(f"{k} = {v}" for k, v in sim.items()
                                           if v is not None))
+    if info["tolerances"]:
+        groups: dict[float, list[str]] = {}
+        for name, value in info["tolerances"].items():
+            groups.setdefault(value, []).append(name)
+        click.echo("absolute tolerance per state (variable-step runs): " + "; ".join(
+            f"{value:g} for {', '.join(f'`{n}`' for n in names[:4])}"
+            + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+            for value, names in sorted(groups.items())))
     st = info["stiffness"]
     if st.get("n_states"):
         click.echo("")
@@ -146,6 +154,18 @@ def _execution(model) -> dict[str, Any]:
             "summary": summary}
 
 
+def _tolerances(model) -> dict[str, float]:
+    """Each continuous state's absolute tolerance in a variable-step run (its block's
+    declared scale times the diagram's atol over the reference, or the diagram's atol)."""
+    from rastflow.analysis.equivalent import state_names
+    from rastflow.engine.stepping import state_tolerances
+
+    atol = float(model.simulation.get("atol", 1e-9))
+    values = state_tolerances(model, atol)
+    names = state_names(model)[:model.n_states]
+    return {name: float(v) for name, v in zip(names, values, strict=False)}
+
+
 def _describe_model(model) -> dict[str, Any]:
     blocks = []
     for blk in model.blocks:
@@ -167,6 +187,7 @@ def _describe_model(model) -> dict[str, Any]:
             "hash": model.diagram_hash,
             "blocks": blocks, "rates": rates, "n_states": model.n_states,
             "simulation": {k: v for k, v in model.simulation.items()},
+            "tolerances": _tolerances(model),
             "stiffness": stiffness_report(model)}
 
 

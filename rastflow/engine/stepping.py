@@ -119,6 +119,27 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
         run.tick_progress(t_ns)
 
 
+#: the ``simulation.atol`` a block's declared state tolerances are scales of
+REFERENCE_ATOL = 1e-9
+
+
+def state_tolerances(model, atol: float) -> np.ndarray:
+    """The absolute tolerance of each continuous state in a variable-step run: a block's
+    declared ``atol`` scaled by ``atol / REFERENCE_ATOL`` (the diagram's setting moves every
+    state), one written by the user (``atol_absolute``) as it is, and ``atol`` itself for a
+    state that declares none."""
+    out = []
+    for s in model.states:
+        if s.atol is None:
+            value = atol
+        elif s.atol_absolute:
+            value = s.atol
+        else:
+            value = s.atol * (atol / REFERENCE_ATOL)
+        out.extend([value] * (int(np.prod(s.shape)) if s.shape else 1))
+    return np.array(out, dtype=float)
+
+
 def run_variable(model, solver, options, stats, log, state, progress, note) -> None:
     """Variable step: land on every major time, dense output for logs, located events."""
     from rastflow.solvers import PIController, make_integrator
@@ -127,8 +148,7 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
     if options.log_rate is not None:
         run.log_period_ns = round(1e9 / options.log_rate)
     ev = run.ev
-    atol = np.array([s.atol if s.atol is not None else options.atol for s in model.states],
-                    dtype=float)
+    atol = state_tolerances(model, options.atol)
     controller = PIController(rtol=options.rtol, atol=atol if atol.size else options.atol,
                               h_min=options.min_step or 0.0,
                               h_max=options.max_step or math.inf)

@@ -80,6 +80,7 @@ class StateInfo:
     slot: int
     start: int         # offset in the flat (continuous or discrete) state vector
     atol: float | None
+    atol_absolute: bool = False     # atol as written, not a scale of simulation.atol
 
 
 @dataclass(frozen=True)

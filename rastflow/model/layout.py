@@ -110,7 +110,7 @@ def _continuous_states(order: list[_Inst], slots: list[Any]) -> _StateSlots:
         for st in inst.block.states:
             arr = _init_value(inst, st)
             infos.append(StateInfo(f"{inst.spec.path}.{st.name}", st.unit, st.shape,
-                                   len(slots), n_x, st.atol))
+                                   len(slots), n_x, st.atol, st.atol_absolute))
             own.append(len(slots))
             slots.append(float(arr) if not st.shape else arr)
             parts.append(arr.reshape(-1))
@@ -133,7 +133,7 @@ def _discrete_states(order: list[_Inst], slots: list[Any]) -> _StateSlots:
         for st in tuple(inst.block.discrete_states) + tuple(inst.block.modes):
             arr = _init_value(inst, st)
             infos.append(StateInfo(f"{inst.spec.path}.{st.name}", st.unit, st.shape,
-                                   len(slots), n_xd, st.atol))
+                                   len(slots), n_xd, st.atol, st.atol_absolute))
             (own if st in inst.block.discrete_states else modes).append(len(slots))
             slots.append(float(arr) if not st.shape else arr)
             parts.append(arr.reshape(-1))

@@ -25,6 +25,7 @@ import ast
 import difflib
 import keyword
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -91,7 +92,11 @@ def parse_expression(text: str, names: tuple[str, ...] | list[str]) -> Expressio
                         f"{MAX_EXPR_CHARS} are read")
     flat = " ".join(text.splitlines())
     try:
-        tree = ast.parse(flat.strip(), mode="eval")
+        with warnings.catch_warnings():
+            # Python's own warnings about the text ("invalid decimal literal") are not the
+            # user's error message; a real mistake is the SyntaxError below
+            warnings.simplefilter("ignore")
+            tree = ast.parse(flat.strip(), mode="eval")
     except SyntaxError as exc:
         raise ExprError(f"invalid expression: {exc.msg}", exc.offset or 0) from None
     except (RecursionError, MemoryError):

@@ -302,3 +302,39 @@ def test_fuzzed_quantities(text):
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, previous)
+
+
+# -- expressions (the expr block, issue 17) ----------------------------------------------------
+
+_EXPR_TOKENS = st.sampled_from([
+    "x", "v", "k", "pi", "2", "0.5", "1e400", "9" * 30, "-", "+", "*", "/", "**", "(", ")",
+    ",", "<", ">=", "==", " and ", " or ", "not ", " if ", " else ", "where(", "min(", "max(",
+    "sqrt(", "exp(", "log(", "abs(", "atan2(", "__import__(", "x.real", "[", "]", "'s'",
+    "lambda", "np.", "^", "%", "@", "\\", "\n",
+])
+EXPR_TEXT = st.one_of(st.lists(_EXPR_TOKENS, min_size=1, max_size=25).map("".join),
+                      st.text(max_size=40))
+
+EXPR_DIAGRAM = """
+version: 1
+blocks:
+  - {id: src, type: sine, params: {amplitude: 1, frequency: 1 Hz, unit: m}}
+  - {id: e, type: expr, params: {expr: EXPR, inputs: "x [m], v [m]", k: 2}}
+  - {id: i, type: integrator}
+connections:
+  - {from: src.y, to: e.x}
+  - {from: src.y, to: e.v}
+  - {from: e.y, to: i.u}
+simulation: {t_end: 0.01 s, dt: 1 ms, solver: rk4}
+"""
+
+
+@FUZZ
+@given(EXPR_TEXT)
+def test_fuzzed_expressions(folder, text):
+    """An expression is a value, or a one-line located error, quickly: never a traceback
+    (the tree is checked, the source that runs is written from it)."""
+    import json as _json
+
+    path = _write(folder, "e.yaml", EXPR_DIAGRAM.replace("EXPR", _json.dumps(text)))
+    _cli(["run", path, "-o", str(folder / "o.mcap"), "-q", "--backend", "python"])

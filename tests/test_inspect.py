@@ -186,3 +186,55 @@ def test_inspect_events_shows_the_modes_a_reset_sets(files, tmp_path):
     rows = describe_run(out)["events"]
     assert len(rows) == 1 and rows[0]["event"] == "floor"
     assert "body.t_hit 0 -> 1.42" in rows[0]["change"]
+
+
+VECTOR_MODE_BLOCK = '''
+import numpy as np
+import rastflow
+from rastflow.block import ZeroCrossing
+
+
+class VMode(rastflow.Block):
+    """q' = 1, reset to 0 at 0.4; a vector mode records the time and a count."""
+
+    type_name = "rftest_vector_mode"
+    outputs = (rastflow.Port("y", "1"), rastflow.Port("m", "1", shape=(2,)))
+    states = (rastflow.State("q", "1", doc="q"),)
+    modes = (rastflow.State("last", "1", shape=(2,), doc="vector mode"),)
+    zero_crossings = (ZeroCrossing("top", +1, "q at 0.4"),)
+
+    @staticmethod
+    def output(q, last):
+        return q, last
+
+    @staticmethod
+    def derivative():
+        return 1.0
+
+    @staticmethod
+    def crossings(q):
+        return q - 0.4
+
+    @staticmethod
+    def reset(event, t, q, last):
+        return 0.0, np.array([t, last[1] + 1.0])
+'''
+
+
+def test_inspect_events_shows_a_vector_mode(files, tmp_path):
+    """A reset that sets a shaped mode: its change is listed as lists (it was a traceback
+    of the Python driver when the change was first recorded)."""
+    (tmp_path / "vm.py").write_text(VECTOR_MODE_BLOCK)
+    doc = files.write("vm.yaml", """
+        version: 1
+        blocks:
+          - {id: s, type: "vm.py:VMode"}
+        simulation: {solver: dopri5, t_end: 1 s}
+    """)
+    assert os.path.dirname(doc.path) == str(tmp_path)
+    out = str(tmp_path / "vm.mcap")
+    rastflow.simulate(rastflow.load(doc.path), out=out, backend="python")
+    rows = describe_run(out)["events"]
+    assert [r["change"] for r in rows] == [
+        "s.q 0.4 -> 0; s.last [0, 0] -> [0.4, 1]",
+        "s.q 0.4 -> 0; s.last [0.4, 1] -> [0.8, 2]"]

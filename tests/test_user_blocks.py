@@ -122,3 +122,49 @@ def test_a_block_file_kernel_runs_on_the_numba_backend(user_diagram):
     pytest.importorskip("numba")
     model = rastflow.load(user_diagram.path)
     assert rastflow.simulate(model, backend="numba")["t.y"][-1] == 9.0
+
+
+VECTOR_STATE = '''
+from dataclasses import dataclass
+
+from rastflow import Block, Port, State
+
+
+class Decay(Block):
+    """x' = -x for a 3-vector x (a shaped state)."""
+
+    type_name = "rftest_vector_decay"
+    outputs = (Port("y", "1", shape=(3,)),)
+    states = (State("x", "1", shape=(3,), atol=1e-6),)
+
+    def initial(self):
+        return {"x": [1.0, 2.0, 3.0]}
+
+    @staticmethod
+    def output(x):
+        return x
+
+    @staticmethod
+    def derivative(x):
+        return -x
+'''
+
+
+def test_check_describes_a_model_with_a_shaped_state(files):
+    """`check`'s stiffness estimate indexed per-state tolerances by element (IndexError on
+    any shaped state); its tolerance line lists each element."""
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    with open(os.path.join(files.root, "vec.py"), "w", encoding="utf-8") as fh:
+        fh.write(VECTOR_STATE)
+    doc = files.write("vec.yaml", """
+        version: 1
+        blocks:
+          - {id: d, type: "vec.py:Decay"}
+        simulation: {solver: dopri5, t_end: 1 s}
+    """)
+    res = CliRunner().invoke(main, ["check", doc.path])
+    assert res.exit_code == 0, res.output
+    assert "1e-06 for `d.x[0]`, `d.x[1]`, `d.x[2]`" in res.output

@@ -31,7 +31,8 @@ def jacobian(model: CompiledModel, t: float = 0.0, x: np.ndarray | None = None,
     ev.major_outputs(t, x, frozenset(i for r in model.rates for i in r.blocks))
     n = x.shape[0]
     jac = np.zeros((n, n))
-    scale = np.array([s.atol if s.atol else 0.0 for s in model.states])
+    scale = np.array([s.atol if s.atol else 0.0 for s in model.states
+                      for _ in range(int(np.prod(s.shape)) if s.shape else 1)])
     for j in range(n):
         h = 1e-6 * max(abs(x[j]), scale[j] * 1e3, 1e-6)
         xp = x.copy()
@@ -59,7 +60,10 @@ def stiffness_report(model: CompiledModel) -> dict[str, Any]:
     spread = lam_max / lam_min if lam_min > 0 else math.inf
     weights = np.abs(vec[:, fastest])
     order = np.argsort(-weights)
-    names = [model.states[i].name for i in order[:3] if weights[i] > 0.1 * weights.max()]
+    from rastflow.analysis.equivalent import state_names
+
+    entry = state_names(model)[:model.n_states]       # one per element of x
+    names = [entry[i] for i in order[:3] if weights[i] > 0.1 * weights.max()]
     dt_rk4 = RK4_REAL_LIMIT / lam_max if lam_max > 0 else math.inf
     stiff = spread > 1e3 and lam_max > 1e3
     if stiff:

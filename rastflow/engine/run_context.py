@@ -135,10 +135,12 @@ class RunContext:
                                                              self._modes(int(k))))
         return x
 
-    def _modes(self, k: int) -> list[float]:
-        """The event modes of event ``k``'s block, as held now."""
+    def _modes(self, k: int) -> list[np.ndarray]:
+        """The event modes of event ``k``'s block, as held now (copies; a mode may be an
+        array)."""
         bi, _j, _d = self.ev.event_index[k]
-        return [float(self.ev.held[slot]) for slot in self.model.blocks[bi].mode_slots]
+        return [np.array(self.ev.held[slot], dtype=float)
+                for slot in self.model.blocks[bi].mode_slots]
 
     def _change(self, k: int, x0, m0, x1, m1) -> str:
         """``block.state a -> b`` for each state and mode of event ``k``'s block that the
@@ -156,8 +158,9 @@ class RunContext:
                         label = info.name if n == 1 else f"{info.name}[{i}]"
                         parts.append(f"{label} {a:.9g} -> {b:.9g}")
         for mode, a, b in zip(blk.block.modes, m0, m1, strict=False):
-            if a != b:
-                parts.append(f"{blk.path}.{mode.name} {a:g} -> {b:g}")
+            a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+            if not np.array_equal(a, b, equal_nan=True):
+                parts.append(f"{blk.path}.{mode.name} {_value(a)} -> {_value(b)}")
         return "; ".join(parts)
 
     def compiled_change(self, k: int, xb, db, xa, da) -> str:
@@ -263,3 +266,10 @@ def python_stretch(run: RunContext, integ, t_stop: float, g_old, events_here: in
         run.log_between(t_prev_ns, log_until, integ.interpolate)
         run.tick_progress(round(integ.t * 1e9))
     return g_old, events_here
+
+
+def _value(a: np.ndarray) -> str:
+    """A state or mode value in an event's change: 9 significant digits, arrays as lists."""
+    if a.ndim == 0:
+        return f"{float(a):.9g}"
+    return "[" + ", ".join(f"{v:.9g}" for v in a.reshape(-1)) + "]"

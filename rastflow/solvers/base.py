@@ -60,7 +60,8 @@ class SolverStats:
     lu_decomps: int = 0
     events: int = 0
     #: sub-steps a fixed-step implicit method took where the Newton iteration of a whole
-    #: step failed with a fresh Jacobian (each step so recovered still ends on the grid)
+    #: step failed with a fresh Jacobian (each step so recovered still ends on the grid;
+    #: the sub-steps of a halving that failed part-way count too: they were computed)
     newton_substeps: int = 0
 
     def as_dict(self) -> dict[str, int]:

@@ -15,7 +15,8 @@ quantity with a dimension needs a plain-number exponent.
 :func:`dimension_of` checks the dimensions with pint, symbolically (no value is computed,
 so ``1/(x - 1)`` is checked at x = 1 as anywhere): sums, comparisons, ``min``/``max`` and
 the branches of a choice agree; ``exp``, ``log`` and the trigonometric functions take
-dimensionless arguments; ``sqrt`` halves the exponents. A name of unknown unit (``?``)
+dimensionless arguments (``sin``, ``cos``, ``tan`` an angle too: rastflow's radian has a
+dimension of its own); ``sqrt`` halves the exponents. A name of unknown unit (``?``)
 makes the whole result unknown: nothing is checked then.
 """
 
@@ -323,9 +324,12 @@ def _dim(node: ast.AST, known: dict[str, Any], ureg):
         if name == "where":
             return _same(args[1], args[2], "where()'s two values", node)
         if name in _DIMENSIONLESS_IN:
-            if args[0].dimensionality:
-                raise ExprError(f"{name}() takes a dimensionless argument, not "
-                                f"{_text(args[0])}", _col(node))
+            angle = name in ("sin", "cos", "tan") and \
+                args[0].dimensionality == ureg.radian.dimensionality
+            if args[0].dimensionality and not angle:
+                raise ExprError(f"{name}() takes a dimensionless argument"
+                                f"{' or an angle' if name in ('sin', 'cos', 'tan') else ''}, "
+                                f"not {_text(args[0])}", _col(node))
             return one
         if name == "sqrt":
             return args[0] ** 0.5

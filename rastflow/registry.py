@@ -92,8 +92,8 @@ def lookup_file(path: str, data: bytes, attr: str) -> type[Block]:
                                                 if isinstance(v, type)
                                                 and issubclass(v, Block)], n=1)
         hint = f"; did you mean `{near[0]}`?" if near else ""
-        raise RegistryError(f"`{attr}` in `{os.path.basename(path)}` is not a rastflow "
-                            f"Block class{hint}")
+        what = "has no class" if cls is None else "has a name that is not a rastflow Block class:"
+        raise RegistryError(f"`{os.path.basename(path)}` {what} `{attr}`{hint}")
     check_block_class(cls)
     return cls
 

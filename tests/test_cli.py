@@ -278,3 +278,11 @@ def test_params_of_an_expression_lists_its_constants(files):
     rows = {r["name"]: r for r in json.loads(invoke("params", doc.path, "--json").output)}
     assert rows["f.k"]["si"] == 3000.0 and rows["f.k"]["unit"] == "kg/s**2"
     assert "f.constants" not in rows
+
+
+def test_a_closed_pipe_ends_quietly():
+    """`rastflow check d.yaml | head -1`: no "error: Broken pipe" on stderr."""
+    exe = os.path.join(os.path.dirname(sys.executable), "rastflow")
+    proc = subprocess.run(f"{exe} check {MSD} | head -1",
+                          shell=True, capture_output=True, text=True, timeout=120)
+    assert proc.stdout.startswith(MSD) and "Broken pipe" not in proc.stderr

@@ -314,3 +314,24 @@ def test_the_diagram_atol_reaches_integrator_states_and_scales_declared_ones(fil
     assert "1e-12 for `ball.x`, `ball.v`" in out
     out = CliRunner().invoke(main, ["check", ROBERTSON]).output  # written: as written
     assert "1e-14 for `a.x`, `b.x`, `c.x`" in out
+
+
+def test_sin_of_an_angle_in_radians_is_accepted(files):
+    """rastflow's radian has a dimension of its own (cc/rev is m^3/rad): sin, cos and tan
+    take it, as a pendulum's angle is written."""
+    doc = files.write("pend.yaml", """
+        version: 1
+        blocks:
+          - {id: th, type: constant, params: {value: 0.5, unit: rad}}
+          - {id: acc, type: expr,
+             params: {expr: "-g/L*sin(th)", inputs: "th [rad]", g: 9.81 m/s^2, L: 1 m}}
+        connections:
+          - {from: th.y, to: acc.th}
+        simulation: {solver: rk4, dt: 0.1, t_end: 0.2}
+    """)
+    r = rastflow.simulate(rastflow.load(doc.path))
+    assert r["acc.y"][-1] == pytest.approx(-9.81 * np.sin(0.5))
+    bad = files.write("p2.yaml", doc.text.replace("sin(th)", "exp(th)"))
+    with raises_at(CompileError, f"{bad.path}:", "exp() takes a dimensionless argument, "
+                                                 "not rad"):
+        rastflow.load(bad.path)

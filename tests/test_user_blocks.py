@@ -76,7 +76,7 @@ def test_an_edited_block_file_is_a_new_module(user_diagram, files):
 @pytest.mark.parametrize("change,message", [
     (("lib/myblocks.py:Twice", "lib/nothere.py:Twice"), "block file `lib/nothere.py` not found"),
     (("lib/myblocks.py:Twice", "lib/myblocks.py:Twise"),
-     "`Twise` in `myblocks.py` is not a rastflow Block class; did you mean `Twice`?"),
+     "`myblocks.py` has no class `Twise`; did you mean `Twice`?"),
 ])
 def test_a_bad_block_file_reference_is_a_located_error(user_diagram, files, change, message):
     doc = files.write("d.yaml", DIAGRAM.replace(*change))

@@ -66,7 +66,10 @@ def stiffness_report(model: CompiledModel) -> dict[str, Any]:
     names = [entry[i] for i in order[:3] if weights[i] > 0.1 * weights.max()]
     dt_rk4 = RK4_REAL_LIMIT / lam_max if lam_max > 0 else math.inf
     stiff = spread > 1e3 and lam_max > 1e3
-    if stiff:
+    if lam_max == 0.0:
+        suggestion = ("no dynamics at t0 (every eigenvalue 0: the states are driven by "
+                      "their inputs alone): any solver; its step is set by the inputs")
+    elif stiff:
         suggestion = (f"stiff (eigenvalue spread {spread:.3g}): use `rosenbrock` (or the "
                       f"reference solvers `radau`/`bdf`); explicit RK4 would need dt < "
                       f"{dt_rk4:.3g} s")

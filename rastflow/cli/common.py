@@ -71,6 +71,15 @@ def handles_errors(fn):
             if debug:
                 raise
             fail(format_error(exc), EXIT_FAILURE)
+        except BrokenPipeError:
+            # the reader went away (`rastflow check d.yaml | head -1`): it had what it
+            # wanted; end as a process killed by SIGPIPE would, with no message
+            import os
+            import sys
+
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            sys.exit(141)
         except OSError as exc:
             if debug:
                 raise

@@ -75,7 +75,7 @@ def check(diagram, overrides, scenario, as_json, show_code, backend):
     st = info["stiffness"]
     if st.get("n_states"):
         click.echo("")
-        if "lambda_max" in st:
+        if "lambda_max" in st and st["lambda_max"] > 0:
             click.echo(f"stiffness at t0: |lambda| from {st['lambda_min']:.3g} to "
                        f"{st['lambda_max']:.3g} 1/s (spread {st['spread']:.3g}); fastest "
                        f"mode in {', '.join(f'`{n}`' for n in st['fastest_states'])}")

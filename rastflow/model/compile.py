@@ -129,7 +129,7 @@ class _Compiler:
 
         where = bspec.type_loc.file if bspec.type_loc and bspec.type_loc.file else \
             self.spec.path
-        full = os.path.normpath(os.path.join(os.path.dirname(where), fname))
+        full = os.path.abspath(os.path.join(os.path.dirname(where), fname))
         if not os.path.isfile(full):
             raise RegistryError(f"block file `{fname}` not found (looked for {full})")
         with open(full, "rb") as fh:

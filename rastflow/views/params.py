@@ -123,9 +123,11 @@ def parameter_text(model: CompiledModel, rows: list[dict[str, Any]],
         out += ["", f"{title}:"]
         table = [[r["name"], _cell(r["written"]), _cell(r["si"]) if r["si"] != r["written"]
                   else "", r["unit"] if r["unit"] not in ("", "1", "?") else "",
-                  (r["note"] or "") + (f"; used by {', '.join(r['used_by'][:6])}"
-                                       + (" ..." if len(r["used_by"]) > 6 else "")
-                                       if r["used_by"] else "")
+                  "; ".join(part for part in (
+                      r["note"] or "",
+                      (f"used by {', '.join(r['used_by'][:6])}"
+                       + (" ..." if len(r["used_by"]) > 6 else "")) if r["used_by"] else "")
+                      if part)
                   + (f" (via {r['via']})" if r.get("via") else "")]
                  for r in chosen]
         head = ["name", "as written", "SI", "unit", "note / used by"]

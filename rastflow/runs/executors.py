@@ -269,6 +269,12 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
         process.terminate()
     for process in processes:
         process.join(timeout=5)
+    # and let the pool's manager thread finish closing its wake-up pipe now: left running,
+    # it can close the pipe while the interpreter's exit hook writes to it ("Exception
+    # ignored ... Bad file descriptor" on stderr after a Ctrl-C, seen once in CI)
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None and manager.is_alive():
+        manager.join(timeout=5)
 
 
 # -- Dask ---------------------------------------------------------------------------------

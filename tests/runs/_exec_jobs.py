@@ -63,6 +63,11 @@ def sleep_seconds(shared: CountedShared, batch: list[float]) -> list[float]:
     return list(batch)
 
 
+def env_of_worker(shared, batch: list[str]) -> list[str | None]:
+    """The worker's value of each environment variable named in ``batch``."""
+    return [os.environ.get(name) for name in batch]
+
+
 def main(argv: list[str]) -> int:
     """``python _exec_jobs.py JOBS|DASK``: a sweep-like driver for the Ctrl-C tests. Prints
     ``ready``, then ``done I`` per batch; batch 0 is quick, the others sleep 30 s."""
@@ -85,8 +90,3 @@ if __name__ == "__main__":
     import sys
 
     sys.exit(main(sys.argv[1:]))
-
-
-def env_of_worker(shared, batch: list[str]) -> list[str | None]:
-    """The worker's value of each environment variable named in ``batch``."""
-    return [os.environ.get(name) for name in batch]

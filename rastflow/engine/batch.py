@@ -200,9 +200,7 @@ def parameter_units(model: CompiledModel) -> dict[str, str]:
             if unit.startswith("@"):
                 unit = "?"
             units[f"{blk.path}.{fld.name}"] = unit
-        own = getattr(blk.block, "param_units", None)      # an expression's constants
-        if own is not None:
-            units.update({f"{blk.path}.{name}": unit for name, unit in own().items()})
+    units.update(_own_units(model))                        # an expression's constants
     return units
 
 

@@ -30,16 +30,16 @@ import pickle
 import re
 import signal
 import sys
-import threading
 import time
 import uuid
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
 
 from rastflow.errors import RastflowError
 from rastflow.runs.pool import WorkerError
+from rastflow.runs.preload import children_deaf_to_ctrl_c as _children_deaf_to_ctrl_c
 from rastflow.runs.preload import context as worker_context
 from rastflow.runs.preload import environment
 
@@ -117,26 +117,6 @@ class InProcess:
 # -- local process pool -------------------------------------------------------------------
 
 _SHARED: dict[str, Any] = {}   # in each pool worker: token -> the run's shared object
-
-
-@contextlib.contextmanager
-def _children_deaf_to_ctrl_c() -> Iterator[None]:
-    """Start processes that ignore Ctrl-C from birth.
-
-    The terminal sends Ctrl-C to the whole process group; the parent handles it and stops
-    the workers, which would otherwise each print a KeyboardInterrupt traceback, also from
-    the middle of their start-up. An ignored signal stays ignored across fork and exec, and
-    Python leaves SIGINT alone when it starts ignored; so it is ignored here while the
-    processes are started (milliseconds), then the parent's handler is put back.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield                       # signal handlers belong to the main thread
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
 
 
 def _init_pool_worker() -> None:

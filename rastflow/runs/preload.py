@@ -20,9 +20,13 @@ Set ``RASTFLOW_START_METHOD=spawn`` to spawn every worker anyway.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import multiprocessing
 import os
+import signal
+import threading
+from collections.abc import Iterator
 
 MODULES = ("numpy", "scipy.linalg", "scipy.optimize", "rastflow.engine.runner",
            "rastflow.runs.worker", "rastflow.analysis.steady", "numba",
@@ -66,26 +70,38 @@ def start_method() -> str:
     return "forkserver"
 
 
+@contextlib.contextmanager
+def children_deaf_to_ctrl_c() -> Iterator[None]:
+    """Start processes that ignore Ctrl-C from birth.
+
+    The terminal sends Ctrl-C to the whole process group; the parent handles it and stops
+    the workers, which would otherwise each print a KeyboardInterrupt traceback, also from
+    the middle of their start-up. An ignored signal stays ignored across fork and exec, and
+    Python leaves SIGINT alone when it starts ignored; so it is ignored here while the
+    processes are started (milliseconds), then the parent's handler is put back.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield                       # signal handlers belong to the main thread
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def start_server() -> bool:
     """Launch the forkserver now, if the pools will use one, and return at once: its import
     of the engine (1.3 s on the 2-core development VM, idle) then runs beside the caller's
     own imports and planning. The server ignores Ctrl-C from birth (the parent stops the
     workers). True if a server is (now) running."""
-    import signal
-    import threading
-
     ctx = context()
     if ctx.get_start_method() != "forkserver":
         return False
     import multiprocessing.forkserver
 
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-    try:
+    with children_deaf_to_ctrl_c():
         multiprocessing.forkserver.ensure_running()
-    finally:
-        if main:
-            signal.signal(signal.SIGINT, previous)
     return True
 
 

@@ -39,10 +39,12 @@ def parameter_rows(model: CompiledModel) -> list[dict[str, Any]]:
 
     spec = model.spec
     uses: dict[str, list[str]] = {}
+    param_uses: dict[str, list[str]] = {}       # the same, as parameter_units names them
     for b in spec.blocks:
         for pname, value in b.params.items():
             for origin in value.origins:
                 uses.setdefault(origin, []).append(f"{_dotted(b.path)}.{pname}")
+                param_uses.setdefault(origin, []).append(f"{b.path}.{pname}")
         for sname, value in b.initial.items():
             for origin in value.origins:
                 uses.setdefault(origin, []).append(f"{_dotted(b.path)}.{sname} (initial)")
@@ -51,8 +53,7 @@ def parameter_rows(model: CompiledModel) -> list[dict[str, Any]]:
     for p in spec.parameters:
         si, unit = _si(p.value.raw)
         # the unit its first use declares (Pa, not kg/m/s**2), where one is declared
-        declared = [units.get(u.replace(".", "/", u.count(".") - 1)) for u in
-                    uses.get(p.name, []) if not u.endswith("(initial)")]
+        declared = [units.get(u) for u in param_uses.get(p.name, [])]
         declared = [u for u in declared if u and u not in ("?", "1")]
         if si is not None and declared and unit != "1":
             unit = declared[0]

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from rastflow.block import Block, Params, Port, State, ZeroCrossing, param
+from rastflow.block import Block, Params, Port, SameUnit, State, ZeroCrossing, param
 from rastflow.numerics import friction_crossings, friction_event, friction_new_mode, saturate
 from rastflow.registry import register
 
@@ -118,6 +118,9 @@ class Saturation(Block):
         self.outputs = (Port("y", self.params.unit, doc="clamped input"),)
         self.feedthrough = ("u",)
 
+    def unit_rules(self):
+        return [SameUnit(("u", "y"))]
+
     @staticmethod
     def output(u, lo, hi):
         return saturate(u, lo, hi)
@@ -142,20 +145,29 @@ class FrictionMass(Block):
     slips in the direction of the force. The switching instants are located as events, so
     there is no chatter and no smoothing band.
 
-    ==========  ======  =============================
-    port        unit    meaning
-    ==========  ======  =============================
-    ``force``   N       applied force, friction excluded (in)
-    ``x``       m       position (out)
-    ``v``       m/s     velocity (out)
-    ``mode``    1       +1/-1 slipping, 0 sticking (out)
-    ==========  ======  =============================
+    The friction force ``friction = c v + F_c * mode`` slipping, ``= force`` stuck (it
+    balances the applied force) reads ``force`` in the same instant; ``x``, ``v`` and
+    ``slip`` are state read-outs. Feedthrough is declared per output, so a spring that
+    feeds ``x`` back into ``force`` closes no algebraic loop.
+
+    ============  ======  =============================
+    port          unit    meaning
+    ============  ======  =============================
+    ``force``     N       applied force, friction excluded (in)
+    ``x``         m       position (out)
+    ``v``         m/s     velocity (out)
+    ``slip``      1       +1/-1 slipping, 0 sticking (out)
+    ``friction``  N       friction force on the mass, against ``force`` (out)
+    ============  ======  =============================
     """
 
     type_name = "friction_mass"
     inputs = (Port("force", "N", doc="applied force, friction excluded"),)
     outputs = (Port("x", "m", doc="position"), Port("v", "m/s", doc="velocity"),
-               Port("slip", "1", doc="+1/-1 slipping in that direction, 0 sticking"))
+               Port("slip", "1", doc="+1/-1 slipping in that direction, 0 sticking"),
+               Port("friction", "N", doc="friction force (c v + F_c mode slipping; "
+                                          "the applied force, stuck)"))
+    feedthrough = {"friction": ("force",)}
     states = (State("x", "m", atol=1e-9, doc="position"),
               State("v", "m/s", atol=1e-9, doc="velocity"))
     modes = (State("mode", "1", doc="+1/-1 slipping in that direction, 0 sticking"),)
@@ -180,6 +192,10 @@ class FrictionMass(Block):
     @staticmethod
     def output(x, v, mode):
         return x, v, mode
+
+    @staticmethod
+    def output_friction(v, mode, force, c, F_c, F_s):
+        return c * v + friction_event(mode, force - c * v, F_c, F_s)
 
     @staticmethod
     def derivative(v, mode, force, m, c, F_c, F_s):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rastflow.block import Block, Params, Port, State, param
+from rastflow.block import Block, Params, Port, SameUnit, State, param
 from rastflow.registry import register
 
 
@@ -28,6 +28,9 @@ class UnitDelay(Block):
         self.inputs = (Port("u", self.params.unit, doc="input"),)
         self.outputs = (Port("y", self.params.unit, doc="input one sample ago"),)
         self.discrete_states = (State("x", self.params.unit, doc="stored sample"),)
+
+    def unit_rules(self):
+        return [SameUnit(("u", "y"))]
 
     @staticmethod
     def output(x):
@@ -58,6 +61,9 @@ class ZeroOrderHold(Block):
         self.inputs = (Port("u", self.params.unit, doc="input"),)
         self.outputs = (Port("y", self.params.unit, doc="held sample"),)
         self.feedthrough = ("u",)
+
+    def unit_rules(self):
+        return [SameUnit(("u", "y"))]
 
     @staticmethod
     def output(u):

@@ -15,7 +15,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from rastflow.block import Block, Params, Port, param
+from rastflow.block import Block, Params, Port, UnitFunction, UnitProduct, param
 from rastflow.registry import register
 
 _ITEM = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[\s*([^\]]*?)\s*\])?\s*$")
@@ -32,8 +32,8 @@ class Product(Block):
     """Product and quotient of N inputs: ``ops: "**/"`` gives ``y = in1 * in2 / in3``.
 
     Ports: inputs ``in1`` .. ``inN`` (``ops`` has one ``*`` or ``/`` per input; the first
-    input's ``/`` means ``1 / in1``) and output ``y`` in ``unit`` (by default it takes the
-    unit of what it is wired to).
+    input's ``/`` means ``1 / in1``) and output ``y`` in ``unit`` (by default the product
+    of the inputs' units, as unit inference finds them from what they are wired to).
     """
 
     type_name = "product"
@@ -55,6 +55,11 @@ class Product(Block):
 
     def derived(self):
         return {"powers": np.array([1.0 if op == "*" else -1.0 for op in self.params.ops])}
+
+    def unit_rules(self):
+        return [UnitProduct("y", tuple((p.name, 1.0 if op == "*" else -1.0)
+                                       for p, op in zip(self.inputs, self.params.ops,
+                                                        strict=True)))]
 
     #: the inlined source is valid numba code too
     inline_numba: ClassVar[bool] = True
@@ -78,9 +83,9 @@ class Product(Block):
 class Divide(Block):
     """Quotient of two signals: ``y = num / den``.
 
-    Ports: inputs ``num`` and ``den``; output ``y`` in ``unit`` (by default the unit of
-    what it is wired to). A zero ``den`` stops the run with a division error (the python
-    backend) or a non-finite value (numba).
+    Ports: inputs ``num`` and ``den``; output ``y`` in ``unit`` (by default the quotient
+    of the inputs' units, as unit inference finds them). A zero ``den`` stops the run with
+    a division error (the python backend) or a non-finite value (numba).
     """
 
     type_name = "divide"
@@ -95,6 +100,9 @@ class Divide(Block):
     def __init__(self, params=None):
         super().__init__(params)
         self.outputs = (Port("y", self.params.unit, doc="num / den"),)
+
+    def unit_rules(self):
+        return [UnitProduct("y", (("num", 1.0), ("den", -1.0)))]
 
     @staticmethod
     def output(num, den):
@@ -223,6 +231,36 @@ class Expr(Block):
     def param_units(self) -> dict[str, str]:
         """The SI unit of each constant (what ``with_params`` converts a new value to)."""
         return {name: unit for name, _value, unit in self.params.constants}
+
+    def unit_rules(self):
+        """Inputs left without a unit: the expression's dimensions are checked, and its
+        output's unit found, once unit inference knows what they are wired to."""
+        open_inputs = [p.name for p in self.inputs if p.unit == "?"]
+        if not open_inputs:
+            return []
+        expr, constants = self._expr, self.params.constants
+        declared = {p.name: p.unit for p in self.inputs}
+        want = self.params.unit
+
+        def result(units: dict[str, str]) -> str:
+            from rastflow.expr import ExprError, _text, dimension_of, si_unit_text
+            from rastflow.units import registry
+
+            try:
+                dim = dimension_of(expr, declared | units | {n: u for n, _v, u in constants})
+            except ExprError as exc:
+                at = f" (at column {exc.col})" if exc.col else ""
+                raise ValueError(f"`expr`: {exc.message}{at}") from None
+            if want != "?":
+                ureg = registry()
+                unit = ureg.dimensionless if want in ("", "1") else ureg.Unit(want)
+                if unit.dimensionality != dim.dimensionality:
+                    raise ValueError(f"`expr` computes {_text(dim)}, but `unit` is {want}: "
+                                     f"the dimensions differ")
+                return want
+            return si_unit_text(dim)
+
+        return [UnitFunction("y", tuple(p.name for p in self.inputs), result)]
 
     def kernel(self, name: str):
         return self._kernel if name == "output" else None

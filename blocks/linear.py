@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rastflow.block import Block, Params, Port, State, param
+from rastflow.block import Block, Params, Port, SameUnit, State, UnitProduct, param
 from rastflow.registry import register
 
 
@@ -17,7 +17,10 @@ from rastflow.registry import register
 class Gain(Block):
     """Multiply by a constant: ``y = k * u``.
 
-    Ports: input ``u``; output ``y`` (``unit`` if given).
+    Ports: input ``u``; output ``y`` (``unit`` if given). ``k`` is a plain number or a
+    quantity (``k: 400 N/m``, in SI inside the run): with a unit, ``y`` is in that unit
+    times the input's, which unit inference carries through (a plain-number gain is often
+    a unit conversion, so its output's unit is ``unit`` or what it is wired to).
     """
 
     type_name = "gain"
@@ -26,12 +29,27 @@ class Gain(Block):
 
     @dataclass(frozen=True)
     class Params(Params):
-        k: float = param("1", "gain (a plain number)", 1.0)
+        k: float = param("@k_unit", "gain: a plain number, or a quantity whose unit "
+                                    "multiplies the input's (`400 N/m`)", 1.0)
         unit: str = param("1", "SI unit of the output", "?", kind="str")
+        k_unit: str = param("1", "unit of `k` (default: the unit `k` is written in)", "",
+                            kind="str")
 
     def __init__(self, params=None):
         super().__init__(params)
         self.outputs = (Port("y", self.params.unit, doc="k * u"),)
+
+    def _k_unit(self) -> str:
+        return self.params.k_unit or "1"
+
+    def param_units(self) -> dict[str, str]:
+        """``k``'s SI unit (what a new value set in place must be in)."""
+        return {"k": self._k_unit()}
+
+    def unit_rules(self):
+        if self._k_unit() == "1":
+            return []                   # a plain number: no unit carried through
+        return [UnitProduct("y", (("u", 1.0),), self._k_unit())]
 
     @staticmethod
     def output(u, k):
@@ -63,6 +81,9 @@ class Sum(Block):
                             for i in range(n))
         self.outputs = (Port("y", self.params.unit, doc="signed sum"),)
         self.feedthrough = tuple(p.name for p in self.inputs)
+
+    def unit_rules(self):
+        return [SameUnit(tuple(p.name for p in self.inputs) + ("y",))]
 
     def derived(self):
         return {"gains": np.array([1.0 if s == "+" else -1.0 for s in self.params.signs])}
@@ -108,6 +129,9 @@ class Integrator(Block):
         self.states = (State("x", self.params.unit, atol=self.params.atol if written else None,
                              atol_absolute=written, doc="integral"),)
 
+    def unit_rules(self):
+        return [UnitProduct("y", (("u", 1.0),), "s")]
+
     @staticmethod
     def output(x):
         return x
@@ -138,6 +162,9 @@ class FirstOrderLag(Block):
         self.inputs = (Port("u", self.params.unit, doc="input"),)
         self.outputs = (Port("y", self.params.unit, doc="lagged input"),)
         self.states = (State("y", self.params.unit, doc="lagged input"),)
+
+    def unit_rules(self):
+        return [SameUnit(("u", "y"))]
 
     @staticmethod
     def output(y):
@@ -172,6 +199,9 @@ class SecondOrder(Block):
         self.outputs = (Port("y", unit, doc="response"),)
         self.states = (State("y", unit, doc="response"),
                        State("y_dot", rate, doc="rate of the response"))
+
+    def unit_rules(self):
+        return [SameUnit(("u", "y"))]
 
     @staticmethod
     def output(y):

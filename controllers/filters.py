@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from rastflow.block import Block, Params, Port, State, param
+from rastflow.block import Block, Params, Port, SameUnit, State, param
 from rastflow.registry import register
 
 from .sampling import offset_param, period_param, sample_time_of
@@ -55,6 +55,9 @@ class MeasurementFilter(Block):
 
     def sample_time(self):
         return sample_time_of(self.params)
+
+    def unit_rules(self):
+        return [SameUnit(("u", "y"))]
 
     def derived(self):
         return {"a_hold": math.exp(-self.params.period / self.params.tau)}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rastflow.block import Block, Params, Port, SampleTime, State, param
+from rastflow.block import Block, Params, Port, SameUnit, SampleTime, State, param
 from rastflow.numerics import saturate
 from rastflow.registry import register
 
@@ -73,6 +73,11 @@ class PI(Block):
         if self.params.period > 0:
             return SampleTime(self.params.period, self.params.offset)
         return None
+
+    def unit_rules(self):
+        # the command's unit is Kp's times the error's: Kp is converted to
+        # out_unit/unit, so with either left open it is not carried through
+        return [SameUnit(("ref", "meas", "e"))]
 
     @staticmethod
     def output(I, ref, meas, Kp, Ki, u_min, u_max):

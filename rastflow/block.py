@@ -5,7 +5,9 @@ A block is a class that *declares* what it has and *computes* through pure kerne
 * ``inputs`` / ``outputs``: :class:`Port` (name, SI unit, shape);
 * ``states``: continuous :class:`State` (name, unit, absolute-tolerance scale);
 * ``discrete_states`` and :meth:`Block.sample_time` for a block updated at sample hits;
-* ``feedthrough``: the inputs that reach an output in the same instant;
+* ``feedthrough``: the inputs that reach an output in the same instant: a tuple (every
+  output reads them), or a dict ``{output: (inputs...)}`` naming per output which inputs it
+  reads (an output the dict leaves out reads none);
 * ``Params``: a frozen dataclass of :func:`param` fields, each declaring its unit;
 * ``noise``: names of standard-normal draws a discrete block's output and update kernels
   receive, fresh at each sample hit (from a random stream
@@ -24,6 +26,11 @@ call them and numba can compile them unchanged. The engine owns every state.
 
 The output kernel may read only feedthrough inputs: its signature *is* the check
 (``compile_model`` rejects an output kernel that names an input not declared feedthrough).
+A block may also compute an output ``y`` alone in a kernel ``output_y`` (returning that one
+value); ``output`` then computes the outputs left, in declaration order. Each such kernel
+is its own call in the execution order, placed after the inputs its outputs read, so a
+state read-out next to a feedthrough output closes no false algebraic loop. A kernel may
+read only the inputs declared for *every* output it computes.
 """
 
 from __future__ import annotations
@@ -98,6 +105,37 @@ class ZeroCrossing:
     #: end the run where this event fires (after its reset): a touchdown, a target reached.
     #: The run's last logged row is at the event, and its status says which event ended it.
     terminal: bool = False
+
+
+@dataclass(frozen=True)
+class SameUnit:
+    """Unit rule: these ports (input or output names of the block) carry one unit (a sum's
+    inputs and output, a lag's input and output). See :meth:`Block.unit_rules`."""
+
+    ports: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class UnitProduct:
+    """Unit rule: ``unit(out) = unit * prod(unit(port) ** power)`` over ``factors``
+    ((input name, power), ...): a gain written with a unit, an integrator (``unit`` s), a
+    product or a quotient. Known factors give ``out``; a known ``out`` and all factors but
+    one give that one."""
+
+    out: str
+    factors: tuple[tuple[str, float], ...]
+    unit: str = "1"
+
+
+@dataclass(frozen=True)
+class UnitFunction:
+    """Unit rule: ``unit(out) = fn({input: unit})`` once every input in ``inputs`` has a
+    unit (an expression's dimensions). ``fn`` returns a unit string, or raises
+    ``ValueError`` with what does not fit."""
+
+    out: str
+    inputs: tuple[str, ...]
+    fn: Callable[[dict[str, str]], str]
 
 
 @dataclass(frozen=True)
@@ -226,7 +264,7 @@ class Block:
     outputs: tuple[Port, ...] = ()
     states: tuple[State, ...] = ()
     discrete_states: tuple[State, ...] = ()
-    feedthrough: tuple[str, ...] = ()
+    feedthrough: tuple[str, ...] | dict[str, tuple[str, ...]] = ()
     noise: tuple[str, ...] = ()
     #: event-driven discrete variables (a friction mode, a contact flag): changed only by
     #: the ``reset`` kernel when one of ``zero_crossings`` fires, held otherwise.
@@ -275,14 +313,21 @@ class Block:
         state, linearization) see :meth:`derived`'s values."""
         return {}
 
+    def unit_rules(self) -> list[SameUnit | UnitProduct | UnitFunction]:
+        """How the units of ports declared ``?`` (the unit of what they are wired to)
+        follow from the others: the compiler infers units along wires with them, checks
+        the diagram as far as its units allow and lists what stays unresolved. Default:
+        none (each port's unit is what it declares)."""
+        return []
+
     def breakpoints(self, t_end: float) -> list[float]:
         """Times in [0, t_end] where this block's outputs are discontinuous in t (a step,
         a table breakpoint); variable-step solvers stop on them."""
         return []
 
     def kernel(self, name: str) -> Callable | None:
-        """The kernel function ``name`` (``output``, ``derivative``, ``update``,
-        ``crossings``, ``reset``) or None."""
+        """The kernel function ``name`` (``output``, ``output_<port>``, ``derivative``,
+        ``update``, ``crossings``, ``reset``) or None."""
         fn = getattr(type(self), name, None)
         return fn if callable(fn) else None
 
@@ -314,8 +359,59 @@ class KernelSpec:
     varargs: tuple[str, ...] = ()
 
 
-def bind_kernel(block: Block, kernel_name: str) -> KernelSpec | None:
-    """Resolve a kernel's argument names against the block's declarations."""
+def output_reads(block: Block) -> dict[str, tuple[str, ...]]:
+    """Each output's feedthrough inputs, from ``feedthrough`` (checked to name the block's
+    own ports)."""
+    inputs = [p.name for p in block.inputs]
+    outputs = [p.name for p in block.outputs]
+    declared = block.feedthrough
+    if isinstance(declared, dict):
+        for out in declared:
+            if out not in outputs:
+                raise RegistryError(f"block type `{block.type_name}`: `feedthrough` names "
+                                    f"`{out}`, which is not an output")
+        reads = {o: tuple(declared.get(o, ())) for o in outputs}
+    else:
+        reads = {o: tuple(declared) for o in outputs}
+    for out, names in reads.items():
+        for name in names:
+            if name not in inputs:
+                of = f"of `{out}` " if isinstance(declared, dict) else ""
+                raise RegistryError(f"block type `{block.type_name}`: `feedthrough` {of}"
+                                    f"names `{name}`, which is not an input")
+    return reads
+
+
+def output_groups(block: Block) -> list[tuple[str, tuple[str, ...]]]:
+    """The block's output calls as (kernel name, the outputs it computes): an
+    ``output_<port>`` kernel for each output that has one, in port order, then ``output``
+    for the outputs left (if any)."""
+    groups: list[tuple[str, tuple[str, ...]]] = []
+    rest: list[str] = []
+    for port in block.outputs:
+        name = f"output_{port.name}"
+        if block.kernel(name) is not None:
+            groups.append((name, (port.name,)))
+        else:
+            rest.append(port.name)
+    if rest:
+        groups.append(("output", tuple(rest)))
+    return groups
+
+
+def group_reads(block: Block, outputs: tuple[str, ...],
+                reads: dict[str, tuple[str, ...]] | None = None) -> tuple[str, ...]:
+    """The inputs a call computing ``outputs`` may read: those declared for every one of
+    them (in input order)."""
+    reads = output_reads(block) if reads is None else reads
+    return tuple(p.name for p in block.inputs
+                 if all(p.name in reads[o] for o in outputs))
+
+
+def bind_kernel(block: Block, kernel_name: str,
+                outputs: tuple[str, ...] | None = None) -> KernelSpec | None:
+    """Resolve a kernel's argument names against the block's declarations. ``outputs``:
+    for an output kernel, the outputs it computes (default: every output)."""
     fn = block.kernel(kernel_name)
     if fn is None:
         return None
@@ -333,7 +429,8 @@ def bind_kernel(block: Block, kernel_name: str) -> KernelSpec | None:
     add([s.name for s in block.modes], "mode")
     add([p.name for p in block.inputs], "input")
     add(block.numeric_params(), "param")
-    if kernel_name in ("update", "output"):
+    is_output = kernel_name == "output" or kernel_name.startswith("output_")
+    if kernel_name == "update" or is_output:
         add(block.noise, "noise")
     if kernel_name == "reset":
         add(["event"], "event")
@@ -363,12 +460,20 @@ def bind_kernel(block: Block, kernel_name: str) -> KernelSpec | None:
                                 f"takes `{p.name}`, which is not a state, input or numeric "
                                 f"parameter of the block{hint}")
         args.append((sources[p.name], p.name))
-    if kernel_name == "output":
+    if is_output:
+        computes = tuple(p.name for p in block.outputs) if outputs is None else outputs
+        allowed = group_reads(block, computes)
         reads = [a for s, a in args if s == "input"] + list(varargs)
         for name in reads:
-            if name not in block.feedthrough:
-                raise RegistryError(f"output kernel of block type `{block.type_name}` reads "
-                                    f"input `{name}`, which is not declared in `feedthrough`")
+            if name not in allowed:
+                which = (f"`{kernel_name}` kernel" if kernel_name != "output"
+                         else "output kernel")
+                extra = ("" if len(computes) == len(block.outputs) and
+                         not isinstance(block.feedthrough, dict)
+                         else f" for {', '.join(f'`{o}`' for o in computes)}")
+                raise RegistryError(f"{which} of block type `{block.type_name}` reads "
+                                    f"input `{name}`, which is not declared in "
+                                    f"`feedthrough`{extra}")
     return KernelSpec(kernel_name, fn, tuple(args), varargs)
 
 

@@ -304,6 +304,10 @@ def si_quantity(value: object, *, what: str = "value") -> tuple[float, str]:
         raise UnitError(f"{what}: cannot read quantity {value!r} ({_short(exc)})") from None
     base = quantity.to_base_units()
     text = f"{base.units:~C}"
+    written = f"{quantity.units:~C}"
+    if written and written != "dimensionless" and math.isclose(
+            float((1.0 * quantity.units).to_base_units().magnitude), 1.0, rel_tol=1e-12):
+        text = written      # already SI-coherent (N/m): kept as the user wrote it
     unit = text if text and text != "dimensionless" else "1"
     return to_si(value, unit, what=what), unit
 

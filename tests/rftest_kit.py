@@ -320,3 +320,64 @@ class DrawnVector(rastflow.Block):
     @staticmethod
     def derivative(q):
         return np.zeros(3)
+
+
+class SplitLag(rastflow.Block):
+    """``tau x' = u - x`` with feedthrough declared per output: ``y = x`` and ``w = 2 x``
+    are state read-outs (the ``output`` kernel), ``z = x + d u`` reads ``u`` in the same
+    instant (its own kernel ``output_z``). ``y``/``w`` are not adjacent slots."""
+
+    type_name = "rftest_split_lag"
+    inputs = (rastflow.Port("u", "1", doc="input"),)
+    outputs = (rastflow.Port("y", "1", doc="x"), rastflow.Port("z", "1", doc="x + d u"),
+               rastflow.Port("w", "1", doc="2 x"))
+    states = (rastflow.State("x", "1", doc="lag state"),)
+    feedthrough = {"z": ("u",)}
+
+    @dataclass(frozen=True)
+    class Params(rastflow.Params):
+        tau: float = rastflow.param("s", "time constant", 0.5, positive=True)
+        d: float = rastflow.param("1", "feedthrough gain of z", 0.25)
+
+    @staticmethod
+    def output(x):
+        return x, 2.0 * x
+
+    @staticmethod
+    def output_z(x, u, d):
+        return x + d * u
+
+    @staticmethod
+    def derivative(x, u, tau):
+        return (u - x) / tau
+
+
+class WholeLag(SplitLag):
+    """:class:`SplitLag` declared the old way: one output kernel, ``u`` feeding every
+    output, so feeding ``y`` back into ``u`` is a (false) algebraic loop."""
+
+    type_name = "rftest_whole_lag"
+    feedthrough = ("u",)
+    output_z = None
+
+    @staticmethod
+    def output(x, u, d):
+        return x, x + d * u, 2.0 * x
+
+
+class LyingLag(SplitLag):
+    """Declares ``z`` free of ``u`` but its kernel reads it: refused at compile time."""
+
+    type_name = "rftest_lying_lag"
+    feedthrough = {}
+
+
+class GreedyGroupLag(SplitLag):
+    """The ``output`` kernel (y and w) reads ``u``, which only ``y`` declares."""
+
+    type_name = "rftest_greedy_lag"
+    feedthrough = {"y": ("u",), "z": ("u",)}
+
+    @staticmethod
+    def output(x, u):
+        return x + 0.0 * u, 2.0 * x

@@ -30,14 +30,17 @@ def msd_analytic(t, m=1.0, k=100.0, c=2.0, x0=0.1):
 
 
 class Product(rastflow.Block):
-    """Test-only multiplier ``y = in1 * in2`` (the library has no product block), used as
-    ``type: "test_solver_integration:Product"``."""
+    """Test-only multiplier ``y = in1 * in2`` (a user's block beside the library's
+    ``product``), used as ``type: "test_solver_integration:Product"``."""
 
     type_name = "rftest_product"
-    inputs = (rastflow.Port("in1", "1", doc="first factor"),
-              rastflow.Port("in2", "1", doc="second factor"))
-    outputs = (rastflow.Port("y", "1", doc="in1 * in2"),)
+    inputs = (rastflow.Port("in1", "?", doc="first factor"),
+              rastflow.Port("in2", "?", doc="second factor"))
+    outputs = (rastflow.Port("y", "?", doc="in1 * in2"),)
     feedthrough = ("in1", "in2")
+
+    def unit_rules(self):
+        return [rastflow.UnitProduct("y", (("in1", 1.0), ("in2", 1.0)))]
 
     @staticmethod
     def output(in1, in2):
@@ -45,21 +48,24 @@ class Product(rastflow.Block):
 
 
 VAN_DER_POL = """\
-    # x'' = mu (1 - x^2) x' - x with mu = 1, from x = 2 at rest: a limit cycle.
+    # x'' = mu (1 - x^2) x' - w^2 x with mu = 1 1/s, w = 1 rad/s, from x = 2 at rest: a
+    # limit cycle (x dimensionless, v = x' in 1/s, so the units check along the wires)
     version: 1
     name: van_der_pol
     blocks:
       - {id: x, type: integrator, params: {unit: "1", atol: 1e-12}, initial: {x: 2.0}}
-      - {id: v, type: integrator, params: {unit: "1", atol: 1e-12}}
+      - {id: v, type: integrator, params: {unit: "1/s", atol: 1e-12}}
+      - {id: w2, type: gain, params: {k: 1 1/s^2}}
       - {id: x2, type: "test_solver_integration:Product"}
       - {id: one, type: constant, params: {value: 1.0, unit: "1"}}
       - {id: soft, type: sum, params: {signs: "+-"}}
       - {id: pump, type: "test_solver_integration:Product"}
-      - {id: mu, type: gain, params: {k: 1.0}}
+      - {id: mu, type: gain, params: {k: 1.0 1/s}}
       - {id: accel, type: sum, params: {signs: "+-"}}
     connections:
       - {from: v.y, to: [x.u, pump.in2]}
-      - {from: x.y, to: [x2.in1, x2.in2, accel.in2]}
+      - {from: x.y, to: [x2.in1, x2.in2, w2.u]}
+      - {from: w2.y, to: accel.in2}
       - {from: one.y, to: soft.in1}
       - {from: x2.y, to: soft.in2}
       - {from: soft.y, to: pump.in1}

@@ -180,13 +180,12 @@ class Equivalent:
         self._plan = []
         self._derivs = []
         self._updates = []
+        for call in model.output_calls():
+            self._plan.append((call.bi, _output_fn(call),
+                               _slots(call.output, by_block.get(call.bi, {})),
+                               call.output.out_slots))
         for bi, blk in enumerate(model.blocks):
             remap = by_block.get(bi, {})
-            if blk.output is not None:
-                self._plan.append((bi, _output_fn(blk), _slots(blk.output, remap),
-                                   blk.output.out_slots))
-            else:
-                self._plan.append((bi, None, (), ()))
             if blk.derivative is not None and not blk.discrete:
                 self._derivs.append((blk.derivative.spec.fn, _slots(blk.derivative, remap),
                                      blk.x_slice))
@@ -229,13 +228,12 @@ class Equivalent:
         self._load(env, z)
         for bi, fn, slots, outs in self._plan:
             self._feed(env, bi, u, driven_only)
-            if fn is None:
-                continue
             result = fn(*[env[s] for s in slots])
             if len(outs) == 1:
                 env[outs[0]] = result
             else:
-                env[outs[0]:outs[-1] + 1] = result
+                for slot, value in zip(outs, result, strict=True):
+                    env[slot] = value
         for bi in self._feeds:      # inputs without feedthrough: drivers computed later
             self._feed(env, bi, u, driven_only)
         return env
@@ -271,7 +269,7 @@ class Equivalent:
 
 
 def _output_fn(blk):
-    """The block's output kernel, or the arithmetic its ``inline_source`` hook gives the
+    """An output call's kernel, or the arithmetic its ``inline_source`` hook gives the
     generated code (the sum's, which unlike the kernel takes complex values)."""
     kernel = blk.output
     hook = getattr(blk.block, "inline_source", None)

@@ -48,9 +48,23 @@ def check(diagram, overrides, scenario, as_json, show_code, backend):
     for i, b in enumerate(info["blocks"]):
         states = ", ".join(b["states"] + [f"{d} (discrete)" for d in b["discrete_states"]]
                            + [f"{m} (event mode)" for m in b["modes"]])
-        ft = ", ".join(b["feedthrough"]) or "-"
+        from rastflow.model.catalogue import feedthrough_text
+
+        ft = feedthrough_text(b["feedthrough_per_output"])
+        ft = "-" if ft == "none" else ft
         click.echo(f"{i:>5}  {b['path']:<{wb}}  {b['type']:<{wt}}  {b['rate']:<{wr}}  "
                    f"{states or '-'} / {ft}")
+    if model.output_order:          # a block's outputs computed at more than one place
+        click.echo("")
+        click.echo("output calls in order: " + "; ".join(info["output_calls"]))
+    loose = info["unresolved_units"]
+    if loose:
+        click.echo("")
+        shown = ", ".join(loose[:8]) + (f" and {len(loose) - 8} more" if len(loose) > 8
+                                        else "")
+        click.echo(f"units: {len(loose)} wire{'s' if len(loose) != 1 else ''} without a "
+                   f"unit (no declaration or unit rule reaches them; not unit-checked): "
+                   f"{shown}")
     where = info["execution"]
     click.echo("")
     click.echo(f"execution: backend auto -> {where['backend']}; " + where["summary"])
@@ -167,6 +181,9 @@ def _tolerances(model) -> dict[str, float]:
 
 
 def _describe_model(model) -> dict[str, Any]:
+    from rastflow.block import output_reads
+    from rastflow.model.catalogue import feedthrough_union
+
     blocks = []
     for blk in model.blocks:
         rate = "continuous" if blk.period_ns is None else f"{blk.period_ns / 1e9:g} s"
@@ -175,7 +192,9 @@ def _describe_model(model) -> dict[str, Any]:
             "states": [s.name for s in blk.block.states],
             "discrete_states": [s.name for s in blk.block.discrete_states],
             "modes": [s.name for s in blk.block.modes],
-            "feedthrough": list(blk.block.feedthrough),
+            "feedthrough": feedthrough_union(blk.block),
+            "feedthrough_per_output": {o: list(r)
+                                       for o, r in output_reads(blk.block).items()},
             "inputs": [p.name for p in blk.block.inputs],
             "outputs": [p.name for p in blk.block.outputs],
         })
@@ -186,8 +205,14 @@ def _describe_model(model) -> dict[str, Any]:
     return {"execution": _execution(model), "diagram": model.path, "name": model.name,
             "hash": model.diagram_hash,
             "blocks": blocks, "rates": rates, "n_states": model.n_states,
+            # each output-kernel call in execution order: block.outputs it computes
+            "output_calls": [f"{c.path}." + ",".join(
+                p.name for p, slot in zip(c.block.outputs, model.blocks[c.bi].output_slots,
+                                          strict=True) if slot in c.output_slots)
+                for c in model.output_calls()],
             "simulation": {k: v for k, v in model.simulation.items()},
             "tolerances": _tolerances(model),
+            "unresolved_units": list(model.unresolved_units),
             "stiffness": stiffness_report(model)}
 
 

@@ -30,9 +30,7 @@ def parameter_slots(model: CompiledModel) -> dict[str, int]:
     """``block/path.param`` -> env slot, for every numeric parameter of every block."""
     out: dict[str, int] = {}
     for blk in model.blocks:
-        for kernel in (blk.output, blk.derivative, blk.update, blk.crossings, blk.reset):
-            if kernel is None:
-                continue
+        for kernel in blk.kernels:
             for (source, name), slot in zip(kernel.spec.args, kernel.arg_slots, strict=False):
                 if source == "param":
                     out[f"{blk.path}.{name}"] = slot

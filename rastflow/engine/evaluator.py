@@ -42,12 +42,11 @@ def draw_into(model: CompiledModel, seed: int, env: list,
             raise RastflowError(f"block `{blk.path}`: draw() returned {sorted(values)}, "
                                 f"not the names in `drawn` {sorted(names)}")
         slots = {}
-        for kernel in (blk.output, blk.derivative, blk.update, blk.crossings, blk.reset):
-            if kernel is not None:
-                for (source, name), slot in zip(kernel.spec.args, kernel.arg_slots,
-                                                strict=False):
-                    if source == "param":
-                        slots[name] = slot
+        for kernel in blk.kernels:
+            for (source, name), slot in zip(kernel.spec.args, kernel.arg_slots,
+                                            strict=False):
+                if source == "param":
+                    slots[name] = slot
         starts = {}
         cursor = blk.x_slice[0]
         for state in blk.block.states:
@@ -172,13 +171,15 @@ class Evaluator:
         self.all_out = []
         self.derivs = []
         self.events = []
+        for call in model.output_calls():
+            outs = call.output_slots
+            contiguous = outs == tuple(range(outs[0], outs[0] + len(outs)))
+            entry = (call.bi, call.output.spec.fn, _getter(call.output.arg_slots),
+                     outs, 1 if len(outs) == 1 else (2 if contiguous else 0))
+            self.all_out.append(entry)
+            if not call.discrete:
+                self.cont_out.append(entry)
         for bi, blk in enumerate(model.blocks):
-            if blk.output is not None:
-                entry = (bi, blk.output.spec.fn, _getter(blk.output.arg_slots),
-                         blk.output_slots, len(blk.output_slots) == 1)
-                self.all_out.append(entry)
-                if not blk.discrete:
-                    self.cont_out.append(entry)
             if blk.derivative is not None:
                 self.derivs.append((bi, blk.derivative.spec.fn,
                                     _getter(blk.derivative.arg_slots),
@@ -332,11 +333,14 @@ class Evaluator:
     def _outputs(self, env: list, plan) -> None:
         bi = -1
         try:
-            for bi, fn, get, outs, single in plan:  # noqa: B007 - read in except
-                if single:
+            for bi, fn, get, outs, form in plan:  # noqa: B007 - read in except
+                if form == 1:                 # one output
                     env[outs[0]] = fn(*get(env))
-                else:
+                elif form == 2:               # adjacent slots
                     env[outs[0]:outs[-1] + 1] = fn(*get(env))
+                else:                         # a block's outputs left by its parts
+                    for slot, value in zip(outs, fn(*get(env)), strict=True):
+                        env[slot] = value
         except Exception as exc:
             raise self._block_error(bi, "output", env, exc) from exc
 
@@ -515,6 +519,7 @@ class LogPlan:
         channels: list[ChannelSpec] = []
         slots: list[int] = []
         shapes: list[tuple[int, ...]] = []
+        inferred = {s.slot: s.unit for s in model.signals}   # a `?` port's wired unit
         for blk in model.blocks:
             fields: list[str] = []
             units: list[str] = []
@@ -522,7 +527,8 @@ class LogPlan:
                 name = f"{blk.path}.{port.name}"
                 if wanted is not None and name not in wanted and blk.path not in wanted:
                     continue
-                unit = "" if port.unit == "?" else port.unit
+                unit = inferred.get(slot, port.unit)
+                unit = "" if unit == "?" else unit
                 if port.shape:
                     for idx in np.ndindex(*port.shape):
                         fields.append(f"{port.name}[{','.join(map(str, idx))}]")

@@ -23,7 +23,7 @@ import inspect
 import math
 from typing import Any
 
-from rastflow.block import NUMERIC_KINDS, Block, Port, State, param_meta
+from rastflow.block import NUMERIC_KINDS, Block, Port, State, output_reads, param_meta
 from rastflow.errors import RastflowError
 from rastflow.registry import block_types, lookup
 from rastflow.units import WILDCARD
@@ -92,7 +92,8 @@ def describe_block(type_name: str) -> dict[str, Any]:
         "outputs": [_describe_port(p) for p in source.outputs],
         "states": [_describe_state(s) for s in source.states],
         "discrete_states": [_describe_state(s) for s in source.discrete_states],
-        "feedthrough": list(source.feedthrough),
+        "feedthrough": feedthrough_union(source),
+        "feedthrough_per_output": {o: list(r) for o, r in output_reads(source).items()},
         "sample_time": _sample_time(source, {f.name: f for f in fields}),
         "noise": list(source.noise),
         "params": params,
@@ -119,7 +120,7 @@ def format_block(type_name: str) -> str:
                                   for p in d["outputs"]])
     lines += _section("continuous states", [_state_row(s) for s in d["states"]])
     lines += _section("discrete states", [_state_row(s) for s in d["discrete_states"]])
-    lines.append(f"feedthrough: {', '.join(d['feedthrough']) or 'none'}")
+    lines.append(f"feedthrough: {feedthrough_text(d['feedthrough_per_output'])}")
     st = d["sample_time"]
     if st["kind"] == "discrete":
         text = f"discrete, every {_num(st['period'])} s" if st["period"] is not None else \
@@ -330,3 +331,18 @@ def _columns(rows: list[list[str]]) -> list[str]:
         cells = [r[i].ljust(widths[i]) for i in keep]
         out.append("  ".join(cells).rstrip())
     return out
+
+
+def feedthrough_union(block) -> list[str]:
+    """The inputs some output of ``block`` reads in the same instant, in input order."""
+    reads = output_reads(block)
+    return [p.name for p in block.inputs if any(p.name in r for r in reads.values())]
+
+
+def feedthrough_text(reads: dict[str, Any]) -> str:
+    """``u, v`` where every output reads the same inputs; else per output
+    (``F <- u; x <- none``)."""
+    values = [tuple(v) for v in reads.values()]
+    if not values or all(v == values[0] for v in values):
+        return ", ".join(values[0]) if values and values[0] else "none"
+    return "; ".join(f"{o} <- {', '.join(v) or 'none'}" for o, v in reads.items())

@@ -22,7 +22,7 @@ from typing import Any
 import networkx as nx
 import numpy as np
 
-from rastflow.block import Block, Port, param_meta
+from rastflow.block import Block, Port, group_reads, output_groups, output_reads, param_meta
 from rastflow.diagram.spec import BlockSpec, DiagramSpec, Value
 from rastflow.errors import (
     AlgebraicLoopError,
@@ -35,6 +35,7 @@ from rastflow.errors import (
 from rastflow.files import inside
 from rastflow.model.compiled import CompiledModel
 from rastflow.model.layout import layout_model
+from rastflow.model.unitflow import infer_units
 from rastflow.registry import lookup
 from rastflow.units import check_unit, conversion_factor, same_dimension, to_si
 
@@ -79,6 +80,11 @@ class _Inst:
     block: Block
     resolved: dict[str, Any]
     initial: dict[str, Any]
+    #: each output's feedthrough inputs (``Block.feedthrough``, per output)
+    reads: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
+    #: the output calls, as (kernel name, outputs computed): ``rastflow.block.output_groups``
+    output_groups: list[tuple[str, tuple[str, ...]]] = dataclasses.field(
+        default_factory=list)
 
 
 class _Compiler:
@@ -92,9 +98,10 @@ class _Compiler:
         insts = [self._instantiate(b) for b in self.spec.blocks]
         by_path = {i.spec.path: i for i in insts}
         drivers = self._wire(by_path)
+        units = infer_units(insts, drivers)
         graph = self._graph(insts, drivers)
-        order = self._order(insts, drivers, graph)
-        model = layout_model(self.spec, order, drivers, graph)
+        order, calls = self._order(insts, drivers, graph)
+        model = layout_model(self.spec, order, drivers, graph, calls, units)
         files = dict(self.spec.files)
         files.update(self.input_files)
         return dataclasses.replace(model, input_files=files,
@@ -120,7 +127,12 @@ class _Compiler:
         block = self._block(bspec, cls, params)
         initial = self._initial(bspec, block)
         resolved = {f: getattr(params, f) for f in fields}
-        return _Inst(bspec, block, resolved, initial)
+        try:
+            reads = output_reads(block)
+            groups = output_groups(block)
+        except RegistryError as exc:
+            raise CompileError(f"block `{bspec.path}`: {exc.message}", bspec.loc) from None
+        return _Inst(bspec, block, resolved, initial, reads, groups)
 
     def _file_type(self, bspec: BlockSpec, fname: str, attr: str) -> type[Block]:
         """``type: "myblocks.py:Product"``: the class from the Python file named relative
@@ -181,6 +193,12 @@ class _Compiler:
                          key=lambda n: param_meta(fields[n])["kind"] in ("float", "array"))
         for name in ordered:
             meta = param_meta(fields[name])
+            ref = re.fullmatch(r"@(\w+)", meta["unit"])
+            if (ref and meta["kind"] == "float" and ref.group(1) in fields
+                    and kwargs.get(ref.group(1), fields[ref.group(1)].default) == ""):
+                # its unit parameter left empty: the unit the value is written in
+                kwargs[name], kwargs[ref.group(1)] = self._own_quantity(bspec, name)
+                continue
             if "@" in meta["unit"]:
                 meta = dict(meta, unit=self._referenced_unit(meta["unit"], kwargs, fields))
             kwargs[name] = self._convert(bspec, name, bspec.params[name], meta)
@@ -201,6 +219,22 @@ class _Compiler:
                 via = f" (via {bspec.params[name].via})" if bspec.params[name].via else ""
             raise CompileError(f"block `{bspec.path}` ({bspec.type}): {exc}{via}", loc,
                                key=name) from None
+
+    @staticmethod
+    def _own_quantity(bspec: BlockSpec, name: str) -> tuple[float, str]:
+        """(SI value, SI unit) of parameter ``name`` as written (a plain number: ``1``)."""
+        from rastflow.units import si_quantity
+
+        value = bspec.params[name]
+        via = f" (via {value.via})" if value.via else ""
+        if isinstance(value.raw, bool):
+            raise UnitError(f"block `{bspec.path}` ({bspec.type}) parameter `{name}`{via} "
+                            f"must be a number, not {value.raw!r}", value.loc, key=name)
+        try:
+            return si_quantity(value.raw, what=f"block `{bspec.path}` ({bspec.type}) "
+                                               f"parameter `{name}`{via}")
+        except UnitError as exc:
+            raise UnitError(exc.message, value.loc, key=name) from None
 
     @staticmethod
     def _extra_params(bspec: BlockSpec, fields: dict[str, dataclasses.Field]) -> tuple:
@@ -375,10 +409,10 @@ class _Compiler:
                 g.add_node(("out", path, p.name), unit=p.unit, shape=p.shape)
             for p in inst.block.inputs:
                 g.add_node(("in", path, p.name), unit=p.unit, shape=p.shape)
-                if p.name in inst.block.feedthrough:
-                    for q in inst.block.outputs:
-                        g.add_edge(("in", path, p.name), ("out", path, q.name),
-                                   kind="feedthrough")
+            for q in inst.block.outputs:
+                for name in inst.reads[q.name]:
+                    g.add_edge(("in", path, name), ("out", path, q.name),
+                               kind="feedthrough")
         for (dpath, dport), (spath, sport, conn) in drivers.items():
             g.add_edge(("out", spath, sport), ("in", dpath, dport), kind="wire", loc=conn.loc)
         return g
@@ -407,15 +441,53 @@ class _Compiler:
                 f"{', '.join(closers)}; break it with a block without feedthrough "
                 f"(an integrator, a state or a delay)", loc,
                 cycle=tuple(f"{u[1]}.{u[2]}" for u, _ in cycle))
-        index = {inst.spec.path: i for i, inst in enumerate(insts)}
-        bg = nx.DiGraph()
-        bg.add_nodes_from(index)
-        for (dpath, dport), (spath, _sport, _conn) in drivers.items():
-            dblock = next(i for i in insts if i.spec.path == dpath).block
-            if dport in dblock.feedthrough and spath != dpath:
-                bg.add_edge(spath, dpath)
-        order = list(nx.lexicographical_topological_sort(bg, key=lambda p: index[p]))
-        return [insts[index[p]] for p in order]
+        return _call_order(insts, drivers)
+
+
+def _call_order(insts: list[_Inst], drivers: Drivers,
+                ) -> tuple[list[_Inst], list[tuple[int, int]]]:
+    """The execution order: every output call (a block's ``output`` kernel, or one of its
+    ``output_<port>`` kernels) after the calls computing the inputs it reads, ties kept
+    in diagram order. Returns the blocks in the order of their first call (a block
+    without outputs where the diagram has it) and the calls as (index in that block
+    order, part: -1 for ``output``, else the per-output kernel's index). Acyclic once
+    the port graph is: a call's inputs are declared for each output it computes."""
+    index = {inst.spec.path: i for i, inst in enumerate(insts)}
+    producer: dict[tuple[str, str], tuple[str, int]] = {}
+    nodes: list[tuple[str, int]] = []
+    needs: dict[tuple[str, int], tuple[str, ...]] = {}
+    for inst in insts:
+        path = inst.spec.path
+        groups = inst.output_groups or [("", ())]
+        k = 0
+        for kname, computes in groups:
+            part = -1 if kname in ("output", "") else k
+            k += kname not in ("output", "")
+            node = (path, part)
+            nodes.append(node)
+            # a block without outputs keeps the place its declared feedthrough gives it
+            needs[node] = (group_reads(inst.block, computes, inst.reads) if computes else
+                           tuple(n for n in inst.block.feedthrough
+                                 if not isinstance(inst.block.feedthrough, dict)))
+            for out in computes:
+                producer[(path, out)] = node
+    cg = nx.DiGraph()
+    cg.add_nodes_from(nodes)
+    for node, names in needs.items():
+        for name in names:
+            spath, sport, _conn = drivers[(node[0], name)]
+            src = producer[(spath, sport)]
+            if src != node:
+                cg.add_edge(src, node)
+    rank = {node: (index[node[0]], node[1] if node[1] >= 0 else 1 << 30) for node in nodes}
+    calls = list(nx.lexicographical_topological_sort(cg, key=lambda n: rank[n]))
+    paths = list(dict.fromkeys(p for p, _ in calls))
+    where = {p: i for i, p in enumerate(paths)}
+    by_path = {inst.spec.path: inst for inst in insts}
+    groups_of = {inst.spec.path: inst.output_groups for inst in insts}
+    order = [by_path[p] for p in paths]
+    out = [(where[p], part) for p, part in calls if groups_of[p]]
+    return order, out
 
 
 def _backticked(text: str) -> str | None:

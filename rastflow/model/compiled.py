@@ -58,10 +58,37 @@ class CompiledBlock:
     reset: CompiledKernel | None = None
     event_slot: int = -1
     directions: tuple[int, ...] = ()
+    #: kernels computing one output each (``output_<port>``), in port order; ``output``
+    #: then computes the outputs left (None if none are). Each is its own call in
+    #: :attr:`CompiledModel.output_order`.
+    output_parts: tuple[CompiledKernel, ...] = ()
 
     @property
     def discrete(self) -> bool:
         return self.period_ns is not None
+
+    @property
+    def kernels(self) -> tuple[CompiledKernel, ...]:
+        """Every kernel of the block that is bound."""
+        return tuple(k for k in (self.output, *self.output_parts, self.derivative,
+                                 self.update, self.crossings, self.reset) if k is not None)
+
+
+@dataclass(frozen=True)
+class OutputCall:
+    """One output-kernel call of the schedule: block ``bi``'s kernel ``output``,
+    computing ``output_slots`` (a whole block, or the part a per-output kernel computes).
+    Has the attributes code generation reads from a block (``path``, ``type_name``,
+    ``discrete``, ``block``), so it stands in for one."""
+
+    bi: int
+    part: int                     # -1: the block's ``output`` kernel; k: output_parts[k]
+    path: str
+    type_name: str
+    discrete: bool
+    block: Block
+    output: CompiledKernel
+    output_slots: tuple[int, ...]
 
 
 @dataclass(frozen=True)
@@ -120,10 +147,30 @@ class CompiledModel:
     diagram_hash: str
     breakpoints: tuple[float, ...] = ()
     input_files: dict[str, bytes] = field(default_factory=dict)
+    #: the output calls in execution order, as (block index, part): part -1 is the
+    #: block's ``output`` kernel, k its ``output_parts[k]``. Empty: every block's
+    #: ``output`` in block order (a model whose blocks have no per-output kernels).
+    output_order: tuple[tuple[int, int], ...] = ()
+    #: wires whose unit no declaration or unit rule reaches (``src -> dst``): not
+    #: unit-checked (:mod:`rastflow.model.unitflow`)
+    unresolved_units: tuple[str, ...] = ()
 
     @property
     def n_states(self) -> int:
         return int(self.x0.shape[0])
+
+    def output_calls(self) -> list[OutputCall]:
+        """Every output-kernel call, in execution order."""
+        order = self.output_order or tuple((bi, -1) for bi in range(len(self.blocks)))
+        calls = []
+        for bi, part in order:
+            blk = self.blocks[bi]
+            kernel = blk.output if part < 0 else blk.output_parts[part]
+            if kernel is None:
+                continue
+            calls.append(OutputCall(bi, part, blk.path, blk.type_name, blk.discrete,
+                                    blk.block, kernel, kernel.out_slots))
+        return calls
 
     def __getstate__(self) -> dict[str, Any]:
         # generated code memoized on the instance is rebuilt on demand, not shipped

@@ -33,6 +33,7 @@ from rastflow.model.compiled import (
 
 if TYPE_CHECKING:
     from rastflow.model.compile import Drivers, _Inst
+    from rastflow.model.unitflow import Inference
 
 
 @dataclass
@@ -48,13 +49,17 @@ class _StateSlots:
 
 
 def layout_model(spec: DiagramSpec, order: list[_Inst], drivers: Drivers,
-                 graph: nx.DiGraph) -> CompiledModel:
-    """Lay out the slots of ``order`` (instances in execution order) and build the model."""
+                 graph: nx.DiGraph, calls: list[tuple[int, int]] | None = None,
+                 units: Inference | None = None) -> CompiledModel:
+    """Lay out the slots of ``order`` (instances in execution order) and build the model;
+    ``calls``: the output calls in execution order (see ``CompiledModel.output_order``),
+    default every block's ``output`` in block order; ``units``: the inferred port units
+    (:mod:`rastflow.model.unitflow`), which outputs declared ``?`` take."""
     sim = spec.simulation
     slots: list[Any] = [0.0]  # slot 0: t
     cont = _continuous_states(order, slots)
     disc = _discrete_states(order, slots)
-    out_slot, signals = _output_signals(order, slots)
+    out_slot, signals = _output_signals(order, slots, units)
 
     compiled: list[CompiledBlock] = []
     resolved_params: dict[str, dict[str, Any]] = {}
@@ -84,6 +89,10 @@ def layout_model(spec: DiagramSpec, order: list[_Inst], drivers: Drivers,
         x_slots=(cont.first, cont.last), xd_slots=(disc.first, disc.last), rates=rates,
         graph=graph, simulation=dict(sim), aliases=aliases, resolved_params=resolved_params,
         spec=spec, diagram_hash="", breakpoints=tuple(sorted(breakpoints)),
+        # kept only where a block has per-output kernels: else block order says it all
+        output_order=(tuple(calls) if calls and any(b.output_parts for b in compiled)
+                      else ()),
+        unresolved_units=tuple(units.unresolved) if units is not None else (),
     )
     _check_log_signals(model)
     return model
@@ -143,7 +152,7 @@ def _discrete_states(order: list[_Inst], slots: list[Any]) -> _StateSlots:
     return _StateSlots(infos, parts, first, len(slots), per_block, per_block_modes)
 
 
-def _output_signals(order: list[_Inst], slots: list[Any],
+def _output_signals(order: list[_Inst], slots: list[Any], units: Inference | None = None,
                     ) -> tuple[dict[tuple[str, str], int], list[SignalInfo]]:
     """Append every output port to ``slots``: its slot by (path, port), and the signals."""
     out_slot: dict[tuple[str, str], int] = {}
@@ -151,7 +160,10 @@ def _output_signals(order: list[_Inst], slots: list[Any],
     for inst in order:
         for p in inst.block.outputs:
             out_slot[(inst.spec.path, p.name)] = len(slots)
-            signals.append(SignalInfo(f"{inst.spec.path}.{p.name}", p.unit, p.shape,
+            unit = p.unit
+            if unit == "?" and units is not None:
+                unit = units.units.get(("out", inst.spec.path, p.name), unit)
+            signals.append(SignalInfo(f"{inst.spec.path}.{p.name}", unit, p.shape,
                                       len(slots)))
             slots.append(0.0 if not p.shape else np.zeros(p.shape))
     return out_slot, signals
@@ -182,6 +194,16 @@ def _compile_block(inst: _Inst, slots: list[Any], drivers: Drivers,
     def ck(kname: str, out_slots: tuple[int, ...]) -> CompiledKernel | None:
         return _slot_kernel(kernels[kname], names, out_slots)
 
+    port_slot = dict(zip((p.name for p in block.outputs), outs, strict=True))
+    parts = []
+    main_out: CompiledKernel | None = None
+    for kname, computes in inst.output_groups:
+        kernel = _slot_kernel(kernels[kname], names, tuple(port_slot[o] for o in computes))
+        if kname == "output":
+            main_out = kernel
+        else:
+            parts.append(kernel)
+
     period_ns, offset_ns = _sample_ns(inst, st_time)
     if block.zero_crossings and (kernels["crossings"] is None or
                                  kernels["reset"] is None):
@@ -196,7 +218,7 @@ def _compile_block(inst: _Inst, slots: list[Any], drivers: Drivers,
         xd_slice=(xd_cursor, xd_cursor + n_own_xd),
         state_slots=state_slots, dstate_slots=dstate_slots,
         input_slots=tuple(input_slots), output_slots=outs,
-        output=ck("output", outs),
+        output=main_out, output_parts=tuple(parts),
         derivative=ck("derivative", state_slots),
         update=ck("update", dstate_slots),
         noise_slots=tuple(noise_slots), period_ns=period_ns, offset_ns=offset_ns or 0,
@@ -255,17 +277,23 @@ def _bind_kernels(inst: _Inst) -> tuple[dict[str, KernelSpec | None], SampleTime
     try:
         # A kernel binds only where the block has what it computes (a PI class
         # carries both a derivative and an update; its period picks one).
-        wanted = {"output": bool(block.outputs), "derivative": bool(block.states),
+        wanted = {"derivative": bool(block.states),
                   "update": bool(block.discrete_states),
                   "crossings": bool(block.zero_crossings),
                   "reset": bool(block.zero_crossings)}
         kernels = {k: bind_kernel(block, k) if on else None
                    for k, on in wanted.items()}
+        kernels["output"] = None
+        for kname, computes in inst.output_groups:
+            kernels[kname] = bind_kernel(block, kname, computes)
     except RegistryError as exc:
         raise CompileError(f"block `{path}`: {exc.message}", inst.spec.loc) from None
-    if block.outputs and kernels["output"] is None:
+    missing = [o for kname, computes in inst.output_groups if kernels[kname] is None
+               for o in computes]
+    if missing:
         raise CompileError(f"block `{path}` ({inst.spec.type}) declares outputs but "
-                           f"has no output kernel", inst.spec.loc)
+                           f"has no output kernel for {', '.join(f'`{o}`' for o in missing)}",
+                           inst.spec.loc)
     if block.states and kernels["derivative"] is None:
         raise CompileError(f"block `{path}` has states but no derivative kernel",
                            inst.spec.loc)

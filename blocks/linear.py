@@ -32,8 +32,17 @@ class Gain(Block):
         k: float = param("@k_unit", "gain: a plain number, or a quantity whose unit "
                                     "multiplies the input's (`400 N/m`)", 1.0)
         unit: str = param("1", "SI unit of the output", "?", kind="str")
-        k_unit: str = param("1", "unit of `k` (default: the unit `k` is written in)", "",
-                            kind="str")
+        k_unit: str = param("1", "SI unit of `k` (default: the unit `k` is written in)",
+                            "", kind="str")
+
+        def validate(self):
+            if self.k_unit not in ("", "1"):
+                from rastflow.units import si_coherent
+
+                if not si_coherent(self.k_unit):
+                    raise ValueError(f"`k_unit` must be an SI unit (values are SI inside "
+                                     f"the run), not {self.k_unit}; or write the unit with "
+                                     f"`k` itself (`k: 0.4 kN/m`)")
 
     def __init__(self, params=None):
         super().__init__(params)

@@ -14,13 +14,14 @@ from rastflow.recording.result import Result
 
 
 def load(path: str, overrides: Sequence[str] = (), scenario: str | None = None, *,
-         confine_to: str | None = None) -> CompiledModel:
+         confine_to: str | None = None, check_units: bool = True) -> CompiledModel:
     """Load and compile a diagram; ``overrides`` are ``--set`` strings (``"k=120 N/m"``).
 
     With ``simulation: {initial: steady, pin: [...]}`` the model starts at its steady state
     (:func:`rastflow.analysis.steady.steady_state`, the states in ``pin`` as written).
     ``confine_to``: read no file outside that folder and import no module (how a replay
-    loads a run file it does not trust).
+    loads a run file it does not trust). ``check_units=False``: see
+    :func:`rastflow.model.compile.compile_model`.
     """
     from rastflow.errors import DiagramError
 
@@ -31,7 +32,7 @@ def load(path: str, overrides: Sequence[str] = (), scenario: str | None = None, 
         if better is None:
             raise
         raise better from None
-    model = compile_model(spec)
+    model = compile_model(spec, check_units=check_units)
     if model.simulation.get("initial") == "steady":
         model = _start_steady(model, path, overrides, scenario, confine_to)
     return model
@@ -101,7 +102,8 @@ def steady_companion(model: CompiledModel, path: str, overrides: Sequence[str],
     extra = tuple(model.simulation.get("steady_set") or ())
     if not extra:
         return None
-    return compile_model(load_diagram(path, tuple(overrides) + extra, scenario, confine_to))
+    return compile_model(load_diagram(path, tuple(overrides) + extra, scenario, confine_to),
+                         check_units=not model.unit_check_skipped)
 
 
 def start_steady(model: CompiledModel, companion: CompiledModel | None = None

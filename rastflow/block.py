@@ -462,15 +462,23 @@ def bind_kernel(block: Block, kernel_name: str,
         args.append((sources[p.name], p.name))
     if is_output:
         computes = tuple(p.name for p in block.outputs) if outputs is None else outputs
-        allowed = group_reads(block, computes)
+        declared = output_reads(block)
+        allowed = group_reads(block, computes, declared)
         reads = [a for s, a in args if s == "input"] + list(varargs)
         for name in reads:
             if name not in allowed:
                 which = (f"`{kernel_name}` kernel" if kernel_name != "output"
                          else "output kernel")
-                extra = ("" if len(computes) == len(block.outputs) and
-                         not isinstance(block.feedthrough, dict)
-                         else f" for {', '.join(f'`{o}`' for o in computes)}")
+                lacking = [o for o in computes if name not in declared[o]]
+                if len(computes) == len(block.outputs) and \
+                        not isinstance(block.feedthrough, dict):
+                    extra = ""
+                elif len(lacking) < len(computes):
+                    extra = (f" for {', '.join(f'`{o}`' for o in lacking)}, which it also "
+                             f"computes (give the outputs that read it their own "
+                             f"`output_<port>` kernels)")
+                else:
+                    extra = f" for {', '.join(f'`{o}`' for o in lacking)}"
                 raise RegistryError(f"{which} of block type `{block.type_name}` reads "
                                     f"input `{name}`, which is not declared in "
                                     f"`feedthrough`{extra}")

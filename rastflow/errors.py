@@ -71,6 +71,11 @@ class UnitError(CompileError):
     """A quantity has the wrong physical dimension, or two wired ports disagree."""
 
 
+class InferredUnitError(UnitError):
+    """Units inferred along wires disagree (:mod:`rastflow.model.unitflow`): a check a
+    diagram written for an older rastflow may fail; a replay goes on without it."""
+
+
 class AlgebraicLoopError(CompileError):
     """A cycle of direct-feedthrough connections; ``cycle`` lists ``block.port`` names."""
 

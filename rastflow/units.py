@@ -327,6 +327,20 @@ def check_unit(unit: str) -> None:
     _ANSWERS.put(f"unit\x1f{unit}", True)
 
 
+def si_coherent(unit: str) -> bool:
+    """True if ``unit`` is an SI unit, of scale 1 to its base units (``N/m``, ``Pa``; not
+    ``kN``, ``bar``); raises :class:`UnitError` for text that is not a unit."""
+    if unit in ("", "1", WILDCARD):
+        return True
+    check_unit(unit)
+    return math.isclose(conversion_factor(unit, _base_text(unit)), 1.0, rel_tol=1e-12)
+
+
+def _base_text(unit: str) -> str:
+    base = (1.0 * registry().Unit(unit)).to_base_units().units
+    return f"{base:~C}" or "1"
+
+
 def same_dimension(unit_a: str, unit_b: str) -> bool:
     """True when two unit strings measure the same physical dimension."""
     if unit_a == unit_b:

@@ -381,3 +381,10 @@ class GreedyGroupLag(SplitLag):
     @staticmethod
     def output(x, u):
         return x + 0.0 * u, 2.0 * x
+
+
+def loaded_modules(names, progress=None):
+    """Which of ``names`` a (pool worker) process has imported: for the preload tests."""
+    import sys
+
+    return [n for n in names if n in sys.modules]

@@ -62,3 +62,54 @@ def test_compare_refuses_an_unknown_scenario_with_a_usage_error(tmp_path):
     res = compare(a, b, "--scenario", "tabel1", "-o", str(tmp_path / "out"))
     assert res.exit_code == 2
     assert "tabel1" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_a_failing_run_does_not_squash_the_passing_band(tmp_path):
+    """Issue 17 item 13: a legacy curve reaching 13,000 lbf beside two passing drives near
+    850 lbf: the tension axis stays on the passing runs and the MIL band, and the failing
+    run is labelled off scale with the value it reaches."""
+    import numpy as np
+
+    from rastflow.ra import metrics as mx
+    from rastflow.ra.cases import Case
+    from rastflow.ra.compare import _overlays
+
+    t = np.linspace(0.0, 10.0, 2001)
+    ones = np.ones_like(t)
+
+    def series(tension_lbf):
+        return (t, tension_lbf * mx.LBF, ones, ones, ones, 200e5 * ones)
+
+    cases, results = [], []
+    for name, tension, ok in (("secondary", 850 + 100 * np.sin(t), True),
+                              ("legacy_acc", 850 + 150 * np.sin(t), True),
+                              ("legacy_bare", 850 + 12150 * np.abs(np.sin(t)), False)):
+        cases.append(Case(f"{name}/table1_850", "table1", f"{name}.yaml", "table1_850.yaml",
+                          (), None, None, keep_series=True))
+        results.append({"series": series(tension), "pass": ok, "deviation_lbf":
+                        float(np.max(np.abs(tension - 850))), "limit_lbf": 225,
+                        "tension_set_lbf": 850.0})
+    written = _overlays(cases, results, str(tmp_path))
+    assert len(written) == 1 and os.path.getsize(written[0]) > 0
+
+    from matplotlib.figure import Figure
+
+    captured = {}
+    real = Figure.savefig
+
+    def spy(self, *args, **kwargs):
+        ax = self.axes[0]
+        captured["ylim"] = ax.get_ylim()
+        captured["labels"] = [line.get_label() for line in ax.get_lines()]
+        return real(self, *args, **kwargs)
+
+    Figure.savefig = spy
+    try:
+        _overlays(cases, results, str(tmp_path))
+    finally:
+        Figure.savefig = real
+    lo, hi = captured["ylim"]
+    assert lo > 500 and hi < 1300               # the band 625-1075 lbf with a margin
+    assert any("legacy_bare" in s and "FAIL, off scale (reaches 13,000 lbf)" in s
+               for s in captured["labels"])
+    assert not any("secondary" in s and "off scale" in s for s in captured["labels"])

@@ -153,10 +153,10 @@ def test_an_expression_computes_its_output_unit_and_constants_are_si(files):
     # a constant is a parameter like any other: set in place, in its own unit
     variant = rastflow.with_params(model, {"f.k": "1 N/m"})
     assert rastflow.simulate(variant)["f.y"][-1] == pytest.approx(0.02 + 500.0)
-    with pytest.raises(RastflowError, match="is in s, but the constant is in kg/s"):
+    with pytest.raises(RastflowError, match="is in s, but the parameter is in kg/s"):
         rastflow.with_params(model, {"f.k": "1 s"})
     # a plain number is dimensionless, as a reload reads it: not 3 of the constant's unit
-    with pytest.raises(RastflowError, match="is in 1, but the constant is in kg/s"):
+    with pytest.raises(RastflowError, match="is in 1, but the parameter is in kg/s"):
         rastflow.with_params(model, {"f.k": 3})
     # what a run file and the metrics read changes with the slot
     assert dict((n, v) for n, v, _u in variant.resolved_params["f"]["constants"])["k"] == 1.0

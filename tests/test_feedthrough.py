@@ -94,7 +94,9 @@ def test_a_group_kernel_may_read_only_what_all_its_outputs_declare(files):
     doc = loop(files, "GreedyGroupLag", back="w")
     with pytest.raises(CompileError) as info:
         rastflow.load(doc.path)
-    assert "input `u`" in str(info.value) and "`y`, `w`" in str(info.value)
+    text = str(info.value)
+    assert "input `u`" in text and "for `w`, which it also computes" in text
+    assert "own `output_<port>` kernels" in text
 
 
 def test_a_declaration_naming_no_such_port_is_refused(files):

@@ -48,7 +48,7 @@ class Product(rastflow.Block):
 
 
 VAN_DER_POL = """\
-    # x'' = mu (1 - x^2) x' - w^2 x with mu = 1 1/s, w = 1 rad/s, from x = 2 at rest: a
+    # x'' = mu (1 - x^2) x' - w^2 x with mu = 1 1/s, w = 1 1/s (1 rad/s), from x = 2 at rest: a
     # limit cycle (x dimensionless, v = x' in 1/s, so the units check along the wires)
     version: 1
     name: van_der_pol

@@ -239,3 +239,74 @@ def test_a_gain_with_a_unit_is_set_in_place_in_its_unit(files):
         rastflow.with_params(model, {"k.k": "3 m"})
     reloaded = rastflow.load(doc.path, overrides=["k.k=500 N/m"])
     assert rastflow.simulate(reloaded)["k.y"][0] == pytest.approx(5.0)
+
+
+def test_a_unit_that_is_not_si_is_refused_not_carried_through(files):
+    """Ports carry SI values: a constant declared in kN reaching a product would be carried
+    through as if it were N (a value 1000x off); a gain's k_unit must be SI too."""
+    doc = diagram(files, """
+          - {id: f, type: constant, params: {value: 0.4, unit: kN}}
+          - {id: one, type: constant, params: {value: 1}}
+          - {id: p, type: product}
+""" + MASS, """
+          - {from: f.y, to: p.in1}
+          - {from: one.y, to: p.in2}
+          - {from: p.y, to: m.force}
+""")
+    with pytest.raises(UnitError, match="`in1` is in kN, which is not an SI unit"):
+        rastflow.load(doc.path)
+    gain = diagram(files, """
+          - {id: x, type: constant, params: {value: 0.01, unit: m}}
+          - {id: k, type: gain, params: {k: 0.4, k_unit: kN/m}}
+""" + MASS, """
+          - {from: x.y, to: k.u}
+          - {from: k.y, to: m.force}
+""", name="g.yaml")
+    with pytest.raises(rastflow.RastflowError, match="`k_unit` must be an SI unit"):
+        rastflow.load(gain.path)
+
+
+def test_an_integrator_mismatch_says_what_it_multiplies(files):
+    doc = diagram(files, """
+          - {id: v, type: integrator, params: {unit: "1"}}
+          - {id: x, type: integrator, params: {unit: "1"}}
+          - {id: neg, type: gain, params: {k: -1}}
+""", """
+          - {from: v.y, to: x.u}
+          - {from: x.y, to: neg.u}
+          - {from: neg.y, to: v.u}
+""")
+    with pytest.raises(UnitError) as info:
+        rastflow.load(doc.path)
+    text = str(info.value)
+    assert "`x.y` works out as s (`u` (1) times s), but it is declared 1" in text, text
+
+
+def test_a_run_recorded_before_the_check_replays_as_it_ran(files, tmp_path):
+    """x'' = -x with every port in 1 (dimensionally wrong, accepted before units were
+    inferred): recorded without the check, the replay goes past it with a note and
+    reproduces the signals bit for bit."""
+    import numpy as np
+
+    from rastflow.views.replay import replay
+
+    doc = diagram(files, """
+          - {id: v, type: integrator, params: {unit: "1"}}
+          - {id: x, type: integrator, params: {unit: "1"}, initial: {x: 1}}
+          - {id: neg, type: gain, params: {k: -1}}
+""", """
+          - {from: v.y, to: x.u}
+          - {from: x.y, to: neg.u}
+          - {from: neg.y, to: v.u}
+""")
+    with pytest.raises(UnitError):
+        rastflow.load(doc.path)
+    model = rastflow.load(doc.path, check_units=False)
+    assert "works out as s" in model.unit_check_skipped
+    run = str(tmp_path / "old.mcap")
+    rastflow.simulate(model, out=run)
+    report = replay(run, str(tmp_path / "again.mcap"))
+    assert report.identical
+    assert any("unit check" in n for n in report.notes)
+    a, b = rastflow.read_mcap(run), rastflow.read_mcap(str(tmp_path / "again.mcap"))
+    assert np.array_equal(a["x.y"], b["x.y"])

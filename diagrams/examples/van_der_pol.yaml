@@ -2,7 +2,7 @@
 # mu = 1000 the classic stiff test problem (Hairer & Wanner, Solving ODE II, sec. IV.1),
 # relaxation oscillations of period about (3 - 2 ln 2) mu = 1614 s. Time is the problem's
 # own, counted in seconds: x is dimensionless, v = x' is in 1/s, so mu is in 1/s and the
-# restoring term carries w = 1 rad/s (x'' = mu (1 - x^2) x' - w^2 x, units checked at load).
+# restoring term carries w = 1 1/s, i.e. 1 rad/s (x'' = mu (1 - x^2) x' - w^2 x, units checked at load).
 # tests/test_expressions.py solves it with rosenbrock and dopri5 against scipy's Radau.
 #   rastflow run diagrams/examples/van_der_pol.yaml -o vdp.mcap
 version: 1

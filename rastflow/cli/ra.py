@@ -113,6 +113,9 @@ def report(part, output, diagram, runs, conditions, dask, overrides, jobs, all_s
     if part == "trend":
         _trend_report(output, diagram, overrides, jobs, quiet, as_json)
         return
+    from rastflow.runs.preload import start_server
+
+    start_server(plots=True)        # the workers' imports beside ours (they draw figures)
     from rastflow.ra.report import run_report
 
     command = _report_command(part, output, diagram, overrides, jobs, all_signals)
@@ -249,6 +252,9 @@ def compare(diagrams, scenarios, output, overrides, jobs, all_signals, quiet, as
     """
     import shlex
 
+    from rastflow.runs.preload import start_server
+
+    start_server(plots=True)        # the workers' imports beside ours (they draw figures)
     from rastflow.ra.compare import run_compare
 
     words = ["rastflow", "compare", *diagrams]

@@ -77,7 +77,7 @@ def _own_value(raw: Any, unit: str, target: str) -> float:
     value, written = si_quantity(raw, what=f"parameter `{target}`")
     if not same_dimension(written, unit):
         raise RastflowError(f"parameter `{target}`: {raw!r} is in {written}, but the "
-                            f"constant is in {unit}; give it in {unit}")
+                            f"parameter is in {unit}; give it in {unit}")
     return value
 
 

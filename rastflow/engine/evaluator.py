@@ -342,7 +342,9 @@ class Evaluator:
                     for slot, value in zip(outs, fn(*get(env)), strict=True):
                         env[slot] = value
         except Exception as exc:
-            raise self._block_error(bi, "output", env, exc) from exc
+            name = getattr(fn, "__name__", "")          # a per-output kernel's own name
+            kernel = name if name.startswith("output_") else "output"
+            raise self._block_error(bi, kernel, env, exc) from exc
 
     def continuous_env(self, t: float, x: np.ndarray) -> list:
         """The env at (t, x) with continuous outputs computed and discrete ones held."""

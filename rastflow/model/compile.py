@@ -28,6 +28,7 @@ from rastflow.errors import (
     AlgebraicLoopError,
     CompileError,
     DiagramError,
+    InferredUnitError,
     PortError,
     RegistryError,
     UnitError,
@@ -50,10 +51,13 @@ WILDCARD = "?"
 Drivers = dict[tuple[str, str], tuple[str, str, Any]]
 
 
-def compile_model(spec: DiagramSpec) -> CompiledModel:
-    """Build the :class:`CompiledModel` of a loaded diagram (raises ``CompileError``)."""
+def compile_model(spec: DiagramSpec, *, check_units: bool = True) -> CompiledModel:
+    """Build the :class:`CompiledModel` of a loaded diagram (raises ``CompileError``).
+    ``check_units=False``: a disagreement of the units inferred along wires does not stop
+    the compile; the model then carries no inferred units and says why in
+    ``unit_check_skipped`` (a replay of a run recorded before that check existed)."""
     check_simulation(spec)
-    return _Compiler(spec).run()
+    return _Compiler(spec, check_units).run()
 
 
 def check_simulation(spec: DiagramSpec) -> None:
@@ -88,8 +92,9 @@ class _Inst:
 
 
 class _Compiler:
-    def __init__(self, spec: DiagramSpec):
+    def __init__(self, spec: DiagramSpec, check_units: bool = True):
         self.spec = spec
+        self.check_units = check_units
         self.input_files: dict[str, bytes] = {}
 
     def run(self) -> CompiledModel:
@@ -98,13 +103,19 @@ class _Compiler:
         insts = [self._instantiate(b) for b in self.spec.blocks]
         by_path = {i.spec.path: i for i in insts}
         drivers = self._wire(by_path)
-        units = infer_units(insts, drivers)
+        skipped = ""
+        try:
+            units = infer_units(insts, drivers)
+        except InferredUnitError as exc:
+            if self.check_units:
+                raise
+            units, skipped = None, str(exc)
         graph = self._graph(insts, drivers)
         order, calls = self._order(insts, drivers, graph)
         model = layout_model(self.spec, order, drivers, graph, calls, units)
         files = dict(self.spec.files)
         files.update(self.input_files)
-        return dataclasses.replace(model, input_files=files,
+        return dataclasses.replace(model, input_files=files, unit_check_skipped=skipped,
                                    diagram_hash=diagram_hash(dataclasses.replace(
                                        self.spec, files=files)))
 
@@ -417,7 +428,8 @@ class _Compiler:
             g.add_edge(("out", spath, sport), ("in", dpath, dport), kind="wire", loc=conn.loc)
         return g
 
-    def _order(self, insts: list[_Inst], drivers, graph: nx.DiGraph) -> list[_Inst]:
+    def _order(self, insts: list[_Inst], drivers, graph: nx.DiGraph,
+               ) -> tuple[list[_Inst], list[tuple[int, int]]]:
         port_graph = graph.subgraph(n for n in graph if n[0] != "block")
         try:
             cycle = nx.find_cycle(port_graph)

@@ -154,6 +154,8 @@ class CompiledModel:
     #: wires whose unit no declaration or unit rule reaches (``src -> dst``): not
     #: unit-checked (:mod:`rastflow.model.unitflow`)
     unresolved_units: tuple[str, ...] = ()
+    #: the unit-inference error a compile with ``check_units=False`` went past ("": none)
+    unit_check_skipped: str = ""
 
     @property
     def n_states(self) -> int:

@@ -22,8 +22,15 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from rastflow.block import SameUnit, UnitFunction, UnitProduct
-from rastflow.errors import CompileError, RegistryError, UnitError
-from rastflow.units import WILDCARD, conversion_factor, registry, same_dimension
+from rastflow.errors import CompileError, InferredUnitError, RegistryError
+from rastflow.units import (
+    WILDCARD,
+    _base_text,
+    conversion_factor,
+    registry,
+    same_dimension,
+    si_coherent,
+)
 
 if TYPE_CHECKING:
     from rastflow.model.compile import Drivers, _Inst
@@ -55,7 +62,8 @@ def _agree(a: str, b: str) -> bool:
 
 
 def _compose(unit: str, factors: list[tuple[str, float]]) -> str:
-    """``unit * prod(u ** p)`` as SI text (``1`` if dimensionless)."""
+    """``unit * prod(u ** p)`` as unit text (``1`` if dimensionless); every part is
+    SI-coherent (checked by the caller), so the product is too."""
     ureg = registry()
     out = ureg.dimensionless if unit in ("", "1") else ureg.Unit(unit)
     for u, power in factors:
@@ -64,9 +72,21 @@ def _compose(unit: str, factors: list[tuple[str, float]]) -> str:
     text = f"{out:~C}"
     if not text or text == "dimensionless":
         return "1"
-    if not math.isclose(float((1.0 * out).to_base_units().magnitude), 1.0, rel_tol=1e-12):
-        text = f"{(1.0 * out).to_base_units().units:~C}" or "1"
     return text
+
+
+def _require_coherent(units: dict[str, str], where: str, inst) -> None:
+    """A rule composes only SI units: ports carry SI values, so a port declared in ``kN``
+    (a value 1000x off) would be carried through as if it were ``N``."""
+    for name, unit in units.items():
+        if not si_coherent(unit):
+            raise InferredUnitError(f"{where}: {name} is in {unit}, which is not an SI unit; ports "
+                            f"carry SI values (write `unit:` as an SI unit, e.g. "
+                            f"{_si_text(unit)})", inst.spec.loc)
+
+
+def _si_text(unit: str) -> str:
+    return _base_text(unit)
 
 
 class _Classes:
@@ -140,7 +160,7 @@ def infer_units(insts: list[_Inst], drivers: Drivers) -> Inference:
             (ua, oa), (ub, ob) = clash
             src = f"`{conn.src}`"
             said = "" if oa.startswith(src) else f" (as {oa} says)"
-            raise UnitError(f"unit mismatch on `{conn.src} -> {conn.dst}`: {src} carries "
+            raise InferredUnitError(f"unit mismatch on `{conn.src} -> {conn.dst}`: {src} carries "
                             f"{ua}{said} but `{conn.dst}` expects {ub}", conn.loc)
     by_path = {inst.spec.path: inst for inst in insts}
     for inst, rule in rules:
@@ -150,7 +170,7 @@ def infer_units(insts: list[_Inst], drivers: Drivers) -> Inference:
                 clash = cls.union(nodes[0], other)
                 if clash:
                     (ua, oa), (ub, ob) = clash
-                    raise UnitError(
+                    raise InferredUnitError(
                         f"unit mismatch at block `{inst.spec.path}` ({inst.spec.type}): "
                         f"its {', '.join(f'`{n}`' for n in rule.ports)} carry one unit, but "
                         f"{oa} makes it {ua} and {ob} makes it {ub}", inst.spec.loc)
@@ -211,10 +231,10 @@ def _apply(cls: _Classes, inst: _Inst, rule: Any) -> bool:
             unit = rule.fn(units)
         except ValueError as exc:
             given = ", ".join(f"`{n}` in {u}" for n, u in units.items())
-            raise UnitError(f"{where}: with {given} (from what they are wired to): {exc}",
+            raise InferredUnitError(f"{where}: with {given} (from what they are wired to): {exc}",
                             inst.spec.loc) from None
         _settle(cls, out, unit, f"`{path}.{rule.out}` ({unit}, through `{path}`)", where,
-                inst, f"`{path}`'s expression with {given_text(units)}")
+                inst, f"the expression with {given_text(units)}")
         return True
     if not isinstance(rule, UnitProduct):  # pragma: no cover - a block's own slip
         raise CompileError(f"{where}: unknown unit rule {rule!r}", inst.spec.loc)
@@ -222,11 +242,13 @@ def _apply(cls: _Classes, inst: _Inst, rule: Any) -> bool:
     known = [cls.known(n) for n, _p in factors]
     missing = [i for i, k in enumerate(known) if k is None]
     if not missing:
+        _require_coherent({f"`{n}`": k[0] for (n, _p), k in zip(rule.factors, known,
+                                                                strict=True)}
+                          | {"its own factor": rule.unit}, where, inst)
         unit = _compose(rule.unit, [(k[0], p) for k, (_n, p) in zip(known, factors,
                                                                       strict=True)])
-        given = given_text({n: k[0] for (n, _p), k in zip(rule.factors, known, strict=True)})
-        if rule.unit not in ("", "1"):
-            given += f" and the block's {rule.unit}"
+        given = _product_text(rule, {n: k[0] for (n, _p), k in zip(rule.factors, known,
+                                                                   strict=True)})
         _settle(cls, out, unit, f"`{path}.{rule.out}` ({unit}, through `{path}`)", where,
                 inst, given)
         return True
@@ -235,11 +257,15 @@ def _apply(cls: _Classes, inst: _Inst, rule: Any) -> bool:
         return False
     i = missing[0]
     node, power = factors[i]
+    _require_coherent({f"`{rule.out}`": have_out[0], "its own factor": rule.unit}
+                      | {f"`{n}`": k[0] for j, ((n, _p), k) in
+                         enumerate(zip(rule.factors, known, strict=True)) if j != i},
+                      where, inst)
     rest = [(k[0], -p / power) for j, (k, (_n, p)) in enumerate(zip(known, factors,
                                                                     strict=True)) if j != i]
     inv = "1" if rule.unit in ("", "1") else f"1/({rule.unit})"
     unit = _compose(inv, [(have_out[0], 1.0 / power)] + rest)
-    given = given_text({rule.out: have_out[0]} | {
+    given = "back from " + given_text({rule.out: have_out[0]} | {
         n: k[0] for j, ((n, _p), k) in enumerate(zip(rule.factors, known, strict=True))
         if j != i})
     _settle(cls, node, unit, f"`{_name(node)}` ({unit}, back through `{path}`)", where, inst,
@@ -252,10 +278,25 @@ def given_text(units: dict[str, str]) -> str:
     return ", ".join(f"`{n}` in {u}" for n, u in units.items())
 
 
+def _product_text(rule: UnitProduct, units: dict[str, str]) -> str:
+    """``u` (1/s) times s``: how a product rule's result is made."""
+    parts = []
+    for name, power in rule.factors:
+        text = f"`{name}` ({units[name]})"
+        if power != 1:
+            text += f"^{power:g}"
+        parts.append(text)
+    if rule.unit not in ("", "1"):
+        parts.append(rule.unit)
+    return " times ".join(parts)
+
+
 def _settle(cls: _Classes, node: Node, unit: str, origin: str, where: str, inst,
             given: str) -> None:
     clash = cls.settle(node, unit, origin)
     if clash:
-        raise UnitError(f"unit mismatch at {where}: `{_name(node)}` works out as {unit} "
-                        f"(from {given}), but {clash[1]} makes it {clash[0]}",
+        other = (f"it is declared {clash[0]}" if clash[1].startswith(f"`{_name(node)}` (")
+                 else f"{clash[1]} makes it {clash[0]}")
+        raise InferredUnitError(f"unit mismatch at {where}: `{_name(node)}` works out as {unit} "
+                        f"({given}), but {other}",
                         inst.spec.loc)

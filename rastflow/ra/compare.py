@@ -21,6 +21,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
+
 from rastflow.ra import metrics as mx
 from rastflow.ra.cases import Case, ReportError, nominal_key
 from rastflow.ra.report import make_output_folder, overall_status, run_cases, write_outputs
@@ -168,6 +170,7 @@ def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str) ->
             else:
                 axes[0].axhline(limit, color=BAND_COLOUR, linestyle="--", linewidth=1.0,
                                 label=f"MIL limit {limit:g} lbf")
+        drawn = []
         for k, (case, r) in enumerate(runs):
             t, tension, speed, q_pump, q_motor, p_s = envelope(*r["series"])
             label = case.name.split("/", 1)[0]
@@ -175,7 +178,9 @@ def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str) ->
             prefix = "\u00b1" if case.part == "table1" else "peak "
             shown = f"{label} ({prefix}{metric:.0f} lbf)" if metric is not None else label
             colour = f"C{k}"
-            axes[0].plot(t, tension / mx.LBF, color=colour, linewidth=0.8, label=shown)
+            line, = axes[0].plot(t, tension / mx.LBF, color=colour, linewidth=0.8,
+                                 label=shown)
+            drawn.append((line, tension / mx.LBF, bool(r.get("pass"))))
             axes[1].plot(t, speed / mx.FT, color=colour, linewidth=0.8)
             axes[2].plot(t, p_s / mx.BAR, color=colour, linewidth=0.8)
             axes[3].plot(t, q_pump / mx.L_PER_MIN, color=colour, linewidth=0.8)
@@ -185,6 +190,10 @@ def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str) ->
                                      "motor flow [L/min]"), strict=True):
             ax.set_ylabel(ylabel)
             ax.grid(True, linewidth=0.4, alpha=0.5)
+        band = ((f_set - limit, f_set + limit) if first.get("limit_lbf") is not None
+                and first.get("tension_set_lbf") is not None and runs[0][0].part == "table1"
+                else None)
+        _clip_to_passing(axes[0], drawn, band)
         axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=2, fontsize=8,
                        frameon=False, borderaxespad=0.1)
         axes[-1].set_xlabel("t [s]")
@@ -193,6 +202,38 @@ def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str) ->
         save_figure(fig, path)
         written.append(path)
     return written
+
+
+def _clip_to_passing(ax, drawn: list, band: tuple[float, float] | None) -> None:
+    """Keep a failing run from squashing the others: when a run that missed its limit
+    reaches far beyond the passing runs (and the MIL band), the tension axis is clipped to
+    those with a margin, and each run drawn off scale says so in its label, with its
+    extreme value, and gets a marker on the axis edge where it leaves."""
+    inside = [y for _line, y, passed in drawn if passed and y.size]
+    if not inside or all(passed for _l, _y, passed in drawn):
+        return
+    lo = min(float(np.nanmin(y)) for y in inside)
+    hi = max(float(np.nanmax(y)) for y in inside)
+    if band is not None:
+        lo, hi = min(lo, band[0]), max(hi, band[1])
+    pad = 0.15 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
+    lo, hi = lo - pad, hi + pad
+    span = hi - lo
+    off = [(line, y) for line, y, passed in drawn if not passed and y.size and
+           (np.nanmax(y) > hi + 0.5 * span or np.nanmin(y) < lo - 0.5 * span)]
+    if not off:
+        return
+    ax.set_ylim(lo, hi)
+    for line, y in off:
+        top, bottom = float(np.nanmax(y)), float(np.nanmin(y))
+        extreme = top if top - hi >= lo - bottom else bottom
+        line.set_label(f"{line.get_label()}: FAIL, off scale (reaches {extreme:,.0f} lbf)")
+        x = line.get_xdata()
+        beyond = np.flatnonzero((y > hi) | (y < lo))
+        if beyond.size:
+            edge = hi if y[beyond[0]] > hi else lo
+            ax.plot([x[beyond[0]]], [edge], marker="^" if edge == hi else "v",
+                    color=line.get_color(), markersize=7, clip_on=False, zorder=4)
 
 
 # -- compare.md --------------------------------------------------------------------------

@@ -22,7 +22,10 @@ def plot_case(out: str, series: tuple, case: Case, row: dict[str, Any]) -> str:
     from rastflow.views.plot import BAND_COLOUR, envelope, save_figure
 
     t, tension, speed, q_pump, q_motor, p_s = envelope(*series)
-    fig = Figure(figsize=(9.0, 9.0), layout="constrained")
+    # fixed margins (room for the legends above the panels): the constrained layout engine
+    # cost 0.15-0.4 s a figure, a sixth of a case
+    fig = Figure(figsize=(9.0, 9.0))
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.06, top=0.92, hspace=0.28)
     axes = fig.subplots(4, 1, sharex=True)
     limit, paper = float(row["limit_lbf"]), float(row["paper_lbf"])
     f_set = row["tension_set_lbf"]

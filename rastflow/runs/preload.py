@@ -28,6 +28,11 @@ import signal
 import threading
 from collections.abc import Iterator
 
+#: what the forkserver imports: the engine (:func:`warm`); and, for commands that draw,
+#: matplotlib
+PRELOAD = "rastflow.runs._server_preload"
+PLOTS_PRELOAD = "rastflow.runs._server_plots"
+
 MODULES = ("numpy", "scipy.linalg", "scipy.optimize", "rastflow.engine.runner",
            "rastflow.runs.worker", "rastflow.analysis.steady", "numba",
            "rastflow.codegen.jit")
@@ -90,15 +95,20 @@ def children_deaf_to_ctrl_c() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
-def start_server() -> bool:
+def start_server(plots: bool = False) -> bool:
     """Launch the forkserver now, if the pools will use one, and return at once: its import
     of the engine (1.3 s on the 2-core development VM, idle) then runs beside the caller's
-    own imports and planning. The server ignores Ctrl-C from birth (the parent stops the
-    workers). True if a server is (now) running."""
+    own imports and planning. ``plots``: the server also loads matplotlib and its font
+    (:mod:`rastflow.runs._server_plots`), for commands whose workers draw figures (the
+    reports, compare); a server already running keeps what it loaded. The server ignores
+    Ctrl-C from birth (the parent stops the workers). True if a server is (now) running."""
     ctx = context()
     if ctx.get_start_method() != "forkserver":
         return False
     import multiprocessing.forkserver
+
+    if plots:
+        ctx.set_forkserver_preload([PRELOAD, PLOTS_PRELOAD])
 
     with children_deaf_to_ctrl_c():
         multiprocessing.forkserver.ensure_running()
@@ -124,7 +134,7 @@ def context():
     method = start_method()
     ctx = multiprocessing.get_context(method)
     if method == "forkserver":
-        ctx.set_forkserver_preload(["rastflow.runs._server_preload"])
+        ctx.set_forkserver_preload([PRELOAD])
         if _SERVER_NUMBA is None:
             _SERVER_NUMBA = _numba_env()
     return ctx

@@ -9,8 +9,10 @@ right and the loops bend back.
 Which wire of a loop counts as "feedback": the one that runs against the execution order
 (a wire into a block that executes no later than its source, within one strongly connected
 component of the block graph). The execution order is a topological order of the
-direct-feedthrough graph, so these wires always end at an input without feedthrough (an
-integrator, a state) and removing them leaves an acyclic graph.
+direct-feedthrough graph at output-call granularity, so these wires end at an input that
+the block's first output call does not read (an integrator's, a state read-out's; with
+feedthrough declared per output, an input only a later ``output_<port>`` kernel reads), and
+removing them leaves an acyclic block graph.
 
 The DOT text is written here (no pydot/pygraphviz); SVG, PNG and PDF need Graphviz's ``dot``
 on ``PATH`` (Debian/Ubuntu package ``graphviz``).

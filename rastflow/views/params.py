@@ -65,9 +65,12 @@ def parameter_rows(model: CompiledModel) -> list[dict[str, Any]]:
         bspec = by_path.get(blk.path)
         written = bspec.params if bspec is not None else {}
         own = getattr(blk.block, "param_units", None)
-        extra = own() if own is not None else {}
-        names = [f.name for f in dataclasses.fields(blk.block.params)
-                 if param_meta(f)["kind"] != "extra"] + list(extra)
+        declared = [f.name for f in dataclasses.fields(blk.block.params)
+                    if param_meta(f)["kind"] != "extra"]
+        # an expression's constants (not declared fields; a gain's `k` is one, listed once)
+        extra = {n: u for n, u in (own() if own is not None else {}).items()
+                 if n not in declared}
+        names = declared + list(extra)
         for pname in names:
             value = written.get(pname)
             if pname in extra:

@@ -366,8 +366,13 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
                          f"and the diagram path `{meta.get('diagram')}` is relative; it was "
                          f"taken as relative to the current folder")
         try:
+            # a run recorded before units were inferred along wires may fail that check:
+            # it is replayed as it ran, with a note
             model = load(inputs.diagram, overrides, inputs.scenario,
-                         confine_to=None if trust else inputs.base)
+                         confine_to=None if trust else inputs.base, check_units=False)
+            if model.unit_check_skipped:
+                notes.append(f"the embedded diagram fails this rastflow's unit check "
+                             f"({model.unit_check_skipped}); replayed as recorded")
         except DiagramError as exc:
             raise ReplayError(f"cannot replay {source}: its embedded diagram does not load "
                               f"with this rastflow: {_relocated(exc, inputs, source)}") from None

@@ -159,8 +159,8 @@ def recorder_info(n_channels: int, n_fields: int) -> RunInfo:
                                   for c in range(n_channels)))
 
 
-def recorder_run(path: str, info: RunInfo, t_ns, values) -> None:
-    rec = McapRecorder(path)
+def recorder_run(path: str, info: RunInfo, t_ns, values, writer: str = "auto") -> None:
+    rec = McapRecorder(path, writer=writer)
     rec.open(info)
     for s in range(0, len(t_ns), BLOCK):
         rec.write_signals(t_ns[s:s + BLOCK], values[s:s + BLOCK])
@@ -309,15 +309,28 @@ def main() -> None:
         print_table("2. mcap writer: chunk size (ros1, zstd)", chunks)
 
         info = recorder_info(n_ch, n_f)
-        write = timed(f"McapRecorder.write_signals ({DEFAULT_COMPRESSION})", path, n, n_ch,
-                      n_f, lambda: recorder_run(path, info, t_ns, smooth))
+        others = []
+        for w in ("mcap", "foxglove"):
+            if w == "foxglove":
+                try:
+                    import foxglove  # noqa: F401
+                except ImportError:
+                    continue
+            others.append(timed(f"McapRecorder writer={w} ({DEFAULT_COMPRESSION})", path, n,
+                                n_ch, n_f, lambda w=w: recorder_run(path, info, t_ns, smooth,
+                                                                    w)))
+        write = timed(f"McapRecorder writer=bulk, the default ({DEFAULT_COMPRESSION})", path,
+                      n, n_ch, n_f, lambda: recorder_run(path, info, t_ns, smooth, "bulk"))
         cpu, wall = time.process_time(), time.perf_counter()
         result = read_mcap(path)
         read = Row("read_mcap", time.process_time() - cpu, n * n_ch, n * n_ch * n_f,
                    os.path.getsize(path), time.perf_counter() - wall)
         assert result.values.tobytes() == smooth.tobytes(), "round trip is not bit-exact"
         print_table("3. rastflow.recording end to end (bit-exact round trip checked)",
-                    [write, read])
+                    [*others, write, read])
+        for o in others:
+            print(f"  bulk vs {o.label.split()[1]}: {write.msg_rate / o.msg_rate:.1f}x the "
+                  f"messages per second")
 
         try:
             import foxglove

@@ -408,7 +408,7 @@ def _failing_file(base, budget: int):
     return Failing
 
 
-@pytest.mark.parametrize("writer", ["mcap", "foxglove"])
+@pytest.mark.parametrize("writer", ["bulk", "mcap", "foxglove"])
 @pytest.mark.parametrize("budget", [50, 200_000])        # at open; during the run
 def test_a_failed_write_is_one_error_and_no_partial_file(tmp_path, monkeypatch, capfd,
                                                          writer, budget):

@@ -198,15 +198,6 @@ class _FoxgloveWriter:
             pass
 
 
-def _foxglove_available() -> bool:
-    try:
-        import foxglove  # noqa: F401
-        from foxglove.mcap import MCAPWriteOptions  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def _refuse_non_regular(path: str) -> None:
     """The MCAP goes to a regular file, created or replaced by a rename: a device, a FIFO,
     a folder or a symbolic link at ``path`` is refused, never renamed over or written
@@ -248,8 +239,11 @@ class McapRecorder:
     chunk_size
         Uncompressed chunk size in bytes.
     writer
-        ``"auto"`` (default: foxglove-sdk's Rust writer where installed, else ``mcap``),
-        ``"mcap"`` or ``"foxglove"``. Both write the same records; ``read_mcap`` reads both.
+        ``"auto"`` (default: ``"bulk"``), ``"bulk"`` (:mod:`rastflow.recording.bulk_mcap`:
+        each block of ticks encoded with numpy, every other record by the ``mcap``
+        library's record classes), ``"mcap"`` (the ``mcap`` library's writer, a Python call
+        per message) or ``"foxglove"`` (foxglove-sdk's Rust writer, a call per message).
+        All write the same records; ``read_mcap`` reads them all.
 
     All per-run encoding work (schemas, column byte ranges of each channel) is done in
     :meth:`open`; :meth:`write_signals` then only slices the block's bytes, one slice per
@@ -258,10 +252,10 @@ class McapRecorder:
 
     def __init__(self, path: str | os.PathLike[str], *, compression: str = DEFAULT_COMPRESSION,
                  chunk_size: int = DEFAULT_CHUNK_SIZE, writer: str = "auto") -> None:
-        if writer not in ("auto", "mcap", "foxglove"):
-            raise ValueError(f"unknown MCAP writer `{writer}` (auto, mcap or foxglove)")
+        if writer not in ("auto", "bulk", "mcap", "foxglove"):
+            raise ValueError(f"unknown MCAP writer `{writer}` (auto, bulk, mcap or foxglove)")
         if writer == "auto":
-            writer = "foxglove" if _foxglove_available() else "mcap"
+            writer = "bulk"
         self.writer = writer
         if compression not in COMPRESSIONS:
             near = difflib.get_close_matches(compression, COMPRESSIONS, n=1)
@@ -310,6 +304,11 @@ class McapRecorder:
         try:
             if self.writer == "foxglove":
                 writer = _FoxgloveWriter(stream, self.compression, self.chunk_size)
+            elif self.writer == "bulk":
+                from rastflow.recording.bulk_mcap import BulkWriter
+
+                writer = BulkWriter(stream, self.compression, self.chunk_size)
+                writer.start(profile=PROFILE, library=f"rastflow; {LIBRARY_IDENTIFIER}")
             else:
                 writer = Writer(stream, chunk_size=self.chunk_size,
                                 compression=COMPRESSIONS[self.compression])
@@ -406,7 +405,11 @@ class McapRecorder:
             # the tick count moves with the ticks taken, so an interrupt between two ticks
             # leaves it where the file is
             try:
-                if isinstance(writer, _FoxgloveWriter):
+                if self.writer == "bulk":
+                    writer.add_ticks(ticks, rows, n, phases)
+                    self._tick = n + ticks.shape[0]
+                    t = int(ticks[-1])
+                elif isinstance(writer, _FoxgloveWriter):
                     logs = writer.loggers()
                     for t in ticks.tolist():
                         for cid, first, end in phases[n % cycle]:

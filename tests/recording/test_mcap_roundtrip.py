@@ -173,7 +173,7 @@ def test_a_foreign_file_whose_ticks_go_back_is_refused(tmp_path):
 
 
 
-@pytest.mark.parametrize("writer", ["mcap", "foxglove"])
+@pytest.mark.parametrize("writer", ["bulk", "mcap", "foxglove"])
 def test_both_writers_give_the_same_result(tmp_path, info, blocks, writer):
     if writer == "foxglove":
         pytest.importorskip("foxglove")

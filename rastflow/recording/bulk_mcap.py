@@ -1,0 +1,318 @@
+"""An MCAP writer whose signal messages are encoded in bulk: a block of log ticks becomes
+chunk bytes in a few numpy operations instead of one Python (or Rust) call per message.
+
+Why: a run logs one message per channel per tick; the README's main job writes 714,000 of
+them, and at about 1.3 us a message in foxglove-sdk's Rust writer (the per-call cost of its
+``log``, 3-6x the pure-Python ``mcap`` writer's) writing was 40 % of the job. Neither
+library takes many messages at once, so this module builds the Message and MessageIndex
+records of a block with numpy and hands every other record to the ``mcap`` library's own
+record classes (``mcap.records``): the file is the same MCAP, record for record, that
+``mcap.writer.Writer`` writes (chunks of about ``chunk_size`` uncompressed bytes, zstd or lz4,
+message indexes after each chunk, schemas, channels, statistics and chunk, attachment and
+metadata indexes in the summary, CRCs of each chunk and of the summary).
+
+Two records are written here byte by byte, as the MCAP specification lays them out:
+
+- Message: opcode 0x05, length u64, channel id u16, sequence u32 (0), log time u64, publish
+  time u64, data;
+- MessageIndex: opcode 0x07, length u64, channel id u16, records length u32, then
+  (log time u64, offset u64) pairs, the offset within the chunk's uncompressed records.
+
+Schemas and channels are written in the data section before the first chunk (as
+``Writer(use_chunking=False)`` does) and repeated in the summary.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections import OrderedDict, defaultdict
+
+import numpy as np
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+MAGIC = struct.pack("<8B", 137, 77, 67, 65, 80, 48, 13, 10)
+_MESSAGE_HEADER = 31          # opcode 1 + length 8 + channel 2 + sequence 4 + two times 16
+
+
+def _compressor(compression: str):
+    if compression == "zstd":
+        import zstandard
+
+        return "zstd", zstandard.ZstdCompressor().compress
+    if compression == "lz4":
+        import lz4.frame
+
+        return "lz4", lz4.frame.compress
+    return "", None
+
+
+class BulkWriter:
+    """The subset of ``mcap.writer.Writer`` the recorder uses, plus :meth:`add_ticks`."""
+
+    def __init__(self, stream, compression: str = "zstd", chunk_size: int = 1 << 20):
+        self._stream = stream
+        self._compression, self._compress = _compressor(compression)
+        self._chunk_size = int(chunk_size)
+        self._schemas: OrderedDict[int, Schema] = OrderedDict()
+        self._channels: OrderedDict[int, Channel] = OrderedDict()
+        self._counts: defaultdict[int, int] = defaultdict(int)
+        self._stats = dict(message_count=0, schema_count=0, channel_count=0,
+                           attachment_count=0, metadata_count=0, chunk_count=0,
+                           message_start_time=0, message_end_time=0)
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        # the chunk being filled: its record bytes, and per channel (times, offsets) arrays
+        self._parts: list[bytes] = []
+        self._size = 0
+        self._index: defaultdict[int, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
+        self._t0: int | None = None
+        self._t1 = 0
+        self._offset = 0          # bytes written to the stream
+
+    # -- plain records -----------------------------------------------------------------
+    def _write(self, data: bytes) -> None:
+        self._stream.write(data)
+        self._offset += len(data)
+
+    def _record(self, record) -> bytes:
+        builder = RecordBuilder()
+        record.write(builder)
+        return builder.end()
+
+    def start(self, profile: str, library: str) -> None:
+        self._write(MAGIC + self._record(Header(profile=profile, library=library)))
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        sid = len(self._schemas) + 1
+        schema = Schema(id=sid, name=name, encoding=encoding, data=data)
+        self._schemas[sid] = schema
+        self._stats["schema_count"] += 1
+        self._finish_chunk()
+        self._write(self._record(schema))
+        return sid
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: dict[str, str] | None = None) -> int:
+        cid = len(self._channels) + 1
+        channel = Channel(id=cid, topic=topic, message_encoding=message_encoding,
+                          schema_id=schema_id, metadata=dict(metadata or {}))
+        self._channels[cid] = channel
+        self._stats["channel_count"] += 1
+        self._finish_chunk()
+        self._write(self._record(channel))
+        return cid
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._finish_chunk()
+        offset = self._offset
+        raw = self._record(Metadata(name=name, metadata=dict(data)))
+        self._write(raw)
+        self._stats["metadata_count"] += 1
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(raw), name=name))
+
+    def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str,
+                       data: bytes) -> None:
+        self._finish_chunk()
+        offset = self._offset
+        raw = self._record(Attachment(create_time=create_time, log_time=log_time, name=name,
+                                      media_type=media_type, data=data))
+        self._write(raw)
+        self._stats["attachment_count"] += 1
+        self._attachment_indexes.append(AttachmentIndex(
+            offset=offset, length=len(raw), create_time=create_time, log_time=log_time,
+            data_size=len(data), name=name, media_type=media_type))
+
+    # -- messages ----------------------------------------------------------------------
+    def add_message(self, channel_id: int, log_time: int, data: bytes,
+                    publish_time: int) -> None:
+        """One message (the auxiliary JSON channels)."""
+        head = struct.pack("<BQHIQQ", Opcode.MESSAGE, 22 + len(data), channel_id, 0,
+                           log_time, publish_time)
+        self._append(head + data, {channel_id: (np.array([log_time], dtype=np.uint64),
+                                                np.array([self._size], dtype=np.uint64))},
+                     log_time, log_time)
+        if self._size >= self._chunk_size:
+            self._finish_chunk()
+
+    def add_ticks(self, ticks: np.ndarray, rows: np.ndarray, first_tick: int,
+                  phases: tuple[tuple[tuple[int, int, int], ...], ...]) -> None:
+        """Log ticks ``ticks`` (int64 ns, ascending) with values ``rows`` (float64, one row
+        per tick): at tick number ``first_tick + i`` the channels of
+        ``phases[(first_tick + i) % len(phases)]``, each ``(channel id, first byte, end
+        byte)`` of the row's bytes, get one message each, in that order."""
+        n = ticks.shape[0]
+        if n == 0:
+            return
+        cycle = len(phases)
+        raw = np.ascontiguousarray(rows, dtype="<f8").view(np.uint8).reshape(n, -1)
+        times = ticks.astype(np.uint64)
+        phase_of = (first_tick + np.arange(n)) % cycle
+        sizes = np.array([sum(_MESSAGE_HEADER + e - f for _c, f, e in p) for p in phases],
+                         dtype=np.int64)
+        tick_size = sizes[phase_of]
+        ends = np.cumsum(tick_size)
+        # cut the block where the chunk in progress fills up
+        start = 0
+        while start < n:
+            room = max(self._chunk_size - self._size, 1)
+            base = ends[start - 1] if start else 0
+            stop = int(np.searchsorted(ends, base + room, side="right"))
+            stop = min(max(stop, start + 1), n)
+            self._add_span(times[start:stop], raw[start:stop], phase_of[start:stop],
+                           phases, tick_size[start:stop])
+            start = stop
+            if self._size >= self._chunk_size:
+                self._finish_chunk()
+
+    def _add_span(self, times, raw, phase_of, phases, tick_size) -> None:
+        n = times.shape[0]
+        offsets = np.concatenate(([0], np.cumsum(tick_size)[:-1])).astype(np.int64)
+        out = np.empty(int(tick_size.sum()), dtype=np.uint8)
+        index: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for p, channels in enumerate(phases):
+            rows = np.flatnonzero(phase_of == p)
+            if rows.size == 0 or not channels:
+                continue
+            fields = []
+            for k, (_cid, first, end) in enumerate(channels):
+                fields += [(f"op{k}", "u1"), (f"len{k}", "<u8"), (f"ch{k}", "<u2"),
+                           (f"seq{k}", "<u4"), (f"lt{k}", "<u8"), (f"pt{k}", "<u8"),
+                           (f"d{k}", "u1", (end - first,))]
+            rec = np.zeros(rows.size, dtype=np.dtype(fields))      # packed, no padding
+            within = 0
+            for k, (cid, first, end) in enumerate(channels):
+                rec[f"op{k}"] = Opcode.MESSAGE
+                rec[f"len{k}"] = 22 + end - first
+                rec[f"ch{k}"] = cid
+                rec[f"lt{k}"] = times[rows]
+                rec[f"pt{k}"] = times[rows]
+                rec[f"d{k}"] = raw[rows, first:end]
+                at = (self._size + offsets[rows] + within).astype(np.uint64)
+                old = index.get(cid)
+                index[cid] = ((times[rows], at) if old is None else
+                              (np.concatenate((old[0], times[rows])),
+                               np.concatenate((old[1], at))))
+                within += _MESSAGE_HEADER + end - first
+            width = rec.dtype.itemsize
+            if rows.size == n:
+                out[:] = rec.view(np.uint8)
+            else:
+                where = offsets[rows][:, None] + np.arange(width)
+                out[where] = rec.view(np.uint8).reshape(rows.size, width)
+        self._append(out.tobytes(), index, int(times[0]), int(times[-1]))
+
+    def _append(self, data: bytes, index, t_first: int, t_last: int) -> None:
+        self._parts.append(data)
+        self._size += len(data)
+        count = 0
+        for cid, (t, at) in index.items():
+            self._index[cid].append((t, at))
+            self._counts[cid] += t.size
+            count += t.size
+        self._t0 = t_first if self._t0 is None else min(self._t0, t_first)
+        self._t1 = max(self._t1, t_last)
+        stats = self._stats
+        if stats["message_count"] == 0:
+            stats["message_start_time"] = t_first
+        else:
+            stats["message_start_time"] = min(stats["message_start_time"], t_first)
+        stats["message_end_time"] = max(stats["message_end_time"], t_last)
+        stats["message_count"] += count
+
+    def _finish_chunk(self) -> None:
+        if not self._parts:
+            return
+        records = b"".join(self._parts)
+        self._parts, self._size = [], 0
+        data = self._compress(records) if self._compress is not None else records
+        chunk = Chunk(compression=self._compression, data=data,
+                      message_start_time=self._t0 or 0, message_end_time=self._t1,
+                      uncompressed_crc=zlib.crc32(records), uncompressed_size=len(records))
+        start = self._offset
+        raw = self._record(chunk)
+        self._write(raw)
+        offsets: dict[int, int] = {}
+        pieces = []
+        at = self._offset
+        for cid in sorted(self._index):
+            parts = self._index[cid]
+            t = np.concatenate([p[0] for p in parts])
+            off = np.concatenate([p[1] for p in parts])
+            order = np.argsort(t, kind="stable")
+            pairs = np.empty((t.size, 2), dtype="<u8")
+            pairs[:, 0] = t[order]
+            pairs[:, 1] = off[order]
+            body = pairs.tobytes()
+            piece = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(body), cid,
+                                len(body)) + body
+            offsets[cid] = at
+            at += len(piece)
+            pieces.append(piece)
+        index_bytes = b"".join(pieces)
+        self._write(index_bytes)
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=chunk.message_start_time,
+            message_end_time=chunk.message_end_time, chunk_start_offset=start,
+            chunk_length=len(raw), message_index_offsets=offsets,
+            message_index_length=len(index_bytes), compression=chunk.compression,
+            compressed_size=len(data), uncompressed_size=len(records)))
+        self._stats["chunk_count"] += 1
+        self._index = defaultdict(list)
+        self._t0, self._t1 = None, 0
+
+    # -- the end -------------------------------------------------------------------------
+    def finish(self) -> None:
+        """The last chunk, DataEnd, the summary (as ``mcap.writer.Writer.finish`` lays it
+        out), the footer and the closing magic."""
+        self._finish_chunk()
+        self._write(self._record(DataEnd(data_section_crc=0)))
+        summary_start = self._offset
+        builder = RecordBuilder()
+        offsets: list[SummaryOffset] = []
+
+        def group(opcode, records) -> None:
+            first = builder.count
+            for r in records:
+                r.write(builder)
+            offsets.append(SummaryOffset(group_opcode=opcode,
+                                         group_start=summary_start + first,
+                                         group_length=builder.count - first))
+
+        group(Opcode.SCHEMA, self._schemas.values())
+        group(Opcode.CHANNEL, self._channels.values())
+        stats = Statistics(channel_message_counts=dict(self._counts), **self._stats)
+        group(Opcode.STATISTICS, [stats])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        summary_offset_start = summary_start + builder.count
+        for offset in offsets:
+            offset.write(builder)
+        summary = builder.end()
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4,
+                                     summary_start if summary else 0, summary_offset_start),
+                         crc)
+        self._write(summary)
+        self._write(self._record(Footer(summary_start=summary_start if summary else 0,
+                                        summary_offset_start=summary_offset_start,
+                                        summary_crc=crc)))
+        self._write(MAGIC)

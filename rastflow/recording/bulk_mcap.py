@@ -86,6 +86,9 @@ class BulkWriter:
         self._t0: int | None = None
         self._t1 = 0
         self._offset = 0          # bytes written to the stream
+        self._layout_cache: dict = {}
+        self._pool = None         # the compression thread, started with the first chunk
+        self._pending: list = []  # chunks compressing: (job, size, times, index offsets, index)
 
     # -- plain records -----------------------------------------------------------------
     def _write(self, data: bytes) -> None:
@@ -105,7 +108,7 @@ class BulkWriter:
         schema = Schema(id=sid, name=name, encoding=encoding, data=data)
         self._schemas[sid] = schema
         self._stats["schema_count"] += 1
-        self._finish_chunk()
+        self._flush_chunks()
         self._write(self._record(schema))
         return sid
 
@@ -116,12 +119,12 @@ class BulkWriter:
                           schema_id=schema_id, metadata=dict(metadata or {}))
         self._channels[cid] = channel
         self._stats["channel_count"] += 1
-        self._finish_chunk()
+        self._flush_chunks()
         self._write(self._record(channel))
         return cid
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        self._finish_chunk()
+        self._flush_chunks()
         offset = self._offset
         raw = self._record(Metadata(name=name, metadata=dict(data)))
         self._write(raw)
@@ -130,7 +133,7 @@ class BulkWriter:
 
     def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str,
                        data: bytes) -> None:
-        self._finish_chunk()
+        self._flush_chunks()
         offset = self._offset
         raw = self._record(Attachment(create_time=create_time, log_time=log_time, name=name,
                                       media_type=media_type, data=data))
@@ -182,42 +185,61 @@ class BulkWriter:
             if self._size >= self._chunk_size:
                 self._finish_chunk()
 
+    def _layouts(self, phases) -> list:
+        """Per phase: the packed record dtype of one tick's messages, a record holding the
+        constant header bytes, and each channel's (id, first byte, end byte, offset within
+        the tick). Built once per phase table."""
+        cached = self._layout_cache.get(phases)
+        if cached is not None:
+            return cached
+        layouts = []
+        for channels in phases:
+            fields, heads, where, within = [], [], [], 0
+            for k, (cid, first, end) in enumerate(channels):
+                size = end - first
+                fields += [(f"h{k}", "V15"), (f"t{k}", "<u8", (2,)), (f"d{k}", "u1", (size,))]
+                heads.append(struct.pack("<BQHI", Opcode.MESSAGE, 22 + size, cid, 0))
+                where.append((cid, first, end, within))
+                within += _MESSAGE_HEADER + size
+            dtype = np.dtype(fields)                    # packed: no padding between fields
+            template = np.zeros(1, dtype=dtype)
+            for k, head in enumerate(heads):
+                template[f"h{k}"] = np.void(head)
+            layouts.append((dtype, template, where))
+        self._layout_cache[phases] = layouts
+        return layouts
+
     def _add_span(self, times, raw, phase_of, phases, tick_size) -> None:
         n = times.shape[0]
         offsets = np.concatenate(([0], np.cumsum(tick_size)[:-1])).astype(np.int64)
         out = np.empty(int(tick_size.sum()), dtype=np.uint8)
-        index: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        for p, channels in enumerate(phases):
-            rows = np.flatnonzero(phase_of == p)
-            if rows.size == 0 or not channels:
+        cycle = len(phases)
+        cycle_bytes = int(sum(layout[0].itemsize for layout in self._layouts(phases)))
+        index: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+        for p, (dtype, template, where) in enumerate(self._layouts(phases)):
+            rows = np.arange(n) if cycle == 1 else np.flatnonzero(phase_of == p)
+            if rows.size == 0 or not where:
                 continue
-            fields = []
-            for k, (_cid, first, end) in enumerate(channels):
-                fields += [(f"op{k}", "u1"), (f"len{k}", "<u8"), (f"ch{k}", "<u2"),
-                           (f"seq{k}", "<u4"), (f"lt{k}", "<u8"), (f"pt{k}", "<u8"),
-                           (f"d{k}", "u1", (end - first,))]
-            rec = np.zeros(rows.size, dtype=np.dtype(fields))      # packed, no padding
-            within = 0
-            for k, (cid, first, end) in enumerate(channels):
-                rec[f"op{k}"] = Opcode.MESSAGE
-                rec[f"len{k}"] = 22 + end - first
-                rec[f"ch{k}"] = cid
-                rec[f"lt{k}"] = times[rows]
-                rec[f"pt{k}"] = times[rows]
+            rec = np.repeat(template, rows.size)
+            t_rows = times[rows]
+            for k, (cid, first, end, within) in enumerate(where):
+                rec[f"t{k}"] = t_rows[:, None]
                 rec[f"d{k}"] = raw[rows, first:end]
-                at = (self._size + offsets[rows] + within).astype(np.uint64)
-                old = index.get(cid)
-                index[cid] = ((times[rows], at) if old is None else
-                              (np.concatenate((old[0], times[rows])),
-                               np.concatenate((old[1], at))))
-                within += _MESSAGE_HEADER + end - first
-            width = rec.dtype.itemsize
+                at = (offsets[rows] + (self._size + within)).astype(np.uint64)
+                index.setdefault(cid, []).append((t_rows, at))
+            width = dtype.itemsize
             if rows.size == n:
                 out[:] = rec.view(np.uint8)
             else:
-                where = offsets[rows][:, None] + np.arange(width)
-                out[where] = rec.view(np.uint8).reshape(rows.size, width)
-        self._append(out.tobytes(), index, int(times[0]), int(times[-1]))
+                # a phase's ticks lie one whole cycle of bytes apart: a strided view
+                view = np.lib.stride_tricks.as_strided(
+                    out[int(offsets[rows[0]]):], shape=(rows.size, width),
+                    strides=(cycle_bytes, 1), writeable=True)
+                view[:] = rec.view(np.uint8).reshape(rows.size, width)
+        merged = {cid: (np.concatenate([a for a, _ in parts]),
+                        np.concatenate([b for _, b in parts])) if len(parts) > 1 else parts[0]
+                  for cid, parts in index.items()}
+        self._append(out.tobytes(), merged, int(times[0]), int(times[-1]))
 
     def _append(self, data: bytes, index, t_first: int, t_last: int) -> None:
         self._parts.append(data)
@@ -238,20 +260,16 @@ class BulkWriter:
         stats["message_count"] += count
 
     def _finish_chunk(self) -> None:
+        """Close the chunk in progress: its compression (and CRC) goes to a worker thread,
+        which zstd and lz4 run without the GIL, so it overlaps the simulation; chunks are
+        written in order as they are ready (at most two waiting)."""
         if not self._parts:
             return
         records = b"".join(self._parts)
         self._parts, self._size = [], 0
-        data = self._compress(records) if self._compress is not None else records
-        chunk = Chunk(compression=self._compression, data=data,
-                      message_start_time=self._t0 or 0, message_end_time=self._t1,
-                      uncompressed_crc=zlib.crc32(records), uncompressed_size=len(records))
-        start = self._offset
-        raw = self._record(chunk)
-        self._write(raw)
-        offsets: dict[int, int] = {}
         pieces = []
-        at = self._offset
+        rel: dict[int, int] = {}
+        at = 0
         for cid in sorted(self._index):
             parts = self._index[cid]
             t = np.concatenate([p[0] for p in parts])
@@ -263,26 +281,63 @@ class BulkWriter:
             body = pairs.tobytes()
             piece = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(body), cid,
                                 len(body)) + body
-            offsets[cid] = at
+            rel[cid] = at
             at += len(piece)
             pieces.append(piece)
-        index_bytes = b"".join(pieces)
-        self._write(index_bytes)
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=chunk.message_start_time,
-            message_end_time=chunk.message_end_time, chunk_start_offset=start,
-            chunk_length=len(raw), message_index_offsets=offsets,
-            message_index_length=len(index_bytes), compression=chunk.compression,
-            compressed_size=len(data), uncompressed_size=len(records)))
-        self._stats["chunk_count"] += 1
+        times = (self._t0 or 0, self._t1)
         self._index = defaultdict(list)
         self._t0, self._t1 = None, 0
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunk")
+        job = self._pool.submit(self._pack, records)
+        self._pending.append((job, len(records), times, rel, b"".join(pieces)))
+        self._drain(keep=2)
+
+    def _pack(self, records: bytes) -> tuple[bytes, int]:
+        data = self._compress(records) if self._compress is not None else records
+        return data, zlib.crc32(records)
+
+    def _drain(self, keep: int = 0) -> None:
+        """Write the chunks whose compression is done, in order, and wait for the oldest
+        until at most ``keep`` are left."""
+        while self._pending and (len(self._pending) > keep or self._pending[0][0].done()):
+            job, size, (t0, t1), rel, index_bytes = self._pending.pop(0)
+            data, crc = job.result()
+            chunk = Chunk(compression=self._compression, data=data, message_start_time=t0,
+                          message_end_time=t1, uncompressed_crc=crc, uncompressed_size=size)
+            start = self._offset
+            raw = self._record(chunk)
+            self._write(raw)
+            base = self._offset
+            self._write(index_bytes)
+            self._chunk_indexes.append(ChunkIndex(
+                message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
+                chunk_length=len(raw),
+                message_index_offsets={cid: base + r for cid, r in rel.items()},
+                message_index_length=len(index_bytes), compression=self._compression,
+                compressed_size=len(data), uncompressed_size=size))
+            self._stats["chunk_count"] += 1
+
+    def _flush_chunks(self) -> None:
+        """Everything buffered into the file, before a record written outside chunks."""
+        self._finish_chunk()
+        self._drain()
+
+    def abandon(self) -> None:
+        """Drop the chunks not yet written (after a failed write) and stop the thread."""
+        self._pending.clear()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
     # -- the end -------------------------------------------------------------------------
     def finish(self) -> None:
         """The last chunk, DataEnd, the summary (as ``mcap.writer.Writer.finish`` lays it
         out), the footer and the closing magic."""
-        self._finish_chunk()
+        self._flush_chunks()
+        self.abandon()                    # nothing is left pending: stops the thread
         self._write(self._record(DataEnd(data_section_crc=0)))
         summary_start = self._offset
         builder = RecordBuilder()

@@ -510,7 +510,7 @@ class McapRecorder:
         writer, stream = self._writer, self._file
         self._writer = self._file = None
         self.failed = True
-        if isinstance(writer, _FoxgloveWriter):
+        if hasattr(writer, "abandon"):          # the foxglove and bulk writers
             writer.abandon()
         if stream is not None:
             stream.close()

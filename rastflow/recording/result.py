@@ -76,7 +76,10 @@ class Result:
             # what the MCAP holds: a slow channel only at every `every`-th tick; the time
             # vector is the union of the ticks kept, as read_mcap builds it
             kept = [np.arange(0, len(t_ns), ch.every) for ch in rec.info.channels]
-            union = np.unique(np.concatenate(kept)) if kept else np.zeros(0, np.int64)
+            mask = np.zeros(len(t_ns), dtype=bool)
+            for every in {ch.every for ch in rec.info.channels}:
+                mask[::max(int(every), 1)] = True
+            union = np.flatnonzero(mask)
             full = np.full((len(union), values.shape[1]), np.nan)
             rows, col = {}, 0
             for ch, keep in zip(rec.info.channels, kept, strict=True):

@@ -145,21 +145,9 @@ def test_friction_mass_friction_output_beside_its_spring(files):
     spring loop on ``x`` becoming an algebraic loop: slipping it is ``F_c * mode``
     (0.1 m start, moving towards -x: mode -1), stuck at the end it balances the spring,
     ``-k x`` = 1 N at x = -0.01 m (the closed form of test_events)."""
-    doc = files.write("ss.yaml", """
-        version: 1
-        blocks:
-          - id: body
-            type: friction_mass
-            params: {m: 1, F_c: 1.5, F_s: 2}
-            initial: {x: 0.1, v: 0, mode: -1}
-          - {id: spring, type: spring, params: {k: 100}}
-          - {id: restore, type: gain, params: {k: -1, unit: N}}
-        connections:
-          - {from: body.x, to: spring.x}
-          - {from: spring.force, to: restore.u}
-          - {from: restore.y, to: body.force}
-        simulation: {t_end: 1.5, solver: dopri5, rtol: 1e-10, atol: 1e-12, log: {rate: 1 kHz}}
-    """)
+    from test_events import STICK_SLIP
+
+    doc = files.write("ss.yaml", STICK_SLIP)
     r = rastflow.simulate(rastflow.load(doc.path))
     early = r.t < 0.05
     assert np.allclose(r["body.friction"][early], -1.5)

@@ -28,6 +28,17 @@ def diagram(files, blocks: str, connections: str, name: str = "d.yaml"):
 MASS = "          - {id: m, type: mass, params: {m: 1 kg}}\n"
 
 
+def spring_gain(files):
+    """0.01 m through a gain of k = 400 N/m into the mass's force."""
+    return diagram(files, """
+          - {id: x, type: constant, params: {value: 0.01, unit: m}}
+          - {id: k, type: gain, params: {k: 400 N/m}}
+""" + MASS, """
+          - {from: x.y, to: k.u}
+          - {from: k.y, to: m.force}
+""")
+
+
 def test_a_sum_of_a_force_and_a_length_is_refused_at_the_sum(files):
     doc = diagram(files, """
           - {id: f, type: constant, params: {value: 2, unit: N}}
@@ -49,13 +60,7 @@ def test_a_sum_of_a_force_and_a_length_is_refused_at_the_sum(files):
 
 def test_a_gain_with_a_unit_carries_it_through(files):
     """k = 400 N/m on a length: N, which the mass takes; the gain's output is logged in N."""
-    doc = diagram(files, """
-          - {id: x, type: constant, params: {value: 0.01, unit: m}}
-          - {id: k, type: gain, params: {k: 400 N/m}}
-""" + MASS, """
-          - {from: x.y, to: k.u}
-          - {from: k.y, to: m.force}
-""")
+    doc = spring_gain(files)
     model = rastflow.load(doc.path)
     assert model.signal("k.y").unit == "N"
     r = rastflow.simulate(model)
@@ -225,13 +230,7 @@ def test_check_lists_the_wires_left_unresolved(files):
 
 
 def test_a_gain_with_a_unit_is_set_in_place_in_its_unit(files):
-    doc = diagram(files, """
-          - {id: x, type: constant, params: {value: 0.01, unit: m}}
-          - {id: k, type: gain, params: {k: 400 N/m}}
-""" + MASS, """
-          - {from: x.y, to: k.u}
-          - {from: k.y, to: m.force}
-""")
+    doc = spring_gain(files)
     model = rastflow.load(doc.path)
     new = rastflow.with_params(model, {"k.k": "0.5 kN/m"})
     assert rastflow.simulate(new)["k.y"][0] == pytest.approx(5.0)

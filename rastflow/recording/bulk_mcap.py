@@ -154,6 +154,7 @@ class BulkWriter:
                      log_time, log_time)
         if self._size >= self._chunk_size:
             self._finish_chunk()
+        self._drain(keep=len(self._pending))
 
     def add_ticks(self, ticks: np.ndarray, rows: np.ndarray, first_tick: int,
                   phases: tuple[tuple[tuple[int, int, int], ...], ...]) -> None:
@@ -184,6 +185,7 @@ class BulkWriter:
             start = stop
             if self._size >= self._chunk_size:
                 self._finish_chunk()
+        self._drain(keep=len(self._pending))   # what is compressed goes to the file now
 
     def _layouts(self, phases) -> list:
         """Per phase: the packed record dtype of one tick's messages, a record holding the
@@ -211,6 +213,9 @@ class BulkWriter:
 
     def _add_span(self, times, raw, phase_of, phases, tick_size) -> None:
         n = times.shape[0]
+        carrying = np.flatnonzero(tick_size > 0)       # a tick may have no channel at all
+        if carrying.size == 0:
+            return
         offsets = np.concatenate(([0], np.cumsum(tick_size)[:-1])).astype(np.int64)
         out = np.empty(int(tick_size.sum()), dtype=np.uint8)
         cycle = len(phases)
@@ -239,7 +244,8 @@ class BulkWriter:
         merged = {cid: (np.concatenate([a for a, _ in parts]),
                         np.concatenate([b for _, b in parts])) if len(parts) > 1 else parts[0]
                   for cid, parts in index.items()}
-        self._append(out.tobytes(), merged, int(times[0]), int(times[-1]))
+        self._append(out.tobytes(), merged, int(times[carrying[0]]),
+                     int(times[carrying[-1]]))
 
     def _append(self, data: bytes, index, t_first: int, t_last: int) -> None:
         self._parts.append(data)
@@ -262,7 +268,9 @@ class BulkWriter:
     def _finish_chunk(self) -> None:
         """Close the chunk in progress: its compression (and CRC) goes to a worker thread,
         which zstd and lz4 run without the GIL, so it overlaps the simulation; chunks are
-        written in order as they are ready (at most two waiting)."""
+        written in order as soon as they are ready (each call writing what is done, at most
+        one waiting), so a killed run's partial file lacks at most the chunks being
+        compressed."""
         if not self._parts:
             return
         records = b"".join(self._parts)
@@ -293,7 +301,7 @@ class BulkWriter:
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunk")
         job = self._pool.submit(self._pack, records)
         self._pending.append((job, len(records), times, rel, b"".join(pieces)))
-        self._drain(keep=2)
+        self._drain(keep=1)
 
     def _pack(self, records: bytes) -> tuple[bytes, int]:
         data = self._compress(records) if self._compress is not None else records

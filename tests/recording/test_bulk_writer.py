@@ -73,3 +73,55 @@ def test_bulk_writes_what_the_mcap_library_writes(tmp_path, info, blocks, chunk_
     assert back.t_ns.tobytes() == lib.t_ns.tobytes()
     assert back.values.tobytes() == lib.values.tobytes()
     assert np.array_equal(back.t_ns, lib.t_ns)
+
+
+def test_ticks_without_messages_widen_no_time_range(tmp_path, info, make_blocks):
+    """Every channel at every 2nd tick (odd ticks carry no message) and no auxiliary
+    message: the statistics and each chunk's time range are those of its messages, as the
+    mcap writer has them, and no chunk is empty."""
+    info = dataclasses.replace(info, channels=tuple(dataclasses.replace(c, every=2)
+                                                    for c in info.channels))
+    blocks = make_blocks(info.n_fields, n_ticks=61, block=7)
+    for writer in ("bulk", "mcap"):
+        rec = McapRecorder(tmp_path / f"{writer}.mcap", writer=writer, chunk_size=700)
+        rec.open(info)
+        for t_ns, values in blocks:
+            rec.write_signals(t_ns, values)
+        rec.close(RunStatus("completed", t_stop=1.0))
+    a, b = _read(tmp_path / "bulk.mcap"), _read(tmp_path / "mcap.mcap")
+    assert (a[5].message_start_time, a[5].message_end_time) == \
+        (b[5].message_start_time, b[5].message_end_time) == (0, 60_000_000)
+    with open(tmp_path / "bulk.mcap", "rb") as fh:
+        reader = make_reader(fh, validate_crcs=True)
+        chunks = reader.get_summary().chunk_indexes
+        times = {m.log_time for _s, _c, m in reader.iter_messages()}
+        for ci in chunks:
+            assert ci.uncompressed_size > 0
+            assert ci.message_start_time in times and ci.message_end_time in times
+
+
+def test_a_killed_run_keeps_every_chunk_compressed_before_it(tmp_path, info, make_blocks):
+    """What a killed run's partial file holds: every chunk whose compression finished
+    before the last write is in the file (the compression thread holds none back)."""
+    import shutil
+    import time
+
+    from rastflow.recording.recover import recover
+
+    blocks = make_blocks(info.n_fields, n_ticks=40_000, block=1000)
+    rec = McapRecorder(tmp_path / "run.mcap", writer="bulk")       # 1 MiB chunks
+    rec.open(info)
+    for t_ns, values in blocks:
+        rec.write_signals(t_ns, values)
+    pending = rec._writer._pending
+    deadline = time.monotonic() + 30
+    while any(not job.done() for job, *_ in pending) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    rec.write_aux("/_solver", int(blocks[-1][0][-1]), {"step": 0, "h": 1e-3, "err": None})
+    assert not rec._writer._pending
+    shutil.copy(rec.partial_path, tmp_path / "killed.mcap.partial")
+    report = recover(tmp_path / "killed.mcap.partial", tmp_path / "back.mcap")
+    written = rec._writer._size                      # the chunk still being filled
+    per_tick = 31 * len(info.channels) + 8 * info.n_fields
+    assert report.ticks >= 40_000 - written // per_tick - 1
+    rec.close(RunStatus("completed", t_stop=40.0))

@@ -46,8 +46,6 @@ class Inference:
     units: dict[Node, str] = field(default_factory=dict)
     #: ``src -> dst`` of each wire whose unit stays unknown, in diagram order
     unresolved: list[str] = field(default_factory=list)
-    #: ports a rule or wire resolved that declare ``?`` themselves: (kind, path, port)
-    inferred: set[Node] = field(default_factory=set)
 
 
 def _name(node: Node) -> str:
@@ -82,11 +80,7 @@ def _require_coherent(units: dict[str, str], where: str, inst) -> None:
         if not si_coherent(unit):
             raise InferredUnitError(f"{where}: {name} is in {unit}, which is not an SI unit; ports "
                             f"carry SI values (write `unit:` as an SI unit, e.g. "
-                            f"{_si_text(unit)})", inst.spec.loc)
-
-
-def _si_text(unit: str) -> str:
-    return _base_text(unit)
+                            f"{_base_text(unit)})", inst.spec.loc)
 
 
 class _Classes:
@@ -162,7 +156,6 @@ def infer_units(insts: list[_Inst], drivers: Drivers) -> Inference:
             said = "" if oa.startswith(src) else f" (as {oa} says)"
             raise InferredUnitError(f"unit mismatch on `{conn.src} -> {conn.dst}`: {src} carries "
                             f"{ua}{said} but `{conn.dst}` expects {ub}", conn.loc)
-    by_path = {inst.spec.path: inst for inst in insts}
     for inst, rule in rules:
         if isinstance(rule, SameUnit):
             nodes = [_node(inst, name) for name in rule.ports]
@@ -180,10 +173,6 @@ def infer_units(insts: list[_Inst], drivers: Drivers) -> Inference:
         known = cls.known(node)
         if known is not None:
             result.units[node] = known[0]
-            block = by_path[node[1]].block
-            ports = block.inputs if node[0] == "in" else block.outputs
-            if any(p.name == node[2] and p.unit == WILDCARD for p in ports):
-                result.inferred.add(node)
     for (_dpath, _dport), (spath, sport, conn) in drivers.items():
         if ("out", spath, sport) not in result.units:
             result.unresolved.append(f"{conn.src} -> {conn.dst}")

@@ -379,10 +379,10 @@ def main() -> None:
         print_table("5. for scale: compressors alone; numpy-packed message records "
                     "(not a valid MCAP: no chunks, indexes or summary)", scale)
 
-    choose(encodings, chunks, write, fox_rows, scale)
+    choose(encodings, chunks, write, others, scale)
 
 
-def choose(encodings: list[Row], chunks: list[Row], write: Row, fox_rows: list[Row],
+def choose(encodings: list[Row], chunks: list[Row], write: Row, others: list[Row],
            scale: list[Row]) -> None:
     by = {r.label: r for r in encodings}
     json_best = max((r for r in encodings if r.label.startswith("json")), key=lambda r: r.msg_rate)
@@ -416,20 +416,16 @@ def choose(encodings: list[Row], chunks: list[Row], write: Row, fox_rows: list[R
           f"({min(r.msg_rate for r in chunks):,.0f}..{max(r.msg_rate for r in chunks):,.0f} "
           f"msg/s); smallest file at {best_chunk.label.split(', ')[2]}; 1 MiB keeps "
           "Foxglove's seek/memory cost per chunk small.")
-    if fox_rows:
-        fox = max(fox_rows, key=lambda r: r.msg_rate)
-        print(f"- writer mcap (pure Python): foxglove-sdk reaches {fox.msg_rate:,.0f} msg/s "
-              f"({fox.msg_rate / write.msg_rate:.1f}x McapRecorder's {write.msg_rate:,.0f}), "
-              "but it is an optional dependency (the `bench` extra), its default Context and "
-              "channel registry are process-global (see notes), and rastflow needs only what "
-              "the mcap writer already does; McapRecorder keeps its writer behind open/"
-              "write_signals/close, so swapping it later touches one module.")
-    else:
-        print("- writer mcap (pure Python): the only one available here.")
+    best = max(others, key=lambda r: r.msg_rate) if others else None
+    if best is not None:
+        print(f"- writer bulk (the default): {write.msg_rate:,.0f} msg/s, "
+              f"{write.msg_rate / best.msg_rate:.1f}x the fastest library writer "
+              f"({best.label.split()[1]}, {best.msg_rate:,.0f} msg/s): neither library takes "
+              "more than one message a call, so the per-call cost was the limit.")
     packed = next(r for r in scale if r.label.endswith("+ zstd"))
-    print(f"- headroom: numpy-packed records + zstd run at {packed.msg_rate:,.0f} msg/s, "
-          f"{packed.msg_rate / write.msg_rate:.0f}x McapRecorder: the mcap writer's per-message "
-          "Python is the cost, so a vectorized chunk writer is where more speed would come from.")
+    print(f"- headroom: numpy-packed records + zstd alone run at {packed.msg_rate:,.0f} msg/s, "
+          f"{packed.msg_rate / write.msg_rate:.1f}x McapRecorder end to end (indexes, "
+          "summary and the recorder's own work are the difference).")
 
 
 if __name__ == "__main__":

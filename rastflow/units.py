@@ -333,10 +333,11 @@ def si_coherent(unit: str) -> bool:
     if unit in ("", "1", WILDCARD):
         return True
     check_unit(unit)
-    return math.isclose(conversion_factor(unit, _base_text(unit)), 1.0, rel_tol=1e-12)
+    return math.isclose(conversion_factor(unit, si_base_text(unit)), 1.0, rel_tol=1e-12)
 
 
-def _base_text(unit: str) -> str:
+def si_base_text(unit: str) -> str:
+    """The SI base-unit text of ``unit`` (``kg/s**2`` for ``kN/m``), ``1`` if dimensionless."""
     base = (1.0 * registry().Unit(unit)).to_base_units().units
     return f"{base:~C}" or "1"
 

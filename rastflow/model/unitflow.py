@@ -25,10 +25,10 @@ from rastflow.block import SameUnit, UnitFunction, UnitProduct
 from rastflow.errors import CompileError, InferredUnitError, RegistryError
 from rastflow.units import (
     WILDCARD,
-    _base_text,
     conversion_factor,
     registry,
     same_dimension,
+    si_base_text,
     si_coherent,
 )
 
@@ -80,7 +80,7 @@ def _require_coherent(units: dict[str, str], where: str, inst) -> None:
         if not si_coherent(unit):
             raise InferredUnitError(f"{where}: {name} is in {unit}, which is not an SI unit; ports "
                             f"carry SI values (write `unit:` as an SI unit, e.g. "
-                            f"{_base_text(unit)})", inst.spec.loc)
+                            f"{si_base_text(unit)})", inst.spec.loc)
 
 
 class _Classes:

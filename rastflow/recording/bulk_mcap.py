@@ -169,7 +169,7 @@ class BulkWriter:
         raw = np.ascontiguousarray(rows, dtype="<f8").view(np.uint8).reshape(n, -1)
         times = ticks.astype(np.uint64)
         phase_of = (first_tick + np.arange(n)) % cycle
-        sizes = np.array([sum(_MESSAGE_HEADER + e - f for _c, f, e in p) for p in phases],
+        sizes = np.array([layout[0].itemsize for layout in self._layouts(phases)],
                          dtype=np.int64)
         tick_size = sizes[phase_of]
         ends = np.cumsum(tick_size)
@@ -219,9 +219,10 @@ class BulkWriter:
         offsets = np.concatenate(([0], np.cumsum(tick_size)[:-1])).astype(np.int64)
         out = np.empty(int(tick_size.sum()), dtype=np.uint8)
         cycle = len(phases)
-        cycle_bytes = int(sum(layout[0].itemsize for layout in self._layouts(phases)))
+        layouts = self._layouts(phases)
+        cycle_bytes = int(sum(layout[0].itemsize for layout in layouts))
         index: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
-        for p, (dtype, template, where) in enumerate(self._layouts(phases)):
+        for p, (dtype, template, where) in enumerate(layouts):
             rows = np.arange(n) if cycle == 1 else np.flatnonzero(phase_of == p)
             if rows.size == 0 or not where:
                 continue

@@ -246,8 +246,8 @@ class McapRecorder:
         All write the same records; ``read_mcap`` reads them all.
 
     All per-run encoding work (schemas, column byte ranges of each channel) is done in
-    :meth:`open`; :meth:`write_signals` then only slices the block's bytes, one slice per
-    message.
+    :meth:`open`; :meth:`write_signals` then hands the block to the bulk writer whole (or,
+    with a library writer, one byte slice per message).
     """
 
     def __init__(self, path: str | os.PathLike[str], *, compression: str = DEFAULT_COMPRESSION,

@@ -508,3 +508,39 @@ def test_recover_refuses_what_it_cannot_use(tmp_path):
     existing.write_text("keep")
     proc = _run("recover", str(header_only))
     assert proc.returncode == 2 and existing.read_text() == "keep"
+
+
+def test_a_signal_between_a_ticks_time_and_row_writes_only_whole_ticks():
+    """CI caught a SIGHUP landing inside ``_LogSink.__call__``: a time was buffered without
+    its row and the error path's flush failed to reshape. The row is now taken first, and
+    a time left without a row (a signal between the two appends) is not written."""
+
+    from rastflow.engine.runner import _LogSink
+
+    class Plan:
+        scalar = False
+        calls = 0
+
+        def row(self, env):
+            Plan.calls += 1
+            if Plan.calls == 3:
+                raise KeyboardInterrupt
+            return [float(env[0]), 2.0 * env[0]]
+
+    written = []
+
+    class Recorder:
+        def write_signals(self, t_ns, values):
+            written.append((t_ns.copy(), values.copy()))
+
+    sink = _LogSink(Plan(), Recorder())
+    sink(0, [1.0])
+    sink(10, [2.0])
+    with pytest.raises(KeyboardInterrupt):
+        sink(20, [3.0])
+    sink._t.append(30)          # what a signal between the two appends leaves
+    sink.flush()
+    (t_ns, values), = written
+    assert t_ns.tolist() == [0, 10]
+    assert values.tolist() == [[1.0, 2.0], [2.0, 4.0]]
+    assert not sink._t and not sink._v

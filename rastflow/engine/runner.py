@@ -200,8 +200,11 @@ class _LogSink:
         self._v: list = []
 
     def __call__(self, t_ns: int, env: list) -> None:
+        # the row first: a signal delivered while it is computed (the handler raises
+        # KeyboardInterrupt between any two bytecodes) must not leave a time without a row
+        row = self.plan.row(env)
         self._t.append(t_ns)
-        self._v.append(self.plan.row(env))
+        self._v.append(row)
         if len(self._t) >= _LOG_BUFFER_TICKS:
             self.flush()
 
@@ -222,8 +225,11 @@ class _LogSink:
         if self._t:
             # take the block out of the buffer first: if the write raises (Ctrl-C), the
             # error path's flush must not write the same ticks again
-            t_ns = np.array(self._t, dtype=np.int64)
-            values = np.array(self._v, dtype=np.float64).reshape(len(self._t), -1)
+            # a signal between the two appends of __call__ leaves one time without its
+            # row: that tick was never complete and is not written
+            n = min(len(self._t), len(self._v))
+            t_ns = np.array(self._t[:n], dtype=np.int64)
+            values = np.array(self._v[:n], dtype=np.float64).reshape(n, -1)
             self._t.clear()
             self._v.clear()
             self.recorder.write_signals(t_ns, values)

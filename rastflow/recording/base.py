@@ -114,8 +114,10 @@ class MemoryRecorder:
         self.info = info
 
     def write_signals(self, t_ns: np.ndarray, values: np.ndarray) -> None:
-        self._t.append(np.array(t_ns, dtype=np.int64, copy=True))
-        self._v.append(np.array(values, dtype=np.float64, copy=True))
+        t_ns = np.array(t_ns, dtype=np.int64, copy=True)
+        values = np.array(values, dtype=np.float64, copy=True)
+        self._t.append(t_ns)
+        self._v.append(values)
 
     def write_aux(self, topic: str, t_ns: int, record: dict[str, Any]) -> None:
         self.aux.setdefault(topic, []).append((int(t_ns), dict(record)))
@@ -128,4 +130,7 @@ class MemoryRecorder:
         assert self.info is not None
         if not self._t:
             return np.zeros(0, np.int64), np.zeros((0, self.info.n_fields))
-        return np.concatenate(self._t), np.concatenate(self._v, axis=0)
+        n = min(len(self._t), len(self._v))  # a signal between the two appends: not whole
+        if not n:
+            return np.zeros(0, np.int64), np.zeros((0, self.info.n_fields))
+        return np.concatenate(self._t[:n]), np.concatenate(self._v[:n], axis=0)

@@ -150,6 +150,10 @@ def test_report_landing_quick(tmp_path):
         assert key in rows["1"]
     assert rows["1"]["runs"] == 3 and rows["1"]["cable_moment_pct_of_authority"] == 0.0
     assert rows["6"]["cable_moment_pct_of_authority"] > 0.0
+    # the fluctuation's moment: none without a cable, a part of the whole with one
+    assert rows["1"]["tension_moment_pct_of_authority"] == 0.0
+    assert 0.0 < rows["6"]["tension_moment_pct_of_authority"] \
+        < rows["6"]["cable_moment_pct_of_authority"]
     assert (out / "figure4.png").stat().st_size > 0
     for key in ("1", "6"):
         assert data["closed_loop"][key]["all_damped"]
@@ -184,3 +188,42 @@ def test_ranking_whole_study(tmp_path):
     for name, ok in checks.items():
         if name.startswith(("condition 3", "condition 4", "condition 5", "condition 6")):
             assert ok, name
+
+
+def test_the_tension_moment_is_the_fluctuations_share_of_the_cable_moment():
+    """Closed form: a pull of fixed geometry (moment arms 0.1 m roll, 0.5 m pitch) whose
+    tension swings F_set + A sin t; the metric is the peak of arm |A sin t| over the
+    authority after the step, the total moment's peak arm (F_set + A)."""
+    from types import SimpleNamespace
+
+    import rastflow.ra.landing_metrics as lm
+
+    f_set, amp, m_e = 13_000.0, 1_500.0, 2.0e5
+    t = np.linspace(0.0, 4.0, 4001)
+    force = f_set + amp * np.sin(t)
+
+    class Result(dict):
+        def t_ns_of(self, name):
+            return np.round(t * 1e9).astype(np.int64)
+
+    result = Result({"tension": force, "load.M_cx": 0.1 * force, "load.M_cy": -0.5 * force,
+                     "heli.M_e": np.full_like(t, m_e), "deck.h": 3.0 - t})
+    value = SimpleNamespace
+    model = SimpleNamespace(
+        name="fake", path="fake.yaml", aliases={},
+        resolved_params={"scas": {"e_max_lat": 0.14, "e_max_lon": 0.17}},
+        spec=SimpleNamespace(parameters=[
+            SimpleNamespace(name="t_step", value=value(raw="1 s", loc=None)),
+            SimpleNamespace(name="tension_set", value=value(raw=f"{f_set} N", loc=None))]))
+    pitch_authority = m_e * 0.17
+    assert lm.tension_moment_pct(result, model, {}) == pytest.approx(
+        100 * 0.5 * amp / pitch_authority, rel=1e-6)
+    assert lm.cable_moment_pct(result, model, {}) == pytest.approx(
+        100 * 0.5 * (f_set + amp) / pitch_authority, rel=1e-6)
+    # above 2 m (t <= 1 s): nothing after the step but t = 1 s itself
+    assert lm.tension_moment_pct(result, model, {"above": "2 m"}) == pytest.approx(
+        100 * 0.5 * amp * np.sin(1.0) / pitch_authority, rel=1e-6)
+    # a slack cable is a row's metric error, not a number
+    result["tension"] = force - 15_000.0
+    with pytest.raises(lm.MetricError, match="slack"):
+        lm.tension_moment_pct(result, model, {})

@@ -19,5 +19,6 @@ metrics:
   step_frac: {final: pilot.step_frac}
   moment_pct: {metric: cable_moment_pct}
   moment_pct_1m: {metric: cable_moment_pct, above: 1 m}
+  fluct_moment_pct: {metric: tension_moment_pct}
   tension_dev: {metric: descent_tension_deviation, unit: lbf}
   tension_dev_1m: {metric: descent_tension_deviation, above: 1 m, unit: lbf}

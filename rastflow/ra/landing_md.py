@@ -74,7 +74,8 @@ def landing_markdown(result: dict[str, Any]) -> str:
              f"total wall time {result['wall_s']:.1f} s (this run's machine and load).", "",
              "| condition | landed | RMS radial [m] | max radial [m] | sigma x [m] | sigma y [m] "
              "| step to touchdown [s] | sink mean / max [m/s] | cable moment [% of authority]: to "
-             "touchdown / above 1 m | tension deviation [lbf]: to touchdown / above 1 m | solver "
+             "touchdown / above 1 m / of the fluctuation alone | tension deviation [lbf]: to "
+             "touchdown / above 1 m | solver "
              "| wall per landing [s] |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in result["conditions"]:
@@ -84,7 +85,8 @@ def landing_markdown(result: dict[str, Any]) -> str:
             f"| {_f(row['sigma_y_m'])} | {_f(row['mean_touchdown_s'], '.2f')} | "
             f"{_f(row['sink_rate_mean_mps'], '.2f')} / {_f(row['sink_rate_max_mps'], '.2f')} "
             f"| {_f(row['cable_moment_pct_of_authority'], '.1f')} / "
-            f"{_f(row['cable_moment_pct_above_1m'], '.1f')} | "
+            f"{_f(row['cable_moment_pct_above_1m'], '.1f')} / "
+            f"{_f(row.get('tension_moment_pct_of_authority'), '.1f')} | "
             f"{_f(row['tension_deviation_lbf'], '.1f')} / "
             f"{_f(row['tension_deviation_above_1m_lbf'], '.1f')} | {row.get('solver', '?')} | "
             f"{_f(row['wall_per_landing_s'], '.3f')} |")
@@ -127,9 +129,15 @@ def landing_markdown(result: dict[str, Any]) -> str:
               "about 12 % of the pitch authority by itself) included; the peak is taken on "
               "the 50 Hz log. Over the last metre a short cable turns towards the horizontal "
               "(at 0.3 m off the trap and 0.3 m up, half the pull is sideways, below the CG), "
-              "which dominates the peak to touchdown; the column 'above 1 m' is the peak "
-              "while the probe is at least 1 m above the deck. The paper does not say over "
-              "which part of the descent its 10 % holds. The tension deviation is split "
+              "which dominates the peak to touchdown: for any landing off the trap the "
+              "total moment tends to h_p F (1.5 m x 13.3 kN = 20 kN m, 56 % of the pitch "
+              "authority) whatever drives the cable, a property of the geometry. The column "
+              "'above 1 m' is the peak while the probe is at least 1 m above the deck. The "
+              "column 'of the fluctuation alone' is the moment of the tension's departure "
+              "from its set value, M_c |F - F_set| / F, which is what the paper bounds: "
+              "'the fluctuation in the cable tension must be limited such that the pilot "
+              "control authority is not reduced beyond the allowed 10 %'. The tension "
+              "deviation is split "
               "the same way: as the probe passes close by the trap the cable's pay-out rate "
               "swings, which a winch with inertia (6b, 6c) cannot follow.",
               "- Dispersion magnitudes are illustrative (no ground effect, gear contact, "

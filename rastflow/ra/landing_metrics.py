@@ -17,7 +17,19 @@ metric                         unit  what
                                      ``e_max_lon``), in percent; the larger axis
 ``descent_tension_deviation``  N     max |F - F_set| over the descent (``tension``,
                                      diagram parameter ``tension_set``)
+``tension_moment_pct``         1     as ``cable_moment_pct`` for the moment of the
+                                     tension's departure from its set value alone,
+                                     ``M_c (F - F_set) / F`` (the same geometry, the
+                                     moment being linear in the tension): what the paper
+                                     bounds ("the fluctuation in the cable tension must be
+                                     limited such that the pilot control authority is
+                                     not reduced beyond the allowed 10 %")
 =============================  ====  ==================================================
+
+Why two moments: over the last centimetres a short cable lies horizontal, and the total
+moment of any landing off the trap tends to ``h_p F`` (1.5 m x 13.3 kN = 20 kN m, 56 % of
+the pitch authority) whatever the drive: a property of the geometry, not of the winch.
+The set tension's steady moment is also trimmed out in the hover before the step.
 
 Options: ``scas``, ``heli``, ``load``, ``deck`` name the blocks (defaults ``scas``,
 ``heli``, ``load``, ``deck``); ``above`` (``cable_moment_pct``, e.g. ``"1 m"``) keeps only
@@ -94,6 +106,38 @@ def cable_moment_pct(result, model, options: dict[str, Any]) -> float:
     roll = np.abs(signal_values(result, f"{load}.M_cx", model)[window]) / \
         (m_e * float(params["e_max_lat"]))
     pitch = np.abs(signal_values(result, f"{load}.M_cy", model)[window]) / \
+        (m_e * float(params["e_max_lon"]))
+    return 100.0 * max(float(np.max(roll)), float(np.max(pitch)))
+
+
+def _fluctuation_signals(model, options):
+    return (*_moment_signals(model, options), "tension")
+
+
+@register_metric("tension_moment_pct", "1", _fluctuation_signals,
+                 options=("scas", "heli", "load", "deck", "above"))
+def tension_moment_pct(result, model, options: dict[str, Any]) -> float:
+    """Peak moment of the tension's departure from its set value, % of the authority."""
+    scas, heli, load = _names(options)
+    params = model.resolved_params.get(scas)
+    if params is None or "e_max_lat" not in params:
+        raise MetricError(f"block `{scas}` is not an attitude SCAS (no `e_max_lat`); name "
+                          f"it with the option `scas`")
+    _t, window = _descent(result, model, options, _fluctuation_signals(model, options),
+                          "tension_moment_pct")
+    f_set = read_param(model, "tension_set", "N", Location(model.path),
+                       reader="the sweep metric `tension_moment_pct`")
+    force = signal_values(result, "tension", model)[window]
+    if f_set > 0.0 and np.any(force <= 0.0):
+        raise MetricError("the cable went slack during the descent: the moment per newton "
+                          "of tension is not known there")
+    # no cable (F_set = 0, F = 0): no moment, and none of it is a departure
+    share = np.divide(np.abs(force - f_set), force, out=np.zeros_like(force),
+                      where=force > 0.0)
+    m_e = signal_values(result, f"{heli}.M_e", model)[window]
+    roll = np.abs(signal_values(result, f"{load}.M_cx", model)[window]) * share / \
+        (m_e * float(params["e_max_lat"]))
+    pitch = np.abs(signal_values(result, f"{load}.M_cy", model)[window]) * share / \
         (m_e * float(params["e_max_lon"]))
     return 100.0 * max(float(np.max(roll)), float(np.max(pitch)))
 

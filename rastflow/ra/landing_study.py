@@ -107,6 +107,9 @@ def condition_row(cond: Condition, table, t_step: float) -> dict[str, Any]:
                                               np.mean),
         "cable_moment_pct_max": stat(landed["moment_pct"].to_numpy(float), np.max),
         "cable_moment_pct_above_1m": stat(landed["moment_pct_1m"].to_numpy(float), np.mean),
+        "tension_moment_pct_of_authority": stat(
+            landed["fluct_moment_pct"].to_numpy(float), np.mean),
+        "tension_moment_pct_max": stat(landed["fluct_moment_pct"].to_numpy(float), np.max),
         "tension_deviation_lbf": stat(dev / LBF, np.mean),
         "tension_deviation_above_1m_lbf": stat(landed["tension_dev_1m"].to_numpy(float) / LBF,
                                                np.mean),
@@ -142,6 +145,16 @@ def ranking(rows: dict[str, dict[str, Any]]) -> dict[str, Any]:
         high = rows["6"]["cable_moment_pct_above_1m"]
         check("the same while the probe is 1 m or more above the deck", high is not None
               and high <= 10.0, f"{high:.1f} %")
+        for key in ("6", "6b", "6c"):
+            if rows.get(key) is None:
+                continue
+            fluct = rows[key]["tension_moment_pct_of_authority"]
+            worst = rows[key]["tension_moment_pct_max"]
+            check(f"condition {key}: the moment of the tension's fluctuation within 10 % of "
+                  "the cyclic authority, peak from the step to touchdown (the paper's "
+                  "requirement; mean over the landings, and the worst landing)",
+                  fluct is not None and worst <= 10.0,
+                  "-" if fluct is None else f"mean {fluct:.1f} %, worst {worst:.1f} %")
         check("condition 2 above condition 1 (the paper; see landing.md)", r["2"] > r["1"],
               f"{r['2']:.3f} m vs {r['1']:.3f} m")
     ratios = {f"{k}/5": (r[k] / r["5"]) for k in ("6", "6b", "6c")

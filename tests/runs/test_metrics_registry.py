@@ -292,7 +292,8 @@ def test_the_entry_point_finds_the_ra_metrics_without_importing_rastflow_ra():
                                              "('descent_tension_deviation', 'N'), "
                                              "('energy_per_cycle', 'J'), "
                                              "('pressure_band', 'Pa'), "
-                                             "('tension_deviation', 'N')]\n"]
+                                             "('tension_deviation', 'N'), "
+                                             "('tension_moment_pct', '1')]\n"]
 
 
 # -- the RA metrics against rastflow report ---------------------------------------------------

@@ -652,11 +652,13 @@ def target_dopri5(args, model, hand, ref: float) -> Target:
 def dopri5_loop_only(model, t_end: float) -> Callable[[], tuple[int, int]]:
     """A call of rastflow's compiled ``dopri5_segment`` over [0, t_end] from the zero state
     with the initial step rastflow's driver uses; it returns (steps, RHS evaluations)."""
+    from rastflow.codegen import segments
     from rastflow.engine.compiled_variable import initial_step as _initial_step
     from rastflow.engine.evaluator import Evaluator
     from rastflow.solvers import SolverStats
 
     ev = Evaluator(model, 0, "numba")
+    fa = ev.jit.addresses(False, False, False)
     x0 = np.zeros(model.n_states)
     atol = np.full(model.n_states, ATOL)
     h0 = _initial_step(ev.rhs, 0.0, x0, RTOL, atol, SolverStats(), 5)
@@ -670,11 +672,14 @@ def dopri5_loop_only(model, t_end: float) -> Callable[[], tuple[int, int]]:
     no_mask = np.zeros(len(model.blocks), dtype=np.bool_)
 
     def run() -> tuple[int, int]:
-        # no log columns, no event functions: the bare integration loop
-        out = ev.jit.dopri5_segment(x0, 0.0, t_end, h0, RTOL, atol, 0.0, 1e300, ev.p, ev.d,
-                                    np.zeros(model.n_states), False, 1e-4, 10_000_000, 0, 0,
-                                    round(t_end * 1e9), cols, y, ybuf, tbuf, g, dirs,
-                                    no_rates, no_rates, no_blocks, no_mask)
+        # no log columns, no event functions, no rates, no noise: the bare integration loop
+        out = segments.dopri5_segment(
+            fa, x0, 0.0, t_end, h0, RTOL, atol, 0.0, 1e300, ev.p, ev.d,
+            np.zeros(model.n_states), False, 1e-4, 10_000_000, 0, 0, round(t_end * 1e9), cols,
+            y, ybuf, tbuf, g, dirs, np.zeros(0, dtype=np.bool_), no_rates, no_rates,
+            no_blocks, no_mask, False, np.zeros(1, dtype=np.int64), np.zeros((1, 1)),
+            np.zeros(3, dtype=np.int64), 1, no_rates, no_rates, np.zeros(1, dtype=np.int64),
+            np.zeros((1, 1)), no_rates, 0)
         return int(out[5]), int(out[7]) + 2
 
     return run

@@ -351,7 +351,9 @@ def test_a_step_ending_exactly_on_the_surface_is_an_event():
 
     model = rastflow.load(BALL)
     ev = Evaluator(model, 0, "numba")
-    jit = ev.jit
+    from rastflow.codegen import segments
+
+    fa = ev.jit.addresses(True, True, False)
     dirs = ev.directions.astype(np.int64)
     x, x_new = np.array([0.3, -2.0]), np.array([0.0, -2.5])    # the floor's g: 0.3 -> 0
     R = np.zeros((4, 2))
@@ -360,10 +362,10 @@ def test_a_step_ending_exactly_on_the_surface_is_an_event():
     t1 = t + hh
     assert (t1 - t) / hh != 1.0                              # the extension misses x_new
     g = np.empty(3)
-    jit.crossings(t, x, ev.p, ev.d, g)
+    ev.jit.crossings(t, x, ev.p, ev.d, g)
     g_new = np.empty(3)
-    assert jit.watch_events(t1, x_new, ev.p, ev.d, g, g_new, dirs)
+    assert segments.watch_events(fa, t1, x_new, ev.p, ev.d, g, g_new, dirs)
     which = np.empty(3, dtype=np.int64)
-    t_hit, nw = jit.locate_events(1, R, x, t, t1, hh, ev.p, ev.d, g, g_new, dirs,
-                                  np.empty(3), np.empty(2), which)
+    t_hit, nw = segments.locate_events(fa, 1, R, x, t, t1, hh, ev.p, ev.d, g, g_new, dirs,
+                                       np.empty(3), np.empty(2), which)
     assert nw == 1 and t_hit == t1

@@ -1,22 +1,24 @@
-"""The numba backend: generated model code and stepping loops compiled with ``numba.njit``.
+"""The numba backend: generated model code compiled with ``numba.njit``, and the stepping
+loops it runs in.
 
-:class:`JitModel` writes the numba dialect of the generated code (``rhs``, ``outputs``) and
-the stepping loops (fixed-step RK4 and an adaptive Dormand-Prince 5(4) segment) into one
-module file in the cache folder, named by the diagram's *structure* key, and compiles it
-with ``njit(cache=True)``: a second run, or a run with other parameter values, loads the
-machine code from disk instead of compiling. Block kernels are plain Python functions; they
-(and the helpers they call, e.g. :mod:`rastflow.numerics`) are compiled as copies with their
-globals swapped for compiled versions, so no block is written twice.
+:class:`JitModel` writes the numba dialect of the generated code (``rhs``, ``outputs``, the
+fused fixed-step ``rk4_steps``/``euler_steps``, and ``batch_run`` from
+:mod:`rastflow.codegen.loops`) into one module file in the cache folder, named by the
+diagram's *structure* key, and compiles it with ``njit(cache=True)``: a second run, or a
+run with other parameter values, loads the machine code from disk instead of compiling.
+Block kernels are plain Python functions; they (and the helpers they call, e.g.
+:mod:`rastflow.numerics`) are compiled as copies with their globals swapped for compiled
+versions, so no block is written twice.
 
-The loops run between major times (sample hits, breakpoints, t_end): the variable-step ones
-take the log ticks in between from their continuous extension (outputs computed in compiled
-code into a buffer the engine flushes) and watch the event functions after every step,
-locating a crossing and applying its reset (the generated ``reset_event``) themselves, so
-neither logging nor events make them stop. Their ``*_hits`` variants also run the sample
-hits themselves (the generated ``hit``) where every discrete kernel compiles (noise draws
-read from each block's buffered stream). Otherwise discrete blocks and major-time logging
-stay in Python, so a block numba cannot compile (one wrapping filterpy, say) runs in
-Python at its sample hits while the continuous plant stays compiled.
+The variable-step loops (:mod:`rastflow.codegen.segments`) do not depend on the diagram:
+they are compiled once per installation and call the model's functions through their
+addresses (:meth:`JitModel.addresses`), so a new diagram compiles only its own functions.
+They run between major times (sample hits, breakpoints, t_end), log ticks from their
+continuous extension, locate events and apply their resets, and run the sample hits where
+the generated ``hit`` compiles (noise draws read from each block's buffered stream).
+Otherwise discrete blocks and major-time logging stay in Python, so a block numba cannot
+compile (one wrapping filterpy, say) runs in Python at its sample hits while the continuous
+plant stays compiled.
 """
 
 from __future__ import annotations
@@ -26,25 +28,22 @@ import os
 import sys
 import time
 import types
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from rastflow.codegen.generate import GeneratedCode, Layout, generate, pack_held, pack_params
-from rastflow.codegen.loops import LOOPS
+from rastflow.codegen.loops import BATCH
 from rastflow.errors import RastflowError
 from rastflow.model.compiled import CompiledModel
 
 _PRELUDE = "import numpy as np\nfrom numba import prange\n\n"
 _SERIAL = ("rhs_s", "rhs", "rhs_into", "outputs", "crossings", "rk4_steps", "euler_steps",
-           "watch_events", "count_ticks", "log_row", "dopri5_segment", "fd_jacobian",
-           "contraction", "jumped", "hit", "do_hit", "rosenbrock_segment",
-           "rosenbrock_segment_hits", "dopri5_segment_hits", "rosenbrock_segment_handoff",
-           "rosenbrock_segment_hits_handoff", "dopri5_segment_handoff",
-           "dopri5_segment_hits_handoff", "reset_event", "dense_at", "any_terminal",
-           "g_on_step", "crosses", "find_crossing", "locate_events", "apply_located",
-           "events_in_step", "noise_ready")
+           "hit", "reset_event")
+#: the model functions the variable-step loops call, in the order of their ``fa``
+#: (:mod:`rastflow.codegen.segments`)
+_LOOP_FUNCTIONS = ("rhs", "rhs_into", "outputs", "crossings", "reset_event", "hit")
 _PARALLEL = ("batch_run",)
 
 
@@ -96,6 +95,7 @@ class JitModel:
     code: GeneratedCode
     module: Any
     compile_s: float
+    _addresses: dict = field(default_factory=dict, repr=False)
 
     @property
     def layout(self) -> Layout:
@@ -105,6 +105,27 @@ class JitModel:
         if name in _SERIAL + _PARALLEL:
             return getattr(self.module, name)
         raise AttributeError(name)
+
+    def addresses(self, crossings: bool, reset: bool, hit: bool) -> np.ndarray:
+        """The ``fa`` of the variable-step loops: the addresses of the model's functions,
+        each compiled for the loops' types (``segments.SIGNATURES``), with the stubs for
+        ``crossings``, ``reset_event`` and ``hit`` where the flag is false (the loops then
+        never call them). A function that does not compile raises numba's error."""
+        key = (crossings, reset, hit)
+        found = self._addresses.get(key)
+        if found is None:
+            from numba.experimental.function_type import _get_jit_address
+
+            from rastflow.codegen import segments
+
+            wanted = {segments.CROSSINGS: crossings, segments.RESET: reset,
+                      segments.HIT: hit}
+            fa = np.empty(len(_LOOP_FUNCTIONS), dtype=np.int64)
+            for i, name in enumerate(_LOOP_FUNCTIONS):
+                fn = getattr(self.module, name) if wanted.get(i, True) else segments.STUBS[i]
+                fa[i] = _get_jit_address(fn, segments.SIGNATURES[i])
+            found = self._addresses[key] = fa
+        return found
 
     def params(self, env) -> np.ndarray:
         return pack_params(env, self.code.layout)
@@ -138,10 +159,10 @@ def _load(code: GeneratedCode) -> JitModel:
     # checkouts) sharing a cache folder do not rewrite each other's module
     import hashlib
 
-    loops_hash = hashlib.sha256(LOOPS.encode()).hexdigest()
+    loops_hash = hashlib.sha256(BATCH.encode()).hexdigest()
     name = f"rastflow_gen_{hashlib.sha256((code.key + loops_hash).encode()).hexdigest()[:24]}"
     path = os.path.join(cache_dir(), name + ".py")
-    source = code.source + LOOPS
+    source = code.source + BATCH
     if not os.path.exists(path) or _read(path) != source:
         tmp = f"{path}.{os.getpid()}.tmp"
         with open(tmp, "w", encoding="utf-8") as fh:

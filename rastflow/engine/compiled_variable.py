@@ -1,6 +1,6 @@
 """The compiled variable-step driver: Dormand-Prince or Rosenbrock-W in numba segment loops.
 
-The compiled loops (:mod:`rastflow.codegen.loops`) step between major times (sample hits,
+The compiled loops (:mod:`rastflow.codegen.segments`) step between major times (sample hits,
 breakpoints, t_end): they land exactly on each and keep their step size (and the Jacobian)
 across them; only a changed right-hand side (a discrete update) drops the FSAL derivative.
 
@@ -116,10 +116,12 @@ class _Segments:
         # step in which one crossed is handed to the Python driver, by a loop that never
         # calls the generated reset (so it compiles)
         self.ev_inside = ev.has_events and _compiled_resets_ok(ev, x)
-        name = ("dopri5_segment" if self.method == "dopri5" else "rosenbrock_segment") + \
-            ("_hits" if self.hits_inside else "") + \
-            ("" if self.ev_inside or not ev.has_events else "_handoff")
-        self.segment = getattr(jit, name)
+        from rastflow.codegen import segments
+
+        self.segment = (segments.dopri5_segment if self.method == "dopri5" else
+                        segments.rosenbrock_segment)
+        # the model's functions the loop calls, stubs for what it must not call
+        self.fa = jit.addresses(ev.has_events, self.ev_inside, self.hits_inside)
         # room for every function firing at once, so a flushed buffer always takes a step
         self.ebuf_k = np.zeros(max(_EVENT_ROWS, len(ev.directions)) if self.ev_inside else 1,
                                dtype=np.int64)
@@ -189,13 +191,13 @@ class _Segments:
             if self.method == "dopri5":
                 (x, t, self.h, self.f0, self.err_prev, steps, rejected, nfev, status, n_log,
                  next_log, need, t_event) = self.segment(
-                    x, t, t_stop, self.h, opt.rtol, self.atol, *common, self.f0,
+                    self.fa, x, t, t_stop, self.h, opt.rtol, self.atol, *common, self.f0,
                     self.have_f0, self.err_prev, *tail)
                 self.have_f0 = True
             else:
                 (x, t, self.h, steps, rejected, nfev, njev, nlu, status, n_log, next_log,
                  need, t_event) = self.segment(
-                    x, t, t_stop, self.h, opt.rtol, self.atol, *common, self.J, self.ft,
+                    self.fa, x, t, t_stop, self.h, opt.rtol, self.atol, *common, self.J, self.ft,
                     self.W, self.f0, self.cs, *self.ros, *tail)
                 stats.jac_evals += njev
                 stats.lu_decomps += nlu

@@ -1,0 +1,914 @@
+"""The variable-step loops of the numba backend, compiled once per installation.
+
+Dormand-Prince 5(4) (:func:`dopri5_segment`) and Rosenbrock-W ROS34PW2
+(:func:`rosenbrock_segment`) run from a time towards a stop without returning to Python:
+they log from their continuous extensions, watch the event functions after every step,
+locate a crossing and apply its reset, and run sample hits (noisy ones from buffered
+streams). They do not depend on the diagram: they call the model's functions at the
+addresses in ``fa``, so numba compiles this module once and keeps the machine code in its
+cache, and a new diagram compiles only its own functions
+(:meth:`rastflow.codegen.jit.JitModel.addresses`). The address is a run-time value, which
+keeps the loops cacheable (numba refuses to cache code holding a constant address).
+
+``fa`` holds, at the indices below, the addresses of the model's ``rhs(t, x, p, d) -> dx``,
+``rhs_into(t, x, p, d, out)``, ``outputs(t, x, p, d, y)``, ``crossings(t, x, p, d, g)``,
+``reset_event(k, t, x, p, d) -> x`` and ``hit(t, x, p, d, mask, y)``, each compiled for
+:data:`SIGNATURES` (every array float64 and C-contiguous, ``mask`` boolean). A model
+without events or compiled hits passes the stubs :func:`no_crossings`, :func:`no_reset`,
+:func:`no_hit`, which the loops then never call (no event function, ``ev_inside`` false, no
+rate).
+
+A call through an address is an indirect call in numba's own calling convention (an
+exception raised in the callee propagates as from a direct call): a few ns more than a
+direct one (6 ns against 9-12 ns per call on a two-state RK4 loop), where a step of these
+loops costs microseconds. The fixed-step loops (``rk4_steps``, ``euler_steps``,
+``batch_run``) stay in the generated module, fused with the model's code, where that matters.
+"""
+
+import numpy as np
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+#: the indices of ``fa``
+RHS, RHS_INTO, OUTPUTS, CROSSINGS, RESET, HIT = range(6)
+
+_V = types.float64[::1]
+_INTO = types.void(types.float64, _V, _V, _V, _V)
+#: what each function of ``fa`` is compiled for, in its order
+SIGNATURES = (types.float64[::1](types.float64, _V, _V, _V), _INTO, _INTO, _INTO,
+              types.float64[::1](types.int64, types.float64, _V, _V, _V),
+              types.void(types.float64, _V, _V, _V, types.boolean[::1], _V))
+
+
+def _call(target):
+    """The typing result of an intrinsic calling, at an int64 address, a function compiled
+    for the signature ``target``."""
+    def codegen(context, builder, sig, args):
+        fnty = context.call_conv.get_function_type(target.return_type, target.args)
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        status, res = context.call_conv.call_function(builder, fn, target.return_type,
+                                                      target.args, args[1:])
+        with cgutils.if_unlikely(builder, status.is_error):
+            context.call_conv.return_status_propagate(builder, status)
+        return res
+    return target.return_type(types.int64, *target.args), codegen
+
+
+@intrinsic
+def call_rhs(typingctx, addr, t, x, p, d):
+    """``rhs(t, x, p, d)`` at ``addr``."""
+    return _call(SIGNATURES[RHS])
+
+
+@intrinsic
+def call_into(typingctx, addr, t, x, p, d, out):
+    """``rhs_into``, ``outputs`` or ``crossings`` ``(t, x, p, d, out)`` at ``addr``."""
+    return _call(_INTO)
+
+
+@intrinsic
+def call_reset(typingctx, addr, k, t, x, p, d):
+    """``reset_event(k, t, x, p, d)`` at ``addr``."""
+    return _call(SIGNATURES[RESET])
+
+
+@intrinsic
+def call_hit(typingctx, addr, t, x, p, d, mask, y):
+    """``hit(t, x, p, d, mask, y)`` at ``addr``."""
+    return _call(SIGNATURES[HIT])
+
+
+@njit(cache=True)
+def no_crossings(t, x, p, d, g):
+    """The stub ``crossings`` of a model without event functions (never called)."""
+    return None
+
+
+@njit(cache=True)
+def no_reset(k, t, x, p, d):
+    """The stub ``reset_event`` where the resets do not compile (``ev_inside`` false)."""
+    return x.copy()
+
+
+@njit(cache=True)
+def no_hit(t, x, p, d, mask, y):
+    """The stub ``hit`` where the hits do not compile or there are none (no rate)."""
+    return None
+
+
+#: the stubs by index of ``fa``
+STUBS = {CROSSINGS: no_crossings, RESET: no_reset, HIT: no_hit}
+
+
+@njit(cache=True)
+def fd_jacobian(fa, t, x, f0, p, d, color, n_colors, pattern, x_typ, J):
+    """Forward-difference Jacobian into J, one f call per column group (colour); increments
+    sqrt(eps) max(|x_j|, x_typ_j), made exactly representable."""
+    n = x.shape[0]
+    dx = np.empty(n)
+    for j in range(n):
+        dx[j] = 1.4901161193847656e-08 * max(abs(x[j]), x_typ[j])
+        dx[j] = (x[j] + dx[j]) - x[j]
+    for c in range(n_colors):
+        xp = x.copy()
+        for j in range(n):
+            if color[j] == c:
+                xp[j] = x[j] + dx[j]
+        fp = call_rhs(fa[RHS], t, xp, p, d)
+        for j in range(n):
+            if color[j] == c:
+                for i in range(n):
+                    J[i, j] = (fp[i] - f0[i]) / dx[j] if pattern[i, j] else 0.0
+    return n_colors
+
+
+@njit(cache=True)
+def watch_events(fa, t, x, p, d, g, g_new, dirs):
+    """Event functions at (t, x) into g_new; True if one crossed in its declared direction
+    since g (a function leaving exactly 0 counts: the Python driver's search decides)."""
+    if g.shape[0] == 0:
+        return False
+    call_into(fa[CROSSINGS], t, x, p, d, g_new)
+    for i in range(g.shape[0]):
+        a = g[i]
+        b = g_new[i]
+        rising = a <= 0.0 and b >= 0.0 and (a < 0.0 or b > 0.0)
+        falling = a >= 0.0 and b <= 0.0 and (a > 0.0 or b < 0.0)
+        if (rising and dirs[i] >= 0) or (falling and dirs[i] <= 0):
+            return True
+    return False
+
+
+@njit(cache=True)
+def count_ticks(next_ns, period_ns, stop_ns, t_new):
+    """Log ticks from next_ns on that an accepted step ending at t_new covers (those at or
+    after stop_ns are the major time's)."""
+    k = 0
+    if period_ns <= 0:
+        return 0
+    q = next_ns
+    while q < stop_ns and q / 1e9 <= t_new:
+        k += 1
+        q += period_ns
+    return k
+
+
+@njit(cache=True)
+def log_row(fa, tq, xq, p, d, y, cols, ybuf, row):
+    call_into(fa[OUTPUTS], tq, xq, p, d, y)
+    for j in range(cols.shape[0]):
+        ybuf[row, j] = y[cols[j]]
+
+
+@njit(cache=True)
+def contraction(df, dx, W, J, weight):
+    """max|W (df - J dx)| weight / max|dx| weight: how well J predicted the change df of f
+    along dx, as the contraction rate a simplified Newton iteration with J would have."""
+    n = dx.shape[0]
+    denom = 0.0
+    for i in range(n):
+        denom = max(denom, abs(dx[i]) * weight[i])
+    if not denom > 0.0:
+        return 0.0
+    q = W @ (df - J @ dx)
+    num = 0.0
+    for i in range(n):
+        num = max(num, abs(q[i]) * weight[i])
+    return num / denom
+
+
+@njit(cache=True)
+def jumped(g, g_new, dirs):
+    """Whether a jump at a major time (a sample hit) moved an event function across zero in
+    its direction: the rule of the Python driver's ``fired(..., located=False)``."""
+    for i in range(g.shape[0]):
+        a = g[i]
+        b = g_new[i]
+        if (a <= 0.0 and b > 0.0 and dirs[i] >= 0) or (a >= 0.0 and b < 0.0 and dirs[i] <= 0):
+            return True
+    return False
+
+
+@njit(cache=True)
+def dense_at(kind, M, x, t, hh, tq, xq):
+    """The accepted step's continuous extension at tq into xq: kind 0 is the Rosenbrock
+    form (x + th Horner(M), M = tdense @ stages), kind 1 Dormand-Prince's (Hairer's four
+    rows r1..r4 in M)."""
+    th = (tq - t) / hh
+    n = x.shape[0]
+    if kind == 0:
+        last = M.shape[0] - 1
+        for i in range(n):
+            acc_i = M[last, i]
+            for m in range(last - 1, -1, -1):
+                acc_i = M[m, i] + th * acc_i
+            xq[i] = x[i] + th * acc_i
+    else:
+        s1 = 1.0 - th
+        for i in range(n):
+            xq[i] = x[i] + th * (M[0, i] + s1 * (M[1, i] + th * (M[2, i] + s1 * M[3, i])))
+
+
+@njit(cache=True)
+def g_on_step(fa, kind, M, x, t, hh, tq, xq, p, d, gt, k):
+    dense_at(kind, M, x, t, hh, tq, xq)
+    call_into(fa[CROSSINGS], tq, xq, p, d, gt)
+    return gt[k]
+
+
+@njit(cache=True)
+def crosses(ga, gb, direction):
+    if direction > 0:
+        return ga < 0.0 and 0.0 <= gb
+    if direction < 0:
+        return ga > 0.0 and 0.0 >= gb
+    return (ga < 0.0 and 0.0 <= gb) or (ga > 0.0 and 0.0 >= gb)
+
+
+@njit(cache=True)
+def find_crossing(fa, kind, M, x, t, t1, hh, p, d, gt, xq, k, direction, g1):
+    """The first crossing of event function k in (t, t1] on the step's continuous
+    extension, or nan: the compiled twin of ``solvers.events.find_event`` (four samples,
+    a start exactly on the surface resolved by halving, Illinois to xtol). At t1 the
+    function is ``g1``, its value at the step's end state, as the Python driver's dense
+    output gives the end state exactly there (the extension is only within rounding)."""
+    xtol = max(1e-12, 4.0 * 2.220446049250313e-16 * max(abs(t), abs(t1)))
+    samples = 4
+    step = (t1 - t) / samples
+    grid = np.empty(samples + 1)
+    for i in range(samples + 1):
+        grid[i] = i * step + t
+    grid[samples] = t1
+    ta = t
+    ga = g_on_step(fa, kind, M, x, t, hh, t, xq, p, d, gt, k)
+    first = 1
+    if ga == 0.0:
+        tn = grid[1]
+        found = False
+        t_near = 0.0
+        g_near = 0.0
+        for _ in range(40):
+            gn = g_on_step(fa, kind, M, x, t, hh, tn, xq, p, d, gt, k)
+            if gn != 0.0:
+                found = True
+                t_near = tn
+                g_near = gn
+            tn = t + 0.5 * (tn - t)
+            if tn - t <= xtol:
+                break
+        if found:
+            ta = t_near
+            ga = g_near
+            first = samples + 1
+            for i in range(1, samples + 1):
+                if grid[i] > ta:
+                    first = i
+                    break
+    for i in range(first, samples + 1):
+        tb = grid[i]
+        gb = g1 if i == samples else g_on_step(fa, kind, M, x, t, hh, tb, xq, p, d, gt, k)
+        if crosses(ga, gb, direction):
+            # Illinois on [ta, tb]
+            side = 0
+            if gb == 0.0:
+                return tb
+            for _ in range(100):
+                width = tb - ta
+                if width <= xtol:
+                    break
+                denom = gb - ga
+                tm = tb - gb * width / denom if denom != 0.0 else 0.5 * (ta + tb)
+                if not (ta < tm and tm < tb):
+                    tm = 0.5 * (ta + tb)
+                tm = min(max(tm, ta + 0.5 * xtol), tb - 0.5 * xtol)
+                gm = g_on_step(fa, kind, M, x, t, hh, tm, xq, p, d, gt, k)
+                if gm == 0.0:
+                    return tm
+                if gm * ga > 0.0:
+                    ta = tm
+                    ga = gm
+                    if side == -1:
+                        gb *= 0.5
+                    side = -1
+                else:
+                    tb = tm
+                    gb = gm
+                    if side == 1:
+                        ga *= 0.5
+                    side = 1
+            return tb
+        ta = tb
+        ga = gb
+    return np.nan
+
+
+@njit(cache=True)
+def locate_events(fa, kind, M, x, t, t1, hh, p, d, g, g_new, dirs, gt, xq, which):
+    """The earliest located crossing among the event functions that changed sign in the
+    step (the Python driver's ``fired(..., located=True)`` and search): its time and how
+    many functions cross there (their indices in ``which``); 0 if the search finds none."""
+    t_hit = np.inf
+    nw = 0
+    for i in range(g.shape[0]):
+        a = g[i]
+        b = g_new[i]
+        rising = a <= 0.0 and b >= 0.0 and (a < 0.0 or b > 0.0)
+        falling = a >= 0.0 and b <= 0.0 and (a > 0.0 or b < 0.0)
+        if not ((rising and dirs[i] >= 0) or (falling and dirs[i] <= 0)):
+            continue
+        tc = find_crossing(fa, kind, M, x, t, t1, hh, p, d, gt, xq, i, dirs[i], b)
+        if tc != tc:
+            continue
+        if tc < t_hit:
+            t_hit = tc
+            which[0] = i
+            nw = 1
+        elif tc == t_hit:
+            which[nw] = i
+            nw += 1
+    return t_hit, nw
+
+
+@njit(cache=True)
+def events_in_step(fa, kind, M, x, t, t_new, hh, p, d, g, g_new, dirs, gt, xq, which, next_ns,
+                   period_ns, tgt_ns, k):
+    """:func:`locate_events` in an accepted step: (the time the step now ends, the number of
+    events there, the log ticks before it); (t_new, 0, k) when the search finds none."""
+    t_hit, nw = locate_events(fa, kind, M, x, t, t_new, hh, p, d, g, g_new, dirs, gt, xq, which)
+    if nw > 0:
+        return t_hit, nw, count_ticks(next_ns, period_ns, tgt_ns, t_hit)
+    return t_new, 0, k
+
+
+@njit(cache=True)
+def apply_located(fa, kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, ebuf_t, evs,
+                  t_new, x_new):
+    """Roll the step back to t_hit (its end state itself when the event is at its end) and
+    apply the resets of the events there, recorded in the event buffer; g becomes the
+    functions after them. Returns the new state."""
+    if t_hit == t_new:
+        xe = x_new.copy()
+    else:
+        dense_at(kind, M, x, t, hh, t_hit, xq)
+        xe = xq.copy()
+    nx = xe.shape[0]
+    nd = d.shape[0]
+    for w in range(nw):
+        row = evs[0]
+        # the time, then the state and held values before and after the reset
+        ebuf_t[row, 0] = t_hit
+        ebuf_t[row, 1:1 + nx] = xe
+        ebuf_t[row, 1 + nx:1 + nx + nd] = d
+        xe = call_reset(fa[RESET], which[w], t_hit, xe, p, d)
+        ebuf_t[row, 1 + nx + nd:1 + 2 * nx + nd] = xe
+        ebuf_t[row, 1 + 2 * nx + nd:1 + 2 * nx + 2 * nd] = d
+        ebuf_k[row] = which[w]
+        evs[0] += 1
+    call_into(fa[CROSSINGS], t_hit, xe, p, d, g)
+    return xe
+
+
+@njit(cache=True)
+def any_terminal(which, nw, terms):
+    """Whether one of the nw events just applied ends the run (status 10)."""
+    for w in range(nw):
+        if terms[which[w]]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, ahead):
+    """Whether every noisy block with a hit at tgt_ns has a draw left in its buffer (else
+    the loop returns, status 9, for the Python driver to draw the next ones)."""
+    for r in range(rnext.shape[0]):
+        if rnext[r] == tgt_ns:
+            for b in range(rate_blocks.shape[1]):
+                if rate_blocks[r, b] and nz_count[b] > 0 and nz_cur[b] >= ahead:
+                    return False
+    return True
+
+
+@njit(cache=True)
+def do_hit(fa, t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns, next_ns, period_ns,
+           cols, ybuf, tbuf, row, nz_first, nz_count, nz_didx, nz_buf, nz_cur):
+    """Run the sample hit at tgt_ns (the loop is there): the rates due, each noisy block's
+    next draws from its stream's buffer into its noise slots, the generated ``hit``
+    (discrete outputs, then updates, into d; every signal into y) and the log tick at the
+    hit if there is one. Returns (row, next_ns)."""
+    mask[:] = False
+    for r in range(rnext.shape[0]):
+        if rnext[r] == tgt_ns:
+            for b in range(mask.shape[0]):
+                if rate_blocks[r, b]:
+                    mask[b] = True
+            rnext[r] += rperiod[r]
+    for b in range(mask.shape[0]):
+        if mask[b] and nz_count[b] > 0:
+            c = nz_cur[b]
+            for i in range(nz_count[b]):
+                j = nz_first[b] + i
+                d[nz_didx[j]] = nz_buf[j, c]
+            nz_cur[b] = c + 1
+    call_hit(fa[HIT], t, x, p, d, mask, y)
+    if period_ns > 0 and next_ns == tgt_ns:
+        for j in range(cols.shape[0]):
+            ybuf[row, j] = y[cols[j]]
+        tbuf[row] = next_ns
+        row += 1
+        next_ns += period_ns
+    return row, next_ns
+
+
+
+@njit(cache=True)
+def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W, f0, cs,
+                       color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma_sum,
+                       gamma, tdense, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf,
+                       tbuf, g, dirs, terms, rnext, rperiod, rate_blocks, mask, ev_inside,
+                       ebuf_k, ebuf_t, evs, max_at_once, nz_first, nz_count, nz_didx,
+                       nz_buf, nz_cur, nz_ahead):
+    """Rosenbrock-W ROS34PW2 (order 3, embedded 2) from t towards t_stop: the compiled twin
+    of ``solvers.implicit.Ros34PW2`` driven by ``AdaptiveIntegrator`` with the PI
+    controller (alpha 0.7, beta 0.4, factors [0.2, 5], no growth right after a rejection,
+    short landing steps kept out of the PI memory), with the same Jacobian policy: J is
+    recomputed when the free contraction rate along the last stage exceeds 0.1, when every
+    4th error-limited step's probe along the error estimate exceeds 1e-3, or when a step
+    with a stale J is rejected and J measurably missed; so J (and W = (I/(h gamma) - J)^-1,
+    reused while h gamma is unchanged) survive sample hits.
+
+    Carried state, updated in place: J, ft (df/dt with J), W, f0 (f at (t, x) when
+    cs[8]), cs = [err_prev, rejected, jac_fresh, refresh, jac_age, checks, have_J, w_key,
+    f0_valid].
+
+    Log ticks ``next_ns, next_ns + period_ns, ...`` before ``stop_ns`` are taken from the
+    step's third-order continuous extension (``tdense`` @ stages) into ``ybuf``/``tbuf``;
+    event functions ``g`` are watched after every accepted step. Returns
+    (x, t, h, steps, rejected, nfev, njev, nlu, status, n_logged, next_ns, need, t_event)
+    with status 0 at t_stop, 1 step too small, 2 non-finite, 3 too many steps, 4 the log
+    buffer cannot take the next step's ``need`` ticks, 5 an event function crossed in the
+    step ending at ``t_event`` (x, t: the step's start; redo it located), 7 more than
+    ``max_at_once`` events at one instant ``t_event`` (the model chatters; evs[2] names the
+    event), 8 the event buffer is full (x, t: the step's start; flush it and call again),
+    9 a noisy block's buffer of draws (``nz_buf``, column ``nz_cur[b]`` next) is used up
+    before a hit at t (draw more and call again: the hit is then due now), 10 an event
+    marked in ``terms`` (terminal) was applied at t (x: the state after its reset; the run
+    ends there).
+
+    With ``ev_inside`` the loop locates a crossing itself on the step's continuous
+    extension (:func:`find_crossing`), logs the ticks before it, rolls the step back to it,
+    applies the resets (generated ``reset_event``) and goes on; each event is recorded in
+    ``ebuf_k``/``ebuf_t`` (evs[0] of them; a row of ``ebuf_t`` holds the time, then x and
+    d before the reset and after it), evs[1] counting those at one instant. Without
+    it the step is handed back (status 5).
+    """
+    n = x.shape[0]
+    steps = 0
+    rejected = 0
+    nfev = 0
+    njev = 0
+    nlu = 0
+    row = 0
+    u = np.empty((4, n))
+    eye = np.eye(n)
+    g_new = np.empty(g.shape[0])
+    gt = np.empty(g.shape[0])
+    which = np.empty(g.shape[0], dtype=np.int64)
+    xq = np.empty(n)
+    C = np.zeros((tdense.shape[0], n))   # the step's continuous extension, when needed
+    weight = np.empty(n)
+    eps = 2.220446049250313e-16
+    while t < t_stop:
+        if steps >= max_steps:
+            return x, t, h, steps, rejected, nfev, njev, nlu, 3, row, next_ns, 0, t
+        # where this step must land: the next sample hit before stop_ns, else t_stop
+        tgt_ns = stop_ns
+        for r in range(rnext.shape[0]):
+            if rnext[r] < tgt_ns:
+                tgt_ns = rnext[r]
+        t_tgt = t_stop if tgt_ns == stop_ns else tgt_ns / 1e9
+        if tgt_ns < stop_ns and t >= t_tgt:
+            if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
+                return x, t, h, steps, rejected, nfev, njev, nlu, 9, row, next_ns, 0, t
+            # due now, not yet run (the Python driver ended an event hand-off on it)
+            row, next_ns = do_hit(fa, t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns,
+                                  next_ns, period_ns, cols, ybuf, tbuf, row, nz_first,
+                                  nz_count, nz_didx, nz_buf, nz_cur)
+            cs[2] = 0.0
+            cs[8] = 0.0
+            if g.shape[0] > 0:
+                call_into(fa[CROSSINGS], t, x, p, d, g_new)
+                if jumped(g, g_new, dirs):
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 6, row, next_ns, 0, t
+                g[:] = g_new
+            continue
+        h_plan = min(h, h_max)
+        landing = t + h_plan * 1.01 >= t_tgt
+        hh = t_tgt - t if landing else h_plan
+        if cs[8] == 0.0:
+            f0[:] = call_rhs(fa[RHS], t, x, p, d)
+            nfev += 1
+            cs[8] = 1.0
+        finite = True
+        for i in range(n):
+            if not np.isfinite(f0[i]):
+                finite = False
+        rate = 0.0
+        acc = 0.0
+        x_new = x
+        err = u[0]
+        if finite:
+            stale = cs[6] == 0.0 or cs[3] != 0.0
+            if (stale and cs[2] == 0.0) or cs[6] == 0.0:
+                nfev += fd_jacobian(fa, t, x, f0, p, d, color, n_colors, pattern, x_typ, J)
+                dt = 1.4901161193847656e-08 * max(abs(t), abs(hh), 1e-300)
+                dt = (t + dt) - t
+                ft[:] = (call_rhs(fa[RHS], t + dt, x, p, d) - f0) / dt
+                nfev += 1
+                njev += 1
+                cs[6] = 1.0
+                cs[2] = 1.0
+                cs[4] = 0.0
+                cs[7] = np.nan
+            cs[3] = 0.0
+            key = hh * gamma
+            if not abs(cs[7] - key) <= 1e-10 * abs(key):
+                W[:, :] = np.linalg.inv(eye / key - J)
+                nlu += 1
+                cs[7] = key
+            fi = f0
+            for i in range(4):
+                if i == 0:
+                    r = f0.copy()
+                else:
+                    xi = x.copy()
+                    for j in range(i):
+                        xi += ta[i, j] * u[j]
+                    fi = call_rhs(fa[RHS], t + alpha_sum[i] * hh, xi, p, d)
+                    nfev += 1
+                    r = fi.copy()
+                    for j in range(i):
+                        r += (tc[i, j] / hh) * u[j]
+                if gamma_sum[i] != 0.0:
+                    r += (gamma_sum[i] * hh) * ft
+                u[i] = W @ r
+            x_new = x.copy()
+            err = np.zeros(n)
+            for i in range(4):
+                x_new += tm[i] * u[i]
+                err += te[i] * u[i]
+            acc = 0.0
+            for i in range(n):
+                if not np.isfinite(x_new[i]):
+                    finite = False
+                sc = atol[i] + rtol * max(abs(x[i]), abs(x_new[i]))
+                q = err[i] / sc
+                acc += q * q
+                weight[i] = 1.0 / max(abs(x[i]), x_typ[i])
+            if finite:
+                dxl = ta[3, 0] * u[0] + ta[3, 1] * u[1] + ta[3, 2] * u[2]
+                rate = contraction(fi - f0 - alpha_sum[3] * hh * ft, dxl, W, J, weight)
+        err_norm = np.sqrt(acc / max(n, 1)) if finite else np.inf
+        if finite and err_norm <= 1.0:
+            t_new = t_tgt if landing else t + hh
+            k = count_ticks(next_ns, period_ns, tgt_ns, t_new)
+            if row + k + 1 > ybuf.shape[0]:  # one row spare for a log tick at a hit
+                return x, t, h, steps, rejected, nfev, njev, nlu, 4, row, next_ns, k + 1, t
+            nw = 0
+            t_hit = t_new
+            if watch_events(fa, t_new, x_new, p, d, g, g_new, dirs):
+                if not ev_inside:
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
+                if evs[0] + g.shape[0] > ebuf_k.shape[0]:
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 8, row, next_ns, 0, t
+                C[:, :] = tdense @ u
+                t_hit, nw, k = events_in_step(fa, 0, C, x, t, t_new, hh, p, d, g, g_new, dirs,
+                                              gt, xq, which, next_ns, period_ns, tgt_ns, k)
+            if k > 0:
+                if nw == 0:
+                    C[:, :] = tdense @ u
+                for _ in range(k):
+                    tq = next_ns / 1e9
+                    th = (tq - t) / hh
+                    for i in range(n):
+                        acc_i = C[C.shape[0] - 1, i]
+                        for m in range(C.shape[0] - 2, -1, -1):
+                            acc_i = C[m, i] + th * acc_i
+                        xq[i] = x[i] + th * acc_i
+                    log_row(fa, tq, xq, p, d, y, cols, ybuf, row)
+                    tbuf[row] = next_ns
+                    row += 1
+                    next_ns += period_ns
+            if nw == 0:
+                g[:] = g_new
+            # PI control (k = error order + 1 = 3)
+            if err_norm == 0.0:
+                fac = 5.0
+            else:
+                fac = 0.9 * err_norm ** (-0.7 / 3.0) * cs[0] ** (0.4 / 3.0)
+                fac = min(5.0, max(0.2, fac))
+            if cs[1] != 0.0:
+                fac = min(fac, 1.0)
+            h_next = min(hh * fac, h_max)
+            if landing and hh < 0.5 * h_plan:
+                h = max(h_next, h_plan)
+            else:
+                h = max(h_next, h_plan) if landing else h_next
+                cs[0] = max(err_norm, 1e-4)
+            cs[1] = 0.0
+            # the Jacobian policy after an accepted step
+            cs[2] = 0.0
+            cs[4] += 1.0
+            if rate > 0.1:
+                cs[3] = 1.0
+            elif err_norm > 0.2 and cs[4] > 1.0:
+                cs[5] += 1.0
+                if cs[5] % 4.0 == 0.0:
+                    size = 0.0
+                    for i in range(n):
+                        size = max(size, abs(err[i]) * weight[i])
+                    if size > 0.0 and np.isfinite(size):
+                        dx = err * (np.sqrt(eps) / size)
+                        df = call_rhs(fa[RHS], t, x + dx, p, d) - f0
+                        nfev += 1
+                        if contraction(df, dx, W, J, weight) > 1e-3:
+                            cs[3] = 1.0
+            steps += 1
+            if nw > 0:
+                # a located event: the step ends there, the resets applied (the step size,
+                # the controller's memory and J kept, as the Python driver's reset keeps them)
+                evs[1] = evs[1] + 1 if t_hit == t else 1
+                if evs[1] > max_at_once:
+                    evs[2] = which[0]
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 7, row, next_ns, 0, t_hit
+                x = apply_located(fa, 0, C, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k,
+                                  ebuf_t, evs, t_new, x_new)
+                t = t_hit
+                cs[8] = 0.0
+                cs[2] = 0.0
+                if any_terminal(which, nw, terms):
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 10, row, next_ns, 0, t
+                continue
+            t = t_new
+            x = x_new
+            cs[8] = 0.0
+            if landing and tgt_ns < stop_ns:
+                if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 9, row, next_ns, 0, t
+                row, next_ns = do_hit(fa, t, x, p, d, y, mask, rnext, rperiod, rate_blocks,
+                                      tgt_ns, next_ns, period_ns, cols, ybuf, tbuf, row,
+                                      nz_first, nz_count, nz_didx, nz_buf, nz_cur)
+                cs[2] = 0.0  # held inputs changed: f and J at this point are new
+                if g.shape[0] > 0:
+                    call_into(fa[CROSSINGS], t, x, p, d, g_new)
+                    if jumped(g, g_new, dirs):
+                        return x, t, h, steps, rejected, nfev, njev, nlu, 6, row, next_ns, 0, t
+                    g[:] = g_new
+        else:
+            rejected += 1
+            if finite:
+                h = hh * max(0.2, 0.9 * err_norm ** (-1.0 / 3.0))
+                cs[1] = 1.0
+            else:
+                h = hh * 0.25
+            # retry with the attempt's J and W; a stale J that missed is recomputed
+            missed = (not finite) or rate > 1e-3
+            cs[3] = 1.0 if (missed and cs[2] == 0.0) else 0.0
+            h_floor = max(h_min, 16.0 * eps * max(abs(t), abs(t_stop)))
+            if h < h_floor:
+                status = 2 if not finite else 1
+                return x, t, h, steps, rejected, nfev, njev, nlu, status, row, next_ns, 0, t
+    return x, t, h, steps, rejected, nfev, njev, nlu, 0, row, next_ns, 0, t
+
+
+
+
+
+@njit(cache=True)
+def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
+                   err_prev, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf, tbuf,
+                   g, dirs, terms, rnext, rperiod, rate_blocks, mask, ev_inside, ebuf_k,
+                   ebuf_t, evs, max_at_once, nz_first, nz_count, nz_didx, nz_buf, nz_cur,
+                   nz_ahead):
+    """Adaptive Dormand-Prince 5(4) from t towards t_stop.
+
+    PI step control (Hairer: alpha = 0.7/5, beta = 0.4/5), safety 0.9, factor in [0.2, 10];
+    RMS error norm with scale atol + rtol*max(|x|, |x_new|). Log ticks come from the
+    fourth-order continuous extension and events are watched after every accepted step, as
+    in :func:`rosenbrock_segment` (located and applied inside with ``ev_inside``; after an
+    event, as after a hit, the FSAL derivative is evaluated afresh), and so are sample hits
+    (``dopri5_segment_hits``). Returns (x, t, h, f_last, err_prev,
+    steps, rejected, nfev, status, n_logged, next_ns, need, t_event), status as there.
+    """
+    c2 = 1.0 / 5.0
+    c3 = 3.0 / 10.0
+    c4 = 4.0 / 5.0
+    c5 = 8.0 / 9.0
+    a21 = 1.0 / 5.0
+    a31 = 3.0 / 40.0
+    a32 = 9.0 / 40.0
+    a41 = 44.0 / 45.0
+    a42 = -56.0 / 15.0
+    a43 = 32.0 / 9.0
+    a51 = 19372.0 / 6561.0
+    a52 = -25360.0 / 2187.0
+    a53 = 64448.0 / 6561.0
+    a54 = -212.0 / 729.0
+    a61 = 9017.0 / 3168.0
+    a62 = -355.0 / 33.0
+    a63 = 46732.0 / 5247.0
+    a64 = 49.0 / 176.0
+    a65 = -5103.0 / 18656.0
+    b1 = 35.0 / 384.0
+    b3 = 500.0 / 1113.0
+    b4 = 125.0 / 192.0
+    b5 = -2187.0 / 6784.0
+    b6 = 11.0 / 84.0
+    e1 = 71.0 / 57600.0
+    e3 = -71.0 / 16695.0
+    e4 = 71.0 / 1920.0
+    e5 = -17253.0 / 339200.0
+    e6 = 22.0 / 525.0
+    e7 = -1.0 / 40.0
+    d1 = -12715105075.0 / 11282082432.0
+    d3 = 87487479700.0 / 32700410799.0
+    d4 = -10690763975.0 / 1880347072.0
+    d5 = 701980252875.0 / 199316789632.0
+    d6 = -1453857185.0 / 822651844.0
+    d7 = 69997945.0 / 29380423.0
+    n = x.shape[0]
+    steps = 0
+    rejected = 0
+    nfev = 0
+    row = 0
+    # stage derivatives and work vectors allocated once per segment, filled in place
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    k5 = np.empty(n)
+    k6 = np.empty(n)
+    k7 = np.empty(n)
+    xs = np.empty(n)
+    xq = np.empty(n)
+    g_new = np.empty(g.shape[0])
+    gt = np.empty(g.shape[0])
+    which = np.empty(g.shape[0], dtype=np.int64)
+    R = np.empty((4, n))
+    x = x.copy()
+    x_new = np.empty(n)
+    if have_f0:
+        k1[:] = f0
+    else:
+        call_into(fa[RHS_INTO], t, x, p, d, k1)
+        nfev += 1
+    while t < t_stop:
+        if steps >= max_steps:
+            return x, t, h, k1, err_prev, steps, rejected, nfev, 3, row, next_ns, 0, t
+        tgt_ns = stop_ns
+        for r in range(rnext.shape[0]):
+            if rnext[r] < tgt_ns:
+                tgt_ns = rnext[r]
+        t_tgt = t_stop if tgt_ns == stop_ns else tgt_ns / 1e9
+        if tgt_ns < stop_ns and t >= t_tgt:
+            if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
+                return x, t, h, k1, err_prev, steps, rejected, nfev, 9, row, next_ns, 0, t
+            # due now, not yet run (the Python driver ended an event hand-off on it)
+            row, next_ns = do_hit(fa, t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns,
+                                  next_ns, period_ns, cols, ybuf, tbuf, row, nz_first,
+                                  nz_count, nz_didx, nz_buf, nz_cur)
+            call_into(fa[RHS_INTO], t, x, p, d, k1)
+            nfev += 1
+            if g.shape[0] > 0:
+                call_into(fa[CROSSINGS], t, x, p, d, g_new)
+                if jumped(g, g_new, dirs):
+                    return x, t, h, k1, err_prev, steps, rejected, nfev, 6, row, next_ns, 0, t
+                g[:] = g_new
+            continue
+        hh = min(h, h_max)
+        landing = t + hh * 1.01 >= t_tgt
+        if landing:
+            hh = t_tgt - t
+        for i in range(n):
+            xs[i] = x[i] + hh * (a21 * k1[i])
+        call_into(fa[RHS_INTO], t + c2 * hh, xs, p, d, k2)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a31 * k1[i] + a32 * k2[i])
+        call_into(fa[RHS_INTO], t + c3 * hh, xs, p, d, k3)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a41 * k1[i] + a42 * k2[i] + a43 * k3[i])
+        call_into(fa[RHS_INTO], t + c4 * hh, xs, p, d, k4)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a51 * k1[i] + a52 * k2[i] + a53 * k3[i] + a54 * k4[i])
+        call_into(fa[RHS_INTO], t + c5 * hh, xs, p, d, k5)
+        for i in range(n):
+            xs[i] = x[i] + hh * (a61 * k1[i] + a62 * k2[i] + a63 * k3[i] + a64 * k4[i]
+                                 + a65 * k5[i])
+        call_into(fa[RHS_INTO], t + hh, xs, p, d, k6)
+        for i in range(n):
+            x_new[i] = x[i] + hh * (b1 * k1[i] + b3 * k3[i] + b4 * k4[i] + b5 * k5[i]
+                                    + b6 * k6[i])
+        call_into(fa[RHS_INTO], t + hh, x_new, p, d, k7)
+        nfev += 6
+        acc = 0.0
+        finite = True
+        for i in range(n):
+            err_i = hh * (e1 * k1[i] + e3 * k3[i] + e4 * k4[i] + e5 * k5[i] + e6 * k6[i]
+                          + e7 * k7[i])
+            sc = atol[i] + rtol * max(abs(x[i]), abs(x_new[i]))
+            q = err_i / sc
+            acc += q * q
+            if not np.isfinite(x_new[i]):
+                finite = False
+        err_norm = np.sqrt(acc / max(n, 1)) if finite else np.inf
+        if err_norm <= 1.0:
+            t_new = t_tgt if landing else t + hh
+            k = count_ticks(next_ns, period_ns, tgt_ns, t_new)
+            if row + k + 1 > ybuf.shape[0]:  # one row spare for a log tick at a hit
+                return x, t, h, k1, err_prev, steps, rejected, nfev, 4, row, next_ns, k + 1, t
+            nw = 0
+            t_hit = t_new
+            if watch_events(fa, t_new, x_new, p, d, g, g_new, dirs):
+                if not ev_inside:
+                    return x, t, h, k1, err_prev, steps, rejected, nfev, 5, row, next_ns, 0, t_new
+                if evs[0] + g.shape[0] > ebuf_k.shape[0]:
+                    return x, t, h, k1, err_prev, steps, rejected, nfev, 8, row, next_ns, 0, t
+                for i in range(n):
+                    R[0, i] = x_new[i] - x[i]
+                    R[1, i] = hh * k1[i] - R[0, i]
+                    R[2, i] = R[0, i] - hh * k7[i] - R[1, i]
+                    R[3, i] = hh * (d1 * k1[i] + d3 * k3[i] + d4 * k4[i] + d5 * k5[i]
+                                    + d6 * k6[i] + d7 * k7[i])
+                t_hit, nw, k = events_in_step(fa, 1, R, x, t, t_new, hh, p, d, g, g_new, dirs,
+                                              gt, xq, which, next_ns, period_ns, tgt_ns, k)
+            for _ in range(k):
+                tq = next_ns / 1e9
+                s = (tq - t) / hh
+                s1 = 1.0 - s
+                for i in range(n):
+                    r1 = x_new[i] - x[i]
+                    r2 = hh * k1[i] - r1
+                    r3 = r1 - hh * k7[i] - r2
+                    r4 = hh * (d1 * k1[i] + d3 * k3[i] + d4 * k4[i] + d5 * k5[i]
+                               + d6 * k6[i] + d7 * k7[i])
+                    xq[i] = x[i] + s * (r1 + s1 * (r2 + s * (r3 + s1 * r4)))
+                log_row(fa, tq, xq, p, d, y, cols, ybuf, row)
+                tbuf[row] = next_ns
+                row += 1
+                next_ns += period_ns
+            if nw == 0:
+                g[:] = g_new
+            if err_norm == 0.0:
+                fac = 10.0
+            else:
+                fac = 0.9 * err_norm ** (-0.7 / 5.0) * max(err_prev, 1e-4) ** (0.4 / 5.0)
+                fac = min(10.0, max(0.2, fac))
+            h_next = hh * fac
+            if landing:
+                h_next = max(h_next, h)
+            err_prev = max(err_norm, 1e-4)
+            steps += 1
+            h = h_next
+            if nw > 0:
+                # a located event: the step ends there, the resets applied
+                evs[1] = evs[1] + 1 if t_hit == t else 1
+                if evs[1] > max_at_once:
+                    evs[2] = which[0]
+                    return x, t, h, k1, err_prev, steps, rejected, nfev, 7, row, next_ns, 0, t_hit
+                x[:] = apply_located(fa, 1, R, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k,
+                                     ebuf_t, evs, t_new, x_new)
+                t = t_hit
+                if any_terminal(which, nw, terms):
+                    return x, t, h, k1, err_prev, steps, rejected, nfev, 10, row, next_ns, 0, t
+                call_into(fa[RHS_INTO], t, x, p, d, k1)
+                nfev += 1
+                continue
+            t = t_new
+            x[:] = x_new
+            k1[:] = k7
+            if landing and tgt_ns < stop_ns:
+                if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
+                    return x, t, h, k1, err_prev, steps, rejected, nfev, 9, row, next_ns, 0, t
+                row, next_ns = do_hit(fa, t, x, p, d, y, mask, rnext, rperiod, rate_blocks,
+                                      tgt_ns, next_ns, period_ns, cols, ybuf, tbuf, row,
+                                      nz_first, nz_count, nz_didx, nz_buf, nz_cur)
+                # held inputs changed: a new FSAL derivative
+                call_into(fa[RHS_INTO], t, x, p, d, k1)
+                nfev += 1
+                if g.shape[0] > 0:
+                    call_into(fa[CROSSINGS], t, x, p, d, g_new)
+                    if jumped(g, g_new, dirs):
+                        return (x, t, h, k1, err_prev, steps, rejected, nfev, 6, row, next_ns,
+                                0, t)
+                    g[:] = g_new
+        else:
+            rejected += 1
+            if not finite:
+                h = hh * 0.25
+            else:
+                h = hh * max(0.2, 0.9 * err_norm ** (-0.2))
+            if h < h_min or h < 1e-15 * max(abs(t), 1.0):
+                status = 2 if not finite else 1
+                return x, t, h, k1, err_prev, steps, rejected, nfev, status, row, next_ns, 0, t
+    return x, t, h, k1, err_prev, steps, rejected, nfev, 0, row, next_ns, 0, t

@@ -369,3 +369,41 @@ def test_a_step_ending_exactly_on_the_surface_is_an_event():
     t_hit, nw = segments.locate_events(fa, 1, R, x, t, t1, hh, ev.p, ev.d, g, g_new, dirs,
                                        np.empty(3), np.empty(2), which)
     assert nw == 1 and t_hit == t1
+
+
+def test_the_loops_are_compiled_once_for_every_diagram(tmp_path):
+    """The variable-step loops (codegen/segments.py) do not depend on the diagram: a second
+    diagram's first run compiles its own functions and not the loops again. In a fresh
+    process with an empty rastflow cache (the loops' machine code may come from numba's
+    cache: then neither run compiles them)."""
+    import json
+    import subprocess
+    import sys
+
+    code = f"""
+import json, rastflow
+from rastflow.codegen.jit import compile_seconds
+seen = []
+for path in ({BALL!r}, {os.path.join(ROOT, "diagrams", "examples", "van_der_pol.yaml")!r}):
+    before = compile_seconds()
+    rastflow.simulate(rastflow.load(path), solver="dopri5", backend="numba", t_end=1.0)
+    after = compile_seconds()
+    seen.append({{k: after[k] - before[k] for k in after}})
+print(json.dumps(seen))
+"""
+    env = dict(os.environ, RASTFLOW_CACHE=str(tmp_path / "cache"))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=600, check=False)
+    assert out.returncode == 0, out.stderr
+    first, second = json.loads(out.stdout.strip().splitlines()[-1])
+    assert first["model"] > 0.0 and second["model"] > 0.0      # each its own functions
+    assert second["loops"] == 0.0                               # and the loops once
+
+
+def test_the_run_summary_says_what_numba_compiled():
+    from rastflow.cli.run import _compiled_text
+
+    assert _compiled_text({"model": 0.0, "loops": 0.0}) == ""
+    text = _compiled_text({"model": 5.4, "loops": 18.2})
+    assert "model's functions in 5.4 s" in text and "solver loops in 18.2 s" in text
+    assert "loops" not in _compiled_text({"model": 0.8, "loops": 0.0})

@@ -42,11 +42,13 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
         as_json):
     """Simulate DIAGRAM and log every signal to an MCAP file."""
     from rastflow.api import load
+    from rastflow.codegen.jit import compile_seconds
     from rastflow.engine.runner import RunOptions
     from rastflow.engine.runner import run as run_engine
     from rastflow.errors import RastflowError
     from rastflow.recording import McapRecorder
 
+    compiled0 = compile_seconds()
     model = load(diagram, overrides, scenario_path(diagram, scenario))
     options = RunOptions.from_model(model, t_end=quantity(t_end, "s", "--t-end"),
                                     solver=solver, dt=quantity(dt, "s", "--dt"), seed=seed,
@@ -93,6 +95,8 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
     # the run's own wall time, as its status record (and so `inspect`) gives it
     wall = status.wall_s if status.wall_s > 0 else time.perf_counter() - wall0
     summary = _summary(model, options, status, output, wall)
+    summary["compile_s"] = {part: round(s - compiled0[part], 3)
+                            for part, s in compile_seconds().items()}
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     elif not quiet:
@@ -184,7 +188,18 @@ def _summary_text(s: dict[str, Any]) -> str:
             f"{st.get('jac_evals', 0)} Jacobians, {st.get('events', 0)} events"
             + (f", {st['newton_substeps']} Newton recovery sub-steps"
                if st.get("newton_substeps") else "")
-            + f". Signals written to {s['output']}.")
+            + f". Signals written to {s['output']}." + _compiled_text(s.get("compile_s")))
+
+
+def _compiled_text(seconds: dict[str, float] | None) -> str:
+    """What numba compiled during the command (nothing when its cache had it all)."""
+    if not seconds or sum(seconds.values()) < 0.05:
+        return ""
+    parts = [f"the model's functions in {seconds['model']:.1f} s"] if seconds["model"] else []
+    if seconds["loops"] >= 0.05:
+        parts.append(f"the solver loops in {seconds['loops']:.1f} s (once per installation)")
+    return (" numba compiled " + " and ".join(parts) + ", included in the wall time above "
+            "and cached for the next run.")
 
 
 def _rejected(solver: str, stats: dict[str, Any]) -> str:

@@ -154,6 +154,7 @@ def _load(code: GeneratedCode) -> JitModel:
     except ImportError:
         raise RastflowError("backend `numba` needs numba: pip install 'rastflow[fast]'") \
             from None
+    _start_clock()
     t0 = time.perf_counter()
     # named by the model's structure and the loops' text, so two rastflow versions (or
     # checkouts) sharing a cache folder do not rewrite each other's module
@@ -190,3 +191,55 @@ def _read(path: str) -> str:
     with open(path, encoding="utf-8") as fh:
         text = fh.read()
     return text.removeprefix(_PRELUDE)
+
+
+class _CompileClock:
+    """Seconds numba spent compiling in this process, split into the model's functions and
+    the loops of :mod:`rastflow.codegen.segments` (compiled once per installation); a
+    compile nested in another counts towards the outer one. Loading machine code from the
+    cache is not compiling and is not counted."""
+
+    def __init__(self) -> None:
+        self.seconds = {"model": 0.0, "loops": 0.0}
+        self._depth = 0
+        self._start = 0.0
+        self._part = "model"
+
+    def on_start(self, event) -> None:
+        if self._depth == 0:
+            self._start = time.perf_counter()
+            dispatcher = event.data.get("dispatcher")
+            module = getattr(getattr(dispatcher, "py_func", None), "__module__", "")
+            self._part = "loops" if module == "rastflow.codegen.segments" else "model"
+        self._depth += 1
+
+    def on_end(self, event) -> None:
+        self._depth -= 1
+        if self._depth == 0:
+            self.seconds[self._part] += time.perf_counter() - self._start
+
+
+_CLOCK: _CompileClock | None = None
+
+
+def compile_seconds() -> dict[str, float]:
+    """What numba has compiled in this process so far, in seconds: ``{"model": ...,
+    "loops": ...}`` (zeros before the numba backend was first used)."""
+    return dict(_CLOCK.seconds) if _CLOCK is not None else {"model": 0.0, "loops": 0.0}
+
+
+def _start_clock() -> None:
+    global _CLOCK
+    if _CLOCK is None:
+        from numba.core import event
+
+        class Listener(event.Listener):
+            def on_start(self, ev):
+                clock.on_start(ev)
+
+            def on_end(self, ev):
+                clock.on_end(ev)
+
+        clock = _CompileClock()
+        event.register("numba:compile", Listener())
+        _CLOCK = clock

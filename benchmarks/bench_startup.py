@@ -5,7 +5,7 @@ Plain script, prints one table::
 
     python benchmarks/bench_startup.py            # the warm rows (~1 min)
     python benchmarks/bench_startup.py --quick    # the start-up rows only (~15 s)
-    python benchmarks/bench_startup.py --cold     # also the first run on an empty cache
+    python benchmarks/bench_startup.py --cold     # also first runs on empty caches
     python benchmarks/bench_startup.py --all      # also report paper, legacy, load cell
     python benchmarks/bench_startup.py --compare  # also compare of the six RA diagrams (~2 min)
 
@@ -110,7 +110,15 @@ def main() -> None:
             return _wall(RASTFLOW + ["run", ra, "-o", mcap, "-q"], cold)
 
         seconds = min(first_run() for _ in range(max(1, args.repeat - 1)))
-        rows.append(("README main job, first run on an empty cache (compile)", seconds, 8.0))
+        rows.append(("README main job, first run of its diagram (its functions compiled; "
+                     "the solver loops cached from an earlier run)", seconds, 8.0))
+        # nothing cached at all, as on a fresh clone: numba's cache of the loops too
+        fresh = dict(cold, NUMBA_CACHE_DIR=os.path.join(out, "cold-numba"))
+        shutil.rmtree(fresh["NUMBA_CACHE_DIR"], ignore_errors=True)
+        shutil.rmtree(cold["RASTFLOW_CACHE"], ignore_errors=True)
+        seconds = _wall(RASTFLOW + ["run", ra, "-o", mcap, "-q"], fresh)
+        rows.append(("README main job, first run with nothing cached (fresh clone: the "
+                     "loops compiled too, once per installation)", seconds, 8.0))
     if args.all:
         row("report paper (7 cases, 2 workers)",
             RASTFLOW + ["report", "paper", "-o", os.path.join(out, "paper"), "-q"], 5.0,

@@ -154,6 +154,8 @@ def test_report_landing_quick(tmp_path):
     assert rows["1"]["tension_moment_pct_of_authority"] == 0.0
     assert 0.0 < rows["6"]["tension_moment_pct_of_authority"] \
         < rows["6"]["cable_moment_pct_of_authority"]
+    # the paper's 10 % on these landings too (100 landings: mean 1.1 %, worst 2.5 %)
+    assert rows["6"]["tension_moment_pct_max"] <= 10.0
     assert (out / "figure4.png").stat().st_size > 0
     for key in ("1", "6"):
         assert data["closed_loop"][key]["all_damped"]

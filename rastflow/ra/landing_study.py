@@ -150,8 +150,10 @@ def ranking(rows: dict[str, dict[str, Any]]) -> dict[str, Any]:
                 continue
             fluct = rows[key]["tension_moment_pct_of_authority"]
             worst = rows[key]["tension_moment_pct_max"]
-            check(f"condition {key}: the moment of the tension's fluctuation within 10 % of "
-                  "the cyclic authority, peak from the step to touchdown (the paper's "
+            what = ("condition 6 (the paper's cable)" if key == "6" else
+                    f"beyond the paper, condition {key}")
+            check(f"{what}: the moment of the tension's fluctuation within 10 % of the "
+                  "cyclic authority, peak from the step to touchdown (the paper's "
                   "requirement; mean over the landings, and the worst landing)",
                   fluct is not None and worst <= 10.0,
                   "-" if fluct is None else f"mean {fluct:.1f} %, worst {worst:.1f} %")

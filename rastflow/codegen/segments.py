@@ -462,6 +462,11 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
     ``ebuf_k``/``ebuf_t`` (evs[0] of them; a row of ``ebuf_t`` holds the time, then x and
     d before the reset and after it), evs[1] counting those at one instant. Without
     it the step is handed back (status 5).
+
+    Sample hits: the rates in ``rnext`` (next hit, ns) / ``rperiod`` / ``rate_blocks`` run
+    inside the loop (:func:`do_hit`, the generated ``hit``); with no rate (empty arrays)
+    the loop steps to ``t_stop`` and the Python driver runs the hits there. ``fa``: the
+    model's functions (see the module's docstring).
     """
     n = x.shape[0]
     steps = 0
@@ -698,7 +703,7 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
     fourth-order continuous extension and events are watched after every accepted step, as
     in :func:`rosenbrock_segment` (located and applied inside with ``ev_inside``; after an
     event, as after a hit, the FSAL derivative is evaluated afresh), and so are sample hits
-    (``dopri5_segment_hits``). Returns (x, t, h, f_last, err_prev,
+    (those of the rates in ``rnext``). Returns (x, t, h, f_last, err_prev,
     steps, rejected, nfev, status, n_logged, next_ns, need, t_event), status as there.
     """
     c2 = 1.0 / 5.0

@@ -423,6 +423,30 @@ def do_hit(fa, t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns, next_ns
 
 
 @njit(cache=True)
+def next_target(rnext, stop_ns):
+    """Where the next step must land: the next sample hit before ``stop_ns``, else it."""
+    tgt_ns = stop_ns
+    for r in range(rnext.shape[0]):
+        if rnext[r] < tgt_ns:
+            tgt_ns = rnext[r]
+    return tgt_ns
+
+
+@njit(cache=True)
+def crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
+    """After a sample hit at (t, x): True if its jump moved an event function across zero
+    in its direction (g then kept: the Python driver handles it, status 6); else the event
+    functions now go into g."""
+    if g.shape[0] == 0:
+        return False
+    call_into(fa[CROSSINGS], t, x, p, d, g_new)
+    if jumped(g, g_new, dirs):
+        return True
+    g[:] = g_new
+    return False
+
+
+@njit(cache=True)
 def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W, f0, cs,
                        color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma_sum,
                        gamma, tdense, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf,
@@ -488,10 +512,7 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
         if steps >= max_steps:
             return x, t, h, steps, rejected, nfev, njev, nlu, 3, row, next_ns, 0, t
         # where this step must land: the next sample hit before stop_ns, else t_stop
-        tgt_ns = stop_ns
-        for r in range(rnext.shape[0]):
-            if rnext[r] < tgt_ns:
-                tgt_ns = rnext[r]
+        tgt_ns = next_target(rnext, stop_ns)
         t_tgt = t_stop if tgt_ns == stop_ns else tgt_ns / 1e9
         if tgt_ns < stop_ns and t >= t_tgt:
             if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
@@ -502,11 +523,8 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
                                   nz_count, nz_didx, nz_buf, nz_cur)
             cs[2] = 0.0
             cs[8] = 0.0
-            if g.shape[0] > 0:
-                call_into(fa[CROSSINGS], t, x, p, d, g_new)
-                if jumped(g, g_new, dirs):
-                    return x, t, h, steps, rejected, nfev, njev, nlu, 6, row, next_ns, 0, t
-                g[:] = g_new
+            if crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
+                return x, t, h, steps, rejected, nfev, njev, nlu, 6, row, next_ns, 0, t
             continue
         h_plan = min(h, h_max)
         landing = t + h_plan * 1.01 >= t_tgt
@@ -665,11 +683,8 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
                                       tgt_ns, next_ns, period_ns, cols, ybuf, tbuf, row,
                                       nz_first, nz_count, nz_didx, nz_buf, nz_cur)
                 cs[2] = 0.0  # held inputs changed: f and J at this point are new
-                if g.shape[0] > 0:
-                    call_into(fa[CROSSINGS], t, x, p, d, g_new)
-                    if jumped(g, g_new, dirs):
-                        return x, t, h, steps, rejected, nfev, njev, nlu, 6, row, next_ns, 0, t
-                    g[:] = g_new
+                if crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
+                    return x, t, h, steps, rejected, nfev, njev, nlu, 6, row, next_ns, 0, t
         else:
             rejected += 1
             if finite:
@@ -771,10 +786,7 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
     while t < t_stop:
         if steps >= max_steps:
             return x, t, h, k1, err_prev, steps, rejected, nfev, 3, row, next_ns, 0, t
-        tgt_ns = stop_ns
-        for r in range(rnext.shape[0]):
-            if rnext[r] < tgt_ns:
-                tgt_ns = rnext[r]
+        tgt_ns = next_target(rnext, stop_ns)
         t_tgt = t_stop if tgt_ns == stop_ns else tgt_ns / 1e9
         if tgt_ns < stop_ns and t >= t_tgt:
             if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
@@ -785,11 +797,8 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
                                   nz_count, nz_didx, nz_buf, nz_cur)
             call_into(fa[RHS_INTO], t, x, p, d, k1)
             nfev += 1
-            if g.shape[0] > 0:
-                call_into(fa[CROSSINGS], t, x, p, d, g_new)
-                if jumped(g, g_new, dirs):
-                    return x, t, h, k1, err_prev, steps, rejected, nfev, 6, row, next_ns, 0, t
-                g[:] = g_new
+            if crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
+                return x, t, h, k1, err_prev, steps, rejected, nfev, 6, row, next_ns, 0, t
             continue
         hh = min(h, h_max)
         landing = t + hh * 1.01 >= t_tgt
@@ -901,12 +910,9 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
                 # held inputs changed: a new FSAL derivative
                 call_into(fa[RHS_INTO], t, x, p, d, k1)
                 nfev += 1
-                if g.shape[0] > 0:
-                    call_into(fa[CROSSINGS], t, x, p, d, g_new)
-                    if jumped(g, g_new, dirs):
-                        return (x, t, h, k1, err_prev, steps, rejected, nfev, 6, row, next_ns,
-                                0, t)
-                    g[:] = g_new
+                if crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
+                    return (x, t, h, k1, err_prev, steps, rejected, nfev, 6, row, next_ns,
+                            0, t)
         else:
             rejected += 1
             if not finite:

@@ -95,17 +95,24 @@ def _moment_signals(_model, options):
                  options=("scas", "heli", "load", "deck", "above"))
 def cable_moment_pct(result, model, options: dict[str, Any]) -> float:
     """Peak cable roll/pitch moment over the descent, % of the cyclic authority."""
+    _t, window = _descent(result, model, options, _moment_signals(model, options),
+                          "cable_moment_pct")
+    return _pct_of_authority(result, model, options, window, 1.0)
+
+
+def _pct_of_authority(result, model, options: dict[str, Any], window, share) -> float:
+    """100 x the larger over the roll and pitch axes of the peak of ``share`` x |cable
+    moment| over the samples in ``window``, each over the cyclic moment at full authority
+    on its axis (``M_e`` times the SCAS's ``e_max_lat`` / ``e_max_lon``)."""
     scas, heli, load = _names(options)
     params = model.resolved_params.get(scas)
     if params is None or "e_max_lat" not in params:
         raise MetricError(f"block `{scas}` is not an attitude SCAS (no `e_max_lat`); name "
                           f"it with the option `scas`")
-    _t, window = _descent(result, model, options, _moment_signals(model, options),
-                          "cable_moment_pct")
     m_e = signal_values(result, f"{heli}.M_e", model)[window]
-    roll = np.abs(signal_values(result, f"{load}.M_cx", model)[window]) / \
+    roll = np.abs(signal_values(result, f"{load}.M_cx", model)[window]) * share / \
         (m_e * float(params["e_max_lat"]))
-    pitch = np.abs(signal_values(result, f"{load}.M_cy", model)[window]) / \
+    pitch = np.abs(signal_values(result, f"{load}.M_cy", model)[window]) * share / \
         (m_e * float(params["e_max_lon"]))
     return 100.0 * max(float(np.max(roll)), float(np.max(pitch)))
 
@@ -118,11 +125,6 @@ def _fluctuation_signals(model, options):
                  options=("scas", "heli", "load", "deck", "above"))
 def tension_moment_pct(result, model, options: dict[str, Any]) -> float:
     """Peak moment of the tension's departure from its set value, % of the authority."""
-    scas, heli, load = _names(options)
-    params = model.resolved_params.get(scas)
-    if params is None or "e_max_lat" not in params:
-        raise MetricError(f"block `{scas}` is not an attitude SCAS (no `e_max_lat`); name "
-                          f"it with the option `scas`")
     _t, window = _descent(result, model, options, _fluctuation_signals(model, options),
                           "tension_moment_pct")
     f_set = read_param(model, "tension_set", "N", Location(model.path),
@@ -134,12 +136,7 @@ def tension_moment_pct(result, model, options: dict[str, Any]) -> float:
     # no cable (F_set = 0, F = 0): no moment, and none of it is a departure
     share = np.divide(np.abs(force - f_set), force, out=np.zeros_like(force),
                       where=force > 0.0)
-    m_e = signal_values(result, f"{heli}.M_e", model)[window]
-    roll = np.abs(signal_values(result, f"{load}.M_cx", model)[window]) * share / \
-        (m_e * float(params["e_max_lat"]))
-    pitch = np.abs(signal_values(result, f"{load}.M_cy", model)[window]) * share / \
-        (m_e * float(params["e_max_lon"]))
-    return 100.0 * max(float(np.max(roll)), float(np.max(pitch)))
+    return _pct_of_authority(result, model, options, window, share)
 
 
 def _tension_signals(_model, options):

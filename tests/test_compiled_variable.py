@@ -407,3 +407,46 @@ def test_the_run_summary_says_what_numba_compiled():
     text = _compiled_text({"model": 5.4, "loops": 18.2})
     assert "model's functions in 5.4 s" in text and "solver loops in 18.2 s" in text
     assert "loops" not in _compiled_text({"model": 0.8, "loops": 0.0})
+
+
+def test_the_loops_refuse_an_array_they_would_misread():
+    """The calls through an address take exactly the arrays the model's functions were
+    compiled for: numba's array conversion would read a strided one as contiguous."""
+    from numba import njit
+    from numba.core.errors import TypingError
+
+    from rastflow.codegen import segments
+
+    @njit
+    def call(fa, x, p, d):
+        return segments.call_rhs(fa[0], 0.0, x, p, d)
+
+    with pytest.raises(TypingError):
+        call(np.zeros(6, dtype=np.int64), np.zeros(4)[::2], np.zeros(1), np.zeros(1))
+    with pytest.raises(TypingError):      # an integer state vector
+        call(np.zeros(6, dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros(1),
+             np.zeros(1))
+
+
+def test_the_compile_clock_counts_only_finished_compiles():
+    from types import SimpleNamespace
+
+    from rastflow.codegen.jit import _CompileClock
+
+    def event(failed=False, module="rastflow_gen_x"):
+        fn = SimpleNamespace(__module__=module)
+        return SimpleNamespace(data={"dispatcher": SimpleNamespace(py_func=fn)},
+                               _exc_details=(TypeError, TypeError("x"), None) if failed
+                               else None)
+
+    clock = _CompileClock()
+    clock.on_end(event())                       # started while a compile ran: ignored
+    clock.on_start(event())
+    clock.on_start(event(module="rastflow.codegen.segments"))   # nested: the outer's
+    clock.on_end(event())
+    clock.on_end(event())
+    assert clock.seconds["model"] > 0.0 and clock.seconds["loops"] == 0.0
+    before = dict(clock.seconds)
+    clock.on_start(event(module="rastflow.codegen.segments"))
+    clock.on_end(event(failed=True))            # a failed compile is no cached code
+    assert clock.seconds == before

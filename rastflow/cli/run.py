@@ -195,7 +195,8 @@ def _compiled_text(seconds: dict[str, float] | None) -> str:
     """What numba compiled during the command (nothing when its cache had it all)."""
     if not seconds or sum(seconds.values()) < 0.05:
         return ""
-    parts = [f"the model's functions in {seconds['model']:.1f} s"] if seconds["model"] else []
+    parts = ([f"the model's functions in {seconds['model']:.1f} s"]
+             if seconds["model"] >= 0.05 else [])
     if seconds["loops"] >= 0.05:
         parts.append(f"the solver loops in {seconds['loops']:.1f} s (once per installation)")
     return (" numba compiled " + " and ".join(parts) + ", included in the wall time above "

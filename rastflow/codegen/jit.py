@@ -26,6 +26,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import sys
+import threading
 import time
 import types
 from dataclasses import dataclass, field
@@ -90,7 +91,8 @@ def _jitify(fn, memo: dict, numba):
 
 @dataclass
 class JitModel:
-    """Compiled ``rhs``/``outputs`` and loops of one diagram structure."""
+    """The compiled functions of one diagram structure (``rhs``, ``outputs``, the fused
+    fixed-step loops, ``batch_run``) and their addresses for the shared variable-step loops."""
 
     code: GeneratedCode
     module: Any
@@ -124,6 +126,10 @@ class JitModel:
             for i, name in enumerate(_LOOP_FUNCTIONS):
                 fn = getattr(self.module, name) if wanted.get(i, True) else segments.STUBS[i]
                 fa[i] = _get_jit_address(fn, segments.SIGNATURES[i])
+                if fa[i] <= 0:          # numba gives 0 for what is not a compiled function
+                    raise RastflowError(f"numba gave no compiled `{name}` for the "
+                                        f"variable-step loops (structure "
+                                        f"{self.code.key[:12]})")
             found = self._addresses[key] = fa
         return found
 
@@ -206,7 +212,8 @@ class _CompileClock:
         self._part = "model"
 
     def on_start(self, event) -> None:
-        if self._depth == 0:
+        if self._depth <= 0:
+            self._depth = 0
             self._start = time.perf_counter()
             dispatcher = event.data.get("dispatcher")
             module = getattr(getattr(dispatcher, "py_func", None), "__module__", "")
@@ -214,8 +221,13 @@ class _CompileClock:
         self._depth += 1
 
     def on_end(self, event) -> None:
+        if self._depth <= 0:     # the clock started during this compile: not counted
+            return
         self._depth -= 1
-        if self._depth == 0:
+        # a failed compile (a block numba cannot type, tried again in every process) is not
+        # machine code cached for the next run; it carries the exception (read directly:
+        # numba 0.68's Event.is_failed answers the opposite)
+        if self._depth == 0 and getattr(event, "_exc_details", None) is None:
             self.seconds[self._part] += time.perf_counter() - self._start
 
 
@@ -228,9 +240,14 @@ def compile_seconds() -> dict[str, float]:
     return dict(_CLOCK.seconds) if _CLOCK is not None else {"model": 0.0, "loops": 0.0}
 
 
+_CLOCK_LOCK = threading.Lock()
+
+
 def _start_clock() -> None:
     global _CLOCK
-    if _CLOCK is None:
+    with _CLOCK_LOCK:
+        if _CLOCK is not None:
+            return
         from numba.core import event
 
         class Listener(event.Listener):

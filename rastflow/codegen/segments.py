@@ -20,9 +20,10 @@ rate).
 
 A call through an address is an indirect call in numba's own calling convention (an
 exception raised in the callee propagates as from a direct call): a few ns more than a
-direct one (6 ns against 9-12 ns per call on a two-state RK4 loop), where a step of these
-loops costs microseconds. The fixed-step loops (``rk4_steps``, ``euler_steps``,
-``batch_run``) stay in the generated module, fused with the model's code, where that matters.
+direct one (9-12 ns a call through the address against 6 ns a direct call, on a two-state
+RK4 loop), where a step of these loops costs microseconds. The fixed-step loops
+(``rk4_steps``, ``euler_steps``, ``batch_run``) stay in the generated module, fused with the
+model's code, where that matters.
 """
 
 import numpy as np
@@ -41,9 +42,26 @@ SIGNATURES = (types.float64[::1](types.float64, _V, _V, _V), _INTO, _INTO, _INTO
               types.void(types.float64, _V, _V, _V, types.boolean[::1], _V))
 
 
-def _call(target):
+def _accepts(formal, given) -> bool:
+    """Whether an argument typed ``given`` may go where ``target`` has ``formal``: arrays
+    exactly (numba's array conversion would reinterpret a strided, read-only or integer
+    array as the contiguous float64 one), numbers where they convert without loss of kind
+    (an int where a float is expected, an int where an int is)."""
+    if isinstance(formal, types.Array):
+        return given == formal
+    if isinstance(formal, types.Integer):
+        return isinstance(given, types.Integer)
+    return isinstance(given, (types.Integer, types.Float))
+
+
+def _call(target, given):
     """The typing result of an intrinsic calling, at an int64 address, a function compiled
-    for the signature ``target``."""
+    for the signature ``target`` with arguments typed ``given`` (the address first); None
+    (a typing error) where an argument is not what ``target`` takes."""
+    if not isinstance(given[0], types.Integer) or len(given) != len(target.args) + 1 or \
+            not all(_accepts(f, g) for f, g in zip(target.args, given[1:], strict=True)):
+        return None
+
     def codegen(context, builder, sig, args):
         fnty = context.call_conv.get_function_type(target.return_type, target.args)
         fn = builder.inttoptr(args[0], fnty.as_pointer())
@@ -58,25 +76,25 @@ def _call(target):
 @intrinsic
 def call_rhs(typingctx, addr, t, x, p, d):
     """``rhs(t, x, p, d)`` at ``addr``."""
-    return _call(SIGNATURES[RHS])
+    return _call(SIGNATURES[RHS], (addr, t, x, p, d))
 
 
 @intrinsic
 def call_into(typingctx, addr, t, x, p, d, out):
     """``rhs_into``, ``outputs`` or ``crossings`` ``(t, x, p, d, out)`` at ``addr``."""
-    return _call(_INTO)
+    return _call(_INTO, (addr, t, x, p, d, out))
 
 
 @intrinsic
 def call_reset(typingctx, addr, k, t, x, p, d):
     """``reset_event(k, t, x, p, d)`` at ``addr``."""
-    return _call(SIGNATURES[RESET])
+    return _call(SIGNATURES[RESET], (addr, k, t, x, p, d))
 
 
 @intrinsic
 def call_hit(typingctx, addr, t, x, p, d, mask, y):
     """``hit(t, x, p, d, mask, y)`` at ``addr``."""
-    return _call(SIGNATURES[HIT])
+    return _call(SIGNATURES[HIT], (addr, t, x, p, d, mask, y))
 
 
 @njit(cache=True)

@@ -113,15 +113,21 @@ class _Segments:
         self.terms = ev.terminal.astype(np.bool_)
         self.sparsity = state_sparsity(model) if solver.implicit and ev.has_events else None
         # events located and applied inside the loop where the resets compile; else each
-        # step in which one crossed is handed to the Python driver, by a loop that never
-        # calls the generated reset (so it compiles)
+        # step in which one crossed is handed to the Python driver (the loop then gets the
+        # stub reset, which it never calls)
         self.ev_inside = ev.has_events and _compiled_resets_ok(ev, x)
         from rastflow.codegen import segments
 
         self.segment = (segments.dopri5_segment if self.method == "dopri5" else
                         segments.rosenbrock_segment)
         # the model's functions the loop calls, stubs for what it must not call
-        self.fa = jit.addresses(ev.has_events, self.ev_inside, self.hits_inside)
+        try:
+            self.fa = jit.addresses(ev.has_events, self.ev_inside, self.hits_inside)
+        except Exception as exc:
+            reraise_interrupt(exc)
+            raise SolverError(f"the compiled {self.method} loop cannot call the model's "
+                              f"functions ({type(exc).__name__}: {exc}); run with backend: "
+                              f"python to see which block", t=0.0, step=0) from exc
         # room for every function firing at once, so a flushed buffer always takes a step
         self.ebuf_k = np.zeros(max(_EVENT_ROWS, len(ev.directions)) if self.ev_inside else 1,
                                dtype=np.int64)
@@ -182,7 +188,8 @@ class _Segments:
         try:
             for r in range(self.n_rates):
                 self.rnext[r] = run.schedule[r][1]
-            common = (self.controller.h_min, self.h_max, ev.p, ev.d)
+            # floats, as every other call passes them: an int would compile the loop again
+            common = (float(self.controller.h_min), float(self.h_max), ev.p, ev.d)
             budget = min(_SLICE_STEPS, _MAX_STEPS - self.stretch_steps)
             tail = (budget, run.next_log, self.period, stop, self.cols, self.y,
                     self.ybuf, self.tbuf, g, self.dirs, self.terms, self.rnext, self.rperiod,
@@ -191,14 +198,15 @@ class _Segments:
             if self.method == "dopri5":
                 (x, t, self.h, self.f0, self.err_prev, steps, rejected, nfev, status, n_log,
                  next_log, need, t_event) = self.segment(
-                    self.fa, x, t, t_stop, self.h, opt.rtol, self.atol, *common, self.f0,
-                    self.have_f0, self.err_prev, *tail)
+                    self.fa, x, float(t), float(t_stop), float(self.h), float(opt.rtol),
+                    self.atol, *common, self.f0, self.have_f0, self.err_prev, *tail)
                 self.have_f0 = True
             else:
                 (x, t, self.h, steps, rejected, nfev, njev, nlu, status, n_log, next_log,
                  need, t_event) = self.segment(
-                    self.fa, x, t, t_stop, self.h, opt.rtol, self.atol, *common, self.J, self.ft,
-                    self.W, self.f0, self.cs, *self.ros, *tail)
+                    self.fa, x, float(t), float(t_stop), float(self.h), float(opt.rtol),
+                    self.atol, *common, self.J, self.ft, self.W, self.f0, self.cs, *self.ros,
+                    *tail)
                 stats.jac_evals += njev
                 stats.lu_decomps += nlu
             if self.n_rates:

@@ -510,11 +510,10 @@ def test_recover_refuses_what_it_cannot_use(tmp_path):
     assert proc.returncode == 2 and existing.read_text() == "keep"
 
 
-def test_a_signal_between_a_ticks_time_and_row_writes_only_whole_ticks():
+def test_a_signal_while_a_tick_is_logged_writes_only_whole_ticks():
     """CI caught a SIGHUP landing inside ``_LogSink.__call__``: a time was buffered without
-    its row and the error path's flush failed to reshape. The row is now taken first, and
-    a time left without a row (a signal between the two appends) is not written."""
-
+    its row and the error path's flush failed to reshape. A tick is now one append of its
+    time and row together, so an interrupt while its row is taken leaves no part of it."""
     from rastflow.engine.runner import _LogSink
 
     class Plan:
@@ -538,9 +537,9 @@ def test_a_signal_between_a_ticks_time_and_row_writes_only_whole_ticks():
     sink(10, [2.0])
     with pytest.raises(KeyboardInterrupt):
         sink(20, [3.0])
-    sink._t.append(30)          # what a signal between the two appends leaves
-    sink.flush()
+    sink.flush()                        # the error path's flush
     (t_ns, values), = written
     assert t_ns.tolist() == [0, 10]
     assert values.tolist() == [[1.0, 2.0], [2.0, 4.0]]
-    assert not sink._t and not sink._v
+    sink.flush()                        # nothing is written twice
+    assert len(written) == 1

@@ -196,23 +196,19 @@ class _LogSink:
         self.plan = plan
         self.recorder = recorder
         self.slots = plan.slots if plan.scalar else None
-        self._t: list[int] = []
-        self._v: list = []
+        # (t_ns, row) pairs: one append per tick, so a signal (the handler raises
+        # KeyboardInterrupt between any two bytecodes) never leaves a time without its row
+        self._ticks: list[tuple[int, Any]] = []
 
     def __call__(self, t_ns: int, env: list) -> None:
-        # the row first: a signal delivered while it is computed (the handler raises
-        # KeyboardInterrupt between any two bytecodes) must not leave a time without a row
-        row = self.plan.row(env)
-        self._t.append(t_ns)
-        self._v.append(row)
-        if len(self._t) >= _LOG_BUFFER_TICKS:
+        self._ticks.append((t_ns, self.plan.row(env)))
+        if len(self._ticks) >= _LOG_BUFFER_TICKS:
             self.flush()
 
     def drop_last(self, t_ns: int) -> bool:
         """Take back the last buffered tick if it is at ``t_ns`` (True), else leave it."""
-        if self._t and self._t[-1] == t_ns:
-            self._t.pop()
-            self._v.pop()
+        if self._ticks and self._ticks[-1][0] == t_ns:
+            self._ticks.pop()
             return True
         return False
 
@@ -222,16 +218,13 @@ class _LogSink:
             self.recorder.write_signals(t_ns, values)
 
     def flush(self) -> None:
-        if self._t:
+        if self._ticks:
             # take the block out of the buffer first: if the write raises (Ctrl-C), the
             # error path's flush must not write the same ticks again
-            # a signal between the two appends of __call__ leaves one time without its
-            # row: that tick was never complete and is not written
-            n = min(len(self._t), len(self._v))
-            t_ns = np.array(self._t[:n], dtype=np.int64)
-            values = np.array(self._v[:n], dtype=np.float64).reshape(n, -1)
-            self._t.clear()
-            self._v.clear()
+            ticks, self._ticks = self._ticks, []
+            t_ns = np.fromiter((t for t, _row in ticks), dtype=np.int64, count=len(ticks))
+            values = np.array([row for _t, row in ticks], dtype=np.float64).reshape(
+                len(ticks), -1)
             self.recorder.write_signals(t_ns, values)
 
 

@@ -105,8 +105,8 @@ class MemoryRecorder:
 
     def __init__(self) -> None:
         self.info: RunInfo | None = None
-        self._t: list[np.ndarray] = []
-        self._v: list[np.ndarray] = []
+        # (t_ns, values) blocks, one append each: a signal never leaves half a block
+        self._blocks: list[tuple[np.ndarray, np.ndarray]] = []
         self.aux: dict[str, list[tuple[int, dict[str, Any]]]] = {}
         self.status: RunStatus | None = None
 
@@ -114,10 +114,8 @@ class MemoryRecorder:
         self.info = info
 
     def write_signals(self, t_ns: np.ndarray, values: np.ndarray) -> None:
-        t_ns = np.array(t_ns, dtype=np.int64, copy=True)
-        values = np.array(values, dtype=np.float64, copy=True)
-        self._t.append(t_ns)
-        self._v.append(values)
+        self._blocks.append((np.array(t_ns, dtype=np.int64, copy=True),
+                             np.array(values, dtype=np.float64, copy=True)))
 
     def write_aux(self, topic: str, t_ns: int, record: dict[str, Any]) -> None:
         self.aux.setdefault(topic, []).append((int(t_ns), dict(record)))
@@ -128,9 +126,7 @@ class MemoryRecorder:
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """All ticks so far: (t_ns (n,), values (n, m))."""
         assert self.info is not None
-        if not self._t:
+        if not self._blocks:
             return np.zeros(0, np.int64), np.zeros((0, self.info.n_fields))
-        n = min(len(self._t), len(self._v))  # a signal between the two appends: not whole
-        if not n:
-            return np.zeros(0, np.int64), np.zeros((0, self.info.n_fields))
-        return np.concatenate(self._t[:n]), np.concatenate(self._v[:n], axis=0)
+        return (np.concatenate([t for t, _v in self._blocks]),
+                np.concatenate([v for _t, v in self._blocks], axis=0))

@@ -38,7 +38,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
 
 from rastflow.errors import RastflowError
-from rastflow.runs.pool import WorkerError
+from rastflow.runs.pool import WorkerError, stop_pool
 from rastflow.runs.preload import children_deaf_to_ctrl_c as _children_deaf_to_ctrl_c
 from rastflow.runs.preload import context as worker_context
 from rastflow.runs.preload import environment
@@ -218,7 +218,7 @@ class LocalPool:
                 on_done(index, results)
         except BaseException:
             self._pool = None
-            _stop_pool(pool)
+            stop_pool(pool)
             raise
 
     def close(self) -> None:
@@ -234,27 +234,6 @@ def _check_module_level(fn: BatchFn) -> None:
         raise RastflowError(f"{getattr(fn, '__qualname__', fn)!s} cannot be sent to a worker "
                             f"process ({exc}); the batch function must be a module-level "
                             f"function") from None
-
-
-def _stop_pool(pool: ProcessPoolExecutor) -> None:
-    """Cancel what is queued and end the workers now, not after their current batch."""
-    terminate = getattr(pool, "terminate_workers", None)       # Python >= 3.14
-    if terminate is not None:
-        terminate()                                            # shuts the pool down too
-        return
-    # before 3.14: take the processes first, shutdown() forgets them
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        process.terminate()
-    for process in processes:
-        process.join(timeout=5)
-    # and let the pool's manager thread finish closing its wake-up pipe now: left running,
-    # it can close the pipe while the interpreter's exit hook writes to it ("Exception
-    # ignored ... Bad file descriptor" on stderr after a Ctrl-C, seen once in CI)
-    manager = getattr(pool, "_executor_manager_thread", None)
-    if manager is not None and manager.is_alive():
-        manager.join(timeout=5)
 
 
 # -- Dask ---------------------------------------------------------------------------------

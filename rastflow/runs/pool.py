@@ -9,7 +9,9 @@ sends 0..1 to the parent, which calls ``on_progress(index, fraction)`` there. Wi
 worker, or one job, everything runs in this process and no pool is started.
 
 An exception raised by ``fn`` propagates from :func:`run_jobs` once it is seen; callers
-that want every job's outcome catch errors inside ``fn`` and return them as values.
+that want every job's outcome catch errors inside ``fn`` and return them as values. On any
+exception here (a Ctrl-C, say: the workers ignore it, this process handles it) what is
+queued is cancelled and the workers are ended at once, not after their current job.
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from rastflow.errors import RastflowError
+from rastflow.runs.preload import children_deaf_to_ctrl_c, environment
 from rastflow.runs.preload import context as worker_context
-from rastflow.runs.preload import environment
 
 Progress = Callable[[float], None]
 
@@ -90,8 +92,9 @@ def run_jobs(fn: Callable[[Any, Progress], Any], jobs: Sequence[Any],
                                initializer=_init_worker,
                                initargs=(progress_queue, environment()))
     try:
-        futures: dict[Future, int] = {pool.submit(_call, fn, i, job): i
-                                      for i, job in enumerate(jobs)}
+        with children_deaf_to_ctrl_c():       # submit() starts the worker processes
+            futures: dict[Future, int] = {pool.submit(_call, fn, i, job): i
+                                          for i, job in enumerate(jobs)}
         pending = set(futures)
         while pending:
             done, pending = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
@@ -106,13 +109,34 @@ def run_jobs(fn: Callable[[Any, Progress], Any], jobs: Sequence[Any],
                                       f"why") from None
                 report(index, 1.0)
     except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
+        stop_pool(pool)
         raise
     else:
         pool.shutdown(wait=True)
     finally:
         progress_queue.close()
     return [results[i] for i in range(len(jobs))]
+
+
+def stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what is queued and end the workers now, not after their current batch."""
+    terminate = getattr(pool, "terminate_workers", None)       # Python >= 3.14
+    if terminate is not None:
+        terminate()                                            # shuts the pool down too
+        return
+    # before 3.14: take the processes and the manager thread first, shutdown() forgets them
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=5)
+    # and let the pool's manager thread finish closing its wake-up pipe now: left running,
+    # it can close the pipe while the interpreter's exit hook writes to it ("Exception
+    # ignored ... Bad file descriptor" on stderr after a Ctrl-C, seen twice in CI)
+    if manager is not None and manager.is_alive():
+        manager.join(timeout=5)
 
 
 def _drain(progress_queue: Any, report: Callable[[int, float], None]) -> None:

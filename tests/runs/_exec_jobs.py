@@ -63,6 +63,12 @@ def sleep_seconds(shared: CountedShared, batch: list[float]) -> list[float]:
     return list(batch)
 
 
+def sleep_job(seconds: float, progress) -> float:
+    """A :func:`rastflow.runs.pool.run_jobs` job: sleep ``seconds``, return them."""
+    time.sleep(seconds)
+    return seconds
+
+
 def env_of_worker(shared, batch: list[str]) -> list[str | None]:
     """The worker's value of each environment variable named in ``batch``."""
     return [os.environ.get(name) for name in batch]

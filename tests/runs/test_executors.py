@@ -165,6 +165,7 @@ def interrupt_after_first(executor, shared) -> tuple[list, float]:
 def test_ctrl_c_in_a_pool_stops_its_workers_at_once(tmp_path):
     log = str(tmp_path / "unpickled.txt")
     before = {child.pid for child in multiprocessing.active_children()}   # a Dask cluster's
+    managers = set(pool_manager_threads())
     received, seconds = interrupt_after_first(LocalPool(2), jobs.CountedShared(log))
     assert received == [(0, [0.0])]              # what was delivered stays delivered
     # not waiting for the 5 s batches: two spawned workers start in well under 4 s here
@@ -175,6 +176,39 @@ def test_ctrl_c_in_a_pool_stops_its_workers_at_once(tmp_path):
     # listed child is checked for itself
     left = {child.pid for child in multiprocessing.active_children()} - before
     assert not [pid for pid in left if process_alive(pid)]
+    # and the pool's manager thread has ended too: left running at the interpreter's exit it
+    # can close its wake-up pipe while the exit hook writes to it ("Exception ignored ... Bad
+    # file descriptor" on stderr after a Ctrl-C; shutdown() forgets the thread, so it must be
+    # taken before)
+    assert set(pool_manager_threads()) <= managers
+
+
+def test_ctrl_c_in_run_jobs_stops_its_workers_at_once():
+    """The reports' pool (run_jobs) stops the same way: the 30 s jobs are not waited for."""
+    from rastflow.runs.pool import run_jobs
+
+    before = {child.pid for child in multiprocessing.active_children()}
+    managers = set(pool_manager_threads())
+
+    def on_progress(index, fraction):
+        if index == 0 and fraction == 1.0:
+            raise KeyboardInterrupt
+
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        run_jobs(jobs.sleep_job, [0.0, 30.0, 30.0], max_workers=2, on_progress=on_progress)
+    assert time.monotonic() - start < 10.0
+    left = {child.pid for child in multiprocessing.active_children()} - before
+    assert not [pid for pid in left if process_alive(pid)]
+    assert set(pool_manager_threads()) <= managers
+
+
+def pool_manager_threads() -> list:
+    import threading
+    from concurrent.futures.process import _ExecutorManagerThread
+
+    return [thread for thread in threading.enumerate()
+            if isinstance(thread, _ExecutorManagerThread) and thread.is_alive()]
 
 
 def process_alive(pid: int) -> bool:

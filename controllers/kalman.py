@@ -4,8 +4,13 @@ The filter is filterpy's functional ``predict``/``update`` (module-level functio
 ``x, P, F, Q`` and ``x, P, z, R, H``), called from the block's kernels; the engine owns its
 memory: the estimate *and* the covariance are discrete states. Both are scalar states (the
 covariance's upper triangle), not an ``(n,)``/``(n, n)`` pair, because a vector-valued held
-slot sends the whole diagram off the compiled numba backend; with scalars the continuous
-plant stays compiled and only this block runs in Python at its sample hits.
+slot sends the whole diagram off the compiled numba backend.
+
+numba cannot compile filterpy, so the compiled backend runs :func:`_kalman_cycle` instead
+(:func:`rastflow.block.compiled_as`): the same predict and Joseph-form update, the same
+matrix products in the same order, in the numpy numba compiles; its test holds it to
+filterpy's values. The filter cycle then runs inside the compiled loops at each sample hit
+(about 1 us) instead of in Python (2 x 35 us per hit, plus the loop's return to Python).
 """
 
 from __future__ import annotations
@@ -16,21 +21,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rastflow.block import Block, Params, Port, State, param
+from rastflow.block import Block, Params, Port, State, compiled_as, param
 from rastflow.registry import register
 
 
-#: measurement matrix of the two-state model: the load cell reads F.
 def _filterpy():
     """filterpy's functional predict/update, imported on first use (it pulls in
     scipy.integrate, which `rastflow --help` and the catalogue must not pay for)."""
     from filterpy.kalman import predict, update
 
     return predict, update
-
-
-_H_TENSION = np.array([[1.0, 0.0]])
-_H_TENSION.setflags(write=False)
 
 
 def _constant_rate(period, q_jerk):
@@ -43,56 +43,110 @@ def _constant_rate(period, q_jerk):
     return transition, q
 
 
-def _filter_rate(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std):
-    """One filter cycle of the two-state model: predict over ``T``, update with ``F_meas``.
-    Returns the posterior (x, P), P symmetrized against rounding."""
+def _rate_model(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std):
+    """The two-state model's (x, P, F, Q, z, R, H) for one cycle."""
     transition, q = _constant_rate(period, q_jerk)
     x = np.array([F, F_rate])
     P = np.array([[P_FF, P_FR], [P_FR, P_RR]])
-    predict, update = _filterpy()
-    x, P = predict(x, P, transition, q)
-    x, P = update(x, P, F_meas, noise_std * noise_std, _H_TENSION)
-    return x, 0.5 * (P + P.T)
+    z = np.array([F_meas])
+    R = np.array([[noise_std * noise_std]])
+    H = np.array([[1.0, 0.0]])                  # the load cell reads F
+    return x, P, transition, q, z, R, H
 
 
-@functools.lru_cache(maxsize=8)
-def _cycle_rate(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std):
-    """:func:`_filter_rate` as floats (x0, x1, P00, P01, P11). At a sample hit the block's
-    output and its update run the same filter cycle on the same arguments; the memo (a
-    pure function of its arguments, so runs stay independent and deterministic) makes the
-    second a look-up."""
-    x, P = _filter_rate(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std)
-    return float(x[0]), float(x[1]), float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
-
-
-def _filter_rate_v_e(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas, v_reel,
-                     period, q_jerk, q_v, k_f, noise_std, rate_law_std):
-    """One filter cycle of the three-state model: the constant-rate model plus ``v_e`` as a
-    random walk, updated with the load cell and the cable law ``dF/dt - k_f v_e = k_f v_reel``
-    (a pseudo-measurement whose noise is the neglected damping term)."""
+def _rate_v_e_model(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas, v_reel,
+                    period, q_jerk, q_v, k_f, noise_std, rate_law_std):
+    """The three-state model's (x, P, F, Q, z, R, H): the constant-rate model plus ``v_e``
+    as a random walk, measured by the load cell and the cable law
+    ``dF/dt - k_f v_e = k_f v_reel`` (a pseudo-measurement whose noise is the neglected
+    damping term)."""
     rate_transition, rate_q = _constant_rate(period, q_jerk)
     transition = np.eye(3)
     transition[:2, :2] = rate_transition
     q = np.zeros((3, 3))
     q[:2, :2] = rate_q
     q[2, 2] = q_v * period
-    predict, update = _filterpy()
     x = np.array([F, F_rate, v_e])
     P = np.array([[P_FF, P_FR, P_Fv], [P_FR, P_RR, P_Rv], [P_Fv, P_Rv, P_vv]])
-    x, P = predict(x, P, transition, q)
+    z = np.array([F_meas, k_f * v_reel])
+    R = np.zeros((2, 2))
+    R[0, 0] = noise_std * noise_std
+    R[1, 1] = rate_law_std * rate_law_std
     H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, -k_f]])
-    R = np.diag([noise_std * noise_std, rate_law_std * rate_law_std])
-    x, P = update(x, P, np.array([F_meas, k_f * v_reel]), R, H)
+    return x, P, transition, q, z, R, H
+
+
+def _filterpy_cycle(x, P, F, Q, z, R, H):
+    """filterpy's predict over the period, then its update with ``z``; P symmetrized
+    against rounding."""
+    predict, update = _filterpy()
+    x, P = predict(x, P, F, Q)
+    x, P = update(x, P, z, R, H)
     return x, 0.5 * (P + P.T)
 
 
-@functools.lru_cache(maxsize=8)
-def _cycle_rate_v_e(*args):
-    """:func:`_filter_rate_v_e` as floats (x0, x1, x2, P00, P01, P02, P11, P12, P22),
-    memoized as :func:`_cycle_rate`."""
-    x, P = _filter_rate_v_e(*args)
+def _kalman_cycle(x, P, F, Q, z, R, H):
+    """:func:`_filterpy_cycle` in the numpy numba compiles, product for product as filterpy
+    writes them: predict ``x = F x``, ``P = F P F' + Q``; update ``S = H P H' + R``,
+    ``K = P H' S^-1``, ``x = x + K (z - H x)``, Joseph form
+    ``P = (I - K H) P (I - K H)' + K R K'``."""
+    x = np.dot(F, x)
+    P = np.dot(np.dot(F, P), F.T) + Q
+    y = z - np.dot(H, x)
+    S = np.dot(np.dot(H, P), H.T) + R
+    K = np.dot(np.dot(P, H.T), np.linalg.inv(S))
+    x = x + np.dot(K, y)
+    I_KH = np.eye(x.shape[0]) - np.dot(K, H)
+    P = np.dot(np.dot(I_KH, P), I_KH.T) + np.dot(np.dot(K, R), K.T)
+    return x, 0.5 * (P + P.T)
+
+
+def _posterior_rate(x, P):
+    return float(x[0]), float(x[1]), float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
+
+
+def _posterior_rate_v_e(x, P):
     return (float(x[0]), float(x[1]), float(x[2]), float(P[0, 0]), float(P[0, 1]),
             float(P[0, 2]), float(P[1, 1]), float(P[1, 2]), float(P[2, 2]))
+
+
+def _cycle_rate_compiled(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std):
+    x, P = _kalman_cycle(*_rate_model(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk,
+                                      noise_std))
+    return _posterior_rate(x, P)
+
+
+@compiled_as(_cycle_rate_compiled)
+@functools.lru_cache(maxsize=8)
+def _cycle_rate(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk, noise_std):
+    """One filter cycle of the two-state model (predict over ``T``, update with
+    ``F_meas``), as floats (x0, x1, P00, P01, P11). At a sample hit the block's output and
+    its update run the same filter cycle on the same arguments; the memo (a pure function
+    of its arguments, so runs stay independent and deterministic) makes the second a
+    look-up."""
+    x, P = _filterpy_cycle(*_rate_model(F, F_rate, P_FF, P_FR, P_RR, F_meas, period, q_jerk,
+                                        noise_std))
+    return _posterior_rate(x, P)
+
+
+def _cycle_rate_v_e_compiled(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas,
+                             v_reel, period, q_jerk, q_v, k_f, noise_std, rate_law_std):
+    x, P = _kalman_cycle(*_rate_v_e_model(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv,
+                                          P_vv, F_meas, v_reel, period, q_jerk, q_v, k_f,
+                                          noise_std, rate_law_std))
+    return _posterior_rate_v_e(x, P)
+
+
+@compiled_as(_cycle_rate_v_e_compiled)
+@functools.lru_cache(maxsize=8)
+def _cycle_rate_v_e(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv, P_vv, F_meas, v_reel,
+                    period, q_jerk, q_v, k_f, noise_std, rate_law_std):
+    """One filter cycle of the three-state model, as floats (x0, x1, x2, P00, P01, P02,
+    P11, P12, P22), memoized as :func:`_cycle_rate`."""
+    x, P = _filterpy_cycle(*_rate_v_e_model(F, F_rate, v_e, P_FF, P_FR, P_Fv, P_RR, P_Rv,
+                                            P_vv, F_meas, v_reel, period, q_jerk, q_v, k_f,
+                                            noise_std, rate_law_std))
+    return _posterior_rate_v_e(x, P)
 
 
 @register
@@ -147,10 +201,10 @@ class KalmanTensionEstimator(Block):
     fresh independent noise. The estimate is of the load cell's band-limited tension: the
     load cell's lag (``1 / (2 pi f_c)`` plus one sample) is not undone. The output kernel
     and the update kernel run the same cycle (the engine calls both at a hit, and a kernel
-    cannot hand its result to the other): 2 x 35 us of Python per hit (2 x 55 us with
-    ``v_e``). ``P`` is
-    stored as its upper triangle and symmetrized after each filterpy update (which uses the
-    Joseph form, so it stays positive definite).
+    cannot hand its result to the other): on the python backend 2 x 35 us per hit (2 x 55
+    us with ``v_e``), compiled about 1 us. ``P`` is stored
+    as its upper triangle and symmetrized after each update (the Joseph form, so it stays
+    positive definite).
 
     Start ``F`` at the expected tension (``initial: {F: 850 lbf}``); the initial
     uncertainty comes from ``F_std0`` etc., or from ``initial: {P_FF: ...}``.

@@ -24,6 +24,11 @@ state derivatives, new discrete states) in declaration order: a tuple, or a bare
 there is exactly one. Kernels hold no objects, dicts or mutation, so generated flat code can
 call them and numba can compile them unchanged. The engine owns every state.
 
+A kernel's helper that calls a library numba cannot compile (filterpy, say) names the
+compiled backend's stand-in with :func:`compiled_as`: the generated Python calls the helper,
+numba compiles the stand-in, which must compute the same values (a test of the block
+checks it against the helper).
+
 The output kernel may read only feedthrough inputs: its signature *is* the check
 (``compile_model`` rejects an output kernel that names an input not declared feedthrough).
 A block may also compute an output ``y`` alone in a kernel ``output_y`` (returning that one
@@ -144,6 +149,17 @@ class SampleTime:
 
     period: float
     offset: float = 0.0
+
+
+def compiled_as(stand_in: Callable[..., Any]) -> Callable[[Any], Any]:
+    """Decorate a kernel's helper whose compiled form is ``stand_in``: the numba backend
+    compiles ``stand_in`` wherever a kernel calls the helper; every other backend calls the
+    helper itself. For a helper numba cannot compile (one calling a library, or memoized);
+    ``stand_in`` takes the same arguments and returns the same values."""
+    def mark(helper):
+        helper.__rastflow_compiled__ = stand_in
+        return helper
+    return mark
 
 
 def param(unit: str = "1", doc: str = "", default: Any = dataclasses.MISSING, *,

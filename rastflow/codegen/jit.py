@@ -68,7 +68,8 @@ def cache_dir() -> str:
 
 def _jitify(fn, memo: dict, numba):
     """A numba-compiled copy of ``fn`` whose global plain-Python functions are compiled
-    copies too (recursively); modules, constants and numba dispatchers pass through."""
+    copies too (recursively), a helper marked :func:`rastflow.block.compiled_as` replaced
+    by its compiled stand-in; modules, constants and numba dispatchers pass through."""
     if fn in memo:
         return memo[fn]
     if hasattr(fn, "py_func"):  # already a dispatcher
@@ -77,7 +78,10 @@ def _jitify(fn, memo: dict, numba):
     globs = dict(fn.__globals__)
     for name in fn.__code__.co_names:
         obj = globs.get(name)
-        if isinstance(obj, types.FunctionType) and obj is not fn:
+        stand_in = getattr(obj, "__rastflow_compiled__", None)     # block.compiled_as
+        if stand_in is not None:
+            globs[name] = _jitify(stand_in, memo, numba)
+        elif isinstance(obj, types.FunctionType) and obj is not fn:
             globs[name] = _jitify(obj, memo, numba)
     copy = types.FunctionType(fn.__code__, globs, fn.__name__, fn.__defaults__,
                               fn.__closure__)

@@ -304,3 +304,74 @@ def test_check_runs_the_estimator_in_python_and_the_plant_compiled(files):
     assert "backend auto -> numba" in line, line
     assert "2 discrete blocks run in Python at their sample hits: load_cell, est" in line, line
     assert "right-hand side compiled" in line, line
+
+
+# -- the compiled backend's filter cycle ----------------------------------------------------
+
+def _random_cycles(rng, estimate_v_e: bool, n: int = 50):
+    """Argument tuples of the block's filter cycle: states, a positive-definite covariance,
+    a measurement and the parameters, over the ranges the RA diagrams meet."""
+    from rastflow.controllers import kalman
+
+    for _ in range(n):
+        dim = 3 if estimate_v_e else 2
+        scale = np.array([100.0, 1e4, 1.0][:dim])
+        A = rng.normal(size=(dim, dim))
+        P = (A @ A.T + 0.1 * np.eye(dim)) * np.outer(scale, scale)
+        x = rng.normal(size=dim) * scale + np.array([F0, 0.0, 0.0][:dim])
+        F_meas = x[0] + rng.normal() * 20.0
+        period = float(rng.choice([2e-4, 1e-3, 5e-3]))
+        q_jerk, noise_std = 10 ** rng.uniform(6, 11), rng.uniform(1.0, 100.0)
+        if not estimate_v_e:
+            yield kalman._cycle_rate, kalman._cycle_rate_compiled, (
+                *x, P[0, 0], P[0, 1], P[1, 1], F_meas, period, q_jerk, noise_std)
+        else:
+            v_reel, q_v, k_f = rng.normal(), rng.uniform(1.0, 100.0), rng.uniform(1e5, 3e5)
+            yield kalman._cycle_rate_v_e, kalman._cycle_rate_v_e_compiled, (
+                *x, P[0, 0], P[0, 1], P[0, 2], P[1, 1], P[1, 2], P[2, 2], F_meas, v_reel,
+                period, q_jerk, q_v, k_f, noise_std, rng.uniform(100.0, 1e4))
+
+
+@pytest.mark.parametrize("estimate_v_e", [False, True])
+def test_the_compiled_backends_filter_cycle_is_filterpys(estimate_v_e):
+    """The stand-in numba compiles (rastflow.block.compiled_as) computes filterpy's cycle:
+    in Python and compiled, to rounding."""
+    rng = np.random.default_rng(7)
+    for with_filterpy, stand_in, args in _random_cycles(rng, estimate_v_e):
+        want = np.array(with_filterpy(*args))
+        np.testing.assert_allclose(stand_in(*args), want, rtol=1e-12, atol=1e-9)
+    pytest.importorskip("numba")
+    import numba
+
+    from rastflow.codegen.jit import _jitify
+
+    compiled = {}
+    for with_filterpy, stand_in, args in _random_cycles(rng, estimate_v_e, n=20):
+        fn = compiled.setdefault(stand_in, _jitify(stand_in, {}, numba))
+        np.testing.assert_allclose(fn(*args), np.array(with_filterpy(*args)), rtol=1e-12,
+                                   atol=1e-9)
+
+
+def test_the_kalman_diagram_runs_its_filter_inside_the_compiled_loop(monkeypatch):
+    """With the stand-in the estimator's hits compile: secondary_kalman.yaml runs them in
+    the compiled rosenbrock loop, and gives what its hits run from Python (filterpy) give."""
+    pytest.importorskip("numba")
+    import os
+
+    from rastflow.engine import compiled_variable
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    model = rastflow.load(os.path.join(root, "diagrams", "secondary_kalman.yaml"),
+                          ["simulation.t_end=0.3"])
+    seen = []
+    hits_ok = compiled_variable._compiled_hits_ok
+    monkeypatch.setattr(compiled_variable, "_compiled_hits_ok",
+                        lambda ev, x: seen.append(hits_ok(ev, x)) or seen[-1])
+    signals = ("tension", "sensing/estimator.F_est")
+    inside = rastflow.simulate(model, backend="numba", log_signals=signals, seed=3)
+    assert seen == [True]
+    monkeypatch.setattr(compiled_variable, "_compiled_hits_ok", lambda ev, x: False)
+    outside = rastflow.simulate(model, backend="numba", log_signals=signals, seed=3)
+    assert inside.stats["steps"] == outside.stats["steps"]
+    for name in signals:
+        np.testing.assert_allclose(inside[name], outside[name], rtol=1e-9)

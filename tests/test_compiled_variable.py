@@ -450,3 +450,27 @@ def test_the_compile_clock_counts_only_finished_compiles():
     clock.on_start(event(module="rastflow.codegen.segments"))
     clock.on_end(event(failed=True))            # a failed compile is no cached code
     assert clock.seconds == before
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 23, 40])
+def test_the_loops_lu_is_scipys(n):
+    """The Rosenbrock loop factors I/(h gamma) - J once and solves its four stages with it:
+    the factors, the row swaps and the solutions are scipy.linalg.lu_factor's and
+    lu_solve's (to rounding), also for a matrix that needs pivoting."""
+    import scipy.linalg
+
+    from rastflow.codegen import segments
+
+    rng = np.random.default_rng(n)
+    A = rng.normal(size=(n, n)) + 0.5 * np.eye(n)
+    if n > 1:
+        A[0, 0] = 0.0                               # row 0 must be swapped away
+    b = rng.normal(size=n)
+    LU, piv = A.copy(), np.zeros(n, dtype=np.int64)
+    segments.lu_factor(LU, piv)
+    want_lu, want_piv = scipy.linalg.lu_factor(A)
+    assert np.array_equal(piv, want_piv)
+    np.testing.assert_allclose(LU, want_lu, rtol=1e-10, atol=1e-12)
+    x = segments.lu_solve(LU, piv, b)
+    np.testing.assert_allclose(x, scipy.linalg.lu_solve((want_lu, want_piv), b), rtol=1e-9)
+    np.testing.assert_allclose(A @ x, b, atol=1e-9 * np.abs(A).sum(axis=1).max())

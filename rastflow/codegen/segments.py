@@ -180,16 +180,76 @@ def log_row(fa, tq, xq, p, d, y, cols, ybuf, row):
 
 
 @njit(cache=True)
-def contraction(df, dx, W, J, weight):
-    """max|W (df - J dx)| weight / max|dx| weight: how well J predicted the change df of f
-    along dx, as the contraction rate a simplified Newton iteration with J would have."""
+def lu_factor(A, piv):
+    """LU factorization with partial pivoting in place, A = P L U (L unit lower, both in
+    A; row k swapped with row ``piv[k]`` at step k), as LAPACK's unblocked getf2 and so
+    scipy.linalg.lu_factor compute it. numba offers no factor/solve pair (np.linalg.solve
+    factors again on every call; np.linalg.inv and four products cost 9.9 us against 5.6
+    us for this and four :func:`lu_solve` at n = 23, the RA diagrams' size, on the
+    2-core development VM), and a W-method solves four stages with one factorization. A
+    zero pivot leaves its column as it is (the solves then give inf/nan, which the step
+    rejects)."""
+    n = A.shape[0]
+    for k in range(n):
+        p = k
+        big = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > big:
+                big = abs(A[i, k])
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                a = A[k, j]
+                A[k, j] = A[p, j]
+                A[p, j] = a
+        if A[k, k] != 0.0:
+            inv = 1.0 / A[k, k]
+            for i in range(k + 1, n):
+                A[i, k] *= inv
+                m = A[i, k]
+                if m != 0.0:
+                    for j in range(k + 1, n):
+                        A[i, j] -= m * A[k, j]
+
+
+@njit(cache=True)
+def lu_solve(LU, piv, b):
+    """x with A x = b from :func:`lu_factor`'s LU and piv (scipy.linalg.lu_solve's
+    result): the row swaps, then forward and back substitution."""
+    n = LU.shape[0]
+    x = b.copy()
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            a = x[k]
+            x[k] = x[p]
+            x[p] = a
+    for i in range(n):
+        acc = x[i]
+        for j in range(i):
+            acc -= LU[i, j] * x[j]
+        x[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = x[i]
+        for j in range(i + 1, n):
+            acc -= LU[i, j] * x[j]
+        x[i] = acc / LU[i, i]
+    return x
+
+
+@njit(cache=True)
+def contraction(df, dx, W, piv, J, weight):
+    """max|M^-1 (df - J dx)| weight / max|dx| weight, M = I/(h gamma) - J as factored in
+    ``W``/``piv``: how well J predicted the change df of f along dx, as the contraction
+    rate a simplified Newton iteration with J would have."""
     n = dx.shape[0]
     denom = 0.0
     for i in range(n):
         denom = max(denom, abs(dx[i]) * weight[i])
     if not denom > 0.0:
         return 0.0
-    q = W @ (df - J @ dx)
+    q = lu_solve(W, piv, df - J @ dx)
     num = 0.0
     for i in range(n):
         num = max(num, abs(q[i]) * weight[i])
@@ -465,7 +525,7 @@ def crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
 
 
 @njit(cache=True)
-def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W, f0, cs,
+def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W, piv, f0, cs,
                        color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma_sum,
                        gamma, tdense, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf,
                        tbuf, g, dirs, terms, rnext, rperiod, rate_blocks, mask, ev_inside,
@@ -477,10 +537,11 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
     short landing steps kept out of the PI memory), with the same Jacobian policy: J is
     recomputed when the free contraction rate along the last stage exceeds 0.1, when every
     4th error-limited step's probe along the error estimate exceeds 1e-3, or when a step
-    with a stale J is rejected and J measurably missed; so J (and W = (I/(h gamma) - J)^-1,
-    reused while h gamma is unchanged) survive sample hits.
+    with a stale J is rejected and J measurably missed; so J (and the LU factors of
+    I/(h gamma) - J, reused while h gamma is unchanged) survive sample hits.
 
-    Carried state, updated in place: J, ft (df/dt with J), W, f0 (f at (t, x) when
+    Carried state, updated in place: J, ft (df/dt with J), W and piv (those factors, see
+    :func:`lu_factor`), f0 (f at (t, x) when
     cs[8]), cs = [err_prev, rejected, jac_fresh, refresh, jac_age, checks, have_J, w_key,
     f0_valid].
 
@@ -575,7 +636,8 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
             cs[3] = 0.0
             key = hh * gamma
             if not abs(cs[7] - key) <= 1e-10 * abs(key):
-                W[:, :] = np.linalg.inv(eye / key - J)
+                W[:, :] = eye / key - J
+                lu_factor(W, piv)
                 nlu += 1
                 cs[7] = key
             fi = f0
@@ -593,7 +655,7 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
                         r += (tc[i, j] / hh) * u[j]
                 if gamma_sum[i] != 0.0:
                     r += (gamma_sum[i] * hh) * ft
-                u[i] = W @ r
+                u[i] = lu_solve(W, piv, r)
             x_new = x.copy()
             err = np.zeros(n)
             for i in range(4):
@@ -609,7 +671,7 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
                 weight[i] = 1.0 / max(abs(x[i]), x_typ[i])
             if finite:
                 dxl = ta[3, 0] * u[0] + ta[3, 1] * u[1] + ta[3, 2] * u[2]
-                rate = contraction(fi - f0 - alpha_sum[3] * hh * ft, dxl, W, J, weight)
+                rate = contraction(fi - f0 - alpha_sum[3] * hh * ft, dxl, W, piv, J, weight)
         err_norm = np.sqrt(acc / max(n, 1)) if finite else np.inf
         if finite and err_norm <= 1.0:
             t_new = t_tgt if landing else t + hh
@@ -673,7 +735,7 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
                         dx = err * (np.sqrt(eps) / size)
                         df = call_rhs(fa[RHS], t, x + dx, p, d) - f0
                         nfev += 1
-                        if contraction(df, dx, W, J, weight) > 1e-3:
+                        if contraction(df, dx, W, piv, J, weight) > 1e-3:
                             cs[3] = 1.0
             steps += 1
             if nw > 0:

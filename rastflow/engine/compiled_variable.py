@@ -103,7 +103,8 @@ class _Segments:
             self.ros = _rosenbrock_setup(model, self.atol, controller.typical_scale(n))
             self.J = np.zeros((n, n))
             self.ft = np.zeros(n)
-            self.W = np.zeros((n, n))
+            self.W = np.zeros((n, n))      # the LU factors of I/(h gamma) - J, and ...
+            self.piv = np.zeros(n, dtype=np.int64)     # ... their row swaps
             # [err_prev, rejected, jac_fresh, refresh, jac_age, checks, have_J, w_key,
             #  f0_valid]
             self.cs = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.nan, 0.0])
@@ -205,8 +206,8 @@ class _Segments:
                 (x, t, self.h, steps, rejected, nfev, njev, nlu, status, n_log, next_log,
                  need, t_event) = self.segment(
                     self.fa, x, float(t), float(t_stop), float(self.h), float(opt.rtol),
-                    self.atol, *common, self.J, self.ft, self.W, self.f0, self.cs, *self.ros,
-                    *tail)
+                    self.atol, *common, self.J, self.ft, self.W, self.piv, self.f0, self.cs,
+                    *self.ros, *tail)
                 stats.jac_evals += njev
                 stats.lu_decomps += nlu
             if self.n_rates:

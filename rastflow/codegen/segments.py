@@ -217,8 +217,15 @@ def lu_factor(A, piv):
 def lu_solve(LU, piv, b):
     """x with A x = b from :func:`lu_factor`'s LU and piv (scipy.linalg.lu_solve's
     result): the row swaps, then forward and back substitution."""
-    n = LU.shape[0]
     x = b.copy()
+    lu_solve_in_place(LU, piv, x)
+    return x
+
+
+@njit(cache=True)
+def lu_solve_in_place(LU, piv, x):
+    """:func:`lu_solve` overwriting ``x`` (holding b) with the solution."""
+    n = LU.shape[0]
     for k in range(n):
         p = piv[k]
         if p != k:
@@ -235,7 +242,6 @@ def lu_solve(LU, piv, b):
         for j in range(i + 1, n):
             acc -= LU[i, j] * x[j]
         x[i] = acc / LU[i, i]
-    return x
 
 
 @njit(cache=True)
@@ -586,6 +592,12 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
     xq = np.empty(n)
     C = np.zeros((tdense.shape[0], n))   # the step's continuous extension, when needed
     weight = np.empty(n)
+    # the step's work arrays, written element by element (no temporaries in the loop)
+    xi = np.empty(n)
+    r = np.empty(n)
+    err = np.zeros(n)
+    dxl = np.empty(n)
+    dfl = np.empty(n)
     eps = 2.220446049250313e-16
     while t < t_stop:
         if steps >= max_steps:
@@ -619,7 +631,6 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
         rate = 0.0
         acc = 0.0
         x_new = x
-        err = u[0]
         if finite:
             stale = cs[6] == 0.0 or cs[3] != 0.0
             if (stale and cs[2] == 0.0) or cs[6] == 0.0:
@@ -643,24 +654,34 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
             fi = f0
             for i in range(4):
                 if i == 0:
-                    r = f0.copy()
+                    r[:] = f0
                 else:
-                    xi = x.copy()
+                    xi[:] = x
                     for j in range(i):
-                        xi += ta[i, j] * u[j]
+                        c = ta[i, j]
+                        for k in range(n):
+                            xi[k] += c * u[j, k]
                     fi = call_rhs(fa[RHS], t + alpha_sum[i] * hh, xi, p, d)
                     nfev += 1
-                    r = fi.copy()
+                    r[:] = fi
                     for j in range(i):
-                        r += (tc[i, j] / hh) * u[j]
+                        c = tc[i, j] / hh
+                        for k in range(n):
+                            r[k] += c * u[j, k]
                 if gamma_sum[i] != 0.0:
-                    r += (gamma_sum[i] * hh) * ft
-                u[i] = lu_solve(W, piv, r)
+                    c = gamma_sum[i] * hh
+                    for k in range(n):
+                        r[k] += c * ft[k]
+                u[i, :] = r
+                lu_solve_in_place(W, piv, u[i])
             x_new = x.copy()
-            err = np.zeros(n)
+            err[:] = 0.0
             for i in range(4):
-                x_new += tm[i] * u[i]
-                err += te[i] * u[i]
+                cm = tm[i]
+                ce = te[i]
+                for k in range(n):
+                    x_new[k] += cm * u[i, k]
+                    err[k] += ce * u[i, k]
             acc = 0.0
             for i in range(n):
                 if not np.isfinite(x_new[i]):
@@ -670,8 +691,14 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
                 acc += q * q
                 weight[i] = 1.0 / max(abs(x[i]), x_typ[i])
             if finite:
-                dxl = ta[3, 0] * u[0] + ta[3, 1] * u[1] + ta[3, 2] * u[2]
-                rate = contraction(fi - f0 - alpha_sum[3] * hh * ft, dxl, W, piv, J, weight)
+                c0 = ta[3, 0]
+                c1 = ta[3, 1]
+                c2 = ta[3, 2]
+                c3 = alpha_sum[3] * hh
+                for k in range(n):
+                    dxl[k] = c0 * u[0, k] + c1 * u[1, k] + c2 * u[2, k]
+                    dfl[k] = fi[k] - f0[k] - c3 * ft[k]
+                rate = contraction(dfl, dxl, W, piv, J, weight)
         err_norm = np.sqrt(acc / max(n, 1)) if finite else np.inf
         if finite and err_norm <= 1.0:
             t_new = t_tgt if landing else t + hh

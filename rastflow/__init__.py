@@ -37,6 +37,7 @@ _EXPORTS = {
     "UnitFunction": "rastflow.block",
     "Params": "rastflow.block",
     "param": "rastflow.block",
+    "compiled_as": "rastflow.block",
     "register": "rastflow.registry",
     "RastflowError": "rastflow.errors",
 }

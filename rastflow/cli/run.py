@@ -95,7 +95,7 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
     # the run's own wall time, as its status record (and so `inspect`) gives it
     wall = status.wall_s if status.wall_s > 0 else time.perf_counter() - wall0
     summary = _summary(model, options, status, output, wall)
-    summary["compile_s"] = {part: round(s - compiled0[part], 3)
+    summary["compile_s"] = {part: round(s - compiled0.get(part, 0.0), 3)
                             for part, s in compile_seconds().items()}
     if as_json:
         click.echo(json.dumps(summary, indent=2))
@@ -198,7 +198,9 @@ def _compiled_text(seconds: dict[str, float] | None) -> str:
     parts = ([f"the model's functions in {seconds['model']:.1f} s"]
              if seconds["model"] >= 0.05 else [])
     if seconds["loops"] >= 0.05:
-        parts.append(f"the solver loops in {seconds['loops']:.1f} s (once per installation)")
+        parts.append(f"the solver loops in {seconds['loops']:.1f} s (once per installation"
+                     + (", in a second process at the same time" if seconds.get("aside")
+                        else "") + ")")
     return (" numba compiled " + " and ".join(parts) + ", included in the wall time above "
             "and cached for the next run.")
 

@@ -239,9 +239,20 @@ _CLOCK: _CompileClock | None = None
 
 
 def compile_seconds() -> dict[str, float]:
-    """What numba has compiled in this process so far, in seconds: ``{"model": ...,
-    "loops": ...}`` (zeros before the numba backend was first used)."""
+    """What numba has compiled for this process so far, in seconds: ``{"model": ...,
+    "loops": ...}`` (zeros before the numba backend was first used), and ``"aside"``, the
+    part of ``"loops"`` compiled in a second process beside this one's compile of the
+    model (:mod:`rastflow.codegen.aside`), when there was one."""
     return dict(_CLOCK.seconds) if _CLOCK is not None else {"model": 0.0, "loops": 0.0}
+
+
+def note_compiled_aside(seconds: float) -> None:
+    """Count a loop compiled for this process in a second process (see
+    :func:`compile_seconds`)."""
+    if seconds > 0.0:
+        _start_clock()
+        _CLOCK.seconds["loops"] += seconds
+        _CLOCK.seconds["aside"] = _CLOCK.seconds.get("aside", 0.0) + seconds
 
 
 _CLOCK_LOCK = threading.Lock()

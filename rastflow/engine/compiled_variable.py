@@ -137,6 +137,13 @@ class _Segments:
         n_d = 0 if ev.d is None else int(np.asarray(ev.d).shape[0])
         self.ebuf_t = np.zeros((self.ebuf_k.shape[0], 1 + 2 * (x.shape[0] + n_d)))
         self.evs = np.zeros(3, dtype=np.int64)   # [recorded, at one instant, chattering k]
+        # the model's functions are compiled by now; a loop compiling in a second process
+        # (rastflow.codegen.aside) is waited for, then loaded from numba's cache
+        aside = run.state.pop("loops_aside", None)
+        if aside is not None:
+            from rastflow.codegen.jit import note_compiled_aside
+
+            note_compiled_aside(aside.wait())
 
     def _log_buffers(self, run: RunContext, jit) -> None:
         """Compiled logging: the logged slots as columns of the generated outputs' y."""

@@ -118,7 +118,16 @@ def main() -> None:
         shutil.rmtree(cold["RASTFLOW_CACHE"], ignore_errors=True)
         seconds = _wall(RASTFLOW + ["run", ra, "-o", mcap, "-q"], fresh)
         rows.append(("README main job, first run with nothing cached (fresh clone: the "
-                     "loops compiled too, once per installation)", seconds, 8.0))
+                     "loops compiled too, once per installation, in a second process)",
+                     seconds, 8.0))
+        # the same with the loops compiled in the run's own process, after its model (as
+        # before rastflow.codegen.aside), side by side
+        shutil.rmtree(fresh["NUMBA_CACHE_DIR"], ignore_errors=True)
+        shutil.rmtree(cold["RASTFLOW_CACHE"], ignore_errors=True)
+        seconds = _wall(RASTFLOW + ["run", ra, "-o", mcap, "-q"],
+                        dict(fresh, RASTFLOW_COMPILE_ASIDE="0"))
+        rows.append(("  the same, the loops compiled in the run's process "
+                     "(RASTFLOW_COMPILE_ASIDE=0)", seconds, 8.0))
     if args.all:
         row("report paper (7 cases, 2 workers)",
             RASTFLOW + ["report", "paper", "-o", os.path.join(out, "paper"), "-q"], 5.0,

@@ -24,17 +24,47 @@ SERVO = os.path.join(ROOT, "diagrams", "benchmarks", "winch_servo.yaml")
 
 
 def _child(code: str) -> aside.Aside:
-    process = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     return aside.Aside("dopri5", process)
 
 
-def test_no_second_process_when_the_loop_is_cached_or_it_is_turned_off(monkeypatch):
+def test_no_second_process_when_the_loop_is_cached_turned_off_or_in_a_worker(monkeypatch):
     monkeypatch.setattr(aside, "loop_cached", lambda method: True)
     assert aside.start("dopri5") is None
     monkeypatch.setattr(aside, "loop_cached", lambda method: False)
+    monkeypatch.setattr(aside.multiprocessing, "parent_process", lambda: object())
+    assert aside.start("dopri5") is None             # a pool or Dask worker
+    monkeypatch.undo()
+    monkeypatch.setattr(aside, "loop_cached", lambda method: False)
     monkeypatch.setenv(aside.SWITCH, "0")
     assert aside.start("ros34pw2") is None
+
+
+def test_a_loop_this_process_has_run_counts_as_compiled():
+    rastflow.simulate(rastflow.load(SERVO, ["simulation.t_end=0.01"]), solver="dopri5",
+                      backend="numba")
+    assert aside.loop_cached("dopri5") is True
+
+
+def test_the_second_process_compiles_the_loop_and_says_what_it_compiled():
+    """The real child (caches as they are here: it may find everything compiled)."""
+    child = aside.Aside("dopri5", subprocess.Popen(
+        [sys.executable, "-m", aside.CHILD, "dopri5"], stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True))   # as start() does
+    assert child.process.wait(timeout=600) == 0
+    seconds = json.loads(child.process.stdout.read().strip().splitlines()[-1])
+    child.stop()
+    assert set(seconds) >= {"model", "loops"}
+
+
+def test_the_second_process_ends_when_its_stdin_closes():
+    """As when the run that started it dies: the operating system closes the pipe."""
+    process = subprocess.Popen([sys.executable, "-m", aside.CHILD, "dopri5"],
+                               stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    process.stdin.close()
+    assert process.wait(timeout=30) == 1
 
 
 def test_a_cache_it_cannot_read_counts_as_holding_the_loop(monkeypatch):
@@ -53,45 +83,82 @@ def test_waiting_gives_the_seconds_the_second_process_compiled():
 
 
 def test_a_run_waits_for_its_loop_and_counts_it(monkeypatch):
-    """The run hands the loop's first call to the second process: it waits, counts what
-    that process compiled, and gives the same result as a run without it."""
+    """The run waits for the second process before the loop's first call, counts what that
+    process compiled, and gives the same result as a run without it."""
+    from rastflow.codegen import segments
+
     model = rastflow.load(SERVO, ["simulation.t_end=0.2"])
     ref = rastflow.simulate(model, solver="dopri5", backend="numba")
-    started = []
+    order = []
+
+    class Child(aside.Aside):
+        def wait(self, timeout=aside.TIMEOUT_S):
+            order.append("wait")
+            return super().wait(timeout)
 
     def fake_start(method):
-        started.append(method)
-        return _child("import json, time; time.sleep(0.3); "
-                      "print(json.dumps({'model': 0.1, 'loops': 2.5}))")
+        order.append(f"start {method}")
+        process = _child("import json, time; time.sleep(0.3); "
+                         "print(json.dumps({'model': 0.1, 'loops': 2.5}))").process
+        return Child(method, process)
+
+    loop = segments.dopri5_segment
+
+    def traced_loop(*args):
+        order.append("loop")
+        return loop(*args)
 
     monkeypatch.setattr(aside, "start", fake_start)
+    monkeypatch.setattr(segments, "dopri5_segment", traced_loop)
     before = compile_seconds()
     res = rastflow.simulate(model, solver="dopri5", backend="numba")
     after = compile_seconds()
-    assert started == ["dopri5"]
+    assert order[:3] == ["start dopri5", "wait", "loop"]
     assert after["aside"] - before.get("aside", 0.0) == pytest.approx(2.5)
     assert after["loops"] - before["loops"] == pytest.approx(2.5)
     assert np.array_equal(res.values, ref.values)
 
 
-def test_a_run_that_never_calls_the_loop_ends_the_second_process(monkeypatch):
-    """A run driven from Python (its event functions do not compile, say) ends the second
-    process with it instead of leaving it running."""
-    from rastflow.engine import stepping
+def test_a_run_that_fails_before_its_loop_ends_the_second_process(monkeypatch):
+    from rastflow.codegen.jit import JitModel
+    from rastflow.errors import SolverError
 
     children = []
 
     def fake_start(method):
-        children.append(_child("import time; time.sleep(60)"))
+        children.append(_child("import sys, time; time.sleep(60)"))
         return children[-1]
 
+    def no_addresses(self, *args):
+        raise ValueError("no address today")
+
     monkeypatch.setattr(aside, "start", fake_start)
-    monkeypatch.setattr(stepping, "compiled_events_ok", lambda ev, x: False)
+    monkeypatch.setattr(JitModel, "addresses", no_addresses)
     start = time.monotonic()
-    rastflow.simulate(rastflow.load(SERVO, ["simulation.t_end=0.05"]), solver="dopri5",
-                      backend="numba")
+    with pytest.raises(SolverError, match="no address today"):
+        rastflow.simulate(rastflow.load(SERVO, ["simulation.t_end=0.05"]), solver="dopri5",
+                          backend="numba")
     assert time.monotonic() - start < 30.0
     assert len(children) == 1 and children[0].process.poll() is not None
+
+
+def test_a_run_driven_from_python_starts_no_second_process(monkeypatch):
+    """Its event functions do not compile, say: it never calls the loop."""
+    from rastflow.engine import stepping
+
+    started = []
+    monkeypatch.setattr(aside, "start", lambda method: started.append(method))
+    monkeypatch.setattr(stepping, "compiled_events_ok", lambda ev, x: False)
+    rastflow.simulate(rastflow.load(SERVO, ["simulation.t_end=0.05"]), solver="dopri5",
+                      backend="numba")
+    assert started == []
+
+
+def test_a_second_process_that_takes_too_long_is_ended_and_left_to_the_run():
+    slow = _child("import time; time.sleep(60)")
+    start = time.monotonic()
+    assert slow.wait(timeout=0.5) == 0.0
+    assert time.monotonic() - start < 15.0 and slow.process.poll() is not None
 
 
 def test_the_run_summary_says_the_loops_compiled_beside_the_model():
@@ -99,6 +166,7 @@ def test_the_run_summary_says_the_loops_compiled_beside_the_model():
 
     text = _compiled_text({"model": 12.7, "loops": 22.0, "aside": 22.0})
     assert "solver loops in 22.0 s (once per installation, in a second process" in text
+    assert "the wall time above includes the wait" in text
     assert "second process" not in _compiled_text({"model": 5.4, "loops": 18.2})
 
 

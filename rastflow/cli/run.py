@@ -201,6 +201,9 @@ def _compiled_text(seconds: dict[str, float] | None) -> str:
         parts.append(f"the solver loops in {seconds['loops']:.1f} s (once per installation"
                      + (", in a second process at the same time" if seconds.get("aside")
                         else "") + ")")
+    if seconds.get("aside"):
+        return (" numba compiled " + " and ".join(parts) + "; the wall time above includes "
+                "the wait, and both are cached for the next run.")
     return (" numba compiled " + " and ".join(parts) + ", included in the wall time above "
             "and cached for the next run.")
 

@@ -276,13 +276,6 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
             progress(fraction)
 
     driver = run_variable if solver.adaptive and options.solver not in FIXED_STEP else run_fixed
-    if (options.backend == "numba" and driver is run_variable
-            and solver.name in ("dopri5", "ros34pw2")):
-        # a loop not yet in numba's cache compiles in a second process while this one
-        # compiles the model (rastflow.codegen.aside); the loop waits for it
-        from rastflow.codegen.aside import start as start_aside
-
-        state["loops_aside"] = start_aside(solver.name)
     status: RunStatus | None = None
     errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")
     errstate.__enter__()  # non-finite states are detected and reported by the drivers
@@ -321,7 +314,7 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
     finally:
         errstate.__exit__(None, None, None)
         aside = state.pop("loops_aside", None)
-        if aside is not None:           # the run ended before its loop was called
+        if aside is not None:   # a second compile (codegen.aside) its loop never waited for
             aside.stop()
         if status is None:  # pragma: no cover - BaseException other than Ctrl-C
             status = RunStatus("failed", state["t"], "aborted", stats.as_dict(),

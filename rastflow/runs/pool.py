@@ -120,16 +120,16 @@ def run_jobs(fn: Callable[[Any, Progress], Any], jobs: Sequence[Any],
 
 def stop_pool(pool: ProcessPoolExecutor) -> None:
     """Cancel what is queued and end the workers now, not after their current batch."""
+    # the processes and the manager thread first: shutdown() forgets them
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)
     terminate = getattr(pool, "terminate_workers", None)       # Python >= 3.14
     if terminate is not None:
         terminate()                                            # shuts the pool down too
-        return
-    # before 3.14: take the processes and the manager thread first, shutdown() forgets them
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    manager = getattr(pool, "_executor_manager_thread", None)
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        process.terminate()
+    else:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
     for process in processes:
         process.join(timeout=5)
     # and let the pool's manager thread finish closing its wake-up pipe now: left running,

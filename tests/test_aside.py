@@ -142,16 +142,32 @@ def test_a_run_that_fails_before_its_loop_ends_the_second_process(monkeypatch):
     assert len(children) == 1 and children[0].process.poll() is not None
 
 
-def test_a_run_driven_from_python_starts_no_second_process(monkeypatch):
-    """Its event functions do not compile, say: it never calls the loop."""
+def test_a_run_driven_from_python_ends_its_second_process_at_once(monkeypatch):
+    """Its event functions do not compile, say: it will never call the loop, so the second
+    process started before that was known is ended then, not at the end of the run."""
     from rastflow.engine import stepping
 
-    started = []
-    monkeypatch.setattr(aside, "start", lambda method: started.append(method))
-    monkeypatch.setattr(stepping, "compiled_events_ok", lambda ev, x: False)
+    children = []
+
+    def fake_start(method):
+        children.append(_child("import time; time.sleep(60)"))
+        return children[-1]
+
+    def no_compiled_events(ev, x):
+        return False
+
+    def check_ended(*args, **kwargs):
+        assert children and children[0].process.poll() is not None
+        return make_integrator(*args, **kwargs)
+
+    from rastflow.solvers import make_integrator
+
+    monkeypatch.setattr(aside, "start", fake_start)
+    monkeypatch.setattr(stepping, "compiled_events_ok", no_compiled_events)
+    monkeypatch.setattr("rastflow.solvers.make_integrator", check_ended)
     rastflow.simulate(rastflow.load(SERVO, ["simulation.t_end=0.05"]), solver="dopri5",
                       backend="numba")
-    assert started == []
+    assert len(children) == 1 and children[0].process.poll() is not None
 
 
 def test_a_second_process_that_takes_too_long_is_ended_and_left_to_the_run():

@@ -154,16 +154,19 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
                               h_max=options.max_step or math.inf)
     x0 = ev.x0.copy()
     if ev.jit is not None and solver.name in ("dopri5", "ros34pw2"):
+        # a loop not yet compiled compiles in a second process while this one compiles the
+        # model (rastflow.codegen.aside); the loop waits for it, the runner ends it if the
+        # run ends first
+        from rastflow.codegen.aside import start as start_aside
+
+        state["loops_aside"] = start_aside(solver.name)
         if compiled_events_ok(ev, x0):
             if ev.has_events:
                 ev.use_compiled_crossings()
-            # a loop not yet compiled compiles in a second process while this one compiles
-            # the rest of the model (rastflow.codegen.aside); the loop waits for it, and
-            # the runner ends it if the run ends first
-            from rastflow.codegen.aside import start as start_aside
-
-            state["loops_aside"] = start_aside(solver.name)
             return run_compiled_variable(run, x0, controller, options, solver)
+        aside = state.pop("loops_aside", None)
+        if aside is not None:                     # this run will not call the loop
+            aside.stop()
         note(0, "the event functions do not compile with numba: the variable-step run is "
                 "driven from Python (the model itself still runs compiled)")
     sparsity = state_sparsity(model) if solver.implicit else None

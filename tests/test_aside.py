@@ -71,7 +71,7 @@ def test_a_cache_it_cannot_read_counts_as_holding_the_loop(monkeypatch):
     def unreadable(method):
         raise OSError("no cache here")
 
-    monkeypatch.setattr(aside, "_loop", unreadable)
+    monkeypatch.setattr(aside, "loop", unreadable)
     assert aside.loop_cached("dopri5") is True
 
 

@@ -16,9 +16,9 @@ the loop itself, as before. A pool or Dask worker starts none (its parent's run,
 first worker's, fills the cache; N workers would start N more compiling processes). The
 second process ends when this one closes its stdin: :meth:`Aside.stop` does, and so does
 the operating system when this process dies, however it dies. It writes only numba's
-cache and rastflow's, as any run does; both processes writing the same function's cache
-entry write the same bytes (the one-block run shares kernels with no diagram's signature
-but its own).
+cache and rastflow's, as any run does. numba does not lock its cache index, but the two
+processes only ever save the same entries (the loop and its helpers, for the same types),
+so whichever writes last writes the same bytes.
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ CHILD = "rastflow.cli.compile_loop"
 TIMEOUT_S = 600.0
 
 
-def _loop(method: str):
+def loop(method: str):
+    """The compiled loop of ``method`` ("dopri5", else the Rosenbrock-W "ros34pw2")."""
     from rastflow.codegen import segments
 
     return segments.dopri5_segment if method == "dopri5" else segments.rosenbrock_segment
@@ -48,8 +49,8 @@ def loop_cached(method: str) -> bool:
     machine code for the current source (an unreadable cache counts as holding it: then
     nothing is started)."""
     try:
-        loop = _loop(method)
-        return bool(loop.signatures) or bool(loop._cache._cache_file._load_index())
+        fn = loop(method)
+        return bool(fn.signatures) or bool(fn._cache._cache_file._load_index())
     except Exception:  # noqa: BLE001 - numba's cache internals; never start a process then
         return True
 

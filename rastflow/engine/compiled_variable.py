@@ -117,10 +117,9 @@ class _Segments:
         # step in which one crossed is handed to the Python driver (the loop then gets the
         # stub reset, which it never calls)
         self.ev_inside = ev.has_events and _compiled_resets_ok(ev, x)
-        from rastflow.codegen import segments
+        from rastflow.codegen.aside import loop
 
-        self.segment = (segments.dopri5_segment if self.method == "dopri5" else
-                        segments.rosenbrock_segment)
+        self.segment = loop(self.method)
         # the model's functions the loop calls, stubs for what it must not call
         try:
             self.fa = jit.addresses(ev.has_events, self.ev_inside, self.hits_inside)

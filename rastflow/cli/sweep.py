@@ -93,11 +93,12 @@ def sweep(sweep_file, output, jobs, dask, backend, dry_run, quiet, as_json):
         _dry_run(sweep_file, as_json)
         return
     check_executor_options("sweep", jobs, dask)
-    if dask is None and jobs != 1:
-        # the pool's forkserver imports the engine while this process does the same
+    if (dask is None and jobs != 1) or (dask or "").strip().startswith("local:"):
+        # the pool's forkserver (also that of an owned Dask cluster's workers) imports the
+        # engine while this process does the same
         from rastflow.runs.preload import start_server
 
-        start_server()
+        start_server(dask=dask is not None)
     from rastflow.runs.sweep import run_sweep
 
     if output is None:

@@ -30,6 +30,7 @@ import pickle
 import re
 import signal
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable, Mapping, Sequence
@@ -76,7 +77,7 @@ def make_executor(jobs: int | None = None, dask: str | None = None) -> Executor:
         if jobs is not None:
             raise RastflowError("--jobs and --dask cannot be combined; with Dask the workers "
                                 "are set by local:N or by the cluster behind tcp://host:port")
-        return DaskExecutor(parse_dask_address(dask))
+        return DaskExecutor(parse_dask_address(dask), background=True)
     if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
         raise RastflowError(f"--jobs must be a whole number of at least 1, not {jobs!r}")
     workers = jobs if jobs is not None else (os.cpu_count() or 1)
@@ -295,6 +296,31 @@ def dask_setup(worker: Any) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _import_dask_config() -> Any:
+    import dask
+
+    return dask.config
+
+
+def _owned_worker_environment(dask_config: Any) -> dict[str, str]:
+    """What a worker of an owned ``LocalCluster`` would see, spawned now: this process's
+    environment (which Dask's nannies, living here, gave its ``pre-spawn-environ``), and
+    Dask's ``distributed.nanny.environ`` where this process sets no value."""
+    env = environment()
+    for key, value in (dask_config.get("distributed.nanny.environ") or {}).items():
+        if value is not None:
+            env.setdefault(key, str(value))
+    return env
+
+
+def _call_in_environment(fn: BatchFn, env: dict[str, str], shared: Any, batch: Any) -> list:
+    """A task of an owned Dask cluster: ``fn(shared, batch)`` in ``env``."""
+    from rastflow.runs.preload import apply_environment
+
+    apply_environment(env)
+    return fn(shared, batch)
+
+
 def _wait_until(condition: Callable[[], bool], timeout_s: float = 2.0) -> None:
     deadline = time.monotonic() + timeout_s
     while not condition() and time.monotonic() < deadline:
@@ -317,48 +343,104 @@ class DaskExecutor:
     are Python code that holds the GIL. ``workers`` counts worker threads.
     """
 
-    def __init__(self, address: str, connect_timeout_s: float = 10.0):
+    def __init__(self, address: str, connect_timeout_s: float = 10.0,
+                 background: bool = False):
+        """Connect, or start the owned ``local:N`` cluster. ``background``: an owned
+        cluster starts on a thread and this returns at once (:func:`make_executor` asks
+        for it, so the cluster starts while the caller plans its runs, 0.3-1.3 s of a
+        sweep); :meth:`run` and :meth:`close` wait for it, and :meth:`run` raises what
+        failed. A scheduler at tcp://host:port is always reached here."""
         address = parse_dask_address(address)
-        distributed = _import_distributed()
-        import dask
-
         self.name = f"dask {address}"
         self._cluster = None
         self._client = None
-        if address.startswith("local:"):
-            self._cluster = distributed.LocalCluster(
-                n_workers=int(address.split(":")[1]), threads_per_worker=1, processes=True,
-                dashboard_address=None,
-                # no dashboard, but the scheduler still serves HTTP (health, metrics) on
-                # 8787 by default and warns when that is taken (another cluster, a second
-                # sweep): a free port instead
-                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                # an owned cluster is an implementation detail: distributed's warnings
-                # ("Event loop was unresponsive" while a run holds the GIL, ...) are noise
-                # to a sweep's user; its errors still show
-                silence_logs=logging.ERROR,
-                # Ctrl-C reaches the workers too (one process group); see dask_setup
-                preload=[*dask.config.get("distributed.worker.preload"), __name__])
-            self._client = distributed.Client(self._cluster)
-        else:
-            try:
-                self._client = distributed.Client(address, timeout=connect_timeout_s)
-            except (OSError, TimeoutError) as exc:
-                raise RastflowError(f"cannot reach the Dask scheduler at {address} ({exc}); "
-                                    f"start one with `dask scheduler` or check the "
-                                    f"address") from None
+        self._starting: threading.Thread | None = None
+        self._start_error: BaseException | None = None
+        if not address.startswith("local:"):
+            self._connect(address, connect_timeout_s)
+            return
+        from rastflow.runs.preload import start_server
+
+        # the workers fork from the pools' forkserver, its engine and distributed imported
+        # once (where the platform has one; launched first, so that its imports run beside
+        # this process's of distributed): a spawned Dask worker imports distributed, then
+        # its first task the engine, 1.5-1.8 s each on the 2-core development VM, and it
+        # closes slower (0.6 s against 0.05 s)
+        method = "forkserver" if start_server(dask=True) else "spawn"
+        _import_distributed()           # a missing Dask is this call's error
+        self.workers = int(address.split(":")[1])          # one thread each
+        if not background:
+            self._start_owned(address, method, connect_timeout_s)
+            return
+        self._starting = threading.Thread(
+            target=self._start_owned, args=(address, method, connect_timeout_s, True),
+            name="rastflow-dask-start", daemon=True)
+        self._starting.start()
+
+    def _connect(self, address: str, connect_timeout_s: float) -> None:
+        distributed = _import_distributed()
         try:
-            try:
-                self._client.wait_for_workers(1, timeout=connect_timeout_s)
-            except TimeoutError:
-                raise RastflowError(f"the Dask scheduler at {address} has no workers after "
-                                    f"{connect_timeout_s:g} s; start some with `dask worker "
-                                    f"{address} --nthreads 1`") from None
-            self._check_versions()
+            self._client = distributed.Client(address, timeout=connect_timeout_s)
+        except (OSError, TimeoutError) as exc:
+            raise RastflowError(f"cannot reach the Dask scheduler at {address} ({exc}); "
+                                f"start one with `dask scheduler` or check the "
+                                f"address") from None
+        try:
+            self._ready(address, connect_timeout_s)
         except BaseException:
-            self.close()
+            self._close_now()
             raise
         self.workers = max(1, sum(self._client.nthreads().values()))
+
+    def _start_owned(self, address: str, method: str, connect_timeout_s: float,
+                     keep_error: bool = False) -> None:
+        distributed = _import_distributed()
+        import dask
+
+        try:
+            with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+                self._cluster = self._local_cluster(distributed, dask, address)
+            self._client = distributed.Client(self._cluster)
+            self._ready(address, connect_timeout_s)
+        except BaseException as exc:
+            self._close_now()
+            if not keep_error:
+                raise
+            self._start_error = exc
+
+    def _ready(self, address: str, connect_timeout_s: float) -> None:
+        try:
+            self._client.wait_for_workers(1, timeout=connect_timeout_s)
+        except TimeoutError:
+            raise RastflowError(f"the Dask scheduler at {address} has no workers after "
+                                f"{connect_timeout_s:g} s; start some with `dask worker "
+                                f"{address} --nthreads 1`") from None
+        self._check_versions()
+
+    def _started(self) -> None:
+        """Wait for an owned cluster starting in the background; raise what failed."""
+        starting, self._starting = self._starting, None
+        if starting is not None:
+            starting.join()
+        error, self._start_error = self._start_error, None
+        if error is not None:
+            raise error
+
+    @staticmethod
+    def _local_cluster(distributed: Any, dask: Any, address: str) -> Any:
+        return distributed.LocalCluster(
+            n_workers=int(address.split(":")[1]), threads_per_worker=1, processes=True,
+            dashboard_address=None,
+            # no dashboard, but the scheduler still serves HTTP (health, metrics) on
+            # 8787 by default and warns when that is taken (another cluster, a second
+            # sweep): a free port instead
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+            # an owned cluster is an implementation detail: distributed's warnings
+            # ("Event loop was unresponsive" while a run holds the GIL, ...) are noise
+            # to a sweep's user; its errors still show
+            silence_logs=logging.ERROR,
+            # Ctrl-C reaches the workers too (one process group); see dask_setup
+            preload=[*dask.config.get("distributed.worker.preload"), __name__])
 
     def _check_versions(self) -> None:
         client = self._client
@@ -372,6 +454,7 @@ class DaskExecutor:
 
     def run(self, fn: BatchFn, shared: Any, batches: Sequence[Any], on_done: OnDone) -> None:
         batches = list(batches)
+        self._started()
         if self._client is None:
             raise RastflowError(f"the {self.name} executor is closed")
         if not batches:
@@ -385,8 +468,16 @@ class DaskExecutor:
             self._check_versions()
             shared_future = client.scatter(shared, broadcast=True, hash=False)
             scattered.append(shared_future)
-            futures = {client.submit(fn, shared_future, batch, pure=False): index
-                       for index, batch in enumerate(batches)}
+            if self._cluster is not None:
+                # owned workers (forked from a server started earlier) take this process's
+                # environment of now, as spawned ones would; a lent cluster's keep theirs
+                env = _owned_worker_environment(dask_config=_import_dask_config())
+                futures = {client.submit(_call_in_environment, fn, env, shared_future,
+                                         batch, pure=False): index
+                           for index, batch in enumerate(batches)}
+            else:
+                futures = {client.submit(fn, shared_future, batch, pure=False): index
+                           for index, batch in enumerate(batches)}
             for future in distributed.as_completed(futures):
                 index = futures[future]
                 try:
@@ -431,6 +522,13 @@ class DaskExecutor:
         self.close()
 
     def close(self) -> None:
+        starting, self._starting = self._starting, None
+        if starting is not None:
+            starting.join()             # a cluster half started is closed whole
+        self._start_error = None
+        self._close_now()
+
+    def _close_now(self) -> None:
         client, cluster = self._client, self._cluster
         self._client = self._cluster = None
         if client is not None:

@@ -4,9 +4,12 @@ Where the platform has the ``forkserver`` start method (Linux), the pools start 
 process that imports this module, and fork their workers from it: a worker then starts in
 milliseconds with numpy, scipy, numba and the engine loaded, where a ``spawn`` worker spends
 about 1.1 s importing them (2-core development VM, idle), once per worker. The server is a
-fresh interpreter that imports only this (no matplotlib, no Dask, no compiled model, no
-thread but those of the BLAS library), so a forked worker holds no state a spawned one
-would not. Elsewhere (macOS, Windows) each spawned worker calls :func:`warm` itself.
+fresh interpreter that imports only this (no compiled model, no thread but those of the BLAS
+library; matplotlib or Dask's ``distributed`` only for the commands whose workers use them,
+see :func:`start_server`), so a forked worker holds no state a spawned one would not. The
+workers of a Dask ``LocalCluster`` that rastflow owns fork from the same server (Dask's
+``forkserver`` start method). Elsewhere (macOS, Windows) each spawned worker calls
+:func:`warm` itself.
 
 The environment: a forked worker starts with the server's, taken when the server started
 (the first pool of the process), not the caller's of now. So every pool hands its workers
@@ -32,6 +35,8 @@ from collections.abc import Iterator
 #: matplotlib
 PRELOAD = "rastflow.runs._server_preload"
 PLOTS_PRELOAD = "rastflow.runs._server_plots"
+#: and for the workers of an owned Dask cluster
+DASK_PRELOAD = "distributed"
 
 MODULES = ("numpy", "scipy.linalg", "scipy.optimize", "rastflow.engine.runner",
            "rastflow.runs.worker", "rastflow.analysis.steady", "numba",
@@ -95,20 +100,24 @@ def children_deaf_to_ctrl_c() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
-def start_server(plots: bool = False) -> bool:
+def start_server(plots: bool = False, dask: bool = False) -> bool:
     """Launch the forkserver now, if the pools will use one, and return at once: its import
     of the engine (1.3 s on the 2-core development VM, idle) then runs beside the caller's
     own imports and planning. ``plots``: the server also loads matplotlib and its font
     (:mod:`rastflow.runs._server_plots`), for commands whose workers draw figures (the
-    reports, compare); a server already running keeps what it loaded. The server ignores
-    Ctrl-C from birth (the parent stops the workers). True if a server is (now) running."""
+    reports, compare); ``dask``: it also imports ``distributed``, for the workers of an
+    owned Dask ``LocalCluster`` (see :class:`rastflow.runs.executors.DaskExecutor`). A
+    server already running keeps what it loaded (a worker imports the rest itself). The
+    server ignores Ctrl-C from birth (the parent stops the workers). True if a server is
+    (now) running."""
     ctx = context()
     if ctx.get_start_method() != "forkserver":
         return False
     import multiprocessing.forkserver
 
-    if plots:
-        ctx.set_forkserver_preload([PRELOAD, PLOTS_PRELOAD])
+    if plots or dask:
+        ctx.set_forkserver_preload([PRELOAD] + [PLOTS_PRELOAD] * plots
+                                   + [DASK_PRELOAD] * dask)
 
     with children_deaf_to_ctrl_c():
         multiprocessing.forkserver.ensure_running()

@@ -74,6 +74,14 @@ def env_of_worker(shared, batch: list[str]) -> list[str | None]:
     return [os.environ.get(name) for name in batch]
 
 
+def loaded_before_the_task(shared, batch: list[str]) -> list[bool]:
+    """Whether each module named in ``batch`` was imported in the worker (this module
+    imports none of them)."""
+    import sys
+
+    return [name in sys.modules for name in batch]
+
+
 def main(argv: list[str]) -> int:
     """``python _exec_jobs.py JOBS|DASK``: a sweep-like driver for the Ctrl-C tests. Prints
     ``ready``, then ``done I`` per batch; batch 0 is quick, the others sleep 30 s."""

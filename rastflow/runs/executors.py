@@ -340,7 +340,10 @@ class DaskExecutor:
     once); each batch is one task ``fn(shared_future, batch)``. Versions are compared with
     every worker's (and the scheduler's dask and distributed) on connecting and before
     every run. Give ``dask worker`` one thread per process (``--nthreads 1``): the runs
-    are Python code that holds the GIL. ``workers`` counts worker threads.
+    are Python code that holds the GIL; and turn its statistical profiler off
+    (``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False``), as an owned cluster does: its
+    stack sample every 10 ms made each run a third slower. ``workers`` counts worker
+    threads.
     """
 
     def __init__(self, address: str, connect_timeout_s: float = 10.0,
@@ -398,7 +401,13 @@ class DaskExecutor:
         import dask
 
         try:
-            with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+            with dask.config.set({"distributed.worker.multiprocessing-method": method,
+                                  # the workers' statistical profiler samples the running
+                                  # task's stack every 10 ms for a dashboard an owned
+                                  # cluster does not serve: it made each run 36 % slower
+                                  # (sum of the 64 envelope runs 20.8 s against 14.7 s,
+                                  # 2-core development VM, load about 1)
+                                  "distributed.worker.profile.enabled": False}):
                 self._cluster = self._local_cluster(distributed, dask, address)
             self._client = distributed.Client(self._cluster)
             self._ready(address, connect_timeout_s)

@@ -82,6 +82,13 @@ def loaded_before_the_task(shared, batch: list[str]) -> list[bool]:
     return [name in sys.modules for name in batch]
 
 
+def dask_config_of_worker(shared, batch: list[str]) -> list:
+    """The worker's Dask configuration value of each key named in ``batch``."""
+    import dask
+
+    return [dask.config.get(key) for key in batch]
+
+
 def main(argv: list[str]) -> int:
     """``python _exec_jobs.py JOBS|DASK``: a sweep-like driver for the Ctrl-C tests. Prints
     ``ready``, then ``done I`` per batch; batch 0 is quick, the others sleep 30 s."""

@@ -462,3 +462,12 @@ def test_a_failed_background_start_is_the_first_runs_error(monkeypatch):
         executor.run(jobs.square_plus_offset, None, [[1]], lambda i, r: None)
     executor.close()                     # quiet, and again
     executor.close()
+
+
+def test_owned_dask_workers_do_not_profile_their_tasks(dask_local2):
+    """Dask's statistical profiler (a stack sample every 10 ms, for the dashboard) made each
+    run a third slower; an owned cluster has no dashboard and turns it off."""
+    seen: list = []
+    dask_local2.run(jobs.dask_config_of_worker, None,
+                    [["distributed.worker.profile.enabled"]] * 2, lambda _i, r: seen.extend(r))
+    assert seen == [False, False]

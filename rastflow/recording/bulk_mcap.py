@@ -169,7 +169,7 @@ class BulkWriter:
         raw = np.ascontiguousarray(rows, dtype="<f8").view(np.uint8).reshape(n, -1)
         times = ticks.astype(np.uint64)
         phase_of = (first_tick + np.arange(n)) % cycle
-        sizes = np.array([layout[0].itemsize for layout in self._layouts(phases)],
+        sizes = np.array([layout[0] for layout in self._layouts(phases)],
                          dtype=np.int64)
         tick_size = sizes[phase_of]
         ends = np.cumsum(tick_size)
@@ -188,26 +188,30 @@ class BulkWriter:
         self._drain(keep=len(self._pending))   # what is compressed goes to the file now
 
     def _layouts(self, phases) -> list:
-        """Per phase: the packed record dtype of one tick's messages, a record holding the
-        constant header bytes, and each channel's (id, first byte, end byte, offset within
-        the tick). Built once per phase table."""
+        """Per phase: the byte map of one tick's messages and each channel's (id, offset
+        within the tick). A tick's bytes are gathered in one indexing from a row laid out
+        as ``[every message header | log time | the tick's value bytes]``: ``gather`` gives,
+        for each byte of the tick's records, its column there (the time twice per message:
+        log and publish time). Built once per phase table."""
         cached = self._layout_cache.get(phases)
         if cached is not None:
             return cached
         layouts = []
         for channels in phases:
-            fields, heads, where, within = [], [], [], 0
+            heads, gather, where, within = [], [], [], 0
+            n_head = 15 * len(channels)
             for k, (cid, first, end) in enumerate(channels):
                 size = end - first
-                fields += [(f"h{k}", "V15"), (f"t{k}", "<u8", (2,)), (f"d{k}", "u1", (size,))]
                 heads.append(struct.pack("<BQHI", Opcode.MESSAGE, 22 + size, cid, 0))
-                where.append((cid, first, end, within))
+                gather += [np.arange(15 * k, 15 * k + 15), np.arange(n_head, n_head + 8),
+                           np.arange(n_head, n_head + 8),
+                           np.arange(n_head + 8 + first, n_head + 8 + end)]
+                where.append((cid, within))
                 within += _MESSAGE_HEADER + size
-            dtype = np.dtype(fields)                    # packed: no padding between fields
-            template = np.zeros(1, dtype=dtype)
-            for k, head in enumerate(heads):
-                template[f"h{k}"] = np.void(head)
-            layouts.append((dtype, template, where))
+            head = np.frombuffer(b"".join(heads), dtype=np.uint8)
+            index = (np.concatenate(gather).astype(np.intp) if gather
+                     else np.empty(0, dtype=np.intp))
+            layouts.append((within, head, index, where))
         self._layout_cache[phases] = layouts
         return layouts
 
@@ -220,28 +224,30 @@ class BulkWriter:
         out = np.empty(int(tick_size.sum()), dtype=np.uint8)
         cycle = len(phases)
         layouts = self._layouts(phases)
-        cycle_bytes = int(sum(layout[0].itemsize for layout in layouts))
+        cycle_bytes = int(sum(layout[0] for layout in layouts))
         index: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
-        for p, (dtype, template, where) in enumerate(layouts):
+        for p, (width, head, gather, where) in enumerate(layouts):
             rows = np.arange(n) if cycle == 1 else np.flatnonzero(phase_of == p)
             if rows.size == 0 or not where:
                 continue
-            rec = np.repeat(template, rows.size)
             t_rows = times[rows]
-            for k, (cid, first, end, within) in enumerate(where):
-                rec[f"t{k}"] = t_rows[:, None]
-                rec[f"d{k}"] = raw[rows, first:end]
-                at = (offsets[rows] + (self._size + within)).astype(np.uint64)
-                index.setdefault(cid, []).append((t_rows, at))
-            width = dtype.itemsize
+            source = np.empty((rows.size, head.size + 8 + raw.shape[1]), dtype=np.uint8)
+            source[:, :head.size] = head
+            source[:, head.size:head.size + 8] = t_rows.astype("<u8").view(np.uint8).reshape(
+                rows.size, 8)
+            source[:, head.size + 8:] = raw if rows.size == n else raw[rows]
+            records = source[:, gather]
+            starts = (offsets[rows] + self._size).astype(np.uint64)
+            for cid, within in where:
+                index.setdefault(cid, []).append((t_rows, starts + np.uint64(within)))
             if rows.size == n:
-                out[:] = rec.view(np.uint8)
+                out[:] = records.reshape(-1)
             else:
                 # a phase's ticks lie one whole cycle of bytes apart: a strided view
                 view = np.lib.stride_tricks.as_strided(
                     out[int(offsets[rows[0]]):], shape=(rows.size, width),
                     strides=(cycle_bytes, 1), writeable=True)
-                view[:] = rec.view(np.uint8).reshape(rows.size, width)
+                view[:] = records
         merged = {cid: (np.concatenate([a for a, _ in parts]),
                         np.concatenate([b for _, b in parts])) if len(parts) > 1 else parts[0]
                   for cid, parts in index.items()}

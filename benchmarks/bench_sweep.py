@@ -3,6 +3,7 @@ a Dask LocalCluster(2) and as a shell loop of ``rastflow run``, side by side in 
 
     python benchmarks/bench_sweep.py            # the grid inside the spec, then all 64 points
     python benchmarks/bench_sweep.py --quick    # only the grid points inside the spec
+    python benchmarks/bench_sweep.py --quick --larger 16   # and 256 points on 2 workers
 
 The full grid holds runs far outside the specification (4000 lbf at 18 ft/s is 1.8 times
 its tension x speed), where the supply pressure falls to the accumulator's precharge and
@@ -62,6 +63,13 @@ def _variant(kind: str) -> str:
         folder = os.path.dirname(ENVELOPE)
         text = text.replace(key, key.split(" ")[0] + " " + folder + "/"
                             + ("../" if key.endswith("../") else ""))
+    if kind.startswith("larger"):
+        # a K x K grid wholly inside the specification (3000 lbf x 13.3 ft/s is its corner)
+        k = int(kind[len("larger"):])
+        text = text.replace("{start: 850 lbf, stop: 4000 lbf, num: 8}",
+                            f"{{start: 850 lbf, stop: 3000 lbf, num: {k}}}")
+        text = text.replace("{start: 6 ft/s, stop: 18 ft/s, num: 8}",
+                            f"{{start: 6 ft/s, stop: 13.3 ft/s, num: {k}}}")
     path = os.path.join(tempfile.mkdtemp(prefix="rastflow-bench-"), f"{kind}.yaml")
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(text)
@@ -163,8 +171,13 @@ def main() -> None:
                     help="only the grid points inside the specification")
     ap.add_argument("--shell", type=int, default=6, help="rows run as a shell loop")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--larger", type=int, default=0, metavar="K",
+                    help="also a K x K grid inside the specification on 2 workers: how the "
+                         "overhead per run falls as the fixed costs spread over more runs")
     args = ap.parse_args()
     made = [_variant("spec")]
+    if args.larger:
+        made.append(_variant(f"larger{args.larger}"))
     try:
         print(f"machine: {os.cpu_count()} cores, load average "
               f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} at start", flush=True)
@@ -176,11 +189,21 @@ def main() -> None:
         if not args.quick:
             results["full grid"] = compare("the full 64-point grid", ENVELOPE,
                                            not args.no_dask)
+        larger = None
+        if args.larger:
+            print(f"--- a {args.larger} x {args.larger} grid inside the specification",
+                  flush=True)
+            larger = timed("local pool, 2 workers", made[1], lambda: LocalPool(2), 2)
         shell = shell_loop(made[0], args.shell)
         print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} at the end")
         print()
         for label, r in results.items():
             ratios(label, r, shell)
+        if larger is not None:
+            n = len(larger["table"])
+            print(f"{n} runs inside the spec on 2 workers: overhead "
+                  f"{larger['overhead'] / larger['own']:.1%} of a run (target < 5 %; inside "
+                  f"the run phase {larger['in_runs'] / larger['own']:.1%})")
     finally:
         for path in made:
             shutil.rmtree(os.path.dirname(path), ignore_errors=True)

@@ -407,7 +407,16 @@ class DaskExecutor:
                                   # cluster does not serve: it made each run 36 % slower
                                   # (sum of the 64 envelope runs 20.8 s against 14.7 s,
                                   # 2-core development VM, load about 1)
-                                  "distributed.worker.profile.enabled": False}):
+                                  "distributed.worker.profile.enabled": False,
+                                  # the scheduler's, nannies' and workers' system monitor
+                                  # (CPU, memory, disk and network counters for the
+                                  # dashboard, every 0.5 s) and event-loop watchdog (every
+                                  # 20 ms, for the warnings silenced below): 0.5-1.5 s of
+                                  # this process's CPU over a 64-run sweep, on the cores
+                                  # the workers run on; the workers' memory limits keep
+                                  # their own monitor
+                                  "distributed.admin.system-monitor.interval": "10s",
+                                  "distributed.admin.tick.interval": "500ms"}):
                 self._cluster = self._local_cluster(distributed, dask, address)
             self._client = distributed.Client(self._cluster)
             self._ready(address, connect_timeout_s)

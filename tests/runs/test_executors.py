@@ -466,8 +466,9 @@ def test_a_failed_background_start_is_the_first_runs_error(monkeypatch):
 
 def test_owned_dask_workers_do_not_profile_their_tasks(dask_local2):
     """Dask's statistical profiler (a stack sample every 10 ms, for the dashboard) made each
-    run a third slower; an owned cluster has no dashboard and turns it off."""
+    run a third slower; an owned cluster has no dashboard and turns it off, and samples its
+    system counters every 10 s rather than 0.5 s."""
     seen: list = []
-    dask_local2.run(jobs.dask_config_of_worker, None,
-                    [["distributed.worker.profile.enabled"]] * 2, lambda _i, r: seen.extend(r))
-    assert seen == [False, False]
+    keys = ["distributed.worker.profile.enabled", "distributed.admin.system-monitor.interval"]
+    dask_local2.run(jobs.dask_config_of_worker, None, [keys] * 2, lambda _i, r: seen.extend(r))
+    assert seen == [False, "10s"] * 2

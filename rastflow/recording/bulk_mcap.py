@@ -188,11 +188,13 @@ class BulkWriter:
         self._drain(keep=len(self._pending))   # what is compressed goes to the file now
 
     def _layouts(self, phases) -> list:
-        """Per phase: the byte map of one tick's messages and each channel's (id, offset
-        within the tick). A tick's bytes are gathered in one indexing from a row laid out
-        as ``[every message header | log time | the tick's value bytes]``: ``gather`` gives,
-        for each byte of the tick's records, its column there (the time twice per message:
-        log and publish time). Built once per phase table."""
+        """Per phase ``(width, head, index, where)``: the bytes of one tick's messages
+        (``width``), their headers one after another (``head``), the byte map ``index``
+        and each channel's ``(id, offset of its message within the tick)``. A tick's bytes
+        are gathered in one indexing from a row laid out as ``[head | log time | the tick's
+        value bytes]``: ``index`` gives, for each byte of the tick's records, its column
+        there (the time twice per message: log and publish time). Built once per phase
+        table."""
         cached = self._layout_cache.get(phases)
         if cached is not None:
             return cached

@@ -24,13 +24,13 @@ implementer keeps (and a caller may rely on):
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import logging
 import os
 import pickle
 import re
 import signal
 import sys
-import threading
 import time
 import uuid
 from collections.abc import Callable, Mapping, Sequence
@@ -77,7 +77,7 @@ def make_executor(jobs: int | None = None, dask: str | None = None) -> Executor:
         if jobs is not None:
             raise RastflowError("--jobs and --dask cannot be combined; with Dask the workers "
                                 "are set by local:N or by the cluster behind tcp://host:port")
-        return DaskExecutor(parse_dask_address(dask), background=True)
+        return DaskExecutor(parse_dask_address(dask))
     if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
         raise RastflowError(f"--jobs must be a whole number of at least 1, not {jobs!r}")
     workers = jobs if jobs is not None else (os.cpu_count() or 1)
@@ -303,9 +303,16 @@ def _import_dask_config() -> Any:
 
 
 def _owned_worker_environment(dask_config: Any) -> dict[str, str]:
-    """What a worker of an owned ``LocalCluster`` would see, spawned now: this process's
-    environment (which Dask's nannies, living here, gave its ``pre-spawn-environ``), and
-    Dask's ``distributed.nanny.environ`` where this process sets no value."""
+    """The ``os.environ`` a worker of an owned ``LocalCluster`` would have, spawned now:
+    this process's environment (which Dask's nannies, living here, gave their
+    ``pre-spawn-environ``), and Dask's ``distributed.nanny.environ`` where this process
+    sets no value. Only what is read from ``os.environ`` as a run goes: what a process
+    reads once as it starts comes, in a forked worker, from the server, as in the pool's
+    workers: the BLAS library's thread count (``OMP_NUM_THREADS`` = 1 reaches a spawned
+    Dask worker, not a forked one, which runs one BLAS thread per core as the pool's
+    workers do; rastflow's matrices are too small for BLAS to thread) and the string hash
+    seed (``PYTHONHASHSEED``; the forked workers share the server's, and rastflow's results
+    depend on no string hash: the executors give the same tables)."""
     env = environment()
     for key, value in (dask_config.get("distributed.nanny.environ") or {}).items():
         if value is not None:
@@ -346,39 +353,27 @@ class DaskExecutor:
     threads.
     """
 
-    def __init__(self, address: str, connect_timeout_s: float = 10.0,
-                 background: bool = False):
-        """Connect, or start the owned ``local:N`` cluster. ``background``: an owned
-        cluster starts on a thread and this returns at once (:func:`make_executor` asks
-        for it, so the cluster starts while the caller plans its runs, 0.3-1.3 s of a
-        sweep); :meth:`run` and :meth:`close` wait for it, and :meth:`run` raises what
-        failed. A scheduler at tcp://host:port is always reached here."""
+    def __init__(self, address: str, connect_timeout_s: float = 10.0):
         address = parse_dask_address(address)
         self.name = f"dask {address}"
         self._cluster = None
         self._client = None
-        self._starting: threading.Thread | None = None
-        self._start_error: BaseException | None = None
         if not address.startswith("local:"):
             self._connect(address, connect_timeout_s)
             return
+        if importlib.util.find_spec("distributed") is None:
+            _import_distributed()       # the install hint, before any process starts
         from rastflow.runs.preload import start_server
 
         # the workers fork from the pools' forkserver, its engine and distributed imported
         # once (where the platform has one; launched first, so that its imports run beside
         # this process's of distributed): a spawned Dask worker imports distributed, then
-        # its first task the engine, 1.5-1.8 s each on the 2-core development VM, and it
-        # closes slower (0.6 s against 0.05 s)
+        # in its first task the engine, 1.5-1.8 s each on the 2-core development VM, and
+        # it closes slower (0.6 s against 0.05 s). (A worker its nanny restarts later, after
+        # a crash, is spawned as before: the nanny reads the start method at each start.)
         method = "forkserver" if start_server(dask=True) else "spawn"
-        _import_distributed()           # a missing Dask is this call's error
         self.workers = int(address.split(":")[1])          # one thread each
-        if not background:
-            self._start_owned(address, method, connect_timeout_s)
-            return
-        self._starting = threading.Thread(
-            target=self._start_owned, args=(address, method, connect_timeout_s, True),
-            name="rastflow-dask-start", daemon=True)
-        self._starting.start()
+        self._start_owned(address, method, connect_timeout_s)
 
     def _connect(self, address: str, connect_timeout_s: float) -> None:
         distributed = _import_distributed()
@@ -391,16 +386,17 @@ class DaskExecutor:
         try:
             self._ready(address, connect_timeout_s)
         except BaseException:
-            self._close_now()
+            self.close()
             raise
         self.workers = max(1, sum(self._client.nthreads().values()))
 
-    def _start_owned(self, address: str, method: str, connect_timeout_s: float,
-                     keep_error: bool = False) -> None:
+    def _start_owned(self, address: str, method: str, connect_timeout_s: float) -> None:
         distributed = _import_distributed()
         import dask
 
         try:
+            # (process-wide settings: the scheduler and nannies live in this process and
+            # read them as they start, and each nanny hands its worker a copy)
             with dask.config.set({"distributed.worker.multiprocessing-method": method,
                                   # the workers' statistical profiler samples the running
                                   # task's stack every 10 ms for a dashboard an owned
@@ -420,11 +416,9 @@ class DaskExecutor:
                 self._cluster = self._local_cluster(distributed, dask, address)
             self._client = distributed.Client(self._cluster)
             self._ready(address, connect_timeout_s)
-        except BaseException as exc:
-            self._close_now()
-            if not keep_error:
-                raise
-            self._start_error = exc
+        except BaseException:
+            self.close()
+            raise
 
     def _ready(self, address: str, connect_timeout_s: float) -> None:
         try:
@@ -434,15 +428,6 @@ class DaskExecutor:
                                 f"{connect_timeout_s:g} s; start some with `dask worker "
                                 f"{address} --nthreads 1`") from None
         self._check_versions()
-
-    def _started(self) -> None:
-        """Wait for an owned cluster starting in the background; raise what failed."""
-        starting, self._starting = self._starting, None
-        if starting is not None:
-            starting.join()
-        error, self._start_error = self._start_error, None
-        if error is not None:
-            raise error
 
     @staticmethod
     def _local_cluster(distributed: Any, dask: Any, address: str) -> Any:
@@ -472,7 +457,6 @@ class DaskExecutor:
 
     def run(self, fn: BatchFn, shared: Any, batches: Sequence[Any], on_done: OnDone) -> None:
         batches = list(batches)
-        self._started()
         if self._client is None:
             raise RastflowError(f"the {self.name} executor is closed")
         if not batches:
@@ -540,13 +524,6 @@ class DaskExecutor:
         self.close()
 
     def close(self) -> None:
-        starting, self._starting = self._starting, None
-        if starting is not None:
-            starting.join()             # a cluster half started is closed whole
-        self._start_error = None
-        self._close_now()
-
-    def _close_now(self) -> None:
         client, cluster = self._client, self._cluster
         self._client = self._cluster = None
         if client is not None:

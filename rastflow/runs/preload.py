@@ -1,15 +1,15 @@
 """What a worker process needs before its first run, imported once per pool.
 
-Where the platform has the ``forkserver`` start method (Linux), the pools start one server
-process that imports this module, and fork their workers from it: a worker then starts in
+Where the platform has the ``forkserver`` start method (Linux, macOS), the pools start one
+server process that imports this module, and fork their workers from it: a worker then starts in
 milliseconds with numpy, scipy, numba and the engine loaded, where a ``spawn`` worker spends
 about 1.1 s importing them (2-core development VM, idle), once per worker. The server is a
 fresh interpreter that imports only this (no compiled model, no thread but those of the BLAS
 library; matplotlib or Dask's ``distributed`` only for the commands whose workers use them,
 see :func:`start_server`), so a forked worker holds no state a spawned one would not. The
 workers of a Dask ``LocalCluster`` that rastflow owns fork from the same server (Dask's
-``forkserver`` start method). Elsewhere (macOS, Windows) each spawned worker calls
-:func:`warm` itself.
+``forkserver`` start method). Elsewhere (Windows) each spawned worker calls :func:`warm`
+itself.
 
 The environment: a forked worker starts with the server's, taken when the server started
 (the first pool of the process), not the caller's of now. So every pool hands its workers

@@ -415,10 +415,11 @@ def test_owned_dask_workers_fork_from_the_preloaded_server(dask_local2):
 
 
 def test_owned_dask_workers_see_the_callers_environment_of_now(dask_local2, monkeypatch):
-    """Forked from a server started earlier, the workers of an owned cluster still run in
-    the caller's environment as it is at each run, as spawned ones would: set, changed
+    """Forked from a server started earlier, the workers of an owned cluster still see the
+    caller's ``os.environ`` as it is at each run, as spawned ones would: set, changed
     and removed variables; a variable Dask's nanny gives its workers (its
-    ``pre-spawn-environ``) stays."""
+    ``pre-spawn-environ``) stays. (What a process reads once at its start, the BLAS thread
+    count, comes from the server: see ``_owned_worker_environment``.)"""
     import dask
 
     nanny_gives = str(dask.config.get("distributed.nanny.pre-spawn-environ")["OMP_NUM_THREADS"])
@@ -431,37 +432,6 @@ def test_owned_dask_workers_see_the_callers_environment_of_now(dask_local2, monk
     seen.clear()
     dask_local2.run(jobs.env_of_worker, None, names, lambda _i, r: seen.extend(r))
     assert seen == [None, nanny_gives] * 2
-
-
-def test_an_owned_cluster_can_start_while_the_caller_plans(tmp_path):
-    """make_executor's local:N starts its cluster on a thread (the sweep plans meanwhile):
-    the call returns with the start under way, and the first run waits for it."""
-    before = {child.pid for child in multiprocessing.active_children()}
-    executor = make_executor(dask="local:1")
-    try:
-        assert executor._starting is not None and executor.workers == 1
-        shared = jobs.CountedShared(str(tmp_path / "unpickled.txt"), offset=1)
-        assert run_collecting(executor, jobs.square_plus_offset, shared, [[2], [3]]) == {
-            0: [5], 1: [10]}
-        started = {child.pid for child in multiprocessing.active_children()} - before
-        assert len(started) == 1
-    finally:
-        executor.close()
-    assert not [pid for pid in started if process_alive(pid)]
-
-
-def test_a_failed_background_start_is_the_first_runs_error(monkeypatch):
-    def refuse(*_args):
-        raise RastflowError("no cluster today")
-
-    monkeypatch.setattr(DaskExecutor, "_local_cluster", staticmethod(refuse))
-    executor = DaskExecutor("local:1", background=True)
-    with pytest.raises(RastflowError, match="no cluster today"):
-        executor.run(jobs.square_plus_offset, None, [[1]], lambda i, r: None)
-    with pytest.raises(RastflowError, match="is closed"):
-        executor.run(jobs.square_plus_offset, None, [[1]], lambda i, r: None)
-    executor.close()                     # quiet, and again
-    executor.close()
 
 
 def test_owned_dask_workers_do_not_profile_their_tasks(dask_local2):

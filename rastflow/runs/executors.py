@@ -31,6 +31,7 @@ import pickle
 import re
 import signal
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable, Mapping, Sequence
@@ -328,6 +329,24 @@ def _call_in_environment(fn: BatchFn, env: dict[str, str], shared: Any, batch: A
     return fn(shared, batch)
 
 
+@contextlib.contextmanager
+def _holding_ctrl_c():
+    """Hold a Ctrl-C that arrives inside (the list yielded gets an entry) until the end,
+    where the caller acts on it. A LocalCluster interrupted half-built cannot be closed by
+    its owner (the constructor never returned it) and made distributed's exit hook print a
+    traceback; held, the cluster is built whole (a second or two), then closed."""
+    held: list[bool] = []
+    if threading.current_thread() is not threading.main_thread() \
+            or signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        yield held
+        return
+    previous = signal.signal(signal.SIGINT, lambda *_: held.append(True))
+    try:
+        yield held
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _wait_until(condition: Callable[[], bool], timeout_s: float = 2.0) -> None:
     deadline = time.monotonic() + timeout_s
     while not condition() and time.monotonic() < deadline:
@@ -373,7 +392,11 @@ class DaskExecutor:
         # a crash, is spawned as before: the nanny reads the start method at each start.)
         method = "forkserver" if start_server(dask=True) else "spawn"
         self.workers = int(address.split(":")[1])          # one thread each
-        self._start_owned(address, method, connect_timeout_s)
+        with _holding_ctrl_c() as held:
+            self._start_owned(address, method, connect_timeout_s)
+        if held:
+            self.close()
+            raise KeyboardInterrupt
 
     def _connect(self, address: str, connect_timeout_s: float) -> None:
         distributed = _import_distributed()
@@ -394,6 +417,15 @@ class DaskExecutor:
         distributed = _import_distributed()
         import dask
 
+        if method == "forkserver":
+            # Dask's first forkserver start imports its packages here (numpy, pandas, lz4,
+            # ... on its event-loop thread) and replaces the server's preload list with
+            # them; the server is running already with what the workers need, so tell Dask
+            # its preload is set (a private flag of distributed.utils, where it exists)
+            import distributed.utils as dask_utils
+
+            if hasattr(dask_utils, "_forkserver_preload_set"):
+                dask_utils._forkserver_preload_set = True
         try:
             # (process-wide settings: the scheduler and nannies live in this process and
             # read them as they start, and each nanny hands its worker a copy)

@@ -442,3 +442,26 @@ def test_owned_dask_workers_do_not_profile_their_tasks(dask_local2):
     keys = ["distributed.worker.profile.enabled", "distributed.admin.system-monitor.interval"]
     dask_local2.run(jobs.dask_config_of_worker, None, [keys] * 2, lambda _i, r: seen.extend(r))
     assert seen == [False, "10s"] * 2
+
+
+def test_ctrl_c_while_an_owned_cluster_starts_closes_it_whole(monkeypatch):
+    """A Ctrl-C during the LocalCluster's start is held until the cluster is whole, then
+    it is closed and the interrupt raised: nothing half-built is left for distributed's
+    exit hook (which printed a traceback)."""
+    real = DaskExecutor._local_cluster
+    built = []
+
+    def interrupted_start(*args):
+        os.kill(os.getpid(), signal.SIGINT)       # arrives while the cluster is built
+        cluster = real(*args)
+        built.append(cluster)
+        return cluster
+
+    monkeypatch.setattr(DaskExecutor, "_local_cluster", staticmethod(interrupted_start))
+    before = {child.pid for child in multiprocessing.active_children()}
+    with pytest.raises(KeyboardInterrupt):
+        DaskExecutor("local:1")
+    started = {child.pid for child in multiprocessing.active_children()} - before
+    assert len(built) == 1 and built[0].status.name == "closed"   # built whole, then closed
+    assert not [pid for pid in started if process_alive(pid)]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -297,13 +297,7 @@ def dask_setup(worker: Any) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _import_dask_config() -> Any:
-    import dask
-
-    return dask.config
-
-
-def _owned_worker_environment(dask_config: Any) -> dict[str, str]:
+def _owned_worker_environment() -> dict[str, str]:
     """The ``os.environ`` a worker of an owned ``LocalCluster`` would have, spawned now:
     this process's environment (which Dask's nannies, living here, gave their
     ``pre-spawn-environ``), and Dask's ``distributed.nanny.environ`` where this process
@@ -314,8 +308,10 @@ def _owned_worker_environment(dask_config: Any) -> dict[str, str]:
     workers do; rastflow's matrices are too small for BLAS to thread) and the string hash
     seed (``PYTHONHASHSEED``; the forked workers share the server's, and rastflow's results
     depend on no string hash: the executors give the same tables)."""
+    import dask
+
     env = environment()
-    for key, value in (dask_config.get("distributed.nanny.environ") or {}).items():
+    for key, value in (dask.config.get("distributed.nanny.environ") or {}).items():
         if value is not None:
             env.setdefault(key, str(value))
     return env
@@ -505,7 +501,7 @@ class DaskExecutor:
             if self._cluster is not None:
                 # owned workers (forked from a server started earlier) take this process's
                 # environment of now, as spawned ones would; a lent cluster's keep theirs
-                env = _owned_worker_environment(dask_config=_import_dask_config())
+                env = _owned_worker_environment()
                 futures = {client.submit(_call_in_environment, fn, env, shared_future,
                                          batch, pure=False): index
                            for index, batch in enumerate(batches)}

@@ -24,7 +24,6 @@ implementer keeps (and a caller may rely on):
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import logging
 import os
 import pickle
@@ -376,8 +375,6 @@ class DaskExecutor:
         if not address.startswith("local:"):
             self._connect(address, connect_timeout_s)
             return
-        if importlib.util.find_spec("distributed") is None:
-            _import_distributed()       # the install hint, before any process starts
         from rastflow.runs.preload import start_server
 
         # the workers fork from the pools' forkserver, its engine and distributed imported

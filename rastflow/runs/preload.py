@@ -1,15 +1,15 @@
 """What a worker process needs before its first run, imported once per pool.
 
 Where the platform has the ``forkserver`` start method (Linux, macOS), the pools start one
-server process that imports this module, and fork their workers from it: a worker then starts in
-milliseconds with numpy, scipy, numba and the engine loaded, where a ``spawn`` worker spends
-about 1.1 s importing them (2-core development VM, idle), once per worker. The server is a
-fresh interpreter that imports only this (no compiled model, no thread but those of the BLAS
-library; matplotlib or Dask's ``distributed`` only for the commands whose workers use them,
-see :func:`start_server`), so a forked worker holds no state a spawned one would not. The
-workers of a Dask ``LocalCluster`` that rastflow owns fork from the same server (Dask's
-``forkserver`` start method). Elsewhere (Windows) each spawned worker calls :func:`warm`
-itself.
+server process that imports this module, and fork their workers from it: a worker then
+starts in milliseconds with numpy, scipy, numba and the engine loaded, where a ``spawn``
+worker spends about 1.1 s importing them (2-core development VM, idle), once per worker. The
+server is a fresh interpreter that imports only this (no compiled model, no thread but those
+of the BLAS library; matplotlib or Dask's ``distributed`` only for the commands whose
+workers use them, see :func:`start_server`), so a forked worker holds no state a spawned one
+would not. The workers of a Dask ``LocalCluster`` that rastflow owns fork from the same
+server (Dask's ``forkserver`` start method). Elsewhere (Windows) each spawned worker calls
+:func:`warm` itself.
 
 The environment: a forked worker starts with the server's, taken when the server started
 (the first pool of the process), not the caller's of now. So every pool hands its workers
@@ -109,10 +109,16 @@ def start_server(plots: bool = False, dask: bool = False) -> bool:
     owned Dask ``LocalCluster`` (see :class:`rastflow.runs.executors.DaskExecutor`). A
     server already running keeps what it loaded (a worker imports the rest itself). The
     server ignores Ctrl-C from birth (the parent stops the workers). True if a server is
-    (now) running."""
+    (now) running; with ``dask`` and no Dask installed none is started (the caller's
+    import of it fails with the install hint)."""
     ctx = context()
     if ctx.get_start_method() != "forkserver":
         return False
+    if dask:
+        import importlib.util
+
+        if importlib.util.find_spec("distributed") is None:
+            return False
     import multiprocessing.forkserver
 
     if plots or dask:

@@ -474,3 +474,73 @@ def test_the_loops_lu_is_scipys(n):
     x = segments.lu_solve(LU, piv, b)
     np.testing.assert_allclose(x, scipy.linalg.lu_solve((want_lu, want_piv), b), rtol=1e-9)
     np.testing.assert_allclose(A @ x, b, atol=1e-9 * np.abs(A).sum(axis=1).max())
+
+
+def test_the_loops_copy_without_slice_assignment():
+    """numba compiles, for every slice assignment from an array, the formatting of its
+    shape-mismatch message: 4.8 s of the Rosenbrock loop's first compile. The loops copy
+    with ``segments.put``/``put2`` instead; this keeps a new one out (scalar fills such as
+    ``a[:] = 0.0`` compile no message and stay)."""
+    import ast
+
+    from rastflow.codegen import segments
+
+    tree = ast.parse(open(segments.__file__, encoding="utf-8").read())
+    found = []
+    for node in ast.walk(tree):
+        targets = node.targets if isinstance(node, ast.Assign) else \
+            [node.target] if isinstance(node, ast.AugAssign) else []
+        for target in targets:
+            if isinstance(target, ast.Subscript) and \
+                    any(isinstance(n, ast.Slice) for n in ast.walk(target.slice)) and \
+                    not isinstance(node.value, ast.Constant):
+                found.append(f"line {node.lineno}: {ast.unparse(node)}")
+    assert not found, found
+
+
+def test_put_copies_and_refuses_what_does_not_fit():
+    from rastflow.codegen import segments
+
+    dst, src = np.zeros(3), np.array([1.0, -2.0, np.nan])
+    segments.put(dst, src)
+    assert np.array_equal(dst, src, equal_nan=True)
+    dst2 = np.zeros((2, 3))
+    segments.put2(dst2, np.arange(6.0).reshape(2, 3))
+    assert np.array_equal(dst2, np.arange(6.0).reshape(2, 3))
+    with pytest.raises(ValueError, match="lengths differ"):
+        segments.put(np.zeros(2), src)
+    with pytest.raises(ValueError, match="shapes differ"):
+        segments.put2(dst2, np.zeros((3, 2)))
+
+
+@pytest.mark.parametrize("method,called,stubbed", [("ros34pw2", "rhs", "rhs_into"),
+                                                   ("dopri5", "rhs_into", "rhs")])
+def test_a_loop_gets_only_the_derivative_it_calls(method, called, stubbed):
+    """A run compiles one of ``rhs``/``rhs_into`` (the one its loop calls); the other is a
+    stub that gives NaN, so a call by mistake could never pass for a derivative."""
+    from numba.experimental.function_type import _get_jit_address
+
+    from rastflow.codegen import segments
+    from rastflow.engine.evaluator import Evaluator
+
+    ev = Evaluator(rastflow.load(BALL), 0, "numba")
+    fa = ev.jit.addresses(True, True, False, method)
+    i_called = segments.RHS if called == "rhs" else segments.RHS_INTO
+    i_stub = segments.RHS_INTO if called == "rhs" else segments.RHS
+    assert fa[i_called] == _get_jit_address(getattr(ev.jit.module, called),
+                                            segments.SIGNATURES[i_called])
+    assert fa[i_stub] == _get_jit_address(segments.STUBS[i_stub],
+                                          segments.SIGNATURES[i_stub])
+    assert fa[i_stub] != _get_jit_address(getattr(ev.jit.module, stubbed),
+                                          segments.SIGNATURES[i_stub])
+    x = np.array([1.0, 0.5])
+    assert np.isnan(segments.no_rhs(0.0, x, ev.p, ev.d)).all()
+    out = np.zeros(2)
+    segments.no_rhs_into(0.0, x, ev.p, ev.d, out)
+    assert np.isnan(out).all()
+    # and the run with that method gives what the Python driver gives
+    solver = "rosenbrock" if method == "ros34pw2" else "dopri5"
+    model = rastflow.load(BALL)
+    fast = rastflow.simulate(model, solver=solver, backend="numba", t_end=3.0)
+    slow = rastflow.simulate(model, solver=solver, backend="python", t_end=3.0)
+    np.testing.assert_allclose(fast.values, slow.values, rtol=1e-9, atol=1e-9)

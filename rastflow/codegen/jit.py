@@ -112,12 +112,16 @@ class JitModel:
             return getattr(self.module, name)
         raise AttributeError(name)
 
-    def addresses(self, crossings: bool, reset: bool, hit: bool) -> np.ndarray:
+    def addresses(self, crossings: bool, reset: bool, hit: bool,
+                  method: str | None = None) -> np.ndarray:
         """The ``fa`` of the variable-step loops: the addresses of the model's functions,
         each compiled for the loops' types (``segments.SIGNATURES``), with the stubs for
         ``crossings``, ``reset_event`` and ``hit`` where the flag is false (the loops then
-        never call them). A function that does not compile raises numba's error."""
-        key = (crossings, reset, hit)
+        never call them). With ``method`` ("ros34pw2" or "dopri5") the derivative form
+        that loop does not call (``rhs_into``, resp. ``rhs``) is a stub too, so a run
+        compiles one of the two (0.4-0.7 s each on the RA diagrams). A function that does
+        not compile raises numba's error."""
+        key = (crossings, reset, hit, method)
         found = self._addresses.get(key)
         if found is None:
             from numba.experimental.function_type import _get_jit_address
@@ -125,7 +129,8 @@ class JitModel:
             from rastflow.codegen import segments
 
             wanted = {segments.CROSSINGS: crossings, segments.RESET: reset,
-                      segments.HIT: hit}
+                      segments.HIT: hit, segments.RHS: method != "dopri5",
+                      segments.RHS_INTO: method != "ros34pw2"}
             fa = np.empty(len(_LOOP_FUNCTIONS), dtype=np.int64)
             for i, name in enumerate(_LOOP_FUNCTIONS):
                 fn = getattr(self.module, name) if wanted.get(i, True) else segments.STUBS[i]

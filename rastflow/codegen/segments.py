@@ -16,7 +16,8 @@ keeps the loops cacheable (numba refuses to cache code holding a constant addres
 :data:`SIGNATURES` (every array float64 and C-contiguous, ``mask`` boolean). A model
 without events or compiled hits passes the stubs :func:`no_crossings`, :func:`no_reset`,
 :func:`no_hit`, which the loops then never call (no event function, ``ev_inside`` false, no
-rate).
+rate); the Rosenbrock loop calls only ``rhs`` and the Dormand-Prince loop only ``rhs_into``,
+so the other is the stub :func:`no_rhs_into` or :func:`no_rhs` (NaN if called).
 
 A call through an address is an indirect call in numba's own calling convention (an
 exception raised in the callee propagates as from a direct call): a few ns more than a
@@ -115,8 +116,47 @@ def no_hit(t, x, p, d, mask, y):
     return None
 
 
+@njit(cache=True)
+def no_rhs(t, x, p, d):
+    """The stub ``rhs`` of a Dormand-Prince run (that loop calls ``rhs_into``): NaN, so a
+    call by mistake would end the run as non-finite, never pass for a derivative."""
+    return np.full(x.shape[0], np.nan)
+
+
+@njit(cache=True)
+def no_rhs_into(t, x, p, d, out):
+    """The stub ``rhs_into`` of a Rosenbrock run (that loop calls ``rhs``): NaN, as
+    :func:`no_rhs`."""
+    for i in range(out.shape[0]):
+        out[i] = np.nan
+
+
 #: the stubs by index of ``fa``
-STUBS = {CROSSINGS: no_crossings, RESET: no_reset, HIT: no_hit}
+STUBS = {RHS: no_rhs, RHS_INTO: no_rhs_into, CROSSINGS: no_crossings, RESET: no_reset,
+         HIT: no_hit}
+
+
+# The loops copy arrays with these two, not with slice assignment (``a[:] = b``): numba
+# compiles, for every slice assignment from an array, the formatting of its shape-mismatch
+# message (f-strings, ``str`` of integers, ``join``), which was 4.8 s of the Rosenbrock
+# loop's 24.5 s first compile here. The copies are the same element by element.
+@njit(cache=True)
+def put(dst, src):
+    """``dst[:] = src`` for 1-D arrays of one length."""
+    if dst.shape[0] != src.shape[0]:
+        raise ValueError("put: the lengths differ")
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@njit(cache=True)
+def put2(dst, src):
+    """``dst[:, :] = src`` for 2-D arrays of one shape."""
+    if dst.shape[0] != src.shape[0] or dst.shape[1] != src.shape[1]:
+        raise ValueError("put2: the shapes differ")
+    for i in range(src.shape[0]):
+        for j in range(src.shape[1]):
+            dst[i, j] = src[i, j]
 
 
 @njit(cache=True)
@@ -442,11 +482,15 @@ def apply_located(fa, kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, 
         row = evs[0]
         # the time, then the state and held values before and after the reset
         ebuf_t[row, 0] = t_hit
-        ebuf_t[row, 1:1 + nx] = xe
-        ebuf_t[row, 1 + nx:1 + nx + nd] = d
+        for i in range(nx):
+            ebuf_t[row, 1 + i] = xe[i]
+        for i in range(nd):
+            ebuf_t[row, 1 + nx + i] = d[i]
         xe = call_reset(fa[RESET], which[w], t_hit, xe, p, d)
-        ebuf_t[row, 1 + nx + nd:1 + 2 * nx + nd] = xe
-        ebuf_t[row, 1 + 2 * nx + nd:1 + 2 * nx + 2 * nd] = d
+        for i in range(nx):
+            ebuf_t[row, 1 + nx + nd + i] = xe[i]
+        for i in range(nd):
+            ebuf_t[row, 1 + 2 * nx + nd + i] = d[i]
         ebuf_k[row] = which[w]
         evs[0] += 1
     call_into(fa[CROSSINGS], t_hit, xe, p, d, g)
@@ -526,7 +570,7 @@ def crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
     call_into(fa[CROSSINGS], t, x, p, d, g_new)
     if jumped(g, g_new, dirs):
         return True
-    g[:] = g_new
+    put(g, g_new)
     return False
 
 
@@ -583,7 +627,7 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
     nfev = 0
     njev = 0
     nlu = 0
-    row = 0
+    row = np.int64(0)   # not the literal 0: numba would compile do_hit and log_row for both
     u = np.empty((4, n))
     eye = np.eye(n)
     g_new = np.empty(g.shape[0])
@@ -621,7 +665,7 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
         landing = t + h_plan * 1.01 >= t_tgt
         hh = t_tgt - t if landing else h_plan
         if cs[8] == 0.0:
-            f0[:] = call_rhs(fa[RHS], t, x, p, d)
+            put(f0, call_rhs(fa[RHS], t, x, p, d))
             nfev += 1
             cs[8] = 1.0
         finite = True
@@ -637,7 +681,7 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
                 nfev += fd_jacobian(fa, t, x, f0, p, d, color, n_colors, pattern, x_typ, J)
                 dt = 1.4901161193847656e-08 * max(abs(t), abs(hh), 1e-300)
                 dt = (t + dt) - t
-                ft[:] = (call_rhs(fa[RHS], t + dt, x, p, d) - f0) / dt
+                put(ft, (call_rhs(fa[RHS], t + dt, x, p, d) - f0) / dt)
                 nfev += 1
                 njev += 1
                 cs[6] = 1.0
@@ -647,23 +691,25 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
             cs[3] = 0.0
             key = hh * gamma
             if not abs(cs[7] - key) <= 1e-10 * abs(key):
-                W[:, :] = eye / key - J
+                for i in range(n):
+                    for j in range(n):
+                        W[i, j] = eye[i, j] / key - J[i, j]
                 lu_factor(W, piv)
                 nlu += 1
                 cs[7] = key
             fi = f0
             for i in range(4):
                 if i == 0:
-                    r[:] = f0
+                    put(r, f0)
                 else:
-                    xi[:] = x
+                    put(xi, x)
                     for j in range(i):
                         c = ta[i, j]
                         for k in range(n):
                             xi[k] += c * u[j, k]
                     fi = call_rhs(fa[RHS], t + alpha_sum[i] * hh, xi, p, d)
                     nfev += 1
-                    r[:] = fi
+                    put(r, fi)
                     for j in range(i):
                         c = tc[i, j] / hh
                         for k in range(n):
@@ -672,7 +718,7 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
                     c = gamma_sum[i] * hh
                     for k in range(n):
                         r[k] += c * ft[k]
-                u[i, :] = r
+                put(u[i], r)
                 lu_solve_in_place(W, piv, u[i])
             x_new = x.copy()
             err[:] = 0.0
@@ -712,12 +758,12 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
                     return x, t, h, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
                 if evs[0] + g.shape[0] > ebuf_k.shape[0]:
                     return x, t, h, steps, rejected, nfev, njev, nlu, 8, row, next_ns, 0, t
-                C[:, :] = tdense @ u
+                put2(C, tdense @ u)
                 t_hit, nw, k = events_in_step(fa, 0, C, x, t, t_new, hh, p, d, g, g_new, dirs,
                                               gt, xq, which, next_ns, period_ns, tgt_ns, k)
             if k > 0:
                 if nw == 0:
-                    C[:, :] = tdense @ u
+                    put2(C, tdense @ u)
                 for _ in range(k):
                     tq = next_ns / 1e9
                     th = (tq - t) / hh
@@ -731,7 +777,7 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
                     row += 1
                     next_ns += period_ns
             if nw == 0:
-                g[:] = g_new
+                put(g, g_new)
             # PI control (k = error order + 1 = 3)
             if err_norm == 0.0:
                 fac = 5.0
@@ -868,7 +914,7 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
     steps = 0
     rejected = 0
     nfev = 0
-    row = 0
+    row = np.int64(0)   # not the literal 0: numba would compile do_hit and log_row for both
     # stage derivatives and work vectors allocated once per segment, filled in place
     k1 = np.empty(n)
     k2 = np.empty(n)
@@ -886,7 +932,7 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
     x = x.copy()
     x_new = np.empty(n)
     if have_f0:
-        k1[:] = f0
+        put(k1, f0)
     else:
         call_into(fa[RHS_INTO], t, x, p, d, k1)
         nfev += 1
@@ -979,7 +1025,7 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
                 row += 1
                 next_ns += period_ns
             if nw == 0:
-                g[:] = g_new
+                put(g, g_new)
             if err_norm == 0.0:
                 fac = 10.0
             else:
@@ -997,8 +1043,8 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
                 if evs[1] > max_at_once:
                     evs[2] = which[0]
                     return x, t, h, k1, err_prev, steps, rejected, nfev, 7, row, next_ns, 0, t_hit
-                x[:] = apply_located(fa, 1, R, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k,
-                                     ebuf_t, evs, t_new, x_new)
+                put(x, apply_located(fa, 1, R, x, t, hh, t_hit, nw, which, p, d, g, xq,
+                                        ebuf_k, ebuf_t, evs, t_new, x_new))
                 t = t_hit
                 if any_terminal(which, nw, terms):
                     return x, t, h, k1, err_prev, steps, rejected, nfev, 10, row, next_ns, 0, t
@@ -1006,8 +1052,8 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
                 nfev += 1
                 continue
             t = t_new
-            x[:] = x_new
-            k1[:] = k7
+            put(x, x_new)
+            put(k1, k7)
             if landing and tgt_ns < stop_ns:
                 if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
                     return x, t, h, k1, err_prev, steps, rejected, nfev, 9, row, next_ns, 0, t

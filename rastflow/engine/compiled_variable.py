@@ -122,7 +122,8 @@ class _Segments:
         self.segment = loop(self.method)
         # the model's functions the loop calls, stubs for what it must not call
         try:
-            self.fa = jit.addresses(ev.has_events, self.ev_inside, self.hits_inside)
+            self.fa = jit.addresses(ev.has_events, self.ev_inside, self.hits_inside,
+                                    self.method)
         except Exception as exc:
             reraise_interrupt(exc)
             raise SolverError(f"the compiled {self.method} loop cannot call the model's "

@@ -479,7 +479,7 @@ def test_the_loops_lu_is_scipys(n):
 def test_the_loops_copy_without_slice_assignment():
     """numba compiles, for every slice assignment from an array, the formatting of its
     shape-mismatch message: 4.8 s of the Rosenbrock loop's first compile. The loops copy
-    with ``segments.put``/``put2`` instead; this keeps a new one out (scalar fills such as
+    with ``segments.put`` instead; this keeps a new one out (scalar fills such as
     ``a[:] = 0.0`` compile no message and stay)."""
     import ast
 
@@ -504,13 +504,32 @@ def test_put_copies_and_refuses_what_does_not_fit():
     dst, src = np.zeros(3), np.array([1.0, -2.0, np.nan])
     segments.put(dst, src)
     assert np.array_equal(dst, src, equal_nan=True)
-    dst2 = np.zeros((2, 3))
-    segments.put2(dst2, np.arange(6.0).reshape(2, 3))
-    assert np.array_equal(dst2, np.arange(6.0).reshape(2, 3))
     with pytest.raises(ValueError, match="lengths differ"):
         segments.put(np.zeros(2), src)
-    with pytest.raises(ValueError, match="shapes differ"):
-        segments.put2(dst2, np.zeros((3, 2)))
+
+
+def test_the_loops_products_are_numpys_to_rounding():
+    """The continuous extension's coefficients (tdense @ stages) and the contraction
+    rate's J dx are plain loops in index order, not BLAS: numpy's products to rounding."""
+    import scipy.linalg
+
+    from rastflow.codegen import segments
+
+    rng = np.random.default_rng(7)
+    tdense, u = rng.normal(size=(3, 4)), rng.normal(size=(4, 23))
+    C = np.empty((3, 23))
+    segments.dense_coefficients(tdense, u, C)
+    np.testing.assert_allclose(C, tdense @ u, rtol=1e-13, atol=1e-14)
+    n = 23
+    J = rng.normal(size=(n, n))
+    W = np.eye(n) / 0.01 - J
+    LU, piv = W.copy(), np.zeros(n, dtype=np.int64)
+    segments.lu_factor(LU, piv)
+    df, dx, weight = rng.normal(size=n), rng.normal(size=n), rng.uniform(0.5, 2.0, size=n)
+    q = scipy.linalg.solve(W, df - J @ dx)
+    want = np.max(np.abs(q) * weight) / np.max(np.abs(dx) * weight)
+    got = segments.contraction(df, dx, LU, piv, J, weight)
+    assert got == pytest.approx(want, rel=1e-12)
 
 
 @pytest.mark.parametrize("method,called,stubbed", [("ros34pw2", "rhs", "rhs_into"),

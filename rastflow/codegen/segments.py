@@ -136,7 +136,7 @@ STUBS = {RHS: no_rhs, RHS_INTO: no_rhs_into, CROSSINGS: no_crossings, RESET: no_
          HIT: no_hit}
 
 
-# The loops copy arrays with these two, not with slice assignment (``a[:] = b``): numba
+# The loops copy arrays with this, not with slice assignment (``a[:] = b``): numba
 # compiles, for every slice assignment from an array, the formatting of its shape-mismatch
 # message (f-strings, ``str`` of integers, ``join``), which was 4.8 s of the Rosenbrock
 # loop's 24.5 s first compile here. The copies are the same element by element.
@@ -150,13 +150,16 @@ def put(dst, src):
 
 
 @njit(cache=True)
-def put2(dst, src):
-    """``dst[:, :] = src`` for 2-D arrays of one shape."""
-    if dst.shape[0] != src.shape[0] or dst.shape[1] != src.shape[1]:
-        raise ValueError("put2: the shapes differ")
-    for i in range(src.shape[0]):
-        for j in range(src.shape[1]):
-            dst[i, j] = src[i, j]
+def dense_coefficients(tdense, u, C):
+    """``C = tdense @ u``, summed in index order: the Rosenbrock step's continuous
+    extension from its stages. A loop rather than ``@``, whose BLAS call numba compiled
+    for 0.6 s, in an order BLAS does not promise (its kernels depend on the processor)."""
+    for m in range(tdense.shape[0]):
+        for i in range(u.shape[1]):
+            acc = 0.0
+            for s in range(u.shape[0]):
+                acc += tdense[m, s] * u[s, i]
+            C[m, i] = acc
 
 
 @njit(cache=True)
@@ -295,7 +298,13 @@ def contraction(df, dx, W, piv, J, weight):
         denom = max(denom, abs(dx[i]) * weight[i])
     if not denom > 0.0:
         return 0.0
-    q = lu_solve(W, piv, df - J @ dx)
+    q = np.empty(n)
+    for i in range(n):                  # df - J dx, summed in index order (no BLAS call)
+        acc = 0.0
+        for j in range(n):
+            acc += J[i, j] * dx[j]
+        q[i] = df[i] - acc
+    lu_solve_in_place(W, piv, q)
     num = 0.0
     for i in range(n):
         num = max(num, abs(q[i]) * weight[i])
@@ -643,15 +652,24 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
     dxl = np.empty(n)
     dfl = np.empty(n)
     eps = 2.220446049250313e-16
+    # one exit (the loop breaks with these set): a return at each of its dozen exits made
+    # numba lower the release of every live array at each, 1-2 s more compile per loop
+    status = 0
+    need = 0
+    t_event = t
     while t < t_stop:
         if steps >= max_steps:
-            return x, t, h, steps, rejected, nfev, njev, nlu, 3, row, next_ns, 0, t
+            status = 3
+            t_event = t
+            break
         # where this step must land: the next sample hit before stop_ns, else t_stop
         tgt_ns = next_target(rnext, stop_ns)
         t_tgt = t_stop if tgt_ns == stop_ns else tgt_ns / 1e9
         if tgt_ns < stop_ns and t >= t_tgt:
             if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
-                return x, t, h, steps, rejected, nfev, njev, nlu, 9, row, next_ns, 0, t
+                status = 9
+                t_event = t
+                break
             # due now, not yet run (the Python driver ended an event hand-off on it)
             row, next_ns = do_hit(fa, t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns,
                                   next_ns, period_ns, cols, ybuf, tbuf, row, nz_first,
@@ -659,7 +677,9 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
             cs[2] = 0.0
             cs[8] = 0.0
             if crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
-                return x, t, h, steps, rejected, nfev, njev, nlu, 6, row, next_ns, 0, t
+                status = 6
+                t_event = t
+                break
             continue
         h_plan = min(h, h_max)
         landing = t + h_plan * 1.01 >= t_tgt
@@ -750,20 +770,27 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
             t_new = t_tgt if landing else t + hh
             k = count_ticks(next_ns, period_ns, tgt_ns, t_new)
             if row + k + 1 > ybuf.shape[0]:  # one row spare for a log tick at a hit
-                return x, t, h, steps, rejected, nfev, njev, nlu, 4, row, next_ns, k + 1, t
+                status = 4
+                need = k + 1
+                t_event = t
+                break
             nw = 0
             t_hit = t_new
             if watch_events(fa, t_new, x_new, p, d, g, g_new, dirs):
                 if not ev_inside:
-                    return x, t, h, steps, rejected, nfev, njev, nlu, 5, row, next_ns, 0, t_new
+                    status = 5
+                    t_event = t_new
+                    break
                 if evs[0] + g.shape[0] > ebuf_k.shape[0]:
-                    return x, t, h, steps, rejected, nfev, njev, nlu, 8, row, next_ns, 0, t
-                put2(C, tdense @ u)
+                    status = 8
+                    t_event = t
+                    break
+                dense_coefficients(tdense, u, C)
                 t_hit, nw, k = events_in_step(fa, 0, C, x, t, t_new, hh, p, d, g, g_new, dirs,
                                               gt, xq, which, next_ns, period_ns, tgt_ns, k)
             if k > 0:
                 if nw == 0:
-                    put2(C, tdense @ u)
+                    dense_coefficients(tdense, u, C)
                 for _ in range(k):
                     tq = next_ns / 1e9
                     th = (tq - t) / hh
@@ -817,27 +844,35 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
                 evs[1] = evs[1] + 1 if t_hit == t else 1
                 if evs[1] > max_at_once:
                     evs[2] = which[0]
-                    return x, t, h, steps, rejected, nfev, njev, nlu, 7, row, next_ns, 0, t_hit
+                    status = 7
+                    t_event = t_hit
+                    break
                 x = apply_located(fa, 0, C, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k,
                                   ebuf_t, evs, t_new, x_new)
                 t = t_hit
                 cs[8] = 0.0
                 cs[2] = 0.0
                 if any_terminal(which, nw, terms):
-                    return x, t, h, steps, rejected, nfev, njev, nlu, 10, row, next_ns, 0, t
+                    status = 10
+                    t_event = t
+                    break
                 continue
             t = t_new
             x = x_new
             cs[8] = 0.0
             if landing and tgt_ns < stop_ns:
                 if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
-                    return x, t, h, steps, rejected, nfev, njev, nlu, 9, row, next_ns, 0, t
+                    status = 9
+                    t_event = t
+                    break
                 row, next_ns = do_hit(fa, t, x, p, d, y, mask, rnext, rperiod, rate_blocks,
                                       tgt_ns, next_ns, period_ns, cols, ybuf, tbuf, row,
                                       nz_first, nz_count, nz_didx, nz_buf, nz_cur)
                 cs[2] = 0.0  # held inputs changed: f and J at this point are new
                 if crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
-                    return x, t, h, steps, rejected, nfev, njev, nlu, 6, row, next_ns, 0, t
+                    status = 6
+                    t_event = t
+                    break
         else:
             rejected += 1
             if finite:
@@ -851,8 +886,11 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
             h_floor = max(h_min, 16.0 * eps * max(abs(t), abs(t_stop)))
             if h < h_floor:
                 status = 2 if not finite else 1
-                return x, t, h, steps, rejected, nfev, njev, nlu, status, row, next_ns, 0, t
-    return x, t, h, steps, rejected, nfev, njev, nlu, 0, row, next_ns, 0, t
+                t_event = t
+                break
+    if status == 0:
+        t_event = t
+    return x, t, h, steps, rejected, nfev, njev, nlu, status, row, next_ns, need, t_event
 
 
 
@@ -936,14 +974,23 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
     else:
         call_into(fa[RHS_INTO], t, x, p, d, k1)
         nfev += 1
+    # one exit (the loop breaks with these set): a return at each of its dozen exits made
+    # numba lower the release of every live array at each, 1-2 s more compile per loop
+    status = 0
+    need = 0
+    t_event = t
     while t < t_stop:
         if steps >= max_steps:
-            return x, t, h, k1, err_prev, steps, rejected, nfev, 3, row, next_ns, 0, t
+            status = 3
+            t_event = t
+            break
         tgt_ns = next_target(rnext, stop_ns)
         t_tgt = t_stop if tgt_ns == stop_ns else tgt_ns / 1e9
         if tgt_ns < stop_ns and t >= t_tgt:
             if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
-                return x, t, h, k1, err_prev, steps, rejected, nfev, 9, row, next_ns, 0, t
+                status = 9
+                t_event = t
+                break
             # due now, not yet run (the Python driver ended an event hand-off on it)
             row, next_ns = do_hit(fa, t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns,
                                   next_ns, period_ns, cols, ybuf, tbuf, row, nz_first,
@@ -951,7 +998,9 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
             call_into(fa[RHS_INTO], t, x, p, d, k1)
             nfev += 1
             if crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
-                return x, t, h, k1, err_prev, steps, rejected, nfev, 6, row, next_ns, 0, t
+                status = 6
+                t_event = t
+                break
             continue
         hh = min(h, h_max)
         landing = t + hh * 1.01 >= t_tgt
@@ -993,14 +1042,21 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
             t_new = t_tgt if landing else t + hh
             k = count_ticks(next_ns, period_ns, tgt_ns, t_new)
             if row + k + 1 > ybuf.shape[0]:  # one row spare for a log tick at a hit
-                return x, t, h, k1, err_prev, steps, rejected, nfev, 4, row, next_ns, k + 1, t
+                status = 4
+                need = k + 1
+                t_event = t
+                break
             nw = 0
             t_hit = t_new
             if watch_events(fa, t_new, x_new, p, d, g, g_new, dirs):
                 if not ev_inside:
-                    return x, t, h, k1, err_prev, steps, rejected, nfev, 5, row, next_ns, 0, t_new
+                    status = 5
+                    t_event = t_new
+                    break
                 if evs[0] + g.shape[0] > ebuf_k.shape[0]:
-                    return x, t, h, k1, err_prev, steps, rejected, nfev, 8, row, next_ns, 0, t
+                    status = 8
+                    t_event = t
+                    break
                 for i in range(n):
                     R[0, i] = x_new[i] - x[i]
                     R[1, i] = hh * k1[i] - R[0, i]
@@ -1042,12 +1098,16 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
                 evs[1] = evs[1] + 1 if t_hit == t else 1
                 if evs[1] > max_at_once:
                     evs[2] = which[0]
-                    return x, t, h, k1, err_prev, steps, rejected, nfev, 7, row, next_ns, 0, t_hit
+                    status = 7
+                    t_event = t_hit
+                    break
                 put(x, apply_located(fa, 1, R, x, t, hh, t_hit, nw, which, p, d, g, xq,
                                         ebuf_k, ebuf_t, evs, t_new, x_new))
                 t = t_hit
                 if any_terminal(which, nw, terms):
-                    return x, t, h, k1, err_prev, steps, rejected, nfev, 10, row, next_ns, 0, t
+                    status = 10
+                    t_event = t
+                    break
                 call_into(fa[RHS_INTO], t, x, p, d, k1)
                 nfev += 1
                 continue
@@ -1056,7 +1116,9 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
             put(k1, k7)
             if landing and tgt_ns < stop_ns:
                 if not noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, nz_ahead):
-                    return x, t, h, k1, err_prev, steps, rejected, nfev, 9, row, next_ns, 0, t
+                    status = 9
+                    t_event = t
+                    break
                 row, next_ns = do_hit(fa, t, x, p, d, y, mask, rnext, rperiod, rate_blocks,
                                       tgt_ns, next_ns, period_ns, cols, ybuf, tbuf, row,
                                       nz_first, nz_count, nz_didx, nz_buf, nz_cur)
@@ -1064,8 +1126,9 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
                 call_into(fa[RHS_INTO], t, x, p, d, k1)
                 nfev += 1
                 if crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
-                    return (x, t, h, k1, err_prev, steps, rejected, nfev, 6, row, next_ns,
-                            0, t)
+                    status = 6
+                    t_event = t
+                    break
         else:
             rejected += 1
             if not finite:
@@ -1074,5 +1137,8 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
                 h = hh * max(0.2, 0.9 * err_norm ** (-0.2))
             if h < h_min or h < 1e-15 * max(abs(t), 1.0):
                 status = 2 if not finite else 1
-                return x, t, h, k1, err_prev, steps, rejected, nfev, status, row, next_ns, 0, t
-    return x, t, h, k1, err_prev, steps, rejected, nfev, 0, row, next_ns, 0, t
+                t_event = t
+                break
+    if status == 0:
+        t_event = t
+    return x, t, h, k1, err_prev, steps, rejected, nfev, status, row, next_ns, need, t_event

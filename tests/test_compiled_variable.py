@@ -21,6 +21,13 @@ STIFF = os.path.join(ROOT, "diagrams", "benchmarks", "stiff_servo_pi.yaml")
 G, H0, E = 9.81, 10.0, 0.8
 
 
+def python_callable(fn):
+    """The loops' helpers have no Python entry point (rastflow.codegen.inner): a twin."""
+    from rastflow.codegen.inner import python_callable as twin
+
+    return twin(fn)
+
+
 def impacts(result) -> np.ndarray:
     return np.array([t for t, rec in result.events
                      if rec["message"].startswith("event ")]) / 1e9
@@ -364,9 +371,10 @@ def test_a_step_ending_exactly_on_the_surface_is_an_event():
     g = np.empty(3)
     ev.jit.crossings(t, x, ev.p, ev.d, g)
     g_new = np.empty(3)
-    assert segments.watch_events(fa, t1, x_new, ev.p, ev.d, g, g_new, dirs)
+    assert python_callable(segments.watch_events)(fa, t1, x_new, ev.p, ev.d, g, g_new, dirs)
     which = np.empty(3, dtype=np.int64)
-    t_hit, nw = segments.locate_events(fa, 1, R, x, t, t1, hh, ev.p, ev.d, g, g_new, dirs,
+    t_hit, nw = python_callable(segments.locate_events)(fa, 1, R, x, t, t1, hh, ev.p, ev.d, g,
+                                                        g_new, dirs,
                                        np.empty(3), np.empty(2), which)
     assert nw == 1 and t_hit == t1
 
@@ -467,11 +475,11 @@ def test_the_loops_lu_is_scipys(n):
         A[0, 0] = 0.0                               # row 0 must be swapped away
     b = rng.normal(size=n)
     LU, piv = A.copy(), np.zeros(n, dtype=np.int64)
-    segments.lu_factor(LU, piv)
+    python_callable(segments.lu_factor)(LU, piv)
     want_lu, want_piv = scipy.linalg.lu_factor(A)
     assert np.array_equal(piv, want_piv)
     np.testing.assert_allclose(LU, want_lu, rtol=1e-10, atol=1e-12)
-    x = segments.lu_solve(LU, piv, b)
+    x = python_callable(segments.lu_solve)(LU, piv, b)
     np.testing.assert_allclose(x, scipy.linalg.lu_solve((want_lu, want_piv), b), rtol=1e-9)
     np.testing.assert_allclose(A @ x, b, atol=1e-9 * np.abs(A).sum(axis=1).max())
 
@@ -502,10 +510,10 @@ def test_put_copies_and_refuses_what_does_not_fit():
     from rastflow.codegen import segments
 
     dst, src = np.zeros(3), np.array([1.0, -2.0, np.nan])
-    segments.put(dst, src)
+    python_callable(segments.put)(dst, src)
     assert np.array_equal(dst, src, equal_nan=True)
     with pytest.raises(ValueError, match="lengths differ"):
-        segments.put(np.zeros(2), src)
+        python_callable(segments.put)(np.zeros(2), src)
 
 
 def test_the_loops_products_are_numpys_to_rounding():
@@ -518,17 +526,17 @@ def test_the_loops_products_are_numpys_to_rounding():
     rng = np.random.default_rng(7)
     tdense, u = rng.normal(size=(3, 4)), rng.normal(size=(4, 23))
     C = np.empty((3, 23))
-    segments.dense_coefficients(tdense, u, C)
+    python_callable(segments.dense_coefficients)(tdense, u, C)
     np.testing.assert_allclose(C, tdense @ u, rtol=1e-13, atol=1e-14)
     n = 23
     J = rng.normal(size=(n, n))
     W = np.eye(n) / 0.01 - J
     LU, piv = W.copy(), np.zeros(n, dtype=np.int64)
-    segments.lu_factor(LU, piv)
+    python_callable(segments.lu_factor)(LU, piv)
     df, dx, weight = rng.normal(size=n), rng.normal(size=n), rng.uniform(0.5, 2.0, size=n)
     q = scipy.linalg.solve(W, df - J @ dx)
     want = np.max(np.abs(q) * weight) / np.max(np.abs(dx) * weight)
-    got = segments.contraction(df, dx, LU, piv, J, weight)
+    got = python_callable(segments.contraction)(df, dx, LU, piv, J, weight)
     assert got == pytest.approx(want, rel=1e-12)
 
 
@@ -563,3 +571,26 @@ def test_a_loop_gets_only_the_derivative_it_calls(method, called, stubbed):
     fast = rastflow.simulate(model, solver=solver, backend="numba", t_end=3.0)
     slow = rastflow.simulate(model, solver=solver, backend="python", t_end=3.0)
     np.testing.assert_allclose(fast.values, slow.values, rtol=1e-9, atol=1e-9)
+
+
+def test_inner_functions_refuse_python_and_have_a_callable_twin():
+    """The loops' helpers, the block kernels' compiled copies and ``rhs_s`` are compiled
+    without a Python entry point (rastflow.codegen.inner): a call from Python would jump
+    to no code, so it is refused; python_callable gives a twin that computes the same."""
+    from rastflow.codegen import segments
+    from rastflow.codegen.inner import InnerDispatcher
+    from rastflow.engine.evaluator import Evaluator
+
+    with pytest.raises(TypeError, match="called from compiled code only"):
+        segments.put(np.zeros(2), np.ones(2))
+    # cached under a name of its own: a dispatcher with the wrappers never loads it
+    assert segments.put.py_func.__qualname__ == "put__inner"
+    ev = Evaluator(rastflow.load(BALL), 0, "numba")
+    kernels = [getattr(ev.jit.module, name) for name, _, _ in ev.jit.code.kernels]
+    assert kernels and all(isinstance(k, InnerDispatcher) for k in kernels)
+    assert isinstance(ev.jit.module.rhs_s, InnerDispatcher)
+    assert not isinstance(ev.jit.module.rhs, InnerDispatcher)       # Python calls it
+    x = np.array([3.0, -1.0])
+    dx = ev.jit.rhs(0.0, x, ev.p, ev.d)
+    twin = python_callable(ev.jit.module.rhs_s)(0.0, *x, ev.p, ev.d)
+    assert np.array_equal(dx, np.array(twin)) and dx[1] == -G

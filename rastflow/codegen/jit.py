@@ -8,7 +8,8 @@ diagram's *structure* key, and compiles it with ``njit(cache=True)``: a second r
 run with other parameter values, loads the machine code from disk instead of compiling.
 Block kernels are plain Python functions; they (and the helpers they call, e.g.
 :mod:`rastflow.numerics`) are compiled as copies with their globals swapped for compiled
-versions, so no block is written twice.
+versions, so no block is written twice; the copies, and ``rhs_s``, are compiled without a
+Python entry point (:mod:`rastflow.codegen.inner`).
 
 The variable-step loops (:mod:`rastflow.codegen.segments`) do not depend on the diagram:
 they are compiled once per installation and call the model's functions through their
@@ -85,9 +86,13 @@ def _jitify(fn, memo: dict, numba):
             globs[name] = _jitify(obj, memo, numba)
     copy = types.FunctionType(fn.__code__, globs, fn.__name__, fn.__defaults__,
                               fn.__closure__)
-    # a kernel of a block file beside a diagram is compiled under a name of its own (see
-    # rastflow._user), which numba's cache cannot locate: compiled afresh per process
-    compiled = numba.njit(cache=os.path.isfile(fn.__code__.co_filename))(copy)
+    from rastflow.codegen.inner import inner
+
+    # only compiled code calls the copy: compiled without Python's entry point (a shorter
+    # first compile, see rastflow.codegen.inner). A kernel of a block file beside a diagram
+    # is compiled under a name of its own (see rastflow._user), which numba's cache cannot
+    # locate: compiled afresh per process
+    compiled = inner(copy, cache=os.path.isfile(fn.__code__.co_filename))
     memo[fn] = compiled
     globs[fn.__name__] = compiled
     return compiled
@@ -193,8 +198,12 @@ def _load(code: GeneratedCode) -> JitModel:
         setattr(module, gname, _jitify(_resolve(mod, qualname), memo, numba))
     spec.loader.exec_module(module)
     sys.modules[name] = module
+    from rastflow.codegen.inner import inner
+
     for fname in _SERIAL:
-        setattr(module, fname, numba.njit(cache=True)(getattr(module, fname)))
+        # rhs_s (the scalar right-hand side) is called by the other functions only
+        jit = inner if fname == "rhs_s" else numba.njit(cache=True)
+        setattr(module, fname, jit(getattr(module, fname)))
     for fname in _PARALLEL:
         setattr(module, fname, numba.njit(cache=True, parallel=True)(getattr(module, fname)))
     jm = JitModel(code, module, time.perf_counter() - t0)

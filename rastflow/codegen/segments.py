@@ -25,12 +25,18 @@ direct one (9-12 ns a call through the address against 6 ns a direct call, on a 
 RK4 loop), where a step of these loops costs microseconds. The fixed-step loops
 (``rk4_steps``, ``euler_steps``, ``batch_run``) stay in the generated module, fused with the
 model's code, where that matters.
+
+The loops' helpers are :func:`rastflow.codegen.inner.inner` functions (no Python entry
+point, a shorter first compile); call one from Python through
+:func:`rastflow.codegen.inner.python_callable`. The loops and the stubs keep theirs.
 """
 
 import numpy as np
 from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
+
+from rastflow.codegen.inner import inner
 
 #: the indices of ``fa``
 RHS, RHS_INTO, OUTPUTS, CROSSINGS, RESET, HIT = range(6)
@@ -140,7 +146,7 @@ STUBS = {RHS: no_rhs, RHS_INTO: no_rhs_into, CROSSINGS: no_crossings, RESET: no_
 # compiles, for every slice assignment from an array, the formatting of its shape-mismatch
 # message (f-strings, ``str`` of integers, ``join``), which was 4.8 s of the Rosenbrock
 # loop's 24.5 s first compile here. The copies are the same element by element.
-@njit(cache=True)
+@inner
 def put(dst, src):
     """``dst[:] = src`` for 1-D arrays of one length."""
     if dst.shape[0] != src.shape[0]:
@@ -149,7 +155,7 @@ def put(dst, src):
         dst[i] = src[i]
 
 
-@njit(cache=True)
+@inner
 def dense_coefficients(tdense, u, C):
     """``C = tdense @ u``, summed in index order: the Rosenbrock step's continuous
     extension from its stages. A loop rather than ``@``, whose BLAS call numba compiled
@@ -162,7 +168,7 @@ def dense_coefficients(tdense, u, C):
             C[m, i] = acc
 
 
-@njit(cache=True)
+@inner
 def fd_jacobian(fa, t, x, f0, p, d, color, n_colors, pattern, x_typ, J):
     """Forward-difference Jacobian into J, one f call per column group (colour); increments
     sqrt(eps) max(|x_j|, x_typ_j), made exactly representable."""
@@ -184,7 +190,7 @@ def fd_jacobian(fa, t, x, f0, p, d, color, n_colors, pattern, x_typ, J):
     return n_colors
 
 
-@njit(cache=True)
+@inner
 def watch_events(fa, t, x, p, d, g, g_new, dirs):
     """Event functions at (t, x) into g_new; True if one crossed in its declared direction
     since g (a function leaving exactly 0 counts: the Python driver's search decides)."""
@@ -201,7 +207,7 @@ def watch_events(fa, t, x, p, d, g, g_new, dirs):
     return False
 
 
-@njit(cache=True)
+@inner
 def count_ticks(next_ns, period_ns, stop_ns, t_new):
     """Log ticks from next_ns on that an accepted step ending at t_new covers (those at or
     after stop_ns are the major time's)."""
@@ -215,14 +221,14 @@ def count_ticks(next_ns, period_ns, stop_ns, t_new):
     return k
 
 
-@njit(cache=True)
+@inner
 def log_row(fa, tq, xq, p, d, y, cols, ybuf, row):
     call_into(fa[OUTPUTS], tq, xq, p, d, y)
     for j in range(cols.shape[0]):
         ybuf[row, j] = y[cols[j]]
 
 
-@njit(cache=True)
+@inner
 def lu_factor(A, piv):
     """LU factorization with partial pivoting in place, A = P L U (L unit lower, both in
     A; row k swapped with row ``piv[k]`` at step k), as LAPACK's unblocked getf2 and so
@@ -256,7 +262,7 @@ def lu_factor(A, piv):
                         A[i, j] -= m * A[k, j]
 
 
-@njit(cache=True)
+@inner
 def lu_solve(LU, piv, b):
     """x with A x = b from :func:`lu_factor`'s LU and piv (scipy.linalg.lu_solve's
     result): the row swaps, then forward and back substitution."""
@@ -265,7 +271,7 @@ def lu_solve(LU, piv, b):
     return x
 
 
-@njit(cache=True)
+@inner
 def lu_solve_in_place(LU, piv, x):
     """:func:`lu_solve` overwriting ``x`` (holding b) with the solution."""
     n = LU.shape[0]
@@ -287,7 +293,7 @@ def lu_solve_in_place(LU, piv, x):
         x[i] = acc / LU[i, i]
 
 
-@njit(cache=True)
+@inner
 def contraction(df, dx, W, piv, J, weight):
     """max|M^-1 (df - J dx)| weight / max|dx| weight, M = I/(h gamma) - J as factored in
     ``W``/``piv``: how well J predicted the change df of f along dx, as the contraction
@@ -311,7 +317,7 @@ def contraction(df, dx, W, piv, J, weight):
     return num / denom
 
 
-@njit(cache=True)
+@inner
 def jumped(g, g_new, dirs):
     """Whether a jump at a major time (a sample hit) moved an event function across zero in
     its direction: the rule of the Python driver's ``fired(..., located=False)``."""
@@ -323,7 +329,7 @@ def jumped(g, g_new, dirs):
     return False
 
 
-@njit(cache=True)
+@inner
 def dense_at(kind, M, x, t, hh, tq, xq):
     """The accepted step's continuous extension at tq into xq: kind 0 is the Rosenbrock
     form (x + th Horner(M), M = tdense @ stages), kind 1 Dormand-Prince's (Hairer's four
@@ -343,14 +349,14 @@ def dense_at(kind, M, x, t, hh, tq, xq):
             xq[i] = x[i] + th * (M[0, i] + s1 * (M[1, i] + th * (M[2, i] + s1 * M[3, i])))
 
 
-@njit(cache=True)
+@inner
 def g_on_step(fa, kind, M, x, t, hh, tq, xq, p, d, gt, k):
     dense_at(kind, M, x, t, hh, tq, xq)
     call_into(fa[CROSSINGS], tq, xq, p, d, gt)
     return gt[k]
 
 
-@njit(cache=True)
+@inner
 def crosses(ga, gb, direction):
     if direction > 0:
         return ga < 0.0 and 0.0 <= gb
@@ -359,7 +365,7 @@ def crosses(ga, gb, direction):
     return (ga < 0.0 and 0.0 <= gb) or (ga > 0.0 and 0.0 >= gb)
 
 
-@njit(cache=True)
+@inner
 def find_crossing(fa, kind, M, x, t, t1, hh, p, d, gt, xq, k, direction, g1):
     """The first crossing of event function k in (t, t1] on the step's continuous
     extension, or nan: the compiled twin of ``solvers.events.find_event`` (four samples,
@@ -436,7 +442,7 @@ def find_crossing(fa, kind, M, x, t, t1, hh, p, d, gt, xq, k, direction, g1):
     return np.nan
 
 
-@njit(cache=True)
+@inner
 def locate_events(fa, kind, M, x, t, t1, hh, p, d, g, g_new, dirs, gt, xq, which):
     """The earliest located crossing among the event functions that changed sign in the
     step (the Python driver's ``fired(..., located=True)`` and search): its time and how
@@ -463,7 +469,7 @@ def locate_events(fa, kind, M, x, t, t1, hh, p, d, g, g_new, dirs, gt, xq, which
     return t_hit, nw
 
 
-@njit(cache=True)
+@inner
 def events_in_step(fa, kind, M, x, t, t_new, hh, p, d, g, g_new, dirs, gt, xq, which, next_ns,
                    period_ns, tgt_ns, k):
     """:func:`locate_events` in an accepted step: (the time the step now ends, the number of
@@ -474,7 +480,7 @@ def events_in_step(fa, kind, M, x, t, t_new, hh, p, d, g, g_new, dirs, gt, xq, w
     return t_new, 0, k
 
 
-@njit(cache=True)
+@inner
 def apply_located(fa, kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, ebuf_t, evs,
                   t_new, x_new):
     """Roll the step back to t_hit (its end state itself when the event is at its end) and
@@ -506,7 +512,7 @@ def apply_located(fa, kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, 
     return xe
 
 
-@njit(cache=True)
+@inner
 def any_terminal(which, nw, terms):
     """Whether one of the nw events just applied ends the run (status 10)."""
     for w in range(nw):
@@ -515,7 +521,7 @@ def any_terminal(which, nw, terms):
     return False
 
 
-@njit(cache=True)
+@inner
 def noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, ahead):
     """Whether every noisy block with a hit at tgt_ns has a draw left in its buffer (else
     the loop returns, status 9, for the Python driver to draw the next ones)."""
@@ -527,7 +533,7 @@ def noise_ready(rnext, tgt_ns, rate_blocks, nz_count, nz_cur, ahead):
     return True
 
 
-@njit(cache=True)
+@inner
 def do_hit(fa, t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns, next_ns, period_ns,
            cols, ybuf, tbuf, row, nz_first, nz_count, nz_didx, nz_buf, nz_cur):
     """Run the sample hit at tgt_ns (the loop is there): the rates due, each noisy block's
@@ -559,7 +565,7 @@ def do_hit(fa, t, x, p, d, y, mask, rnext, rperiod, rate_blocks, tgt_ns, next_ns
 
 
 
-@njit(cache=True)
+@inner
 def next_target(rnext, stop_ns):
     """Where the next step must land: the next sample hit before ``stop_ns``, else it."""
     tgt_ns = stop_ns
@@ -569,7 +575,7 @@ def next_target(rnext, stop_ns):
     return tgt_ns
 
 
-@njit(cache=True)
+@inner
 def crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
     """After a sample hit at (t, x): True if its jump moved an event function across zero
     in its direction (g then kept: the Python driver handles it, status 6); else the event

@@ -343,11 +343,13 @@ def test_the_compiled_backends_filter_cycle_is_filterpys(estimate_v_e):
     pytest.importorskip("numba")
     import numba
 
+    from rastflow.codegen.inner import python_callable
     from rastflow.codegen.jit import _jitify
 
     compiled = {}
     for with_filterpy, stand_in, args in _random_cycles(rng, estimate_v_e, n=20):
-        fn = compiled.setdefault(stand_in, _jitify(stand_in, {}, numba))
+        # the compiled copy a kernel calls (no Python entry point), through a twin
+        fn = compiled.setdefault(stand_in, python_callable(_jitify(stand_in, {}, numba)))
         np.testing.assert_allclose(fn(*args), np.array(with_filterpy(*args)), rtol=1e-12,
                                    atol=1e-9)
 

@@ -65,6 +65,20 @@ def _load_entry_points() -> None:
     _PLUGINS.load()
 
 
+def preload() -> bool:
+    """Import the block library now (the pools' forkserver does, so a forked worker does
+    not on its first lookup: 0.1 s each). A plugin that fails to import leaves the
+    registry to load again at the next lookup, which then raises the error naming it.
+    True if every plugin imported."""
+    try:
+        _PLUGINS.load()
+    except Exception:  # noqa: BLE001 - reported by the lookup that needs it
+        with _PLUGINS._lock:
+            _PLUGINS._loaded = False
+        return False
+    return True
+
+
 #: ``package.module:Class``: dotted identifiers, then one identifier (full match: a trailing
 #: newline or a relative `.module` is refused before anything is imported)
 _MODULE_CLASS = re.compile(r"[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*:[A-Za-z_]\w*")

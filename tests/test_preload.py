@@ -21,7 +21,8 @@ SCRIPT = textwrap.dedent("""
     from rastflow.runs.pool import run_jobs
     import rftest_kit
     print(start_server(plots={plots}))
-    names = ("matplotlib.figure", "matplotlib.backends.backend_agg", "rastflow.engine.runner")
+    names = ("matplotlib.figure", "matplotlib.backends.backend_agg", "rastflow.engine.runner",
+             "rastflow.blocks.pump", "rastflow.controllers.tension")
     print(run_jobs(rftest_kit.loaded_modules, [names, names], max_workers=2)[0])
 """)
 
@@ -36,5 +37,28 @@ def test_workers_of_drawing_commands_fork_with_matplotlib_loaded(plots):
     started, loaded = out.stdout.strip().splitlines()[-2:]
     assert started == "True"
     assert "rastflow.engine.runner" in loaded
+    # the block library too, so a worker's first diagram does not import it (0.1 s)
+    assert "rastflow.blocks.pump" in loaded and "rastflow.controllers.tension" in loaded
     assert ("matplotlib.figure" in loaded) is plots
     assert ("matplotlib.backends.backend_agg" in loaded) is plots
+
+
+def test_a_plugin_that_fails_in_the_preload_is_reported_by_the_lookup(monkeypatch):
+    """The server's preload of the block library swallows a failing plugin, and leaves
+    the registry to load again: the lookup that needs it then raises the error naming
+    it, as without the preload."""
+    from types import SimpleNamespace
+
+    from rastflow import registry
+    from rastflow.errors import RegistryError
+
+    def broken():
+        raise ImportError("no module named shiny")
+
+    fake = SimpleNamespace(name="shiny", value="shiny.blocks", load=broken)
+    group = registry.PluginGroup("rastflow.blocks", "block", RegistryError)
+    monkeypatch.setattr(registry, "_PLUGINS", group)
+    monkeypatch.setattr(registry, "entry_points", lambda group: [fake])
+    assert registry.preload() is False
+    with pytest.raises(RegistryError, match="plugin `shiny` .* failed to import"):
+        registry.lookup("pump_not_loaded")

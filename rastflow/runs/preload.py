@@ -44,13 +44,17 @@ MODULES = ("numpy", "scipy.linalg", "scipy.optimize", "rastflow.engine.runner",
 
 
 def warm() -> None:
-    """Import :data:`MODULES` and load numba's typing and target registries (0.2 s that
-    the first load of a cached kernel would otherwise pay inside a run)."""
+    """Import :data:`MODULES` and the block library (0.1 s that each worker's first
+    diagram would otherwise pay) and load numba's typing and target registries (0.2 s
+    that the first load of a cached kernel would otherwise pay inside a run)."""
     for name in MODULES:
         try:
             importlib.import_module(name)
         except ImportError:          # numba is optional
             pass
+    from rastflow.registry import preload
+
+    preload()
     try:
         from numba.core.registry import cpu_target
     except ImportError:

@@ -565,8 +565,29 @@ def test_a_loop_gets_only_the_derivative_it_calls(method, called, stubbed):
     out = np.zeros(2)
     segments.no_rhs_into(0.0, x, ev.p, ev.d, out)
     assert np.isnan(out).all()
-    # and the run with that method gives what the Python driver gives
+    # a run with that method in a fresh process compiles the one it calls, not the other
+    import json
+    import subprocess
+    import sys
+    import tempfile
+
     solver = "rosenbrock" if method == "ros34pw2" else "dopri5"
+    code = f"""
+import json, rastflow
+from rastflow.engine.evaluator import Evaluator
+m = rastflow.load({BALL!r})
+rastflow.simulate(m, solver={solver!r}, backend="numba", t_end=1.0)
+module = Evaluator(m, 0, "numba").jit.module
+print(json.dumps([len(module.rhs.signatures), len(module.rhs_into.signatures)]))
+"""
+    with tempfile.TemporaryDirectory() as cache:
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             env=dict(os.environ, RASTFLOW_CACHE=cache), timeout=600,
+                             check=False)
+    assert out.returncode == 0, out.stderr
+    n_rhs, n_into = json.loads(out.stdout.strip().splitlines()[-1])
+    assert (n_rhs > 0, n_into > 0) == ((called == "rhs"), (called == "rhs_into"))
+    # and the run with that method gives what the Python driver gives
     model = rastflow.load(BALL)
     fast = rastflow.simulate(model, solver=solver, backend="numba", t_end=3.0)
     slow = rastflow.simulate(model, solver=solver, backend="python", t_end=3.0)

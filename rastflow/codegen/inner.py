@@ -36,7 +36,9 @@ class InnerDispatcher(CPUDispatcher):
 
 def inner(fn=None, *, cache: bool = True):
     """``njit`` without the wrappers (see the module docstring); a decorator, with or
-    without ``cache``. With ``NUMBA_DISABLE_JIT`` the plain function."""
+    without ``cache``. It renames the function it is given (``__qualname__`` gains
+    ``__inner``, for the cache; give it a copy to keep the original's name). With
+    ``NUMBA_DISABLE_JIT`` the plain function."""
     def wrap(func):
         if numba.config.DISABLE_JIT:
             return func

@@ -124,8 +124,9 @@ class JitModel:
         ``crossings``, ``reset_event`` and ``hit`` where the flag is false (the loops then
         never call them). With ``method`` ("ros34pw2" or "dopri5") the derivative form
         that loop does not call (``rhs_into``, resp. ``rhs``) is a stub too, so a run
-        compiles one of the two (0.4-0.7 s each on the RA diagrams). A function that does
-        not compile raises numba's error."""
+        compiles one of the two (0.4-0.7 s each on the RA diagrams; the Dormand-Prince
+        driver takes its initial step through ``rhs_into`` too). A function that does not
+        compile raises numba's error."""
         key = (crossings, reset, hit, method)
         found = self._addresses.get(key)
         if found is None:

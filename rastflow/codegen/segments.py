@@ -493,6 +493,8 @@ def apply_located(fa, kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, 
         xe = xq.copy()
     nx = xe.shape[0]
     nd = d.shape[0]
+    if ebuf_t.shape[1] < 1 + 2 * (nx + nd):
+        raise ValueError("apply_located: the event buffer's rows are too short")
     for w in range(nw):
         row = evs[0]
         # the time, then the state and held values before and after the reset
@@ -502,6 +504,8 @@ def apply_located(fa, kind, M, x, t, hh, t_hit, nw, which, p, d, g, xq, ebuf_k, 
         for i in range(nd):
             ebuf_t[row, 1 + nx + i] = d[i]
         xe = call_reset(fa[RESET], which[w], t_hit, xe, p, d)
+        if xe.shape[0] != nx:
+            raise ValueError("apply_located: a reset changed the state's length")
         for i in range(nx):
             ebuf_t[row, 1 + nx + nd + i] = xe[i]
         for i in range(nd):

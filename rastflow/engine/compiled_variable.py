@@ -120,6 +120,9 @@ class _Segments:
         from rastflow.codegen.aside import loop
 
         self.segment = loop(self.method)
+        # the initial step's derivative in the form this loop calls, so a run compiles one
+        # of rhs / rhs_into (JitModel.addresses gives the loop a stub for the other)
+        self.start_rhs = _rhs_through_into(ev) if self.method == "dopri5" else ev.rhs
         # the model's functions the loop calls, stubs for what it must not call
         try:
             self.fa = jit.addresses(ev.has_events, self.ev_inside, self.hits_inside,
@@ -319,7 +322,7 @@ def run_compiled_variable(run: RunContext, x: np.ndarray, controller, options,
         t = t_ns / 1e9
         t_stop = stop / 1e9
         if seg.h == 0.0:
-            seg.h = initial_step(ev.rhs, t, x, options.rtol, seg.atol, run.stats,
+            seg.h = initial_step(seg.start_rhs, t, x, options.rtol, seg.atol, run.stats,
                                  5 if seg.method == "dopri5" else 3)
         seg.stretch_steps = 0
         while t < t_stop:
@@ -398,3 +401,19 @@ def initial_step(f, t, x, rtol, atol, stats, order: int = 5) -> float:
     h1 = max(1e-6, h0 * 1e-3) if max(d1, d2) <= 1e-15 else \
         (0.01 / max(d1, d2)) ** (1 / order)
     return min(100 * h0, h1)
+
+
+def _rhs_through_into(ev):
+    """``ev.rhs`` computed by the model's compiled ``rhs_into`` (the same values: both copy
+    the generated ``rhs_s``), with the same fall-back to the interpreted model."""
+    into, p, d, interpreted = ev.jit.rhs_into, ev.p, ev.d, ev._interpreted_rhs
+
+    def rhs(t, x):
+        out = np.empty(x.shape[0])
+        try:
+            into(t, x, p, d, out)
+        except Exception as exc:
+            reraise_interrupt(exc)
+            return interpreted(t, x)
+        return out
+    return rhs

@@ -34,21 +34,19 @@ class InnerDispatcher(CPUDispatcher):
                         f"it from Python")
 
 
-def inner(fn=None, *, cache: bool = True):
-    """``njit`` without the wrappers (see the module docstring); a decorator, with or
-    without ``cache``. It renames the function it is given (``__qualname__`` gains
-    ``__inner``, for the cache; give it a copy to keep the original's name). With
-    ``NUMBA_DISABLE_JIT`` the plain function."""
-    def wrap(func):
-        if numba.config.DISABLE_JIT:
-            return func
-        if not func.__qualname__.endswith(_SUFFIX):
-            func.__qualname__ += _SUFFIX
-        dispatcher = InnerDispatcher(py_func=func, locals={}, targetoptions=dict(_OPTIONS))
-        if cache:
-            dispatcher.enable_caching()
-        return dispatcher
-    return wrap(fn) if fn is not None else wrap
+def inner(fn, *, cache: bool = True):
+    """``njit`` without the wrappers (see the module docstring), as a decorator or a call.
+    It renames the function it is given (``__qualname__`` gains ``__inner``, for the
+    cache; give it a copy to keep the original's name). With ``NUMBA_DISABLE_JIT`` the
+    plain function."""
+    if numba.config.DISABLE_JIT:
+        return fn
+    if not fn.__qualname__.endswith(_SUFFIX):
+        fn.__qualname__ += _SUFFIX
+    dispatcher = InnerDispatcher(py_func=fn, locals={}, targetoptions=dict(_OPTIONS))
+    if cache:
+        dispatcher.enable_caching()
+    return dispatcher
 
 
 _CALLABLE: dict = {}

@@ -543,3 +543,66 @@ def test_a_signal_while_a_tick_is_logged_writes_only_whole_ticks():
     assert values.tolist() == [[1.0, 2.0], [2.0, 4.0]]
     sink.flush()                        # nothing is written twice
     assert len(written) == 1
+
+
+VDP = os.path.join(ROOT, "diagrams", "examples", "van_der_pol.yaml")
+SERVO = os.path.join(ROOT, "diagrams", "benchmarks", "winch_servo.yaml")
+
+
+def _failed_run(proc, *words: str) -> None:
+    """A run that failed: exit 1, the error on the first line, no traceback (the second
+    line, if any, names the partial file)."""
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr
+    first = proc.stderr.strip().splitlines()[0]
+    assert first.startswith("error: "), proc.stderr
+    for word in words:
+        assert word in first, first
+
+
+@pytest.mark.parametrize("backend", ["python", "numba"])
+@pytest.mark.parametrize("solver", ["dopri5", "rosenbrock"])
+def test_a_derivative_that_is_nan_at_the_start_fails_at_once(tmp_path, backend, solver):
+    # mu (1 - x^2) overflows to -inf at mu = 1e308, times v = 0 is NaN: the compiled
+    # drivers took a NaN first step from it and retried it for ever (over 10 minutes)
+    proc = _run("run", VDP, "--set", "mu=1e308 1/s", "--set", "simulation.t_end=1",
+                "--solver", solver, "--backend", backend, "-o", str(tmp_path / "v.mcap"))
+    _failed_run(proc, "is not finite")
+
+
+@pytest.mark.parametrize("backend", ["python", "numba"])
+def test_a_derivative_that_overflows_the_error_scale_fails_at_once(tmp_path, backend):
+    # v = 1 at the start: f0 = -3e300 is finite but its weighted norm overflows, and the
+    # starting-step formula divided by the zero step it gave (a bare ZeroDivisionError)
+    diagram = tmp_path / "vdp.yaml"
+    with open(VDP, encoding="utf-8") as f:
+        text = f.read()
+    diagram.write_text(text.replace("{id: vel, type: integrator, initial: {x: 0}}",
+                                    "{id: vel, type: integrator, initial: {x: 1}}"))
+    proc = _run("run", str(diagram), "--set", "mu=1e300 1/s", "--set", "simulation.t_end=1",
+                "--backend", backend, "-o", str(tmp_path / "v.mcap"))
+    _failed_run(proc, "overflows the error scale")
+
+
+@pytest.mark.parametrize("backend,solver", [("python", "dopri5"), ("numba", "dopri5"),
+                                            ("numba", "rosenbrock")])
+def test_a_nan_step_size_ends_the_run_instead_of_retrying_for_ever(backend, solver):
+    # whatever gives a NaN step (here a patched starting step), the loops' step-size floor
+    # must catch it: `h < h_floor` is false for NaN, and the loops retried without end
+    code = f"""
+import rastflow
+from rastflow.engine import compiled_variable
+from rastflow.errors import SolverError
+from rastflow.solvers import control
+control.initial_step = compiled_variable.initial_step = lambda *a, **k: float("nan")
+model = rastflow.load({SERVO!r}, overrides=["simulation.t_end=0.1"])
+try:
+    rastflow.simulate(model, solver={solver!r}, backend={backend!r})
+except SolverError as exc:
+    print("failed:", exc)
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, check=False, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("failed: "), proc.stdout
+    assert "stopped at t = 0 s" in proc.stdout or "non-finite" in proc.stdout, proc.stdout

@@ -894,7 +894,7 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
             missed = (not finite) or rate > 1e-3
             cs[3] = 1.0 if (missed and cs[2] == 0.0) else 0.0
             h_floor = max(h_min, 16.0 * eps * max(abs(t), abs(t_stop)))
-            if h < h_floor:
+            if not h >= h_floor:   # NaN included: a NaN step retried for ever
                 status = 2 if not finite else 1
                 t_event = t
                 break
@@ -1145,7 +1145,7 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
                 h = hh * 0.25
             else:
                 h = hh * max(0.2, 0.9 * err_norm ** (-0.2))
-            if h < h_min or h < 1e-15 * max(abs(t), 1.0):
+            if not (h >= h_min and h >= 1e-15 * max(abs(t), 1.0)):   # NaN included
                 status = 2 if not finite else 1
                 t_event = t
                 break

@@ -30,6 +30,7 @@ from rastflow.engine.run_context import MAX_EVENTS_AT_ONE_TIME, RunContext, pyth
 from rastflow.errors import SolverError, reraise_interrupt
 from rastflow.model.checks import state_sparsity
 from rastflow.model.compiled import CompiledModel
+from rastflow.solvers.base import Status
 
 #: rows of the compiled loops' log buffer (grown when one step covers more ticks, up to
 #: _LOG_ROWS_MAX: steps are capped to that many log periods, so memory stays bounded)
@@ -387,12 +388,23 @@ def _rosenbrock_setup(model: CompiledModel, atol: np.ndarray, x_typ: np.ndarray)
 
 
 def initial_step(f, t, x, rtol, atol, stats, order: int = 5) -> float:
-    """Hairer's initial step guess for a method of the given order."""
+    """Hairer's initial step guess for a method of the given order.
+
+    Raises :class:`SolverError` when the derivative at ``(t, x)`` is not finite or
+    overflows the error scale: no step size follows from it (a NaN one made the compiled
+    loops retry for ever)."""
     f0 = f(t, x)
     stats.rhs_evals += 2
+    if not np.all(np.isfinite(f0)):
+        raise SolverError(f"f({t:.9g}, x) is not finite; check the state and the "
+                          "parameters", t=t, step=stats.steps, status=Status.NONFINITE)
     scale = atol + rtol * np.abs(x)
     d0 = float(np.sqrt(np.mean((x / scale) ** 2))) if x.size else 0.0
     d1 = float(np.sqrt(np.mean((f0 / scale) ** 2))) if x.size else 0.0
+    if not math.isfinite(d0 + d1):
+        raise SolverError(f"f({t:.9g}, x) overflows the error scale (atol + rtol |x|); "
+                          "check the parameters and tolerances", t=t, step=stats.steps,
+                          status=Status.NONFINITE)
     h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
     f1 = f(t + h0, x + h0 * f0)
     d2 = float(np.sqrt(np.mean(((f1 - f0) / scale) ** 2))) / h0 if x.size else 0.0

@@ -19,7 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rastflow.errors import RastflowError
+from rastflow.errors import RastflowError, SolverError
+from rastflow.solvers.base import Status
 
 _EPS = float(np.finfo(float).eps)
 
@@ -190,6 +191,10 @@ def initial_step(f, t0: float, x0: np.ndarray, f0: np.ndarray, k: int, atol, rto
     sc = atol + rtol * np.abs(x0)
     d0 = rms_norm(x0, sc)
     d1 = rms_norm(f0, sc)
+    if not math.isfinite(d0 + d1):
+        raise SolverError(f"f({t0:.9g}, x0) overflows the error scale (atol + rtol |x0|); "
+                          "check the parameters and tolerances", t=t0, step=0,
+                          status=Status.NONFINITE)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h0 = min(h0, h_max)
     f1 = f(t0 + h0, x0 + h0 * f0)

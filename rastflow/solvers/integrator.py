@@ -97,8 +97,9 @@ class AdaptiveIntegrator:
             f0 = np.array(f(self.t, self.x), dtype=float)
             self.stats.rhs_evals += 1
             if not np.all(np.isfinite(f0)):
-                raise SolverError(f"f({self.t}, x0) is not finite; check the initial state",
-                                  t=self.t, step=0, status=Status.NONFINITE)
+                raise SolverError(f"f({self.t:.9g}, x0) is not finite; check the initial "
+                                  "state and the parameters", t=self.t, step=0,
+                                  status=Status.NONFINITE)
             self.h = controller.initial_step(f, self.t, self.x, f0, self._error_order,
                                              self.stats)
         else:
@@ -195,7 +196,7 @@ class AdaptiveIntegrator:
             cache = solver.rejected(cache, res)
             self._cache = cache
             self.h = h_next
-            if h_next < h_floor:
+            if not h_next >= h_floor:   # NaN included
                 return self._fail(status if status is not Status.SUCCESS
                                   else Status.STEP_TOO_SMALL)
 

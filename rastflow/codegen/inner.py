@@ -26,7 +26,12 @@ _SUFFIX = "__inner"
 
 class InnerDispatcher(CPUDispatcher):
     """A dispatcher whose functions have no Python entry point: calls from compiled code
-    only."""
+    only. Its cache loads without numba's context refresh (:mod:`rastflow.codegen.cached`)."""
+
+    def enable_caching(self):
+        from rastflow.codegen.cached import QuickLoadCache
+
+        self._cache = QuickLoadCache(self.py_func)
 
     def __call__(self, *args, **kwargs):
         raise TypeError(f"`{self.py_func.__name__}` is compiled to be called from compiled "

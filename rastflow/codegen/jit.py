@@ -199,14 +199,15 @@ def _load(code: GeneratedCode) -> JitModel:
         setattr(module, gname, _jitify(_resolve(mod, qualname), memo, numba))
     spec.loader.exec_module(module)
     sys.modules[name] = module
+    from rastflow.codegen.cached import njit
     from rastflow.codegen.inner import inner
 
     for fname in _SERIAL:
         # rhs_s (the scalar right-hand side) is called by the other functions only
-        jit = inner if fname == "rhs_s" else numba.njit(cache=True)
+        jit = inner if fname == "rhs_s" else njit
         setattr(module, fname, jit(getattr(module, fname)))
     for fname in _PARALLEL:
-        setattr(module, fname, numba.njit(cache=True, parallel=True)(getattr(module, fname)))
+        setattr(module, fname, njit(parallel=True)(getattr(module, fname)))
     jm = JitModel(code, module, time.perf_counter() - t0)
     _LOADED[code.key] = jm
     return jm

@@ -32,10 +32,11 @@ point, a shorter first compile); call one from Python through
 """
 
 import numpy as np
-from numba import njit, types
+from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from rastflow.codegen.cached import njit
 from rastflow.codegen.inner import inner
 
 #: the indices of ``fa``
@@ -104,32 +105,32 @@ def call_hit(typingctx, addr, t, x, p, d, mask, y):
     return _call(SIGNATURES[HIT], (addr, t, x, p, d, mask, y))
 
 
-@njit(cache=True)
+@njit
 def no_crossings(t, x, p, d, g):
     """The stub ``crossings`` of a model without event functions (never called)."""
     return None
 
 
-@njit(cache=True)
+@njit
 def no_reset(k, t, x, p, d):
     """The stub ``reset_event`` where the resets do not compile (``ev_inside`` false)."""
     return x.copy()
 
 
-@njit(cache=True)
+@njit
 def no_hit(t, x, p, d, mask, y):
     """The stub ``hit`` where the hits do not compile or there are none (no rate)."""
     return None
 
 
-@njit(cache=True)
+@njit
 def no_rhs(t, x, p, d):
     """The stub ``rhs`` of a Dormand-Prince run (that loop calls ``rhs_into``): NaN, so a
     call by mistake would end the run as non-finite, never pass for a derivative."""
     return np.full(x.shape[0], np.nan)
 
 
-@njit(cache=True)
+@njit
 def no_rhs_into(t, x, p, d, out):
     """The stub ``rhs_into`` of a Rosenbrock run (that loop calls ``rhs``): NaN, as
     :func:`no_rhs`."""
@@ -593,7 +594,7 @@ def crossed_at_hit(fa, t, x, p, d, g, g_new, dirs):
     return False
 
 
-@njit(cache=True)
+@njit
 def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, ft, W, piv, f0, cs,
                        color, n_colors, pattern, x_typ, ta, tc, tm, te, alpha_sum, gamma_sum,
                        gamma, tdense, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf,
@@ -906,7 +907,7 @@ def rosenbrock_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, J, f
 
 
 
-@njit(cache=True)
+@njit
 def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have_f0,
                    err_prev, max_steps, next_ns, period_ns, stop_ns, cols, y, ybuf, tbuf,
                    g, dirs, terms, rnext, rperiod, rate_blocks, mask, ev_inside, ebuf_k,

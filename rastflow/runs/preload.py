@@ -45,8 +45,9 @@ MODULES = ("numpy", "scipy.linalg", "scipy.optimize", "rastflow.engine.runner",
 
 def warm() -> None:
     """Import :data:`MODULES` and the block library (0.1 s that each worker's first
-    diagram would otherwise pay) and load numba's typing and target registries (0.2 s
-    that the first load of a cached kernel would otherwise pay inside a run)."""
+    diagram would otherwise pay). numba's compiler registries are not loaded (0.23 s of
+    the server's start): a worker loads its models from numba's cache without them
+    (:mod:`rastflow.codegen.cached`), and one that compiles loads them with the compile."""
     for name in MODULES:
         try:
             importlib.import_module(name)
@@ -55,12 +56,6 @@ def warm() -> None:
     from rastflow.registry import preload
 
     preload()
-    try:
-        from numba.core.registry import cpu_target
-    except ImportError:
-        return
-    cpu_target.target_context.refresh()
-    cpu_target.typing_context.refresh()
 
 
 #: the NUMBA_* variables the forkserver started with (None: not started by a pool here)

@@ -1,0 +1,49 @@
+"""numba's on-disk cache, loaded without first loading numba's whole compiler.
+
+Before it loads a function from its cache, numba refreshes its target context: it imports
+every module that registers a lowering (numba's list, numpy's linear algebra among them,
+which imports ``scipy.linalg`` to check for BLAS) and installs their registries. That is
+what a *compile* needs; loading machine code from the cache needs only numba's runtime
+(NRT), which compiled code calls to allocate arrays. On the README main job with a warm
+cache the refresh was 0.35-0.45 s of a 1.6-1.8 s run (2-core development VM, load under
+0.5; A/B, the signals of both runs bit-identical).
+
+:func:`njit` is ``numba.njit(cache=True)`` whose cache loads without the refresh
+(:class:`QuickLoadCache`). A function the cache does not hold is compiled as before, and
+numba's compiler refreshes the context itself (``CompilerBase.__init__``), so nothing
+that compiles goes without its registries.
+"""
+
+from __future__ import annotations
+
+import numba
+from numba.core.caching import FunctionCache
+
+
+class QuickLoadCache(FunctionCache):
+    """numba's function cache, minus the target context's refresh before a load (the
+    runtime is initialised, which the refresh also did)."""
+
+    def load_overload(self, sig, target_context):
+        from numba.core.runtime import rtsys
+
+        rtsys.initialize(target_context)
+        with self._guard_against_spurious_io_errors():
+            return self._load_overload(sig, target_context)
+
+
+def quick_load(dispatcher):
+    """Give ``dispatcher`` (a numba ``Dispatcher``) a :class:`QuickLoadCache`; returns
+    it. Anything else (a plain function under ``NUMBA_DISABLE_JIT``) is returned as it
+    is."""
+    if hasattr(dispatcher, "_cache") and hasattr(dispatcher, "py_func"):
+        dispatcher._cache = QuickLoadCache(dispatcher.py_func)
+    return dispatcher
+
+
+def njit(fn=None, **options):
+    """``numba.njit(cache=True, **options)`` with a :class:`QuickLoadCache`, as a
+    decorator (bare or with options) or a call."""
+    def wrap(f):
+        return quick_load(numba.njit(cache=True, **options)(f))
+    return wrap if fn is None else wrap(fn)

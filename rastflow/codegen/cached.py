@@ -25,6 +25,9 @@ class QuickLoadCache(FunctionCache):
     runtime is initialised, which the refresh also did)."""
 
     def load_overload(self, sig, target_context):
+        if not (hasattr(self, "_load_overload")
+                and hasattr(self, "_guard_against_spurious_io_errors")):
+            return super().load_overload(sig, target_context)    # a numba that differs
         from numba.core.runtime import rtsys
 
         rtsys.initialize(target_context)

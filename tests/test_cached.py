@@ -20,6 +20,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BALL = os.path.join(ROOT, "diagrams", "examples", "bouncing_ball.yaml")
 
 MODULE = '''
+import numpy as np
 from rastflow.codegen.cached import njit
 
 
@@ -34,6 +35,7 @@ def weighted(a, b):
 CHILD = '''
 import json, sys
 import numba
+import numpy as np
 sys.path.insert(0, sys.argv[1])
 import quick_mod
 

@@ -42,7 +42,8 @@ import quick_mod
 A = np.array([[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]])
 x = quick_mod.weighted(A[0], A[1])
 out = {"x": x.tolist(), "hits": sum(quick_mod.weighted.stats.cache_hits.values()),
-       "linalg_loaded": "numba.np.linalg" in sys.modules}
+       "linalg_loaded": "numba.np.linalg" in sys.modules,
+       "hash_secret": "numba.cpython.hashing" in sys.modules}
 # a function no cache holds still compiles, with the registries the load skipped
 inv = numba.njit(lambda M: np.linalg.inv(M))
 out["inv_ok"] = bool(np.allclose(inv(A) @ A, np.eye(3)))
@@ -64,6 +65,7 @@ def test_a_cached_function_loads_without_the_compilers_registries(tmp_path):
     assert first["hits"] == 0 and second["hits"] == 1
     assert first["linalg_loaded"]             # the compile refreshed the context
     assert not second["linalg_loaded"]        # the load did not (0.35-0.45 s of a run)
+    assert second["hash_secret"]              # but what loaded code may link against
     assert second["x"] == first["x"] == [5.0, 4.0, 1.1]
     assert first["inv_ok"] and second["inv_ok"]
 

@@ -606,3 +606,12 @@ except SolverError as exc:
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("failed: "), proc.stdout
     assert "stopped at t = 0 s" in proc.stdout or "non-finite" in proc.stdout, proc.stdout
+
+
+@pytest.mark.parametrize("backend", ["python", "numba"])
+def test_a_max_step_below_the_float_spacing_ends_the_run(tmp_path, backend):
+    # accepted steps of 1e-300 s: past t = 4.5e-285 t + h == t, and the python driver
+    # (which counts no steps) accepted them for ever
+    proc = _run("run", VDP, "--set", "simulation.max_step=1e-300", "--set",
+                "simulation.t_end=1", "--backend", backend, "-o", str(tmp_path / "v.mcap"))
+    _failed_run(proc, "stopped at t = ")

@@ -395,15 +395,18 @@ def initial_step(f, t, x, rtol, atol, stats, order: int = 5) -> float:
     loops retry for ever)."""
     f0 = f(t, x)
     stats.rhs_evals += 2
+    what = "x0) is not finite; check the initial state" if t == 0.0 else \
+        "x) is not finite; check the state"
     if not np.all(np.isfinite(f0)):
-        raise SolverError(f"f({t:.9g}, x) is not finite; check the state and the "
-                          "parameters", t=t, step=stats.steps, status=Status.NONFINITE)
+        raise SolverError(f"f({t:.9g}, {what} and the parameters", t=t, step=stats.steps,
+                          status=Status.NONFINITE)
     scale = atol + rtol * np.abs(x)
     d0 = float(np.sqrt(np.mean((x / scale) ** 2))) if x.size else 0.0
     d1 = float(np.sqrt(np.mean((f0 / scale) ** 2))) if x.size else 0.0
     if not math.isfinite(d0 + d1):
-        raise SolverError(f"f({t:.9g}, x) overflows the error scale (atol + rtol |x|); "
-                          "check the parameters and tolerances", t=t, step=stats.steps,
+        raise SolverError(f"f({t:.9g}, x{'0' if t == 0.0 else ''}) overflows the error "
+                          "scale (atol + rtol |x|); check the parameters and tolerances",
+                          t=t, step=stats.steps,
                           status=Status.NONFINITE)
     h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
     f1 = f(t + h0, x + h0 * f0)

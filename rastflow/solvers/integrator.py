@@ -164,6 +164,11 @@ class AdaptiveIntegrator:
         while True:
             h_plan = min(self.h, ctrl.h_max)
             landing = t + h_plan * (1.0 + _STRETCH) >= t_stop
+            if not landing and not ctrl.h_max >= h_floor:
+                # a max_step under the floor: steps that t + h cannot resolve (past the
+                # spacing of floats at t they do not move t at all) would be accepted for ever
+                self.h = h_plan
+                return self._fail(Status.STEP_TOO_SMALL)
             h = t_stop - t if landing else h_plan
             res = solver.step(self.f, t, x, h, cache, self.stats)
             status = self._check(res)

@@ -40,12 +40,24 @@ def check_writable(out: str, names: Iterable[str], error: type[RastflowError] = 
             raise error(f"{path}: exists and is not a regular file")
 
 
+def check_folder(path: str, error: type[RastflowError] = OutputError) -> None:
+    """The folder of ``path`` exists and is writable, else a one-line error naming it."""
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise error(f"{path}: the folder {folder} does not exist; create it or name a "
+                    f"file in an existing folder")
+    if not os.access(folder, os.W_OK):
+        raise error(f"{path}: cannot write in {folder} (permission denied)")
+
+
 def atomic_write(path: str, write: Callable[[str], None],
                  error: type[RastflowError] = OutputError) -> None:
     """``write(tmp)`` into a temporary file beside ``path``, then rename it over ``path``
-    (which must be a regular file or absent)."""
+    (which must be a regular file or absent, in a folder that exists: see
+    :func:`check_folder`)."""
     if os.path.islink(path) or (os.path.exists(path) and not os.path.isfile(path)):
         raise error(f"{path}: exists and is not a regular file; not overwritten")
+    check_folder(path, error)
     folder, name = os.path.split(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder or ".")
     os.close(fd)

@@ -322,6 +322,57 @@ def test_an_output_in_a_missing_folder_names_the_folder(tmp_path):
     assert "None" not in proc.stderr
 
 
+@pytest.mark.parametrize("command,name", [("plot", "x.png"), ("export", "x.csv")])
+def test_a_view_into_a_missing_folder_names_the_folder(tmp_path, command, name):
+    # plot named its temporary file ("x.png.10441.tmp: No such file or directory") and
+    # export said only "No such file or directory"
+    run_file = tmp_path / "run.mcap"
+    assert _run("run", MSD, "-q", "-o", str(run_file)).returncode == 0
+    args = [command, str(run_file)] + (["mass.x"] if command == "plot" else [])
+    proc = _run(*args, "-o", str(tmp_path / "nowhere" / name))
+    _one_line_error(proc, "does not exist", str(tmp_path / "nowhere"))
+    assert ".tmp" not in proc.stderr
+    assert sorted(os.listdir(tmp_path)) == ["run.mcap"]
+
+
+def test_an_interrupted_export_leaves_no_partial_file(tmp_path, monkeypatch):
+    import csv
+
+    from rastflow.recording import csv_export
+
+    run_file = tmp_path / "run.mcap"
+    assert _run("run", MSD, "-q", "-o", str(run_file)).returncode == 0
+    target = tmp_path / "x.csv"
+    target.write_text("an earlier export\n")
+
+    real = csv.writer
+
+    class Failing:
+        def __init__(self, out, **kw):
+            self.inner = real(out, **kw)
+
+        def writerow(self, row):
+            self.inner.writerow(row)
+
+        def writerows(self, rows):
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(csv_export.csv, "writer", Failing)
+    with pytest.raises(KeyboardInterrupt):
+        csv_export.export_csv(str(run_file), str(target))
+    assert target.read_text() == "an earlier export\n"     # untouched, no half file
+    assert sorted(os.listdir(tmp_path)) == ["run.mcap", "x.csv"]
+
+
+@pytest.mark.parametrize("given", ["bounse", "diagrams/scenarios/bounse.yaml"])
+def test_a_mistyped_scenario_says_which_file_was_meant(given):
+    proc = _run("run", os.path.join(ROOT, "diagrams", "secondary_control.yaml"),
+                "--scenario", given, "-o", os.devnull)
+    assert proc.returncode == 2
+    _one_line_error(proc, "did you mean", "bounce.yaml")
+    assert "scenarios/diagrams" not in proc.stderr           # the path was doubled
+
+
 # -- item 2: a full disk -----------------------------------------------------------------------
 
 @pytest.fixture

@@ -95,9 +95,22 @@ def scenario_path(diagram: str, scenario: str | None) -> str | None:
         return scenario
     named = os.path.join(os.path.dirname(os.path.abspath(diagram)), "scenarios",
                          scenario if scenario.endswith((".yaml", ".yml")) else scenario + ".yaml")
-    if os.sep not in scenario and "/" not in scenario and os.path.isfile(named):
+    bare = os.sep not in scenario and "/" not in scenario
+    if bare and os.path.isfile(named):
         return os.path.relpath(named)
-    raise click.BadParameter(f"no scenario file {scenario!r} (nor {os.path.relpath(named)})",
+    # a path is looked up as given; a bare name also in scenarios/ beside the diagram
+    folder = os.path.dirname(named) if bare else os.path.dirname(scenario) or "."
+    wanted = os.path.basename(named) if bare else os.path.basename(scenario)
+    try:
+        present = [f for f in os.listdir(folder) if f.endswith((".yaml", ".yml"))]
+    except OSError:
+        present = []
+    import difflib
+
+    near = difflib.get_close_matches(wanted, present, n=1)
+    hint = f"; did you mean {os.path.join(os.path.relpath(folder), near[0])}?" if near else ""
+    also = f" (nor {os.path.relpath(named)})" if bare else ""
+    raise click.BadParameter(f"no scenario file {scenario!r}{also}{hint}",
                              param_hint="'--scenario'")
 
 

@@ -119,17 +119,14 @@ def run_report(diagram: str, part: str, out_dir: str, overrides: Sequence[str] =
 def write_outputs(out_dir: str, stem: str, data: Any, md: str) -> None:
     """``OUT/<stem>.json`` and ``OUT/<stem>.md``, each written whole or not at all (to a
     temporary name, then renamed), so an interrupted report leaves no half file."""
+    from rastflow.files import atomic_write
+
     text = json.dumps(data, indent=2, default=_json_default) + "\n"
     for name, content in ((f"{stem}.json", text), (f"{stem}.md", md)):
-        path = os.path.join(out_dir, name)
-        tmp = f"{path}.{os.getpid()}.tmp"
-        try:
+        def write(tmp, content=content):
             with open(tmp, "w", encoding="utf-8") as fh:
                 fh.write(content)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
+        atomic_write(os.path.join(out_dir, name), write)
 
 
 def make_output_folder(out_dir: str) -> None:

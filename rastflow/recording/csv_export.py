@@ -45,12 +45,17 @@ def export_csv(mcap_path: str | os.PathLike[str], csv_path: str | os.PathLike[st
     table = np.column_stack([result.t, *columns]) if len(result.t_ns) else np.zeros((0, 1))
     mask = np.column_stack([np.ones(len(result.t_ns), dtype=bool), *held]) \
         if len(result.t_ns) else np.ones((0, 1), dtype=bool)
-    with open(os.fspath(csv_path), "w", newline="", encoding="utf-8") as out:
-        writer = csv.writer(out, lineterminator="\n")
-        writer.writerow(header)
-        # csv formats a float with repr(): shortest round-trip representation.
-        if mask.all():
-            writer.writerows(table.tolist())
-        else:
-            for row, keep in zip(table.tolist(), mask.tolist(), strict=True):
-                writer.writerow([v if k else "" for v, k in zip(row, keep, strict=True)])
+    def write(tmp: str) -> None:
+        with open(tmp, "w", newline="", encoding="utf-8") as out:
+            writer = csv.writer(out, lineterminator="\n")
+            writer.writerow(header)
+            # csv formats a float with repr(): shortest round-trip representation.
+            if mask.all():
+                writer.writerows(table.tolist())
+            else:
+                for row, keep in zip(table.tolist(), mask.tolist(), strict=True):
+                    writer.writerow([v if k else "" for v, k in zip(row, keep, strict=True)])
+
+    from rastflow.files import atomic_write
+
+    atomic_write(os.fspath(csv_path), write)   # whole or not at all, in a folder that exists

@@ -215,15 +215,10 @@ def _refuse_non_regular(path: str) -> None:
 
 
 def _check_folder(path: str) -> None:
-    """The folder of ``path`` exists and is writable, else a one-line error naming it."""
-    from rastflow.files import OutputError
+    """The folder of ``path`` exists and is writable (:func:`rastflow.files.check_folder`)."""
+    from rastflow.files import check_folder
 
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise OutputError(f"{path}: the folder {folder} does not exist; create it or name a "
-                          f"file in an existing folder")
-    if not os.access(folder, os.W_OK):
-        raise OutputError(f"{path}: cannot write in {folder} (permission denied)")
+    check_folder(path)
 
 
 class McapRecorder:

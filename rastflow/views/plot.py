@@ -44,15 +44,11 @@ class Limit:
 def save_figure(fig: Any, path: str | os.PathLike[str]) -> str:
     """Save ``fig`` whole or not at all: to a temporary name, then renamed (the format from
     the file's extension, .png when it has none)."""
+    from rastflow.files import atomic_write
+
     path = os.fspath(path)
     fmt = os.path.splitext(path)[1].lstrip(".").lower() or "png"
-    tmp = f"{path}.{os.getpid()}.tmp"
-    try:
-        fig.savefig(tmp, dpi=PNG_DPI, format=fmt)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=PNG_DPI, format=fmt))
     return path
 
 

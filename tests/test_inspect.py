@@ -122,6 +122,20 @@ def test_cli_inspect_text_json_and_quiet(msd_run):
     assert res.exit_code == 0 and len(res.output.splitlines()) == 1
 
 
+def test_cli_inspect_lists_the_aliases_other_commands_take(tmp_path):
+    # the signal table names block paths only; a newcomer could not find `tension`
+    out = tmp_path / "servo.mcap"
+    servo = os.path.join(ROOT, "diagrams", "benchmarks", "winch_servo.yaml")
+    assert invoke("run", servo, "-o", out, "--t-end", "0.05 s", "-q").exit_code == 0
+    lines = invoke("inspect", out).output.splitlines()
+    at = lines.index("aliases (plot, export and sweep metrics take these names too):")
+    assert lines[at + 1].split() == ["tension", "=", "cable.y"]
+    res = invoke("export", out, "--signals", "tension", "-o", tmp_path / "t.csv")
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "t.csv").read_text().splitlines()[0] == "t,tension [N]"
+    assert "aliases" not in invoke("inspect", out, "-q").output
+
+
 def test_cli_inspect_unreadable_file_is_one_line_exit_1(tmp_path):
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"not an mcap file")

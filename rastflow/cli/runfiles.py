@@ -96,6 +96,10 @@ def _inspect_text(info: dict[str, Any]) -> list[str]:
             lines.append(f"  {f['signal']:<{width}} {f['unit'] or '1':<10} {f['samples']:>8} "
                          f"{num(f['min']):>12} {num(f['max']):>12} {num(f['mean']):>12} "
                          f"{num(f['rms']):>12}{bad}")
+    if run["aliases"]:
+        lines += ["", "aliases (plot, export and sweep metrics take these names too):"]
+        width = max(len(a) for a in run["aliases"])
+        lines += [f"  {a:<{width}} = {sig}" for a, sig in run["aliases"].items()]
     return lines
 
 

@@ -10,7 +10,7 @@ new one, never half of one (:func:`atomic_write`). Used by the folder-writing co
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from collections.abc import Callable, Iterable
 
 from rastflow.errors import RastflowError
@@ -59,7 +59,15 @@ def atomic_write(path: str, write: Callable[[str], None],
         raise error(f"{path}: exists and is not a regular file; not overwritten")
     check_folder(path, error)
     folder, name = os.path.split(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder or ".")
+    # created as open() would create it (mode 0o666 less the umask; mkstemp's would be
+    # 0o600, a plot or export readable by its owner only), under a name no one else has
+    while True:
+        tmp = os.path.join(folder or ".", f".{name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            break
+        except FileExistsError:
+            continue
     os.close(fd)
     try:
         write(tmp)

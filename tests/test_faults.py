@@ -335,6 +335,20 @@ def test_a_view_into_a_missing_folder_names_the_folder(tmp_path, command, name):
     assert sorted(os.listdir(tmp_path)) == ["run.mcap"]
 
 
+def test_files_written_whole_get_the_umasks_mode(tmp_path):
+    # atomic_write's temporary file is renamed into place: made by mkstemp it was 0o600,
+    # a plot or export its owner alone could read
+    from rastflow.files import atomic_write
+
+    old = os.umask(0o022)
+    try:
+        atomic_write(str(tmp_path / "a.txt"), lambda tmp: open(tmp, "w").write("x"))
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(os.stat(tmp_path / "a.txt").st_mode) == 0o644
+    assert os.listdir(tmp_path) == ["a.txt"]
+
+
 def test_an_interrupted_export_leaves_no_partial_file(tmp_path, monkeypatch):
     import csv
 

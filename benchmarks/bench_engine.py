@@ -6,7 +6,7 @@ Prints, measured side by side in one run:
 * the cost of one right-hand-side evaluation of a chain of N integrators (a constant driving
   N integrators in series), divided by the number of blocks, for N = 10, 100 (and 1000);
 * a full RK4 run of the winch-servo model with logging to memory only vs to an MCAP file at
-  the default log rate, and logging's share of the wall time.
+  the diagram's default log rate and at 1 kHz, and logging's share of the wall time.
 """
 
 from __future__ import annotations
@@ -84,7 +84,10 @@ def main() -> None:
         rows = []
         with tempfile.TemporaryDirectory() as tmp:
             rastflow.simulate(model, t_end=0.01, backend=backend)  # compile / load code
+            default = model.simulation["log_rate"]       # the diagram's own
             for label, rate, out in (("memory only, 1 signal @100 Hz", 100.0, None),
+                                     (f"MCAP, all signals @{default:g} Hz (default)", None,
+                                      "run.mcap"),
                                      ("MCAP, all signals @1 kHz", 1000.0, "run.mcap")):
                 signals = ["cable.y"] if out is None else None
                 best = float("inf")

@@ -530,6 +530,12 @@ _TERMINATING = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
                      if hasattr(signal, n))
 
 
+try:     # the C module: signal's wrappers turn every handler they pass into an enum (a
+    import _signal as _sig  # hold took 11 us with them, 1.4 us without; ~200 holds a run)
+except ImportError:  # pragma: no cover - another Python
+    _sig = signal
+
+
 class _HoldSigint:
     """Delay SIGINT (and SIGTERM and SIGHUP where Python handles them) to the end of the
     ``with`` block, then deliver it to whatever handler is installed, so a record is never
@@ -542,10 +548,10 @@ class _HoldSigint:
         self._previous: dict = {}
         if threading.current_thread() is threading.main_thread():
             for s in _TERMINATING:
-                previous = signal.getsignal(s)
+                previous = _sig.getsignal(s)
                 # None: a handler set outside Python; SIG_DFL/SIG_IGN: not Python's to hold
                 if callable(previous):
-                    signal.signal(s, self._hold)
+                    _sig.signal(s, self._hold)
                     self._previous[s] = previous
 
     def _hold(self, signum: int, frame: Any) -> None:
@@ -554,7 +560,7 @@ class _HoldSigint:
 
     def __exit__(self, *exc: object) -> None:
         for s, previous in self._previous.items():
-            signal.signal(s, previous)
+            _sig.signal(s, previous)
         if self._pending is not None:
             signal.raise_signal(self._pending)
 

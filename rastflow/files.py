@@ -50,6 +50,21 @@ def check_folder(path: str, error: type[RastflowError] = OutputError) -> None:
         raise error(f"{path}: cannot write in {folder} (permission denied)")
 
 
+def temp_beside(path: str, suffix: str = ".tmp") -> tuple[int, str]:
+    """A new file beside ``path`` under a name no one else has, open for writing: (its
+    descriptor, its path). Created as ``open()`` would create it, mode 0o666 less the
+    umask (``tempfile.mkstemp`` gives 0o600: a plot or export renamed into place would be
+    readable by its owner only)."""
+    folder, name = os.path.split(path)
+    while True:
+        tmp = os.path.join(folder or ".", f".{name}.{os.getpid()}.{secrets.token_hex(4)}"
+                                          f"{suffix}")
+        try:
+            return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), tmp
+        except FileExistsError:
+            continue
+
+
 def atomic_write(path: str, write: Callable[[str], None],
                  error: type[RastflowError] = OutputError) -> None:
     """``write(tmp)`` into a temporary file beside ``path``, then rename it over ``path``
@@ -58,16 +73,7 @@ def atomic_write(path: str, write: Callable[[str], None],
     if os.path.islink(path) or (os.path.exists(path) and not os.path.isfile(path)):
         raise error(f"{path}: exists and is not a regular file; not overwritten")
     check_folder(path, error)
-    folder, name = os.path.split(path)
-    # created as open() would create it (mode 0o666 less the umask; mkstemp's would be
-    # 0o600, a plot or export readable by its owner only), under a name no one else has
-    while True:
-        tmp = os.path.join(folder or ".", f".{name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-        try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-            break
-        except FileExistsError:
-            continue
+    fd, tmp = temp_beside(path)
     os.close(fd)
     try:
         write(tmp)

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
+from rastflow.files import check_folder
 from rastflow.recording.base import RunInfo, RunStatus
 from rastflow.recording.schemas import (
     RUN_METADATA_NAME,
@@ -214,13 +215,6 @@ def _refuse_non_regular(path: str) -> None:
                           f"regular files, and never over anything else")
 
 
-def _check_folder(path: str) -> None:
-    """The folder of ``path`` exists and is writable (:func:`rastflow.files.check_folder`)."""
-    from rastflow.files import check_folder
-
-    check_folder(path)
-
-
 class McapRecorder:
     """Records a run into the MCAP file ``path`` (written as ``path + ".partial"`` until
     :meth:`close`).
@@ -263,7 +257,7 @@ class McapRecorder:
         self.partial_path = self.path + ".partial"
         for target in (self.path, self.partial_path):
             _refuse_non_regular(target)
-        _check_folder(self.path)
+        check_folder(self.path)
         self.compression = compression
         self.chunk_size = int(chunk_size)
         self.info: RunInfo | None = None

@@ -113,12 +113,11 @@ def recover(source: str | os.PathLike[str], out: str | os.PathLike[str]) -> Reco
     """Write what ``source`` (an unfinished run file) still holds to ``out`` (module
     docstring). ``out`` must be absent or a regular file, and not ``source``; it is written
     as a temporary file beside it and renamed. ``source`` is only read."""
-    import tempfile
-
     from mcap.records import Message
     from mcap.writer import CompressionType, Writer
 
-    from rastflow.recording.mcap_recorder import _check_folder, _refuse_non_regular
+    from rastflow.files import check_folder, temp_beside
+    from rastflow.recording.mcap_recorder import _refuse_non_regular
     from rastflow.recording.schemas import RUN_METADATA_NAME, STATUS_METADATA_NAME
 
     source, out = os.fspath(source), os.fspath(out)
@@ -126,7 +125,7 @@ def recover(source: str | os.PathLike[str], out: str | os.PathLike[str]) -> Reco
         raise RecoverError(f"{out}: the recovered file would replace the one it is read "
                            f"from; choose another -o file")
     _refuse_non_regular(out)
-    _check_folder(out)
+    check_folder(out)
     with open(source, "rb") as fh:
         if fh.read(8) != b"\x89MCAP0\r\n":
             raise RecoverError(f"{source}: not an MCAP file (no MCAP magic at the start)")
@@ -137,9 +136,7 @@ def recover(source: str | os.PathLike[str], out: str | os.PathLike[str]) -> Reco
     cut = _cut_time(channels, last)
     signal_ids = {cid for cid, ch in channels.items() if not ch.topic.startswith("/_")}
 
-    folder = os.path.dirname(os.path.abspath(out))
-    fd, temp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(out)}.",
-                                suffix=".recovering")
+    fd, temp = temp_beside(os.path.abspath(out), ".recovering")   # the mode open() gives
     kept = ticks = 0
     try:
         with os.fdopen(fd, "wb") as fh:
@@ -193,9 +190,6 @@ def recover(source: str | os.PathLike[str], out: str | os.PathLike[str]) -> Reco
             raise RecoverError(f"{out}: {exc.strerror or exc}; nothing was written, "
                                f"{source} is as it was") from None
         raise
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(temp, 0o666 & ~mask)       # as open() would have made it, not mkstemp's 0600
     os.replace(temp, out)
     return RecoverReport(source, out, ticks, t_stop, kept, dropped, lost, why)
 

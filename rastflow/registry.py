@@ -3,8 +3,11 @@
 Blocks register with the :func:`register` decorator when their module is imported. The
 registry imports, on first lookup, every module advertised in the ``rastflow.blocks``
 entry-point group (rastflow's own ``rastflow.blocks`` and ``rastflow.controllers`` use the
-same door as third-party packages). A YAML ``type: "package.module:Class"`` imports that
-class directly. The engine never imports the block library by name.
+same door as third-party packages). A package that declares ``BLOCK_INDEX`` (module name ->
+the type names it registers) has only the module a lookup needs imported; the others come
+in when every type is wanted (:func:`block_types`, an unknown name's hint, :func:`preload`).
+A YAML ``type: "package.module:Class"`` imports that class directly. The engine never
+imports the block library by name.
 """
 
 from __future__ import annotations
@@ -25,12 +28,21 @@ _TYPES: dict[str, type[Block]] = {}
 class PluginGroup:
     """The modules of one entry-point group, imported once, on first need, thread-safe;
     a module that fails to import raises ``error`` naming the plugin. The block registry
-    uses ``rastflow.blocks``; the sweep metrics registry ``rastflow.metrics``."""
+    uses ``rastflow.blocks``; the sweep metrics registry ``rastflow.metrics``.
 
-    def __init__(self, group: str, what: str, error: type[Exception]):
+    With ``index_attr``, a plugin whose module has that attribute (a dict: submodule name ->
+    the names it registers) is imported lazily: :meth:`load_for` imports the submodule of
+    one name, :meth:`load_all` every submodule."""
+
+    def __init__(self, group: str, what: str, error: type[Exception],
+                 index_attr: str | None = None):
         self.group, self.what, self.error = group, what, error
+        self.index_attr = index_attr
         self._loaded = False
-        self._lock = threading.Lock()
+        self._all = False
+        #: (entry point, package name, {name: submodule}) of the lazily imported plugins
+        self._indexed: list[tuple[object, str, dict[str, str]]] = []
+        self._lock = threading.RLock()
 
     def load(self) -> None:
         with self._lock:
@@ -38,14 +50,48 @@ class PluginGroup:
                 return
             self._loaded = True
             for ep in entry_points(group=self.group):
-                try:
-                    ep.load()
-                except Exception as exc:
-                    raise self.error(f"{self.what} plugin `{ep.name}` ({ep.value}) failed to "
-                                     f"import: {exc}") from exc
+                module = self._import(ep, ep.load)
+                index = getattr(module, self.index_attr, None) if self.index_attr else None
+                if isinstance(index, dict):
+                    self._indexed.append((ep, module.__name__, {
+                        name: sub for sub, names in index.items() for name in names}))
+
+    def _import(self, ep, how):
+        try:
+            return how()
+        except Exception as exc:
+            raise self.error(f"{self.what} plugin `{ep.name}` ({ep.value}) failed to "
+                             f"import: {exc}") from exc
+
+    def load_for(self, name: str) -> None:
+        """The plugins, and the indexed submodule(s) that register ``name``."""
+        with self._lock:
+            self.load()
+            for ep, package, where in self._indexed:
+                if name in where:
+                    self._import(ep, lambda p=package, m=where[name]:
+                                 importlib.import_module(f"{p}.{m}"))
+
+    def load_all(self) -> None:
+        """The plugins and every submodule of the indexed ones."""
+        with self._lock:
+            self.load()
+            if self._all:
+                return
+            for ep, package, where in self._indexed:
+                for sub in sorted(set(where.values())):
+                    self._import(ep, lambda p=package, m=sub:
+                                 importlib.import_module(f"{p}.{m}"))
+            self._all = True
+
+    def reset(self) -> None:
+        """Forget what was loaded (a failed import is retried, and reported, next time)."""
+        with self._lock:
+            self._loaded = self._all = False
+            self._indexed = []
 
 
-_PLUGINS = PluginGroup("rastflow.blocks", "block", RegistryError)
+_PLUGINS = PluginGroup("rastflow.blocks", "block", RegistryError, index_attr="BLOCK_INDEX")
 
 
 def register(cls: type[Block]) -> type[Block]:
@@ -61,20 +107,15 @@ def register(cls: type[Block]) -> type[Block]:
     return cls
 
 
-def _load_entry_points() -> None:
-    _PLUGINS.load()
-
-
 def preload() -> bool:
-    """Import the block library now (the pools' forkserver does, so a forked worker does
-    not on its first lookup: 0.1 s each). A plugin that fails to import leaves the
+    """Import the whole block library now (the pools' forkserver does, so a forked worker
+    does not on its first lookup: 0.1 s each). A plugin that fails to import leaves the
     registry to load again at the next lookup, which then raises the error naming it.
     True if every plugin imported."""
     try:
-        _PLUGINS.load()
+        _PLUGINS.load_all()
     except Exception:  # noqa: BLE001 - reported by the lookup that needs it
-        with _PLUGINS._lock:
-            _PLUGINS._loaded = False
+        _PLUGINS.reset()
         return False
     return True
 
@@ -130,7 +171,11 @@ def lookup(type_name: str) -> type[Block]:
             raise RegistryError(f"`{type_name}` is not a rastflow Block class")
         check_block_class(cls)
         return cls
-    _load_entry_points()
+    # only the module that registers the name (rastflow's library is indexed), else all:
+    # a module that registers a name its index does not list is still found
+    _PLUGINS.load_for(type_name)
+    if type_name not in _TYPES:
+        _PLUGINS.load_all()
     try:
         return _TYPES[type_name]
     except KeyError:
@@ -171,5 +216,5 @@ def types_described_by(words: str, limit: int = 3) -> list[str]:
 
 def block_types() -> dict[str, type[Block]]:
     """Every registered block type (loads the plugins)."""
-    _load_entry_points()
+    _PLUGINS.load_all()
     return dict(sorted(_TYPES.items()))

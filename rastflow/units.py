@@ -190,6 +190,30 @@ def is_plain_number(value: object) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+_WRITTEN = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*(?P<unit>[^\d\s$].*?)\s*$")
+
+
+def non_si_unit(value: object) -> str | None:
+    """The unit of a quantity written as a number and a unit other than a coherent SI one
+    (``"850 lbf"`` -> ``"lbf"``, ``"3 mm"`` -> ``"mm"``); None for a number, an SI-coherent
+    quantity (``"100 N/m"``) or anything else. pint is imported only for a quantity."""
+    if not isinstance(value, str):
+        return None
+    match = _WRITTEN.match(value)
+    if match is None:
+        return None
+    unit = match.group("unit")
+    key = f"nonsi\x1f{unit}"
+    known = _ANSWERS.get(key)
+    if not isinstance(known, bool):
+        try:
+            known = not si_coherent(unit)
+        except UnitError:
+            return None
+        _ANSWERS.put(key, known)
+    return unit if known else None
+
+
 def to_si(value: object, unit: str, *, what: str = "value") -> float:
     """Convert ``value`` (a number, already SI, or a string like ``"850 lbf"``) to ``unit``.
 

@@ -286,3 +286,21 @@ def test_a_closed_pipe_ends_quietly():
     proc = subprocess.run(f"{exe} check {MSD} | head -1",
                           shell=True, capture_output=True, text=True, timeout=120)
     assert proc.stdout.startswith(MSD) and "Broken pipe" not in proc.stderr
+
+
+def test_a_bare_number_over_a_value_in_lbf_is_noted_on_stderr(tmp_path):
+    doc = tmp_path / "d.yaml"
+    with open(MSD) as f:
+        doc.write_text(f.read().replace('k: {value: "100 N/m"', 'k: {value: "0.5 lbf/in"'))
+    out = str(tmp_path / "o.mcap")
+    res = CliRunner().invoke(main, ["run", str(doc), "-o", out, "--t-end", "10 ms",
+                                    "--set", "k=80"], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert ('note: command line (--set k=80): a number without a unit is read in SI units; '
+            'the diagram writes `k` in lbf/in (write "k=80 lbf/in" for that)') in res.stderr
+    quiet = CliRunner().invoke(main, ["run", str(doc), "-o", out, "--t-end", "10 ms",
+                                      "--set", "k=80", "-q"], catch_exceptions=False)
+    assert quiet.exit_code == 0 and quiet.output == ""
+    fine = CliRunner().invoke(main, ["run", MSD, "-o", out, "--t-end", "10 ms",
+                                     "--set", "k=80"], catch_exceptions=False)
+    assert fine.exit_code == 0 and "note:" not in fine.stderr     # k is written in N/m

@@ -263,3 +263,58 @@ def test_an_unknown_set_name_is_searched_in_the_meanings_of_what_parameters_set(
                    "unknown diagram parameter `cable_stiffness`",
                    "did you mean `k_f` (by description)?", "rastflow params"):
         rastflow.load(diagram, ["cable_stiffness=1"])
+
+
+# -- a bare number over a value written in another unit than SI ----------------------------
+
+_IMPERIAL = """
+    version: 1
+    parameters:
+      k: 0.5 lbf/in
+      m: 2 kg
+    blocks:
+      - {id: mass, type: mass, params: {m: $m}, initial: {x: 0.1 m}}
+      - {id: spring, type: spring, params: {k: $k, x_rest: 3 mm}}
+      - {id: net, type: sum, params: {signs: "-", unit: N}}
+    connections:
+      - {from: mass.x, to: spring.x}
+      - {from: spring.force, to: net.in1}
+      - {from: net.y, to: mass.force}
+    simulation: {t_end: 10 ms, dt: 1 ms}
+"""
+
+
+def test_a_bare_number_over_a_value_in_lbf_is_noted_and_read_in_si(files):
+    doc = files.write("d.yaml", _IMPERIAL)
+    model = rastflow.load(doc.path, overrides=["k=80", "spring.x_rest=0.004"])
+    assert model.resolved_params["spring"]["k"] == 80.0           # SI, as documented
+    assert model.resolved_params["spring"]["x_rest"] == 0.004
+    assert model.spec.notes == (
+        'command line (--set k=80): a number without a unit is read in SI units; the '
+        'diagram writes `k` in lbf/in (write "k=80 lbf/in" for that)',
+        'command line (--set spring.x_rest=0.004): a number without a unit is read in SI '
+        'units; the diagram writes `spring.x_rest` in mm (write "spring.x_rest=0.004 mm" '
+        'for that)')
+
+
+@pytest.mark.parametrize("override", ["k=3 lbf/in", "m=3", "k=$k2", "spring.k=2 N/m"])
+def test_no_note_for_a_unit_an_si_value_or_a_reference(files, override):
+    doc = files.write("d.yaml", _IMPERIAL.replace("m: 2 kg", "m: 2 kg\n      k2: 7 N/m"))
+    assert rastflow.load(doc.path, overrides=[override]).spec.notes == ()
+    assert rastflow.load(doc.path).spec.notes == ()
+
+
+def test_the_note_is_for_what_was_typed_not_what_reaches_a_subsystem(files):
+    """``k=300`` over the parent's ``k`` (written in SI) reaches the subsystem's ``k``,
+    which its own file writes in lbf/in: no note, the user's value replaced an SI one."""
+    files.write("osc.yaml", _OSC.replace("k: 100 N/m", "k: 0.5 lbf/in"))
+    doc = files.write("d.yaml", _PARENT.replace("blocks:", "parameters:\n      k: 200 N/m\n"
+                                                "    blocks:", 1)
+                      .replace("parameters: {k: 200 N/m}", "parameters: {k: $k}"))
+    assert rastflow.load(doc.path, overrides=["k=300"]).spec.notes == ()
+    notes = rastflow.load(doc.path, overrides=["osc.k=300"]).spec.notes
+    assert notes == ()          # the entry's $k (N/m) is what the override replaces
+    files.write("osc.yaml", _OSC.replace("k: 100 N/m", "k: 0.5 lbf/in"))
+    doc2 = files.write("d2.yaml", _PARENT.replace("parameters: {k: 200 N/m}", ""))
+    notes = rastflow.load(doc2.path, overrides=["osc.k=300"]).spec.notes
+    assert len(notes) == 1 and "`osc.k` in lbf/in" in notes[0]

@@ -16,6 +16,7 @@ from rastflow.cli.common import (
     common_run_options,
     fail,
     handles_errors,
+    load_model,
     quantity,
     scenario_path,
 )
@@ -64,8 +65,12 @@ def linearize(diagram, inputs, outputs, open_at, at, t_frozen, pin, sweep, out, 
         except ValueError as exc:
             fail(f"error: {exc}", EXIT_USAGE)
 
+    seen: set[str] = set()
+
     def model_for(extra=(), closed=False):
-        model = load(diagram, tuple(overrides) + tuple(extra), scen)
+        # the notes of the user's own --set (a root locus's values are SI numbers)
+        model = (load_model(diagram, overrides, scenario, seen=seen) if not extra else
+                 load(diagram, tuple(overrides) + tuple(extra), scen))
         if closed:   # the root locus: the closed loop's poles
             return linear_model(model, at=at, t=t, pin=pins)
         return linear_model(model, inputs=inputs, outputs=outputs, open_at=open_at,

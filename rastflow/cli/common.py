@@ -89,6 +89,22 @@ def handles_errors(fn):
     return wrapper
 
 
+def load_model(diagram: str, overrides, scenario: str | None, quiet: bool = False,
+               seen: set[str] | None = None):
+    """``rastflow.api.load`` of a command's diagram (``scenario`` as the user wrote it),
+    printing the load's notes on the overrides (a bare number over a value the diagram writes
+    in lbf) on stderr unless ``quiet``; ``seen`` keeps a note from printing twice."""
+    from rastflow.api import load
+
+    model = load(diagram, overrides, scenario_path(diagram, scenario))
+    for note in model.spec.notes:
+        if not quiet and (seen is None or note not in seen):
+            click.echo(f"note: {note}", err=True)
+        if seen is not None:
+            seen.add(note)
+    return model
+
+
 def scenario_path(diagram: str, scenario: str | None) -> str | None:
     """``--scenario``: a file, or a name in ``scenarios/`` beside the diagram."""
     if scenario is None or os.path.isfile(scenario):

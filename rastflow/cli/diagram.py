@@ -8,7 +8,7 @@ from typing import Any
 
 import click
 
-from rastflow.cli.common import common_run_options, handles_errors, scenario_path
+from rastflow.cli.common import common_run_options, handles_errors, load_model
 
 
 @click.command()
@@ -21,9 +21,8 @@ from rastflow.cli.common import common_run_options, handles_errors, scenario_pat
 @handles_errors
 def check(diagram, overrides, scenario, as_json, show_code, backend):
     """Load and compile DIAGRAM; list blocks, states, rates and where each block runs."""
-    from rastflow.api import load
 
-    model = load(diagram, overrides, scenario_path(diagram, scenario))
+    model = load_model(diagram, overrides, scenario)
     if show_code:
         from rastflow.codegen.generate import generate
 
@@ -110,10 +109,9 @@ def params(diagram, overrides, scenario, written, as_json):
     where it is written, and which block parameters and initial states a diagram parameter
     feeds.
     """
-    from rastflow.api import load
     from rastflow.views.params import parameter_rows, parameter_text
 
-    model = load(diagram, overrides, scenario_path(diagram, scenario))
+    model = load_model(diagram, overrides, scenario)
     rows = parameter_rows(model)
     if as_json:
         click.echo(json.dumps(rows, indent=2, default=str))
@@ -228,7 +226,6 @@ def _describe_model(model) -> dict[str, Any]:
 @handles_errors
 def graph(diagram, output, overrides, scenario, quiet, as_json):
     """Draw DIAGRAM's blocks and wires (subsystems as clusters, feedback wires dashed)."""
-    from rastflow.api import load
     from rastflow.views.graph import describe_graph, diagram_dot, output_format, write_graph
 
     if output is not None:
@@ -236,7 +233,7 @@ def graph(diagram, output, overrides, scenario, quiet, as_json):
             output_format(output)
         except ValueError as exc:
             raise click.BadParameter(str(exc), param_hint="'-o'") from None
-    model = load(diagram, overrides, scenario_path(diagram, scenario))
+    model = load_model(diagram, overrides, scenario)
     if output is None:
         if as_json:
             click.echo(json.dumps(describe_graph(model), indent=2))

@@ -18,9 +18,9 @@ from rastflow.cli.common import (
     fail,
     format_error,
     handles_errors,
+    load_model,
     progress,
     quantity,
-    scenario_path,
 )
 
 
@@ -41,7 +41,6 @@ from rastflow.cli.common import (
 def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, quiet,
         as_json):
     """Simulate DIAGRAM and log every signal to an MCAP file."""
-    from rastflow.api import load
     from rastflow.codegen.jit import compile_seconds
     from rastflow.engine.runner import RunOptions
     from rastflow.engine.runner import run as run_engine
@@ -49,7 +48,7 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
     from rastflow.recording import McapRecorder
 
     compiled0 = compile_seconds()
-    model = load(diagram, overrides, scenario_path(diagram, scenario))
+    model = load_model(diagram, overrides, scenario, quiet=quiet)
     options = RunOptions.from_model(model, t_end=quantity(t_end, "s", "--t-end"),
                                     solver=solver, dt=quantity(dt, "s", "--dt"), seed=seed,
                                     backend=backend)

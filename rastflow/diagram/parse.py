@@ -28,6 +28,7 @@ from rastflow.diagram.spec import (
 from rastflow.diagram.yamlio import LocDict, LocList, load_yaml_file, load_yaml_text
 from rastflow.errors import DiagramError, Location, UnitError
 from rastflow.files import inside
+from rastflow.units import is_plain_number, non_si_unit
 
 _ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")   # used with fullmatch: no trailing newline
 _REF = re.compile(r"^\$([A-Za-z_][A-Za-z0-9_]*)$")
@@ -174,8 +175,8 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
     ovs.extend(cli)
     sim_overrides = [o for o in ovs if o.target[0] == "simulation"]
     other = [o for o in ovs if o.target[0] != "simulation"]
-    flat = _Flattener(ctx).flatten(doc, base_path, prefix="", overrides=other,
-                                   stack=(base_path,))
+    flattener = _Flattener(ctx)
+    flat = flattener.flatten(doc, base_path, prefix="", overrides=other, stack=(base_path,))
     simulation, sim_locs = _simulation(doc, sim_overrides)
     top_params = tuple(ParameterSpec(name, value, value.note)
                        for name, value in flat.parameters.items())
@@ -202,6 +203,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
         metric=metric,
         description=str(named.get("description") or doc.get("description") or ""),
         confine_to=ctx.confine_to,
+        notes=tuple(dict.fromkeys(flattener.notes)),
     )
 
 
@@ -319,9 +321,34 @@ def _parameter_value(raw: Any, loc: Location, name: str) -> Value:
     return Value(raw, loc)
 
 
+def _typed_on_command_line(ov: Override) -> bool:
+    """``ov`` is a ``--set`` as the user typed it (or its pass-down into a subsystem), not a
+    value that reaches a subsystem through its entry's ``parameters:``."""
+    return str(ov.value.loc.file) == f"{COMMAND_LINE} (--set {ov.text})"
+
+
+def _bare_number_note(ov: Override, old: Any) -> str | None:
+    """A note for ``--set NAME=850`` over a value the diagram writes in another unit than
+    SI (``850 lbf``): a bare number is read in SI, which the user may not have meant."""
+    if not is_plain_number(ov.value.raw):
+        return None
+    unit = non_si_unit(old)
+    if unit is None:
+        return None
+    name, _, typed = ov.text.partition("=")
+    return (f"{ov.value.loc.file}: a number without a unit is read in SI units; the diagram "
+            f"writes `{name.strip()}` in {unit} (write \"{name.strip()}={typed.strip()} "
+            f"{unit}\" for that)")
+
+
 class _Flattener:
     def __init__(self, ctx: _Context):
         self.ctx = ctx
+        #: what the user may want to know about the overrides (the CLI prints them)
+        self.notes: list[str] = []
+        #: (block path, param) -> (the block override typed on the command line, the
+        #: override it replaced)
+        self._typed: dict[tuple[str, str], tuple[Override, Value | None]] = {}
 
     def flatten(self, doc: LocDict, path: str, prefix: str, overrides: list[Override],
                 stack: tuple[str, ...]) -> _Flat:
@@ -363,9 +390,16 @@ class _Flattener:
                     scope = f" of subsystem `{prefix.rstrip('/')}`" if prefix else ""
                     raise DiagramError(f"unknown diagram parameter `{head}`{scope} in override "
                                        f"`{ov.text}`{hint}", ov.value.loc, key=head)
+                if _typed_on_command_line(ov):   # over what it replaces: an entry's value
+                    note = _bare_number_note(ov, param_over.get(head, parameters[head]).raw)
+                    if note:
+                        self.notes.append(note)
                 param_over[head] = ov.value
             elif head in block_entries and len(ov.target) == 2:
-                block_over.setdefault(head, {})[ov.target[1]] = ov.value
+                earlier = block_over.setdefault(head, {}).get(ov.target[1])
+                block_over[head][ov.target[1]] = ov.value
+                if _typed_on_command_line(ov):
+                    self._typed[(prefix + head, ov.target[1])] = (ov, earlier)
             elif head in sub_entries:
                 sub_over[head].append(Override(ov.target[1:], ov.value, ov.text))
             elif head in block_entries:
@@ -585,6 +619,12 @@ class _Flattener:
         for name, raw in raw_params.items():
             params[str(name)] = self._value(raw, raw_params.loc_of(name), parameters)
         for name, value in overrides.items():
+            typed, earlier = self._typed.get((prefix + bid, name), (None, None))
+            replaced = earlier if earlier is not None else params.get(name)
+            if typed is not None and replaced is not None:
+                note = _bare_number_note(typed, replaced.raw)
+                if note:
+                    self.notes.append(note)
             params[name] = self._value(value.raw, value.loc, parameters)
         initial: dict[str, Value] = {}
         raw_init = _need_mapping(entry.get("initial"), entry.loc_of("initial"),

@@ -97,3 +97,6 @@ class DiagramSpec:
     #: a replay of an untrusted run file: every file read (parameters of kind ``path``
     #: too) must be inside this folder, and no block type may import a module
     confine_to: str | None = None
+    #: notes on the overrides (a bare number over a value written in lbf), one line each,
+    #: which the command line prints
+    notes: tuple[str, ...] = ()

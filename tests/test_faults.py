@@ -230,6 +230,7 @@ def test_bad_run_settings_on_the_command_line_exit_2_before_any_file(tmp_path, a
     ("simulation.log.rate=1e-300 Hz", "log rate must be from"),   # not an overflow
     ("simulation.log.rate=1e12 Hz", "to 1 GHz"),
     ("simulation.rtol=2", "below 1"),
+    ("simulation.atol=1e-320", "below the smallest normal float"),   # not an "overflow"
     ("simulation.dt=1e300 s", "beyond the longest run")])      # an overflow, found by fuzzing
 def test_bad_run_settings_in_the_diagram_exit_3_located(tmp_path, setting, says):
     out = tmp_path / "run.mcap"

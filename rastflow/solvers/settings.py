@@ -12,7 +12,8 @@ setting        allowed
 ``log_rate``   from 1e-9 Hz to 1 GHz (a 1 ns period); at most
                :data:`MAX_LOG_TICKS` ticks over the run; fixed-step: at most one tick per
                step, the log period a whole number of steps
-``rtol``       finite, above 0, below 1; ``atol`` finite, above 0
+``rtol``       finite, above 0, below 1; ``atol`` finite, above 0; both at least the
+               smallest normal float (2.2e-308)
 ``seed``       an integer in [0, 2^63)
 ``solver``     a registered solver (:data:`rastflow.solvers.SOLVERS`)
 ``backend``    auto, python, numba or interpreted
@@ -24,6 +25,7 @@ from __future__ import annotations
 import difflib
 import math
 import numbers
+import sys
 from collections.abc import Mapping
 from typing import Any
 
@@ -103,6 +105,10 @@ def check_settings(values: Mapping[str, Any], grid: bool = True) -> list[tuple[s
         if v is None or not math.isfinite(v) or not v > 0 or (key == "rtol" and v >= 1):
             below = " and below 1" if key == "rtol" else ""
             bad(key, f"{key} must be a finite number above 0{below}, not {raw!r}")
+        elif v < sys.float_info.min:
+            # a subnormal tolerance: 1 / (atol + rtol |x|) overflows where x = 0
+            bad(key, f"{key} = {raw!r} is below the smallest normal float "
+                     f"({sys.float_info.min:.3g}); the error scale 1/{key} would overflow")
     seed = values.get("seed")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)
                              or not 0 <= int(seed) < 2**63):

@@ -168,3 +168,55 @@ def test_check_describes_a_model_with_a_shaped_state(files):
     res = CliRunner().invoke(main, ["check", doc.path])
     assert res.exit_code == 0, res.output
     assert "1e-06 for `d.x[0]`, `d.x[1]`, `d.x[2]`" in res.output
+
+
+PICKY = '''
+from rastflow import Block, Port
+
+
+class Picky(Block):
+    """y = u, refusing u above 0.5."""
+
+    type_name = "picky_user"
+    inputs = (Port("u", "?"),)
+    outputs = (Port("y", "?"),)
+    feedthrough = ("u",)
+
+    @staticmethod
+    def output(u):
+        if u > 0.5:
+            raise ValueError("u beyond 0.5")
+        return u
+'''
+
+
+@pytest.mark.parametrize("log_rate", ["1 kHz", "50 Hz"])
+def test_a_block_that_raises_in_the_fixed_step_loop_is_named_where_it_raised(files, tmp_path,
+                                                                             log_rate):
+    """The generated loop raises inside a stretch between log ticks (the block is in the
+    derivative of `area`); the run goes on in Python from the stretch's start and fails
+    naming the block, at the step where its input passed 0.5, with the ticks before it in
+    the file."""
+    with open(os.path.join(files.root, "picky.py"), "w", encoding="utf-8") as fh:
+        fh.write(PICKY)
+    doc = files.write("d.yaml", f"""
+        version: 1
+        blocks:
+          - {{id: one, type: constant, params: {{value: 1}}}}
+          - {{id: ramp, type: integrator}}
+          - {{id: p, type: "picky.py:Picky"}}
+          - {{id: area, type: integrator}}
+        connections:
+          - {{from: one.y, to: ramp.u}}
+          - {{from: ramp.y, to: p.u}}
+          - {{from: p.y, to: area.u}}
+        simulation: {{solver: rk4, dt: 1 ms, t_end: 1 s, log: {{rate: {log_rate}}}}}
+    """)
+    out = str(tmp_path / "run.mcap")
+    with pytest.raises(rastflow.RastflowError) as info:
+        rastflow.simulate(rastflow.load(doc.path), backend="python", out=out)
+    text = str(info.value)
+    assert "`p`" in text and "u beyond 0.5" in text, text
+    result = rastflow.read_mcap(out)
+    assert result.status.state == "failed"
+    assert 0.5 - 0.021 < result.t[-1] <= 0.5 and 0.499 <= result.status.t_stop <= 0.5

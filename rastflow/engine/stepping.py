@@ -54,6 +54,10 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
     if g_old is None and solver.name in ev.steps:
         jit_steps = ev.steps[solver.name]
         evals = 4 if solver.name == "rk4" else 1
+    if jit_steps is not None and g_old is None and not run.schedule:
+        x, t_ns, ok = _ticks_only(run, jit_steps, x, dt_ns, evals)
+        if not ok:
+            jit_steps = None      # the loop failed: Python steps from here, naming the block
     while True:
         state["t"] = t_ns / 1e9
         if run.major(t_ns, x):
@@ -117,6 +121,40 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
                 g_new = ev.crossings(t, x)
             g_old = g_new
         run.tick_progress(t_ns)
+
+
+def _ticks_only(run, jit_steps, x, dt_ns: int, evals: int):
+    """What the loop of :func:`run_fixed` does where only log ticks stop the stepping loop
+    (no discrete block, no event function), from t = 0, without its per-tick bookkeeping: a
+    tick's outputs logged, then the loop to the next tick, as far as ``t_end`` (the tick
+    there is the caller's, at its major time). The same calls with the same step counts, so the same
+    numbers. Returns ``(x, t_ns, ok)``; not ``ok`` where the loop raised (the caller steps
+    on in Python from there)."""
+    ev, log, stats, state = run.ev, run.log, run.stats, run.state
+    outputs, p, d = ev.continuous_env, ev.p, ev.d     # a tick without hits: major_outputs
+    period, t_end = run.log_period_ns, run.t_end_ns
+    t_ns = 0
+    while t_ns < t_end:
+        if t_ns == run.next_log:
+            log(t_ns, outputs(t_ns / 1e9, x))
+            run.next_log += period
+        n = min((min(run.next_log, t_end) - t_ns) // dt_ns, _SLICE_STEPS)
+        if n <= 0:
+            break                 # a last step shorter than dt: the caller's
+        try:
+            with SHIELD:
+                x = jit_steps(x, t_ns, dt_ns, n, p, d)
+                stats.steps += n
+                stats.rhs_evals += evals * n
+                t_ns += n * dt_ns
+                state["t"] = t_ns / 1e9
+        except Exception as exc:
+            reraise_interrupt(exc)
+            return x, t_ns, False
+        if not math.isfinite(x.sum()):
+            raise run.nonfinite(x, t_ns / 1e9)
+        run.tick_progress(t_ns)
+    return x, t_ns, True
 
 
 #: the ``simulation.atol`` a block's declared state tolerances are scales of

@@ -38,7 +38,8 @@ class PluginGroup:
                  index_attr: str | None = None):
         self.group, self.what, self.error = group, what, error
         self.index_attr = index_attr
-        self._loaded = False
+        self._loaded = False      # set when the reading starts (a re-entrant call returns)
+        self._ready = False       # ... and when it is done
         self._all = False
         #: (entry point, package name, {name: submodule}) of the lazily imported plugins
         self._indexed: list[tuple[object, str, dict[str, str]]] = []
@@ -54,7 +55,9 @@ class PluginGroup:
                 index = getattr(module, self.index_attr, None) if self.index_attr else None
                 if isinstance(index, dict):
                     self._indexed.append((ep, module.__name__, {
-                        name: sub for sub, names in index.items() for name in names}))
+                        name: sub for sub, names in index.items()
+                        for name in ((names,) if isinstance(names, str) else names)}))
+            self._ready = True
 
     def _import(self, ep, how):
         try:
@@ -78,16 +81,17 @@ class PluginGroup:
             self.load()
             if self._all:
                 return
-            for ep, package, where in self._indexed:
+            for ep, package, where in list(self._indexed):
                 for sub in sorted(set(where.values())):
                     self._import(ep, lambda p=package, m=sub:
                                  importlib.import_module(f"{p}.{m}"))
-            self._all = True
+            # not from inside a plugin's own import (the list is still being read)
+            self._all = self._ready
 
     def reset(self) -> None:
         """Forget what was loaded (a failed import is retried, and reported, next time)."""
         with self._lock:
-            self._loaded = self._all = False
+            self._loaded = self._ready = self._all = False
             self._indexed = []
 
 
@@ -110,8 +114,8 @@ def register(cls: type[Block]) -> type[Block]:
 def preload() -> bool:
     """Import the whole block library now (the pools' forkserver does, so a forked worker
     does not on its first lookup: 0.1 s each). A plugin that fails to import leaves the
-    registry to load again at the next lookup, which then raises the error naming it.
-    True if every plugin imported."""
+    registry to load again: the first lookup that needs the failing module (a type it
+    registers, or every type) raises the error naming it. True if every plugin imported."""
     try:
         _PLUGINS.load_all()
     except Exception:  # noqa: BLE001 - reported by the lookup that needs it

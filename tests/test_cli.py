@@ -296,11 +296,17 @@ def test_a_bare_number_over_a_value_in_lbf_is_noted_on_stderr(tmp_path):
     res = CliRunner().invoke(main, ["run", str(doc), "-o", out, "--t-end", "10 ms",
                                     "--set", "k=80"], catch_exceptions=False)
     assert res.exit_code == 0, res.output
-    assert ('note: command line (--set k=80): a number without a unit is read in SI units; '
-            'the diagram writes `k` in lbf/in (write "k=80 lbf/in" for that)') in res.stderr
+    assert ('note: command line (--set k=80): a number without a unit is read in SI units '
+            '(not in lbf/in, as the diagram writes `k`); write "k=80 lbf/in" if lbf/in was '
+            'meant') in res.stderr
     quiet = CliRunner().invoke(main, ["run", str(doc), "-o", out, "--t-end", "10 ms",
                                       "--set", "k=80", "-q"], catch_exceptions=False)
     assert quiet.exit_code == 0 and quiet.output == ""
     fine = CliRunner().invoke(main, ["run", MSD, "-o", out, "--t-end", "10 ms",
                                      "--set", "k=80"], catch_exceptions=False)
     assert fine.exit_code == 0 and "note:" not in fine.stderr     # k is written in N/m
+    for command in (["check"], ["params"], ["graph", "-q"]):
+        shown = CliRunner().invoke(main, command + [str(doc), "--set", "k=80"],
+                                   catch_exceptions=False)
+        assert shown.exit_code == 0, shown.output
+        assert ("note:" in shown.stderr) is (command[-1] != "-q"), (command, shown.stderr)

@@ -290,11 +290,41 @@ def test_a_bare_number_over_a_value_in_lbf_is_noted_and_read_in_si(files):
     assert model.resolved_params["spring"]["k"] == 80.0           # SI, as documented
     assert model.resolved_params["spring"]["x_rest"] == 0.004
     assert model.spec.notes == (
-        'command line (--set k=80): a number without a unit is read in SI units; the '
-        'diagram writes `k` in lbf/in (write "k=80 lbf/in" for that)',
+        'command line (--set k=80): a number without a unit is read in SI units (not in '
+        'lbf/in, as the diagram writes `k`); write "k=80 lbf/in" if lbf/in was meant',
         'command line (--set spring.x_rest=0.004): a number without a unit is read in SI '
-        'units; the diagram writes `spring.x_rest` in mm (write "spring.x_rest=0.004 mm" '
-        'for that)')
+        'units (not in mm, as the diagram writes `spring.x_rest`); write '
+        '"spring.x_rest=0.004 mm" if mm was meant')
+
+
+def test_the_note_is_for_the_last_override_and_against_the_diagrams_value(files):
+    doc = files.write("d.yaml", _IMPERIAL)
+    # a later override with a unit wins: no note for the bare 80 it replaced
+    assert rastflow.load(doc.path, overrides=["k=80", "k=1 lbf/in"]).spec.notes == ()
+    assert rastflow.load(doc.path, overrides=["spring.x_rest=0.004",
+                                              "spring.x_rest=4 mm"]).spec.notes == ()
+    # the user's own earlier `3 lb` is not what the diagram writes (kg, SI)
+    assert rastflow.load(doc.path, overrides=["m=3 lb", "m=3"]).spec.notes == ()
+    notes = rastflow.load(doc.path, overrides=["k=1 N/m", "k=80"]).spec.notes
+    assert len(notes) == 1 and "--set k=80" in notes[0] and "lbf/in" in notes[0]
+
+
+def test_the_note_follows_a_parameter_reference(files):
+    doc = files.write("d.yaml", _IMPERIAL.replace("k: 0.5 lbf/in", "k: $k_nom\n      "
+                                                  "k_nom: 0.5 lbf/in"))
+    notes = rastflow.load(doc.path, overrides=["k=80"]).spec.notes
+    assert len(notes) == 1 and "not in lbf/in, as the diagram writes `k`" in notes[0]
+
+
+def test_a_bare_number_over_a_simulation_setting_in_ms_is_noted(files):
+    doc = files.write("d.yaml", _IMPERIAL)
+    model = rastflow.load(doc.path, overrides=["simulation.dt=0.0005", "simulation.t_end=20 ms",
+                                              "simulation.seed=3"])
+    assert model.simulation["dt"] == 0.0005
+    assert model.spec.notes == (
+        'command line (--set simulation.dt=0.0005): a number without a unit is read in SI '
+        'units (not in ms, as the diagram writes `simulation.dt`); write '
+        '"simulation.dt=0.0005 ms" if ms was meant',)
 
 
 @pytest.mark.parametrize("override", ["k=3 lbf/in", "m=3", "k=$k2", "spring.k=2 N/m"])
@@ -317,4 +347,4 @@ def test_the_note_is_for_what_was_typed_not_what_reaches_a_subsystem(files):
     files.write("osc.yaml", _OSC.replace("k: 100 N/m", "k: 0.5 lbf/in"))
     doc2 = files.write("d2.yaml", _PARENT.replace("parameters: {k: 200 N/m}", ""))
     notes = rastflow.load(doc2.path, overrides=["osc.k=300"]).spec.notes
-    assert len(notes) == 1 and "`osc.k` in lbf/in" in notes[0]
+    assert len(notes) == 1 and "lbf/in, as the diagram writes `osc.k`" in notes[0]

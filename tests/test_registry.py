@@ -68,25 +68,56 @@ def test_listing_every_type_or_an_unknown_one_imports_the_whole_library():
 
 def test_a_type_its_index_omits_is_still_found(monkeypatch):
     """A module registering a name its package's index does not list (a forgotten line):
-    the lookup falls back to importing every module, and finds it."""
-    module = SimpleNamespace(__name__="fakeblocks", BLOCK_INDEX={"one": ("listed",)})
+    the lookup imports every module of the index, and finds it."""
+    from rastflow.block import Block
+
+    module = SimpleNamespace(__name__="fakeblocks",
+                             BLOCK_INDEX={"one": ("listed",), "two": "other",
+                                          "three": ("third",)})
     imported: list[str] = []
+    types = dict(registry._TYPES)
 
     def fake_import(name):
         imported.append(name)
+        if name == "fakeblocks.three":     # registers a type the index does not list
+            types["unlisted_fake"] = type("Unlisted", (Block,), {"type_name": "unlisted_fake"})
         return module
 
     ep = SimpleNamespace(name="fake", value="fakeblocks", load=lambda: module)
     group = registry.PluginGroup("rastflow.blocks", "block", RegistryError,
                                  index_attr="BLOCK_INDEX")
+    monkeypatch.setattr(registry, "_PLUGINS", group)
+    monkeypatch.setattr(registry, "_TYPES", types)
     monkeypatch.setattr(registry, "entry_points", lambda group: [ep])
     monkeypatch.setattr(registry.importlib, "import_module", fake_import)
     group.load_for("listed")
     assert imported == ["fakeblocks.one"]
+    group.load_for("other")                # a string, not a tuple, in the index: one name
+    assert imported == ["fakeblocks.one", "fakeblocks.two"]
+    assert registry.lookup("unlisted_fake").type_name == "unlisted_fake"
+    assert imported[2:] == ["fakeblocks.one", "fakeblocks.three", "fakeblocks.two"]
+    registry.block_types()                 # every module was imported: not again
+    assert len(imported) == 5
+
+
+def test_a_listing_from_inside_a_plugins_import_does_not_end_the_loading(monkeypatch):
+    """A plugin whose import lists the types (re-entrant, while the entry points are
+    being read) sees what is loaded so far; a later listing still imports the rest."""
+    imported: list[str] = []
+    group = registry.PluginGroup("rastflow.blocks", "block", RegistryError,
+                                 index_attr="BLOCK_INDEX")
+    late = SimpleNamespace(__name__="late", BLOCK_INDEX={"mod": ("late_type",)})
+
+    def early_load():
+        group.load_all()                     # the plugin asks for every type on import
+        return SimpleNamespace(__name__="early")
+
+    eps = [SimpleNamespace(name="early", value="early", load=early_load),
+           SimpleNamespace(name="late", value="late", load=lambda: late)]
+    monkeypatch.setattr(registry, "entry_points", lambda group: eps)
+    monkeypatch.setattr(registry.importlib, "import_module", imported.append)
     group.load_all()
-    assert imported == ["fakeblocks.one", "fakeblocks.one"]
-    group.load_all()                      # once
-    assert len(imported) == 2
+    assert imported == ["late.mod"]
 
 
 def test_a_failing_indexed_module_names_its_plugin(monkeypatch):

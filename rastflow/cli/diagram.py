@@ -233,7 +233,7 @@ def graph(diagram, output, overrides, scenario, quiet, as_json):
             output_format(output)
         except ValueError as exc:
             raise click.BadParameter(str(exc), param_hint="'-o'") from None
-    model = load_model(diagram, overrides, scenario)
+    model = load_model(diagram, overrides, scenario, quiet=quiet)
     if output is None:
         if as_json:
             click.echo(json.dumps(describe_graph(model), indent=2))

@@ -177,7 +177,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
     other = [o for o in ovs if o.target[0] != "simulation"]
     flattener = _Flattener(ctx)
     flat = flattener.flatten(doc, base_path, prefix="", overrides=other, stack=(base_path,))
-    simulation, sim_locs = _simulation(doc, sim_overrides)
+    simulation, sim_locs = _simulation(doc, sim_overrides, flattener.notes)
     top_params = tuple(ParameterSpec(name, value, value.note)
                        for name, value in flat.parameters.items())
     named = variant if variant is not None else doc
@@ -327,6 +327,34 @@ def _typed_on_command_line(ov: Override) -> bool:
     return str(ov.value.loc.file) == f"{COMMAND_LINE} (--set {ov.text})"
 
 
+def _resolved_raw(raw: Any, parameters: dict[str, Value]) -> Any:
+    """``raw`` with ``$name`` references followed through ``parameters`` (as written, not
+    yet converted), for the note below."""
+    for _ in range(len(parameters) + 1):
+        ref = _REF.fullmatch(raw) if isinstance(raw, str) else None
+        if ref is None or ref.group(1) not in parameters:
+            break
+        raw = parameters[ref.group(1)].raw
+    return raw
+
+
+class _LastTyped:
+    """Per target, the value the diagram gives it (its file, a subsystem entry, a variant
+    or scenario ``set:``) and the last override, if the user typed it on the command line
+    (a later override wins, so a note is for what is used)."""
+
+    def __init__(self) -> None:
+        self.given: dict[Any, Value] = {}
+        self.typed: dict[Any, Override] = {}
+
+    def add(self, key: Any, ov: Override) -> None:
+        if _typed_on_command_line(ov):
+            self.typed[key] = ov
+        else:
+            self.given[key] = ov.value
+            self.typed.pop(key, None)
+
+
 def _bare_number_note(ov: Override, old: Any) -> str | None:
     """A note for ``--set NAME=850`` over a value the diagram writes in another unit than
     SI (``850 lbf``): a bare number is read in SI, which the user may not have meant."""
@@ -336,9 +364,9 @@ def _bare_number_note(ov: Override, old: Any) -> str | None:
     if unit is None:
         return None
     name, _, typed = ov.text.partition("=")
-    return (f"{ov.value.loc.file}: a number without a unit is read in SI units; the diagram "
-            f"writes `{name.strip()}` in {unit} (write \"{name.strip()}={typed.strip()} "
-            f"{unit}\" for that)")
+    return (f"{ov.value.loc.file}: a number without a unit is read in SI units (not in "
+            f"{unit}, as the diagram writes `{name.strip()}`); write \"{name.strip()}="
+            f"{typed.strip()} {unit}\" if {unit} was meant")
 
 
 class _Flattener:
@@ -346,9 +374,8 @@ class _Flattener:
         self.ctx = ctx
         #: what the user may want to know about the overrides (the CLI prints them)
         self.notes: list[str] = []
-        #: (block path, param) -> (the block override typed on the command line, the
-        #: override it replaced)
-        self._typed: dict[tuple[str, str], tuple[Override, Value | None]] = {}
+        #: (block path, param) -> the block overrides, for the notes
+        self._block_sets = _LastTyped()
 
     def flatten(self, doc: LocDict, path: str, prefix: str, overrides: list[Override],
                 stack: tuple[str, ...]) -> _Flat:
@@ -380,6 +407,7 @@ class _Flattener:
         # Sort overrides: this scope's parameters, block params, subsystem pass-downs.
         param_over: dict[str, Value] = {}
         block_over: dict[str, dict[str, Value]] = {}
+        param_sets = _LastTyped()
         sub_over: dict[str, list[Override]] = {sid: [] for sid in sub_entries}
         for ov in overrides:
             head = ov.target[0]
@@ -390,16 +418,11 @@ class _Flattener:
                     scope = f" of subsystem `{prefix.rstrip('/')}`" if prefix else ""
                     raise DiagramError(f"unknown diagram parameter `{head}`{scope} in override "
                                        f"`{ov.text}`{hint}", ov.value.loc, key=head)
-                if _typed_on_command_line(ov):   # over what it replaces: an entry's value
-                    note = _bare_number_note(ov, param_over.get(head, parameters[head]).raw)
-                    if note:
-                        self.notes.append(note)
                 param_over[head] = ov.value
+                param_sets.add(head, ov)
             elif head in block_entries and len(ov.target) == 2:
-                earlier = block_over.setdefault(head, {}).get(ov.target[1])
-                block_over[head][ov.target[1]] = ov.value
-                if _typed_on_command_line(ov):
-                    self._typed[(prefix + head, ov.target[1])] = (ov, earlier)
+                block_over.setdefault(head, {})[ov.target[1]] = ov.value
+                self._block_sets.add((prefix + head, ov.target[1]), ov)
             elif head in sub_entries:
                 sub_over[head].append(Override(ov.target[1:], ov.value, ov.text))
             elif head in block_entries:
@@ -423,6 +446,11 @@ class _Flattener:
             raise DiagramError("a subsystem file cannot set `simulation`; the including "
                                "diagram's settings apply", doc.key_locs["simulation"],
                                key="simulation")
+        for name, ov in param_sets.typed.items():
+            given = param_sets.given.get(name, parameters[name])
+            note = _bare_number_note(ov, _resolved_raw(given.raw, parameters))
+            if note:
+                self.notes.append(note)
         for name, value in param_over.items():
             parameters[name] = Value(value.raw, value.loc, note=f"overridden at {value.loc}",
                                      origins=value.origins)
@@ -619,10 +647,10 @@ class _Flattener:
         for name, raw in raw_params.items():
             params[str(name)] = self._value(raw, raw_params.loc_of(name), parameters)
         for name, value in overrides.items():
-            typed, earlier = self._typed.get((prefix + bid, name), (None, None))
-            replaced = earlier if earlier is not None else params.get(name)
-            if typed is not None and replaced is not None:
-                note = _bare_number_note(typed, replaced.raw)
+            typed = self._block_sets.typed.get((prefix + bid, name))
+            given = self._block_sets.given.get((prefix + bid, name), params.get(name))
+            if typed is not None and given is not None:
+                note = _bare_number_note(typed, _resolved_raw(given.raw, parameters))
                 if note:
                     self.notes.append(note)
             params[name] = self._value(value.raw, value.loc, parameters)
@@ -738,8 +766,10 @@ def _deep_loc(mapping: LocDict, key: tuple[str, ...]) -> Location:
     return node.loc_of(key[-1]) if isinstance(node, LocDict) else mapping.loc
 
 
-def _simulation(doc: LocDict, overrides: list[Override]) -> tuple[dict[str, Any],
-                                                                   dict[str, Location]]:
+def _simulation(doc: LocDict, overrides: list[Override], notes: list[str] | None = None
+                ) -> tuple[dict[str, Any], dict[str, Location]]:
+    """The settings (SI) and where each was written; ``notes`` gets a note for a bare
+    number typed over a setting the diagram writes in another unit (``dt: 1 ms``)."""
     from rastflow.units import to_si
 
     sim = _need_mapping(doc.get("simulation"), doc.loc_of("simulation"), "`simulation`")
@@ -761,6 +791,17 @@ def _simulation(doc: LocDict, overrides: list[Override]) -> tuple[dict[str, Any]
             raise DiagramError(f"unknown simulation setting `{'.'.join(key)}` in override "
                                f"`{ov.text}`; known: {', '.join(allowed)}", ov.value.loc)
         entries.append((key, ov.value.raw, ov.value.loc))
+    if notes is not None:
+        sets = _LastTyped()
+        for key, raw, loc in entries[:len(entries) - len(overrides)]:
+            sets.given[key] = Value(raw, loc)
+        for ov in overrides:
+            sets.add(ov.target[1:], ov)
+        for key, ov in sets.typed.items():
+            given = sets.given.get(key)
+            note = _bare_number_note(ov, given.raw) if given is not None else None
+            if note:
+                notes.append(note)
 
     out = dict(SIMULATION_DEFAULTS)
     locs: dict[str, Location] = {}

@@ -106,9 +106,11 @@ def check_settings(values: Mapping[str, Any], grid: bool = True) -> list[tuple[s
             below = " and below 1" if key == "rtol" else ""
             bad(key, f"{key} must be a finite number above 0{below}, not {raw!r}")
         elif v < sys.float_info.min:
-            # a subnormal tolerance: 1 / (atol + rtol |x|) overflows where x = 0
+            why = ("the error scale atol + rtol |x| of a state at 0 would be subnormal"
+                   if key == "atol" else "far below the float precision (2.2e-16), no "
+                   "step can meet it")
             bad(key, f"{key} = {raw!r} is below the smallest normal float "
-                     f"({sys.float_info.min:.3g}); the error scale 1/{key} would overflow")
+                     f"({sys.float_info.min:.3g}): {why}")
     seed = values.get("seed")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)
                              or not 0 <= int(seed) < 2**63):

@@ -132,6 +132,22 @@ def test_msd_with_override_replays_bit_for_bit(msd_run, tmp_path):
     assert again.metadata["diagram"] == read_metadata(msd_run)["rastflow.run"]["diagram"]
 
 
+def test_a_replay_without_output_leaves_no_file(msd_run, tmp_path, monkeypatch):
+    """`rastflow replay RUN.mcap` compares through a temporary file and removes it: a
+    newcomer's replay of the main job had left 31 MB in /tmp."""
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    res = invoke("replay", msd_run)
+    assert res.exit_code == 0, res.output
+    assert res.output.startswith(f"replayed {msd_run} -> a temporary file (removed; -o FILE "
+                                 f"keeps it): identical, bit for bit")
+    assert os.listdir(tmp_path) == []
+    res = invoke("replay", msd_run, "--json")
+    assert res.exit_code == 0 and json.loads(res.output)["output"] == ""
+    assert os.listdir(tmp_path) == []
+
+
 def test_white_noise_with_seed_and_subsystem_replays_identical(noisy_run, tmp_path):
     report = replay(noisy_run)  # default output: a new temporary folder
     assert os.path.basename(report.output) == "noisy.replay.mcap"

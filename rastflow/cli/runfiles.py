@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from typing import Any
@@ -193,7 +194,8 @@ def plot(items, output, limit_specs, unit_specs, title, quiet, as_json):
 
 def _replay_text(report) -> list[str]:
     verdict = "identical, bit for bit" if report.identical else "DIFFERENT"
-    lines = [f"replayed {report.source} -> {report.output}: {verdict} "
+    where = report.output or "a temporary file (removed; -o FILE keeps it)"
+    lines = [f"replayed {report.source} -> {where}: {verdict} "
              f"({len(report.signals)} signals, {report.ticks[0]} ticks recorded, "
              f"{report.ticks[1]} replayed)"]
     status = report.status
@@ -227,7 +229,8 @@ def _replay_text(report) -> list[str]:
 @click.command()
 @click.argument("run_file", type=click.Path(exists=True, dir_okay=False))
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
-              help="MCAP file for the replay (default: a new temporary file).")
+              help="MCAP file for the replay, kept (default: a temporary file, removed "
+                   "after the comparison).")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing; the exit code tells.")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON.")
 @click.option("--trust", is_flag=True,
@@ -242,17 +245,29 @@ def replay(run_file, output, quiet, as_json, trust):
     installed block registry, unless --trust. Exit code 0: identical; 4: the signals
     differ; 1: the file cannot be replayed.
     """
+    import shutil
+    import tempfile
+
     from rastflow.views.replay import recorded_t_end
     from rastflow.views.replay import replay as replay_run
 
     t_end = read_run(recorded_t_end, run_file)
     bar = progress(quiet or as_json, t_end) if t_end else None
+    # without -o the replay's file is only for the comparison: removed after it, so
+    # nothing is left where the user did not ask for a file
+    scratch = tempfile.mkdtemp(prefix="rastflow-replay-") if output is None else None
     try:
-        report = read_run(replay_run, run_file, output,
+        stem = os.path.splitext(os.path.basename(run_file))[0]
+        report = read_run(replay_run, run_file,
+                          output or os.path.join(scratch, f"{stem}.replay.mcap"),
                           progress=bar.update if bar else None, trust=trust)
     finally:
         if bar:
             bar.close()
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+    if scratch is not None:
+        report = dataclasses.replace(report, output="")
     if as_json:
         click.echo(json.dumps(report.as_dict(), indent=2))
     elif not quiet:

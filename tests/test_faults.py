@@ -216,7 +216,8 @@ def test_a_hostile_set_is_a_located_one_line_error(tmp_path):
     (["--seed", "-1"], "seed must be an integer"),
     (["--solver", "bogus"], "unknown solver `bogus`"),
     (["--dt", "1e-12"], "at least 1 ns"),
-    (["--dt", "1e300"], "beyond the longest run")])          # found by the fuzz test
+    (["--dt", "1e300"], "beyond the longest run"),          # found by the fuzz test
+    (["--t-end", "1e9"], "1e+12 ticks, beyond 1e+08")])
 def test_bad_run_settings_on_the_command_line_exit_2_before_any_file(tmp_path, args, says):
     out = tmp_path / "run.mcap"
     proc = _run("run", MSD, *args, "-o", str(out))
@@ -231,6 +232,8 @@ def test_bad_run_settings_on_the_command_line_exit_2_before_any_file(tmp_path, a
     ("simulation.log.rate=1e12 Hz", "to 1 GHz"),
     ("simulation.rtol=2", "below 1"),
     ("simulation.atol=1e-320", "below the smallest normal float"),   # not an "overflow"
+    # 1e12 ticks at the default 1 kHz: the run had started, for hours, found by a newcomer
+    ("simulation.t_end=1e9", "at the default log rate (1000 Hz) is 1e+12 ticks"),
     ("simulation.dt=1e300 s", "beyond the longest run")])      # an overflow, found by fuzzing
 def test_bad_run_settings_in_the_diagram_exit_3_located(tmp_path, setting, says):
     out = tmp_path / "run.mcap"

@@ -18,10 +18,8 @@ from rastflow.engine.evaluator import Evaluator, resolve_backend
 from rastflow.errors import SolverError
 from rastflow.model.compiled import CompiledModel
 from rastflow.solvers import SolverStats, Status
+from rastflow.solvers.settings import DEFAULT_LOG_PERIOD_NS  # noqa: F401 - re-exported
 
-#: without ``log.rate``, runs log every fixed step up to this rate (1 kHz); variable-step
-#: runs log at 1 kHz.
-DEFAULT_LOG_PERIOD_NS = 1_000_000
 #: events at one instant beyond this many mean the model chatters (a Zeno behaviour).
 MAX_EVENTS_AT_ONE_TIME = 100
 

@@ -10,8 +10,9 @@ setting        allowed
 ``t_end``      finite, above 0, at most :data:`MAX_T_END` (1e9 s: integer-nanosecond time)
 ``dt``         finite, at least 1 ns, at most :data:`MAX_T_END`
 ``log_rate``   from 1e-9 Hz to 1 GHz (a 1 ns period); at most
-               :data:`MAX_LOG_TICKS` ticks over the run; fixed-step: at most one tick per
-               step, the log period a whole number of steps
+               :data:`MAX_LOG_TICKS` ticks over the run (also at the default rate);
+               fixed-step: at most one tick per step, the log period a whole number of
+               steps
 ``rtol``       finite, above 0, below 1; ``atol`` finite, above 0; both at least the
                smallest normal float (2.2e-308)
 ``seed``       an integer in [0, 2^63)
@@ -35,6 +36,9 @@ FIXED_STEP = ("euler", "rk4", "heun", "backward_euler", "trbdf2")
 MAX_T_END = 1e9
 #: the most log ticks one run may write (10^8 ticks of a few signals is gigabytes already)
 MAX_LOG_TICKS = 1e8
+#: without ``log.rate``, runs log every fixed step up to this rate (1 kHz); variable-step
+#: runs log at 1 kHz.
+DEFAULT_LOG_PERIOD_NS = 1_000_000
 BACKENDS = ("auto", "python", "numba", "interpreted")
 
 
@@ -80,6 +84,17 @@ def check_settings(values: Mapping[str, Any], grid: bool = True) -> list[tuple[s
             f"; known: {', '.join(sorted(SOLVERS))}"
         bad("solver", f"unknown solver `{solver}`{hint}")
     rate = _number(values.get("log_rate"))
+    if values.get("log_rate") is None and t_end is not None:
+        # the default rate counts too: `--set simulation.t_end=1e9` would log 1e12 ticks
+        period_ns = DEFAULT_LOG_PERIOD_NS
+        if solver in FIXED_STEP and dt is not None:
+            dt_ns = max(1, round(dt * 1e9))
+            period_ns = -(-DEFAULT_LOG_PERIOD_NS // dt_ns) * dt_ns
+        ticks = t_end * 1e9 / period_ns
+        if ticks > MAX_LOG_TICKS:
+            bad("t_end", f"t_end {t_end:g} s at the default log rate ({1e9 / period_ns:g} Hz) "
+                         f"is {ticks:.3g} ticks, beyond {MAX_LOG_TICKS:.0e}; set a lower "
+                         f"simulation.log.rate or a shorter t_end")
     if values.get("log_rate") is not None:
         if rate is None or not math.isfinite(rate) or not rate >= 1.0 / MAX_T_END \
                 or rate > 1e9:

@@ -181,9 +181,12 @@ def test_the_run_summary_says_the_loops_compiled_beside_the_model():
     from rastflow.cli.run import _compiled_text
 
     text = _compiled_text({"model": 12.7, "loops": 22.0, "aside": 22.0})
-    assert "solver loops in 22.0 s (once per installation, in a second process" in text
+    assert ("solver loops in 22.0 s (once per installation and solver, in a second process"
+            in text)
     assert "the wall time above includes the wait" in text
     assert "second process" not in _compiled_text({"model": 5.4, "loops": 18.2})
+    only_loops = _compiled_text({"model": 0.0, "loops": 13.1, "aside": 13.1})
+    assert only_loops.endswith("the wait, and it is cached for the next run.")
 
 
 @pytest.mark.long

@@ -243,3 +243,22 @@ def test_studies_run_and_measure_each_change(study_diagram, tmp_path):
     assert "### Sensitivity (+-20 %)" in md and "| discrete 2 kHz | bounce |" in md
     assert "## Supply pressure" not in md
     assert not list(out.glob("*.mcap"))  # the studies write no MCAP files
+
+
+def test_the_default_diagram_is_found_from_any_folder(tmp_path, monkeypatch):
+    """`rastflow report paper` from outside the checkout: the default diagram is the
+    checkout's (a newcomer got "File 'diagrams/secondary_control.yaml' does not exist")."""
+    from rastflow.cli.ra import _bundled
+
+    monkeypatch.chdir(tmp_path)
+    path = _bundled(os.path.join("diagrams", "secondary_control.yaml"))
+    assert os.path.isabs(path) and os.path.samefile(
+        path, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                           "diagrams", "secondary_control.yaml"))
+    (tmp_path / "diagrams").mkdir()
+    (tmp_path / "diagrams" / "secondary_control.yaml").write_text("version: 1\n")
+    assert _bundled(os.path.join("diagrams", "secondary_control.yaml")) == os.path.join(
+        "diagrams", "secondary_control.yaml")                  # the folder's own comes first
+    with pytest.raises(SystemExit) as info:
+        _bundled(os.path.join("diagrams", "nothing.yaml"))
+    assert info.value.code == 2

@@ -75,9 +75,10 @@ def _report_text(report: dict[str, Any], output: str) -> list[str]:
                                            "linear", "trend", "landing"]))
 @click.option("-o", "--output", type=click.Path(file_okay=False), required=True,
               help="Folder for report.md, report.json, one MCAP and one PNG per case.")
-@click.option("--diagram", type=click.Path(exists=True, dir_okay=False),
-              default="diagrams/secondary_control.yaml", show_default=True,
-              help="The RA diagram; its scenarios/ folder holds table1_*.yaml and bounce.yaml.")
+@click.option("--diagram", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="The RA diagram; its scenarios/ folder holds table1_*.yaml and bounce.yaml "
+                   "[default: diagrams/secondary_control.yaml (landing: "
+                   "diagrams/landing/landing.yaml) here, else in the rastflow checkout]")
 @click.option("--runs", type=click.IntRange(min=1), default=100, show_default=True,
               help="landing: landings per condition.")
 @click.option("--conditions", default="main", show_default=True,
@@ -102,9 +103,10 @@ def report(part, output, diagram, runs, conditions, dask, overrides, jobs, all_s
     invalid.
     """
     if part == "landing":
-        _landing_report(output, diagram, runs, conditions, dask, overrides, jobs, quiet,
-                        as_json)
+        _landing_report(output, diagram or _bundled(_LANDING_DIAGRAM), runs, conditions,
+                        dask, overrides, jobs, quiet, as_json)
         return
+    diagram = diagram or _bundled(_RA_DIAGRAM)
     if dask is not None:
         fail(f"error: rastflow report {part}: --dask is for `report landing`", EXIT_USAGE)
     if part == "linear":
@@ -137,6 +139,23 @@ def report(part, output, diagram, runs, conditions, dask, overrides, jobs, all_s
 
 
 _LANDING_DIAGRAM = os.path.join("diagrams", "landing", "landing.yaml")
+_RA_DIAGRAM = os.path.join("diagrams", "secondary_control.yaml")
+
+
+def _bundled(relative: str) -> str:
+    """A default diagram: ``relative`` to the current folder if it is there (a checkout, or
+    a copy of its diagrams), else in the checkout rastflow runs from (an editable install),
+    so `rastflow report paper` works from any folder; else a usage error saying so."""
+    if os.path.isfile(relative):
+        return relative
+    import rastflow
+
+    checkout = os.path.dirname(os.path.dirname(os.path.abspath(rastflow.__file__)))
+    path = os.path.join(checkout, relative)
+    if os.path.isfile(path):
+        return os.path.relpath(path) if not os.path.relpath(path).startswith("..") else path
+    fail(f"error: no {relative} here or in rastflow's checkout ({checkout}); give "
+         f"--diagram PATH", EXIT_USAGE)
 
 
 def _landing_report(output, diagram, runs, which, dask, overrides, jobs, quiet,
@@ -148,8 +167,6 @@ def _landing_report(output, diagram, runs, which, dask, overrides, jobs, quiet,
              "files in diagrams/landing/scenarios/ (one parameter set serves every condition)",
              EXIT_USAGE)
     check_executor_options("report landing", jobs, dask)
-    if os.path.normpath(diagram) == os.path.normpath("diagrams/secondary_control.yaml"):
-        diagram = _LANDING_DIAGRAM    # the option's default is the RA heave diagram's
     if not os.path.isfile(diagram):
         fail(f"error: {diagram}: no such landing diagram (run from the repository, or give "
              f"--diagram PATH/landing.yaml)", EXIT_USAGE)

@@ -197,12 +197,13 @@ def _compiled_text(seconds: dict[str, float] | None) -> str:
     parts = ([f"the model's functions in {seconds['model']:.1f} s"]
              if seconds["model"] >= 0.05 else [])
     if seconds["loops"] >= 0.05:
-        parts.append(f"the solver loops in {seconds['loops']:.1f} s (once per installation"
-                     + (", in a second process at the same time" if seconds.get("aside")
-                        else "") + ")")
+        parts.append(f"the solver loops in {seconds['loops']:.1f} s (once per installation "
+                     f"and solver" + (", in a second process at the same time"
+                                      if seconds.get("aside") else "") + ")")
     if seconds.get("aside"):
         return (" numba compiled " + " and ".join(parts) + "; the wall time above includes "
-                "the wait, and both are cached for the next run.")
+                "the wait, and " + ("both are" if len(parts) > 1 else "it is")
+                + " cached for the next run.")
     return (" numba compiled " + " and ".join(parts) + ", included in the wall time above "
             "and cached for the next run.")
 

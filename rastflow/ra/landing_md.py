@@ -121,7 +121,7 @@ def landing_markdown(result: dict[str, Any]) -> str:
               "centimetres through the 3 m descent. The paper's rise needs a steady-wake "
               "structure behind the hangar (recirculation, downwash varying in x, y, z) or "
               "wind-dependent trim couplings that it does not describe and for which we have "
-              "no source; ../shared/reference/landing.md section 5 found the same.",
+              "no source; the landing model notes (landing.md, section 5) found the same.",
               "- The quiescent-period selector is an oracle: it picks the start from the "
               "coming deck motion, which a shipboard predictor must forecast.",
               "- The cable's moment is the total moment of the pull about the CG, its steady "

@@ -3,13 +3,22 @@
 
 Signals come back bit for bit: each channel's message payloads are joined and viewed as one
 float64 array (``np.frombuffer``), never decoded one float at a time.
+
+Where the file has a summary with chunk indexes and each chunk its message indexes (what
+every MCAP writer rastflow uses writes), the messages are found through those indexes and
+gathered with numpy, a chunk at a time (:func:`_indexed_messages`): the README's main job,
+714,500 messages, reads in a fraction of a second where mcap's reader, one message at a
+time in Python, takes seconds. A file laid out otherwise (no summary, messages outside
+chunks, a record that does not match its index) is read by mcap's reader, as before.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import struct
 import warnings
+import zlib
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -44,40 +53,48 @@ def read_mcap(path: str | os.PathLike[str]) -> Result:
         summary = reader.get_summary()
         channels = dict(summary.channels) if summary else {}
         schemas = dict(summary.schemas) if summary else {}
-        payloads: dict[int, list[bytes]] = {}
-        times: dict[int, list[int]] = {}
-        aux: dict[str, list[tuple[int, dict[str, Any]]]] = {}
-        for schema, channel, message in reader.iter_messages(log_time_order=False):
-            cid = channel.id
-            if cid not in channels:  # only for files without a summary
-                channels[cid] = channel
-                if schema is not None:
-                    schemas[schema.id] = schema
-            buf = payloads.get(cid)
-            if buf is None:
-                buf = payloads[cid] = []
-                times[cid] = []
-            buf.append(message.data)
-            times[cid].append(message.log_time)
+        found = _indexed_messages(stream, summary)
+        if found is not None:
+            joined, times = found
+        else:
+            payloads: dict[int, list[bytes]] = {}
+            logged: dict[int, list[int]] = {}
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
+                cid = channel.id
+                if cid not in channels:  # only for files without a summary
+                    channels[cid] = channel
+                    if schema is not None:
+                        schemas[schema.id] = schema
+                buf = payloads.get(cid)
+                if buf is None:
+                    buf = payloads[cid] = []
+                    logged[cid] = []
+                buf.append(message.data)
+                logged[cid].append(message.log_time)
+            joined = {cid: (b"".join(data), np.array([len(d) for d in data], dtype=np.int64))
+                      for cid, data in payloads.items()}
+            times = {cid: np.array(t, dtype=np.int64) for cid, t in logged.items()}
         metadata = _metadata(reader)
 
     specs: list[ChannelSpec] = []
     blocks: list[np.ndarray] = []
     block_ticks: list[np.ndarray] = []
+    aux: dict[str, list[tuple[int, dict[str, Any]]]] = {}
     for cid in sorted(channels):
         channel = channels[cid]
-        ticks = np.array(times.get(cid, []), dtype=np.int64)
-        data = payloads.get(cid, [])
+        ticks = times.get(cid, np.zeros(0, np.int64))
+        raw, sizes = joined.get(cid, (b"", np.zeros(0, np.int64)))
         if channel.message_encoding == "json":
-            aux[channel.topic] = [(t, json.loads(d))
-                                  for t, d in zip(ticks.tolist(), data, strict=True)]
+            ends = np.cumsum(sizes).tolist()
+            aux[channel.topic] = [(t, json.loads(raw[end - size:end]))
+                                  for t, size, end in zip(ticks.tolist(), sizes.tolist(),
+                                                          ends, strict=True)]
             continue
         if channel.message_encoding != "ros1":
             warnings.warn(f"{path}: skipping channel `{channel.topic}` with message encoding "
                           f"`{channel.message_encoding}`", stacklevel=2)
             continue
         spec = _channel_spec(channel, schemas.get(channel.schema_id), path)
-        raw = b"".join(data)
         if len(raw) != 8 * len(spec.fields) * len(ticks):
             raise ValueError(f"{path}: channel `{channel.topic}` messages are not "
                              f"{len(spec.fields)} float64 each")
@@ -122,6 +139,102 @@ def read_mcap(path: str | os.PathLike[str]) -> Result:
                   metadata=dict(metadata.get(RUN_METADATA_NAME, {})),
                   status=_status(status) if status is not None else None,
                   aux={k: v for k, v in aux.items() if v}, path=path)
+
+
+#: a Message record: opcode, record length, channel id, sequence, log and publish time
+_MESSAGE_HEAD = 1 + 8 + 2 + 4 + 8 + 8
+_OP_MESSAGE, _OP_CHUNK, _OP_MESSAGE_INDEX = 0x05, 0x06, 0x07
+
+
+def _gather(buf: np.ndarray, starts: np.ndarray, width: int) -> np.ndarray:
+    """``buf[start:start + width]`` for every start, as an (n, width) uint8 array."""
+    return buf[starts[:, None] + np.arange(width, dtype=np.int64)]
+
+
+def _indexed_messages(stream, summary):
+    """Every message through the summary's chunk indexes and the chunks' message indexes:
+    ``({channel id: (payloads joined, payload sizes)}, {channel id: log times})`` (numpy
+    arrays) in the
+    order mcap's reader gives them (chunk by chunk, file order within one), or None where
+    the file is not laid out for that (the caller then reads it message by message)."""
+    if summary is None or not summary.chunk_indexes or summary.statistics is None:
+        return None
+    parts: dict[int, list[np.ndarray]] = {}
+    sizes: dict[int, list[np.ndarray]] = {}
+    ticks: dict[int, list[np.ndarray]] = {}
+    count = 0
+    for ci in summary.chunk_indexes:
+        if ci.compression not in ("", "zstd", "lz4") or (
+                ci.message_index_length and not ci.message_index_offsets):
+            return None
+        stream.seek(ci.chunk_start_offset)
+        head = stream.read(ci.chunk_length)
+        if len(head) != ci.chunk_length or head[0] != _OP_CHUNK:
+            return None
+        _t0, _t1, size, crc, n = struct.unpack_from("<QQQII", head, 9)
+        at = 9 + 32 + n
+        compression = head[9 + 32:at].decode("utf-8", "replace")
+        (length,) = struct.unpack_from("<Q", head, at)
+        data = head[at + 8:at + 8 + length]
+        if compression != ci.compression or len(data) != length:
+            return None
+        try:
+            if compression == "zstd":
+                import zstandard
+
+                records = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+            elif compression == "lz4":
+                import lz4.frame
+
+                records = lz4.frame.decompress(data)
+            else:
+                records = data
+        except Exception:  # noqa: BLE001 - a damaged chunk: mcap's reader reports it
+            return None
+        if len(records) != size or (crc and zlib.crc32(records) != crc):
+            return None
+        if not ci.message_index_offsets:
+            continue                          # a chunk of no messages (schemas, channels)
+        stream.seek(min(ci.message_index_offsets.values()))
+        index = stream.read(ci.message_index_length)
+        buf = np.frombuffer(records, dtype=np.uint8)
+        pos = 0
+        while pos < len(index):
+            if index[pos] != _OP_MESSAGE_INDEX or pos + 15 > len(index):
+                return None
+            rec_len, cid, n_bytes = struct.unpack_from("<QHI", index, pos + 1)
+            pairs = np.frombuffer(index, dtype="<u8", count=n_bytes // 8,
+                                  offset=pos + 15).reshape(-1, 2)
+            pos += 9 + rec_len
+            if not pairs.size:
+                continue
+            offsets = np.sort(pairs[:, 1]).astype(np.int64)      # file order
+            if offsets[-1] + _MESSAGE_HEAD > buf.size:
+                return None
+            head = _gather(buf, offsets, _MESSAGE_HEAD)
+            lengths = head[:, 1:9].copy().view("<u8").ravel()
+            if (np.any(head[:, 0] != _OP_MESSAGE)
+                    or np.any(head[:, 9:11].copy().view("<u2").ravel() != cid)
+                    or np.any(lengths < _MESSAGE_HEAD - 9)
+                    or np.any(offsets + 9 + lengths.astype(np.int64) > buf.size)):
+                return None
+            payload = (lengths - (_MESSAGE_HEAD - 9)).astype(np.int64)
+            if np.all(payload == payload[0]):
+                body = _gather(buf, offsets + _MESSAGE_HEAD, int(payload[0])).ravel()
+            else:
+                body = np.concatenate([buf[o + _MESSAGE_HEAD:o + _MESSAGE_HEAD + p]
+                                       for o, p in zip(offsets.tolist(), payload.tolist(),
+                                                       strict=True)])
+            parts.setdefault(cid, []).append(body)
+            sizes.setdefault(cid, []).append(payload)
+            ticks.setdefault(cid, []).append(head[:, 15:23].copy().view("<u8").ravel())
+            count += offsets.size
+    if count != summary.statistics.message_count:
+        return None        # messages outside chunks, or not in the indexes
+    joined = {cid: (np.concatenate(p).tobytes(), np.concatenate(sizes[cid]))
+              for cid, p in parts.items()}
+    times = {cid: np.concatenate(t).astype(np.int64) for cid, t in ticks.items()}
+    return joined, times
 
 
 def read_attachments(path: str | os.PathLike[str]) -> dict[str, bytes]:

@@ -67,3 +67,23 @@ def test_the_report_writes_its_table_and_figures(tmp_path):
     text = (out / "linear.md").read_text()
     assert "| table1_850 | 850 | 18.0 |" in text
     assert "crosses into the right half plane at k_a = 1.0" in text
+
+
+def _row(case, tension, gm, pm, t):
+    part = {"t_s": t, "gain_margin_db": gm, "phase_margin_deg": pm, "phase_crossover_hz": 40.5,
+            "gain_crossover_hz": 0.74, "bandwidth_hz": 0.89, "kinks": []}
+    return {"case": case, "tension_lbf": tension, "peak_speed_ftps": 18.0, "rest": part,
+            "payout": dict(part, t_s=4.737)}
+
+
+def test_rows_that_agree_are_explained_and_rows_that_differ_are_not():
+    from rastflow.ra.linear_study import markdown
+
+    base = {"diagram": "d.yaml", "open_at": "pi.F_m", "setpoint": "pi.F_set"}
+    same = markdown(dict(base, rows=[_row("a", 850, 24.774, 79.842, 0),
+                                     _row("b", 4000, 24.794, 79.842, 0)]))
+    assert "The rows agree closely (at rest: GM 24.774 to 24.794 dB" in same
+    assert "same time in every row" in same
+    apart = markdown(dict(base, rows=[_row("a", 850, 24.0, 79.8, 0),
+                                      _row("b", 4000, 18.0, 60.0, 0)]))
+    assert "The rows agree" not in apart

@@ -227,6 +227,23 @@ def markdown(report: dict[str, Any]) -> str:
             f"{_fmt(p['gain_margin_db'], '.1f')} @ {_fmt(p['phase_crossover_hz'], '.1f')} | "
             f"{_fmt(p['phase_margin_deg'], '.1f')} @ {_fmt(p['gain_crossover_hz'], '.2f')} | "
             f"{_fmt(p['bandwidth_hz'], '.2f')} |")
+    good = [row for row in report["rows"] if "error" not in row]
+    if len(good) > 1:
+        gm = [row["rest"]["gain_margin_db"] for row in good]
+        pm = [row["rest"]["phase_margin_deg"] for row in good]
+        if all(map(math.isfinite, gm + pm)) and max(gm) - min(gm) < 0.5 and \
+                max(pm) - min(pm) < 0.5:
+            times = {round(row["payout"]["t_s"], 6) for row in good}
+            lines += ["", f"The rows agree closely (at rest: GM {min(gm):.3f} to "
+                          f"{max(gm):.3f} dB, PM {min(pm):.3f} to {max(pm):.3f} deg) although "
+                          f"the tension changes {good[0]['tension_lbf']:.0f} to "
+                          f"{good[-1]['tension_lbf']:.0f} lbf: the supply holds p_s, so the "
+                          f"motor's torque per unit stroke, V_phi (p_s - p0), is the same at "
+                          f"every tension; the tension moves the stroke the motor holds, not "
+                          f"the loop's gain (the point of secondary control)."
+                          + (" The pay-out point is at the same time in every row: the heave "
+                             "profiles share their period; only their amplitude follows the "
+                             "row's peak speed." if len(times) == 1 else "")]
     kinks = sorted({k for row in report["rows"] if "error" not in row
                     for part in ("rest", "payout") for k in row[part]["kinks"]})
     if kinks:

@@ -79,7 +79,8 @@ def _row(case, tension, gm, pm, t):
 def test_rows_that_agree_are_explained_and_rows_that_differ_are_not():
     from rastflow.ra.linear_study import markdown
 
-    base = {"diagram": "d.yaml", "open_at": "pi.F_m", "setpoint": "pi.F_set"}
+    base = {"diagram": "d.yaml", "open_at": "pi.F_m", "setpoint": "pi.F_set", "jobs": 1,
+            "wall_s": 1.0}
     same = markdown(dict(base, rows=[_row("a", 850, 24.774, 79.842, 0),
                                      _row("b", 4000, 24.794, 79.842, 0)]))
     assert "The rows agree closely (at rest: GM 24.774 to 24.794 dB" in same

@@ -6,6 +6,8 @@ Every test writes a small diagram, loads it and checks that ``str(exc)`` starts 
 
 from __future__ import annotations
 
+import os
+
 import pytest
 from rftest_kit import raises_at
 
@@ -251,7 +253,9 @@ def test_mapping_as_a_block_parameter_value(files):
 
 def test_missing_params_file(files):
     doc = files.write("d.yaml", "version: 1\nparams: [nope.yaml]\n")
-    with raises_at(DiagramError, doc.at("nope.yaml"), "`nope.yaml`", "not found"):
+    looked = os.path.join(os.path.dirname(doc.path), "nope.yaml")
+    with raises_at(DiagramError, doc.at("nope.yaml"), "`nope.yaml`", "not found",
+                   f"(looked for {looked}, relative to this file)"):
         rastflow.load_diagram(doc.path)
 
 

@@ -87,6 +87,26 @@ def test_dot_output_needs_no_graphviz(pushed, tmp_path, monkeypatch):
     assert res.exit_code == 0 and '"force" -> "mass"' in res.output
 
 
+def test_a_graph_into_a_missing_folder_names_it_and_a_failed_render_keeps_the_old_file(
+        pushed, tmp_path, monkeypatch):
+    res = invoke("graph", pushed, "-o", tmp_path / "nodir" / "d.dot")
+    assert res.exit_code == 1
+    assert res.output.strip() == (f"error: {tmp_path / 'nodir' / 'd.dot'}: the folder "
+                                  f"{tmp_path / 'nodir'} does not exist; create it or name a "
+                                  f"file in an existing folder")
+    old = tmp_path / "d.svg"
+    old.write_text("the earlier drawing")
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    (fake / "dot").write_text("#!/bin/sh\necho 'syntax error in line 1' >&2\nexit 1\n")
+    (fake / "dot").chmod(0o755)
+    monkeypatch.setenv("PATH", str(fake))
+    res = invoke("graph", pushed, "-o", old)
+    assert res.exit_code == 1 and "failed on " + str(old) + ": syntax error" in res.output
+    assert old.read_text() == "the earlier drawing"
+    assert not [n for n in os.listdir(tmp_path) if n.endswith(".tmp")]    # none left
+
+
 def test_svg_without_graphviz_exits_1_with_how_to_get_it(pushed, tmp_path, monkeypatch):
     monkeypatch.setenv("PATH", str(tmp_path))
     assert shutil.which("dot") is None

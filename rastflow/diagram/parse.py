@@ -546,7 +546,9 @@ class _Flattener:
                 fpath = os.path.join(base_dir, fname)
                 self.ctx.allowed(fpath, floc, "params file")
                 if not os.path.exists(fpath):
-                    raise DiagramError(f"params file `{fname}` not found", floc, key="params")
+                    raise DiagramError(f"params file `{fname}` not found (looked for "
+                                       f"{os.path.normpath(fpath)}, relative to this file)",
+                                       floc, key="params")
                 pdoc = self.ctx.read(fpath, kind="params")
                 _check_keys(pdoc, PARAMS_FILE_KEYS, "params file")
                 pmap = _need_mapping(pdoc.get("parameters"), pdoc.loc_of("parameters"),
@@ -680,8 +682,8 @@ class _Flattener:
         fpath = os.path.normpath(os.path.join(base_dir, fname))
         self.ctx.allowed(fpath, entry.loc_of("file"), "subsystem file")
         if not os.path.exists(fpath):
-            raise DiagramError(f"subsystem file `{fname}` not found",
-                               entry.loc_of("file"), key="file")
+            raise DiagramError(f"subsystem file `{fname}` not found (looked for {fpath}, "
+                               f"relative to this file)", entry.loc_of("file"), key="file")
         if os.path.abspath(fpath) in map(os.path.abspath, stack):
             raise DiagramError(f"subsystem `{sid}` includes itself ({' -> '.join(stack)})",
                                entry.loc_of("file"), key="file")

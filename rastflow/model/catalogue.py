@@ -108,7 +108,7 @@ def format_block(type_name: str) -> str:
     d = describe_block(type_name)
     lines = [f"{d['type']}: {_plain(d['summary'])}", f"class {d['class']}"]
     if d["doc"]:
-        lines += [""] + ["  " + line if line else "" for line in d["doc"].splitlines()]
+        lines += [""] + ["  " + _plain(line) if line else "" for line in d["doc"].splitlines()]
     lines.append("")
     if d["note"]:
         lines += [f"note: {d['note']}", ""]

@@ -151,10 +151,12 @@ def output_format(out: str | os.PathLike[str]) -> str | None:
     return FORMATS[suffix]
 
 
-def render_dot(text: str, out: str | os.PathLike[str], fmt: str) -> None:
+def render_dot(text: str, out: str | os.PathLike[str], fmt: str,
+               shown: str | None = None) -> None:
     """Run Graphviz ``dot -T<fmt>`` on ``text`` into ``out``; :class:`GraphvizError` if
-    ``dot`` is missing or fails."""
-    out = os.fspath(out)
+    ``dot`` is missing or fails (naming ``shown``, the file the user asked for, if given)."""
+    target = os.fspath(out)
+    out = shown or target
     dot = find_dot()
     if dot is None:
         stem = os.path.splitext(out)[0]
@@ -164,7 +166,7 @@ def render_dot(text: str, out: str | os.PathLike[str], fmt: str) -> None:
             f"https://graphviz.org/download/) or write DOT text with `-o {stem}.dot`, "
             f"which needs nothing")
     try:
-        proc = subprocess.run([dot, f"-T{fmt}", "-o", out], input=text.encode(),
+        proc = subprocess.run([dot, f"-T{fmt}", "-o", target], input=text.encode(),
                               capture_output=True, timeout=DOT_TIMEOUT_S, check=False)
     except subprocess.TimeoutExpired:
         raise GraphvizError(f"Graphviz `dot` took over {DOT_TIMEOUT_S} s on {out}") from None
@@ -178,14 +180,23 @@ def write_graph(model: CompiledModel, out: str | os.PathLike[str]) -> dict[str, 
     """Write ``model``'s diagram to ``out`` (``.dot``/``.gv`` text; ``.svg``, ``.png``,
     ``.pdf`` through Graphviz). Returns a summary: output, format, blocks, wires, feedback
     wires and subsystems."""
+    from rastflow.files import atomic_write
+
     out = os.fspath(out)
     fmt = output_format(out)
     text = diagram_dot(model)
-    if fmt is None:
-        with open(out, "w", encoding="utf-8") as fh:
-            fh.write(text)
-    else:
-        render_dot(text, out, fmt)
+
+    def write(tmp: str) -> None:
+        if fmt is None:
+            with open(tmp, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        else:
+            render_dot(text, tmp, fmt, shown=out)
+
+    if fmt is not None and find_dot() is None:
+        render_dot(text, out, fmt)          # the missing-Graphviz error, nothing written
+    # a missing folder is one line naming it; a failed render leaves the old file
+    atomic_write(out, write)
     return describe_graph(model) | {"output": out, "format": fmt or "dot"}
 
 

@@ -77,14 +77,7 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
             n = min((stop - t_ns) // dt_ns, _SLICE_STEPS)
             if n > 0:
                 try:
-                    # a signal held during the call is raised after the bookkeeping, so the
-                    # run stops where the slice got to
-                    with SHIELD:
-                        x = jit_steps(x, t_ns, dt_ns, n, ev.p, ev.d)
-                        stats.steps += n
-                        stats.rhs_evals += evals * n
-                        t_ns += n * dt_ns
-                        state["t"] = t_ns / 1e9
+                    x, t_ns = _slice(run, jit_steps, x, t_ns, dt_ns, n, evals)
                 except Exception as exc:
                     reraise_interrupt(exc)
                     # redo this stretch step by step in Python, which names the block
@@ -123,6 +116,20 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
         run.tick_progress(t_ns)
 
 
+def _slice(run, jit_steps, x, t_ns: int, dt_ns: int, n: int, evals: int):
+    """``n`` steps of the compiled or generated fixed-step loop from ``t_ns``, counted:
+    ``(x, t_ns)`` after them. A signal held during the call is raised after the
+    bookkeeping, so the run stops where the slice got to."""
+    stats = run.stats
+    with SHIELD:
+        x = jit_steps(x, t_ns, dt_ns, n, run.ev.p, run.ev.d)
+        stats.steps += n
+        stats.rhs_evals += evals * n
+        t_ns += n * dt_ns
+        run.state["t"] = t_ns / 1e9
+    return x, t_ns
+
+
 def _ticks_only(run, jit_steps, x, dt_ns: int, evals: int):
     """What the loop of :func:`run_fixed` does where only log ticks stop the stepping loop
     (no discrete block, no event function), from t = 0, without its per-tick bookkeeping: a
@@ -130,8 +137,7 @@ def _ticks_only(run, jit_steps, x, dt_ns: int, evals: int):
     there is the caller's, at its major time). The same calls with the same step counts, so the same
     numbers. Returns ``(x, t_ns, ok)``; not ``ok`` where the loop raised (the caller steps
     on in Python from there)."""
-    ev, log, stats, state = run.ev, run.log, run.stats, run.state
-    outputs, p, d = ev.continuous_env, ev.p, ev.d     # a tick without hits: major_outputs
+    log, outputs = run.log, run.ev.continuous_env     # a tick without hits: major_outputs
     period, t_end = run.log_period_ns, run.t_end_ns
     t_ns = 0
     while t_ns < t_end:
@@ -142,12 +148,7 @@ def _ticks_only(run, jit_steps, x, dt_ns: int, evals: int):
         if n <= 0:
             break                 # a last step shorter than dt: the caller's
         try:
-            with SHIELD:
-                x = jit_steps(x, t_ns, dt_ns, n, p, d)
-                stats.steps += n
-                stats.rhs_evals += evals * n
-                t_ns += n * dt_ns
-                state["t"] = t_ns / 1e9
+            x, t_ns = _slice(run, jit_steps, x, t_ns, dt_ns, n, evals)
         except Exception as exc:
             reraise_interrupt(exc)
             return x, t_ns, False

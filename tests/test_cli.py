@@ -310,3 +310,21 @@ def test_a_bare_number_over_a_value_in_lbf_is_noted_on_stderr(tmp_path):
                                    catch_exceptions=False)
         assert shown.exit_code == 0, shown.output
         assert ("note:" in shown.stderr) is (command[-1] != "-q"), (command, shown.stderr)
+
+
+def test_debug_shows_the_traceback_and_keeps_the_exit_code(tmp_path):
+    """`rastflow --debug run` on a bad diagram: the traceback, then the same one-line error
+    and exit 3 as without --debug (it exited 1, the uncaught exception's code)."""
+    doc = tmp_path / "typo.yaml"
+    doc.write_text("version: 1\nblocks:\n  - {id: a, type: sprng}\n")
+    out = tmp_path / "t.mcap"
+    cli = [sys.executable, "-c", "import sys; from rastflow.cli import main; sys.exit(main())"]
+    plain = subprocess.run(cli + ["run", str(doc), "-o", str(out)], capture_output=True,
+                           text=True, timeout=120)
+    debug = subprocess.run(cli + ["--debug", "run", str(doc), "-o", str(out)],
+                           capture_output=True, text=True, timeout=120)
+    assert plain.returncode == debug.returncode == 3, (plain.stderr, debug.stderr)
+    assert "Traceback (most recent call last)" in debug.stderr
+    assert "Traceback" not in plain.stderr
+    assert debug.stderr.strip().splitlines()[-1] == plain.stderr.strip()
+    assert not out.exists()

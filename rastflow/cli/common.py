@@ -57,6 +57,14 @@ def handles_errors(fn):
         from rastflow.errors import DiagramError, RastflowError
 
         debug = click.get_current_context().find_root().params.get("debug", False)
+
+        def traceback_if_debug() -> None:
+            # --debug: the traceback first, then the same line and exit code as without
+            if debug:
+                import traceback
+
+                traceback.print_exc()
+
         try:
             return fn(*args, **kwargs)
         except KeyboardInterrupt:
@@ -64,12 +72,10 @@ def handles_errors(fn):
                 raise
             fail("interrupted", EXIT_INTERRUPTED)
         except DiagramError as exc:
-            if debug:
-                raise
+            traceback_if_debug()
             fail(format_error(exc), getattr(exc, "exit_code", EXIT_DIAGRAM))
         except RastflowError as exc:
-            if debug:
-                raise
+            traceback_if_debug()
             fail(format_error(exc), EXIT_FAILURE)
         except BrokenPipeError:
             # the reader went away (`rastflow check d.yaml | head -1`): it had what it
@@ -81,8 +87,7 @@ def handles_errors(fn):
             os.dup2(devnull, sys.stdout.fileno())
             sys.exit(141)
         except OSError as exc:
-            if debug:
-                raise
+            traceback_if_debug()
             where = f"{exc.filename}: " if exc.filename else ""
             fail(f"error: {where}{exc.strerror or exc}", EXIT_FAILURE)
 

@@ -48,7 +48,11 @@ def parameter_rows(model: CompiledModel) -> list[dict[str, Any]]:
         for sname, value in b.initial.items():
             for origin in value.origins:
                 uses.setdefault(origin, []).append(f"{_dotted(b.path)}.{sname} (initial)")
+                param_uses.setdefault(origin, []).append(f"{b.path}.{sname}")
     units = parameter_units(model)
+    # an initial state's unit stands in where a parameter sets no block parameter (p_set:
+    # only the supply's initial pressure, Pa rather than kg/m/s**2); parameters first
+    units = {f"{s.name}": s.unit for s in model.states} | units
     rows: list[dict[str, Any]] = []
     for p in spec.parameters:
         si, unit = _si(p.value.raw)

@@ -17,10 +17,17 @@ from rastflow.errors import RastflowError
 
 
 class OutputError(RastflowError):
-    """An output folder or file that rastflow will not write."""
+    """An output folder or file that rastflow will not write, or a write that failed."""
 
 
-def check_writable(out: str, names: Iterable[str], error: type[RastflowError] = OutputError,
+class OutputRefused(OutputError):
+    """An output the user named that cannot be written, found before any work (no such
+    folder, a link, a folder or device in its place): a usage error, exit code 2."""
+
+    exit_code = 2
+
+
+def check_writable(out: str, names: Iterable[str], error: type[RastflowError] = OutputRefused,
                    folders: Iterable[str] = ()) -> None:
     """Make ``out`` (a folder) and check that every file rastflow will write there is a
     regular file or absent, never a link (entries in ``folders`` may be folders)."""
@@ -40,7 +47,7 @@ def check_writable(out: str, names: Iterable[str], error: type[RastflowError] = 
             raise error(f"{path}: exists and is not a regular file")
 
 
-def check_folder(path: str, error: type[RastflowError] = OutputError) -> None:
+def check_folder(path: str, error: type[RastflowError] = OutputRefused) -> None:
     """The folder of ``path`` exists and is writable, else a one-line error naming it."""
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
@@ -66,7 +73,7 @@ def temp_beside(path: str, suffix: str = ".tmp") -> tuple[int, str]:
 
 
 def atomic_write(path: str, write: Callable[[str], None],
-                 error: type[RastflowError] = OutputError) -> None:
+                 error: type[RastflowError] = OutputRefused) -> None:
     """``write(tmp)`` into a temporary file beside ``path``, then rename it over ``path``
     (which must be a regular file or absent, in a folder that exists: see
     :func:`check_folder`)."""

@@ -319,11 +319,22 @@ def test_foreign_files_given_as_run_files_are_named_one_line_errors(tmp_path):
 
 
 def test_an_output_in_a_missing_folder_names_the_folder(tmp_path):
+    """A usage error (exit 2, found before any work), as a folder given for a file is: it
+    was exit 1, "simulation failure", which a newcomer did not expect."""
     out = tmp_path / "nowhere" / "run.mcap"
     proc = _run("run", MSD, "-o", str(out))
-    assert proc.returncode == 1
+    assert proc.returncode == 2
     _one_line_error(proc, "does not exist", str(tmp_path / "nowhere"))
     assert "None" not in proc.stderr
+    run_file = tmp_path / "run.mcap"
+    assert _run("run", MSD, "-q", "-o", str(run_file)).returncode == 0
+    for args in (["replay", str(run_file), "-o", str(out)],
+                 ["graph", MSD, "-o", str(tmp_path / "nowhere" / "g.dot")],
+                 ["run", MSD, "-o", os.devnull]):
+        proc = _run(*args)
+        assert proc.returncode == 2, (args, proc.stderr)
+        _one_line_error(proc)
+    assert sorted(os.listdir(tmp_path)) == ["run.mcap"]
 
 
 @pytest.mark.parametrize("command,name", [("plot", "x.png"), ("export", "x.csv")])
@@ -334,6 +345,7 @@ def test_a_view_into_a_missing_folder_names_the_folder(tmp_path, command, name):
     assert _run("run", MSD, "-q", "-o", str(run_file)).returncode == 0
     args = [command, str(run_file)] + (["mass.x"] if command == "plot" else [])
     proc = _run(*args, "-o", str(tmp_path / "nowhere" / name))
+    assert proc.returncode == 2
     _one_line_error(proc, "does not exist", str(tmp_path / "nowhere"))
     assert ".tmp" not in proc.stderr
     assert sorted(os.listdir(tmp_path)) == ["run.mcap"]

@@ -90,7 +90,7 @@ def test_dot_output_needs_no_graphviz(pushed, tmp_path, monkeypatch):
 def test_a_graph_into_a_missing_folder_names_it_and_a_failed_render_keeps_the_old_file(
         pushed, tmp_path, monkeypatch):
     res = invoke("graph", pushed, "-o", tmp_path / "nodir" / "d.dot")
-    assert res.exit_code == 1
+    assert res.exit_code == 2                     # a usage error, found before any work
     assert res.output.strip() == (f"error: {tmp_path / 'nodir' / 'd.dot'}: the folder "
                                   f"{tmp_path / 'nodir'} does not exist; create it or name a "
                                   f"file in an existing folder")

@@ -76,7 +76,8 @@ def handles_errors(fn):
             fail(format_error(exc), getattr(exc, "exit_code", EXIT_DIAGRAM))
         except RastflowError as exc:
             traceback_if_debug()
-            fail(format_error(exc), EXIT_FAILURE)
+            # 1, or the error's own code (2: an output named that cannot be written)
+            fail(format_error(exc), getattr(exc, "exit_code", EXIT_FAILURE))
         except BrokenPipeError:
             # the reader went away (`rastflow check d.yaml | head -1`): it had what it
             # wanted; end as a process killed by SIGPIPE would, with no message

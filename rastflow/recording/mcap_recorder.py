@@ -203,16 +203,16 @@ def _refuse_non_regular(path: str) -> None:
     """The MCAP goes to a regular file, created or replaced by a rename: a device, a FIFO,
     a folder or a symbolic link at ``path`` is refused, never renamed over or written
     through (``-o /dev/null`` would otherwise replace the device with a file)."""
-    from rastflow.files import OutputError
+    from rastflow.files import OutputRefused
 
     if os.path.islink(path):
-        raise OutputError(f"{path}: is a symbolic link; rastflow writes run files only as "
-                          f"regular files (name the file itself)")
+        raise OutputRefused(f"{path}: is a symbolic link; rastflow writes run files only as "
+                            f"regular files (name the file itself)")
     if os.path.exists(path) and not os.path.isfile(path):
         kind = "a folder" if os.path.isdir(path) else "not a regular file (a device, FIFO " \
             "or socket)"
-        raise OutputError(f"{path}: exists and is {kind}; rastflow writes run files only as "
-                          f"regular files, and never over anything else")
+        raise OutputRefused(f"{path}: exists and is {kind}; rastflow writes run files only "
+                            f"as regular files, and never over anything else")
 
 
 class McapRecorder:
@@ -239,6 +239,15 @@ class McapRecorder:
     with a library writer, one byte slice per message).
     """
 
+    @staticmethod
+    def check_target(path: str) -> None:
+        """:class:`~rastflow.files.OutputRefused` (exit code 2) unless a run file can be
+        written at ``path``: no link, folder or device there or at its ``.partial``, in a
+        folder that exists."""
+        for target in (path, path + ".partial"):
+            _refuse_non_regular(target)
+        check_folder(path)
+
     def __init__(self, path: str | os.PathLike[str], *, compression: str = DEFAULT_COMPRESSION,
                  chunk_size: int = DEFAULT_CHUNK_SIZE, writer: str = "auto") -> None:
         if writer not in ("auto", "bulk", "mcap", "foxglove"):
@@ -255,9 +264,7 @@ class McapRecorder:
             raise ValueError(f"MCAP chunk_size must be positive, got {chunk_size}")
         self.path = os.fspath(path)
         self.partial_path = self.path + ".partial"
-        for target in (self.path, self.partial_path):
-            _refuse_non_regular(target)
-        check_folder(self.path)
+        self.check_target(self.path)
         self.compression = compression
         self.chunk_size = int(chunk_size)
         self.info: RunInfo | None = None

@@ -395,6 +395,8 @@ def replay(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = No
             out = os.path.join(tempfile.mkdtemp(prefix="rastflow-replay-out-"),
                                f"{stem}.replay.mcap")
         out = os.fspath(out)
+        # an output that cannot be written is the caller's error, not the replay's failure
+        McapRecorder.check_target(out)
         extra = {"replay_of": os.path.abspath(source), "diagram": meta.get("diagram", ""),
                  "scenario": meta.get("scenario", "")}
         status = recorded.status

@@ -117,6 +117,18 @@ def test_unknown_type_suggests_a_name():
         describe_block("mas")
 
 
+@pytest.mark.parametrize("extra", [[], ["--json"]])
+def test_rastflow_blocks_of_an_unknown_type_is_a_usage_error(extra):
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    res = CliRunner().invoke(main, ["blocks", "sprng", *extra])
+    assert res.exit_code == 2
+    assert res.output.strip() == ("error: rastflow blocks: unknown block type `sprng`; did you "
+                                  "mean `spring`?")
+
+
 def test_module_class_types_and_own_docstrings(tmp_path, monkeypatch):
     (tmp_path / "my_blocks.py").write_text(textwrap.dedent('''
         from dataclasses import dataclass

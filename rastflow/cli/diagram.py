@@ -8,7 +8,7 @@ from typing import Any
 
 import click
 
-from rastflow.cli.common import common_run_options, handles_errors, load_model
+from rastflow.cli.common import EXIT_USAGE, common_run_options, fail, handles_errors, load_model
 
 
 @click.command()
@@ -265,10 +265,14 @@ def blocks(type_name, as_json):
         else:
             click.echo(catalogue.format_catalogue())
         return
-    if as_json:
-        click.echo(json.dumps(catalogue.describe_block(type_name), indent=2, default=str))
-    else:
-        click.echo(catalogue.format_block(type_name))
+    from rastflow.errors import RegistryError
+
+    try:
+        text = (json.dumps(catalogue.describe_block(type_name), indent=2, default=str)
+                if as_json else catalogue.format_block(type_name))
+    except RegistryError as exc:      # a name the user typed: a usage error, as click's own
+        fail(f"error: rastflow blocks: {exc}", EXIT_USAGE)
+    click.echo(text)
 
 
 @click.command()

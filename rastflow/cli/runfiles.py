@@ -243,7 +243,7 @@ def replay(run_file, output, quiet, as_json, trust):
 
     A run file is data: the replay reads only the files it carries and uses only the
     installed block registry, unless --trust. Exit code 0: identical; 4: the signals
-    differ; 1: the file cannot be replayed.
+    differ; 1: the file cannot be replayed; 2: the -o file cannot be written.
     """
     import shutil
     import tempfile

@@ -8,8 +8,10 @@ Where the file has a summary with chunk indexes and each chunk its message index
 every MCAP writer rastflow uses writes), the messages are found through those indexes and
 gathered with numpy, a chunk at a time (:func:`_indexed_messages`): the README's main job,
 714,500 messages, reads in a fraction of a second where mcap's reader, one message at a
-time in Python, takes seconds. A file laid out otherwise (no summary, messages outside
-chunks, a record that does not match its index) is read by mcap's reader, as before.
+time in Python, takes seconds. Each chunk's indexed messages and its other records must
+tile it exactly (every message listed once, no record overlapping another): a file laid
+out otherwise (no summary, messages outside chunks or missing from an index, a record that
+does not match its index) is read by mcap's reader, as before.
 """
 
 from __future__ import annotations
@@ -193,32 +195,11 @@ def _indexed_messages(stream, summary):
             return None
         if len(records) != size or (crc and zlib.crc32(records) != crc):
             return None
-        if not ci.message_index_offsets:
-            continue                          # a chunk of no messages (schemas, channels)
-        stream.seek(min(ci.message_index_offsets.values()))
-        index = stream.read(ci.message_index_length)
         buf = np.frombuffer(records, dtype=np.uint8)
-        pos = 0
-        while pos < len(index):
-            if index[pos] != _OP_MESSAGE_INDEX or pos + 15 > len(index):
-                return None
-            rec_len, cid, n_bytes = struct.unpack_from("<QHI", index, pos + 1)
-            pairs = np.frombuffer(index, dtype="<u8", count=n_bytes // 8,
-                                  offset=pos + 15).reshape(-1, 2)
-            pos += 9 + rec_len
-            if not pairs.size:
-                continue
-            offsets = np.sort(pairs[:, 1]).astype(np.int64)      # file order
-            if offsets[-1] + _MESSAGE_HEAD > buf.size:
-                return None
-            head = _gather(buf, offsets, _MESSAGE_HEAD)
-            lengths = head[:, 1:9].copy().view("<u8").ravel()
-            if (np.any(head[:, 0] != _OP_MESSAGE)
-                    or np.any(head[:, 9:11].copy().view("<u2").ravel() != cid)
-                    or np.any(lengths < _MESSAGE_HEAD - 9)
-                    or np.any(offsets + 9 + lengths.astype(np.int64) > buf.size)):
-                return None
-            payload = (lengths - (_MESSAGE_HEAD - 9)).astype(np.int64)
+        found = _chunk_messages(stream, ci, buf, summary.channels)
+        if found is None:
+            return None
+        for cid, offsets, head, payload in found:
             if np.all(payload == payload[0]):
                 body = _gather(buf, offsets + _MESSAGE_HEAD, int(payload[0])).ravel()
             else:
@@ -235,6 +216,64 @@ def _indexed_messages(stream, summary):
               for cid, p in parts.items()}
     times = {cid: np.concatenate(t).astype(np.int64) for cid, t in ticks.items()}
     return joined, times
+
+
+def _chunk_messages(stream, ci, buf: np.ndarray, channels) -> list | None:
+    """``[(channel id, offsets, record heads, payload sizes)]`` of one decompressed chunk
+    ``buf`` from its message indexes, in file order per channel; None unless the indexed
+    messages and the chunk's other records (schemas, channels: no message) tile the chunk
+    exactly, so that every message is read once and none is missed."""
+    found = []
+    if ci.message_index_offsets:
+        stream.seek(min(ci.message_index_offsets.values()))
+        index = stream.read(ci.message_index_length)
+        pos = 0
+        while pos < len(index):
+            if index[pos] != _OP_MESSAGE_INDEX or pos + 15 > len(index):
+                return None
+            rec_len, cid, n_bytes = struct.unpack_from("<QHI", index, pos + 1)
+            if (n_bytes % 16 or n_bytes > rec_len - 6 or pos + 9 + rec_len > len(index)
+                    or cid not in channels):
+                return None
+            pairs = np.frombuffer(index, dtype="<u8", count=n_bytes // 8,
+                                  offset=pos + 15).reshape(-1, 2)
+            pos += 9 + rec_len
+            if not pairs.size:
+                continue
+            offsets = np.sort(pairs[:, 1]).astype(np.int64)      # file order
+            if offsets[-1] + _MESSAGE_HEAD > buf.size:
+                return None
+            head = _gather(buf, offsets, _MESSAGE_HEAD)
+            lengths = head[:, 1:9].copy().view("<u8").ravel()
+            if (np.any(head[:, 0] != _OP_MESSAGE)
+                    or np.any(head[:, 9:11].copy().view("<u2").ravel() != cid)
+                    or np.any(lengths < _MESSAGE_HEAD - 9)):
+                return None
+            payload = (lengths - (_MESSAGE_HEAD - 9)).astype(np.int64)
+            found.append((cid, offsets, head, payload))
+    # the tiling: records sorted by offset, each ending where the next begins; a gap must
+    # hold only records that are not messages (walked one by one: a few at most)
+    if found:
+        starts = np.concatenate([f[1] for f in found])
+        ends = starts + _MESSAGE_HEAD + np.concatenate([f[3] for f in found])
+        order = np.argsort(starts, kind="stable")
+        starts, ends = starts[order], ends[order]
+        if ends[-1] > buf.size or np.any(starts[1:] < ends[:-1]):
+            return None                       # overlapping, repeated or beyond the chunk
+        gaps = [(0, int(starts[0]))] + [(int(a), int(b)) for a, b in zip(
+            ends[:-1][starts[1:] > ends[:-1]], starts[1:][starts[1:] > ends[:-1]],
+            strict=True)] + [(int(ends[-1]), buf.size)]
+    else:
+        gaps = [(0, buf.size)]
+    for at, stop in gaps:
+        while at < stop:
+            if at + 9 > stop or buf[at] == _OP_MESSAGE:
+                return None                   # a message no index lists
+            (length,) = struct.unpack_from("<Q", buf, at + 1)
+            at += 9 + length
+        if at != stop:
+            return None
+    return found
 
 
 def read_attachments(path: str | os.PathLike[str]) -> dict[str, bytes]:

@@ -127,3 +127,65 @@ def test_the_gather_is_the_slices():
     buf = np.frombuffer(io.BytesIO(bytes(range(40))).getvalue(), dtype=np.uint8)
     got = reader._gather(buf, np.array([3, 10, 30]), 4)
     assert got.tolist() == [list(range(3, 7)), list(range(10, 14)), list(range(30, 34))]
+
+
+def _small(path, compression="NONE", n=5, repeat_channels=True, chunk_size=1 << 20):
+    """A file of ``n`` one-float messages on `/a`, by mcap's own writer."""
+    from mcap.writer import CompressionType, Writer
+
+    with open(path, "wb") as f:
+        writer = Writer(f, compression=getattr(CompressionType, compression),
+                        repeat_channels=repeat_channels, chunk_size=chunk_size)
+        writer.start()
+        sid = writer.register_schema("x/X", "ros1msg", b"float64 a")
+        cid = writer.register_channel("/a", "ros1", sid)
+        for t in range(n):
+            writer.add_message(cid, t, np.float64(t / 7).tobytes(), t)
+        writer.finish()
+
+
+@pytest.mark.parametrize("compression", ["NONE", "LZ4", "ZSTD"])
+def test_each_compression_reads_the_same(tmp_path, compression):
+    path = tmp_path / "a.mcap"
+    _small(path, compression, n=300, chunk_size=1000)
+    assert _indexed(path)
+    _same(read_mcap(path), _slow(path))
+
+
+def _first_index(path):
+    """(file bytes, offset of the first chunk's first MessageIndex record)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as stream:
+        ci = make_reader(stream).get_summary().chunk_indexes[0]
+    return bytearray(path.read_bytes()), min(ci.message_index_offsets.values())
+
+
+@pytest.mark.parametrize("damage", ["duplicate", "short array", "odd array", "long array"])
+def test_an_index_that_does_not_account_for_every_message_falls_back(tmp_path, damage):
+    """A message index whose entries repeat one message or leave one out, or whose array
+    length disagrees with its record, keeping the file's message count (the review's
+    cases: the indexed read had returned a message twice)."""
+    import struct
+
+    path = tmp_path / "a.mcap"
+    _small(path)
+    data, at = _first_index(path)
+    entries = at + 1 + 8 + 2 + 4                    # (time, offset) pairs from here
+    if damage == "duplicate":
+        data[entries + 2 * 16 + 8:entries + 2 * 16 + 16] = data[entries + 8:entries + 16]
+    else:
+        (n_bytes,) = struct.unpack_from("<I", data, at + 11)
+        struct.pack_into("<I", data, at + 11, {"short array": n_bytes - 16, "odd array": 8,
+                                               "long array": n_bytes + 16}[damage])
+    path.write_bytes(bytes(data))
+    assert not _indexed(path)
+    result = read_mcap(path)
+    assert result.t_ns.tolist() == [0, 1, 2, 3, 4]
+    _same(result, _slow(path))
+
+
+def test_a_summary_without_channels_falls_back(tmp_path):
+    path = tmp_path / "a.mcap"
+    _small(path, repeat_channels=False)
+    assert not _indexed(path)

@@ -105,16 +105,14 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
 def _check_grid(model, options) -> None:
     """A fixed-step run's sample and log grid, before any file is written (the run would
     stop there at once): a located error naming the block, else the log period."""
-    from rastflow.engine.run_context import DEFAULT_LOG_PERIOD_NS
     from rastflow.engine.runner import fixed_steps
     from rastflow.model.checks import check_fixed_step
+    from rastflow.solvers.settings import log_period_ns
 
     if fixed_steps(options) is None:
         return
     dt_ns = round(options.dt * 1e9)
-    log_ns = (-(-DEFAULT_LOG_PERIOD_NS // dt_ns) * dt_ns if options.log_rate is None
-              else round(1e9 / options.log_rate))
-    check_fixed_step(model, dt_ns, log_ns)
+    check_fixed_step(model, dt_ns, log_period_ns(options.log_rate, dt_ns))
 
 
 @contextlib.contextmanager

@@ -321,13 +321,12 @@ def _run_compiled_batch(model: CompiledModel, variants: list[CompiledModel], opt
                         ) -> BatchResult:
     from rastflow.codegen.jit import JitModel
     from rastflow.engine.evaluator import LogPlan, draw_into
-    from rastflow.engine.run_context import DEFAULT_LOG_PERIOD_NS
+    from rastflow.solvers.settings import log_period_ns
 
     jm = JitModel.for_model(model)
     plan = LogPlan(model, options.log_signals)
     dt_ns = round(options.dt * 1e9)
-    log_ns = (-(-DEFAULT_LOG_PERIOD_NS // dt_ns) * dt_ns if options.log_rate is None
-              else round(1e9 / options.log_rate))
+    log_ns = log_period_ns(options.log_rate, dt_ns)
     if log_ns % dt_ns:
         raise RastflowError(f"the log period {log_ns / 1e6:g} ms is not a multiple of dt")
     t_end_ns = round(options.t_end * 1e9)

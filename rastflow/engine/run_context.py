@@ -18,7 +18,7 @@ from rastflow.engine.evaluator import Evaluator, resolve_backend
 from rastflow.errors import SolverError
 from rastflow.model.compiled import CompiledModel
 from rastflow.solvers import SolverStats, Status
-from rastflow.solvers.settings import DEFAULT_LOG_PERIOD_NS  # noqa: F401 - re-exported
+from rastflow.solvers.settings import DEFAULT_LOG_PERIOD_NS
 
 #: events at one instant beyond this many mean the model chatters (a Zeno behaviour).
 MAX_EVENTS_AT_ONE_TIME = 100

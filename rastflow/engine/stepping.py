@@ -22,10 +22,11 @@ import numpy as np
 
 from rastflow.engine.compiled_variable import compiled_events_ok, run_compiled_variable
 from rastflow.engine.interrupts import SHIELD
-from rastflow.engine.run_context import DEFAULT_LOG_PERIOD_NS, RunContext, python_stretch
+from rastflow.engine.run_context import RunContext, python_stretch
 from rastflow.errors import SolverError, reraise_interrupt
 from rastflow.model.checks import check_fixed_step, state_sparsity
 from rastflow.solvers import Status
+from rastflow.solvers.settings import log_period_ns
 
 # fixed steps per call of a compiled loop, so that Python (a Ctrl-C, the progress bar) runs
 # every few ms to 0.2 s even when the next major time is far (a low log rate)
@@ -38,10 +39,7 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
     dt_ns = round(options.dt * 1e9)
     if dt_ns <= 0:
         raise SolverError(f"dt = {options.dt!r} s is below 1 ns")
-    if options.log_rate is None:
-        run.log_period_ns = -(-DEFAULT_LOG_PERIOD_NS // dt_ns) * dt_ns
-    else:
-        run.log_period_ns = round(1e9 / options.log_rate)
+    run.log_period_ns = log_period_ns(options.log_rate, dt_ns)
     check_fixed_step(model, dt_ns, run.log_period_ns)
     ev = run.ev
     rhs = ev.rhs

@@ -156,9 +156,9 @@ def _gather(buf: np.ndarray, starts: np.ndarray, width: int) -> np.ndarray:
 def _indexed_messages(stream, summary):
     """Every message through the summary's chunk indexes and the chunks' message indexes:
     ``({channel id: (payloads joined, payload sizes)}, {channel id: log times})`` (numpy
-    arrays) in the
-    order mcap's reader gives them (chunk by chunk, file order within one), or None where
-    the file is not laid out for that (the caller then reads it message by message)."""
+    arrays) in the order mcap's reader gives them (chunk by chunk, file order within one),
+    or None where the file is not laid out for that (the caller then reads it message by
+    message)."""
     if summary is None or not summary.chunk_indexes or summary.statistics is None:
         return None
     parts: dict[int, list[np.ndarray]] = {}
@@ -170,14 +170,14 @@ def _indexed_messages(stream, summary):
                 ci.message_index_length and not ci.message_index_offsets):
             return None
         stream.seek(ci.chunk_start_offset)
-        head = stream.read(ci.chunk_length)
-        if len(head) != ci.chunk_length or head[0] != _OP_CHUNK:
+        chunk = stream.read(ci.chunk_length)
+        if len(chunk) != ci.chunk_length or chunk[0] != _OP_CHUNK:
             return None
-        _t0, _t1, size, crc, n = struct.unpack_from("<QQQII", head, 9)
+        _t0, _t1, size, crc, n = struct.unpack_from("<QQQII", chunk, 9)
         at = 9 + 32 + n
-        compression = head[9 + 32:at].decode("utf-8", "replace")
-        (length,) = struct.unpack_from("<Q", head, at)
-        data = head[at + 8:at + 8 + length]
+        compression = chunk[9 + 32:at].decode("utf-8", "replace")
+        (length,) = struct.unpack_from("<Q", chunk, at)
+        data = chunk[at + 8:at + 8 + length]
         if compression != ci.compression or len(data) != length:
             return None
         try:

@@ -39,6 +39,16 @@ MAX_LOG_TICKS = 1e8
 #: without ``log.rate``, runs log every fixed step up to this rate (1 kHz); variable-step
 #: runs log at 1 kHz.
 DEFAULT_LOG_PERIOD_NS = 1_000_000
+
+
+def log_period_ns(log_rate: float | None, dt_ns: int | None = None) -> int:
+    """A run's log period [ns]: ``1 / log_rate``, else the default, every fixed step of
+    ``dt_ns`` up to 1 kHz (a fixed-step run) or 1 ms (a variable-step one)."""
+    if log_rate is not None:
+        return round(1e9 / log_rate)
+    if dt_ns is None:
+        return DEFAULT_LOG_PERIOD_NS
+    return -(-DEFAULT_LOG_PERIOD_NS // dt_ns) * dt_ns
 BACKENDS = ("auto", "python", "numba", "interpreted")
 
 
@@ -86,10 +96,8 @@ def check_settings(values: Mapping[str, Any], grid: bool = True) -> list[tuple[s
     rate = _number(values.get("log_rate"))
     if values.get("log_rate") is None and t_end is not None:
         # the default rate counts too: `--set simulation.t_end=1e9` would log 1e12 ticks
-        period_ns = DEFAULT_LOG_PERIOD_NS
-        if solver in FIXED_STEP and dt is not None:
-            dt_ns = max(1, round(dt * 1e9))
-            period_ns = -(-DEFAULT_LOG_PERIOD_NS // dt_ns) * dt_ns
+        period_ns = log_period_ns(None, max(1, round(dt * 1e9))
+                                  if solver in FIXED_STEP and dt is not None else None)
         ticks = t_end * 1e9 / period_ns
         if ticks > MAX_LOG_TICKS:
             bad("t_end", f"t_end {t_end:g} s at the default log rate ({1e9 / period_ns:g} Hz) "

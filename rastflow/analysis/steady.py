@@ -309,32 +309,46 @@ def _solve(eq, model, free, z_start, scale, count, max_evaluations, tol):
     # Newton starts where it converges: downhill in the residual, which also reaches an
     # unstable rest; then, if that fails, following the settling through transients where
     # the residual rises (a loop whose command builds up over seconds), which reaches only a
-    # stable one
+    # stable one. Plain Newton after each walk: where the walk (or the guess) is near rest
+    # it converges in a few steps, and scipy.optimize (half a second of imports) is needed
+    # only when neither walk got there
     rounds = (False, True) if far else (False,)
-    deferred = None   # the downhill round's point, whose Levenberg-Marquardt was deferred
+    ends = []         # where each walk ended, for MINPACK
     for settle in rounds:
-        w, w_err = guess, np.inf
+        w = guess
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             if far:
                 w = _pseudo_transient(residual, jac, guess, settle=settle)
-            # plain Newton first: where the walk (or the guess) is near rest it converges in
-            # a few steps, and scipy.optimize (half a second of imports) is not needed
             tried, tried_err = _polish(w, distance(w), residual, jac, distance,
                                        steps=NEWTON_STEPS)
-        if tried_err <= tol:
+        if best is None or tried_err < best_err:
             best, best_err = tried, tried_err
+        if best_err <= tol:
             break
-        # Newton alone did not get there: MINPACK from where the walk ended (a few Newton
-        # steps that lower the distance can still lead it astray)
-        from scipy import optimize
+        ends.append(w)
+    if best_err > tol:
+        best, best_err = _minpack(ends, best, best_err, residual, jac, distance,
+                                  max_evaluations, tol)
+    floor = 0.0 if best_err <= tol else _rounding_floor(best, residual, jac)
+    return best_err, best, full, floor
 
+
+def _minpack(ends, best, best_err, residual, jac, distance, max_evaluations, tol):
+    """MINPACK from where each walk ended, in turn (a few Newton steps that lower the
+    distance can still lead it astray): Powell's hybrid method, then Levenberg-Marquardt,
+    each polished by Newton; the best point found, with ``best``, and its distance."""
+    from scipy import optimize
+
+    deferred = None   # a downhill walk's point, whose Levenberg-Marquardt was deferred
+    for k, w in enumerate(ends):
+        w_err = np.inf
         for method, options in (("hybr", {"xtol": 1e-14, "maxfev": max_evaluations}),
                                 ("lm", {"xtol": 1e-15, "ftol": 1e-15,
                                         "maxiter": max_evaluations})):
-            if method == "lm" and settle != rounds[-1] and w_err > 1e-3:
+            if method == "lm" and k < len(ends) - 1 and w_err > 1e-3:
                 # Levenberg-Marquardt polishes a point near rest; from far it crawls
-                # (thousands of iterations): the settling walk comes first, and if that
-                # fails too, Levenberg-Marquardt from this point after all
+                # (thousands of iterations): the settling walk's point comes first, and if
+                # that fails too, Levenberg-Marquardt from this point after all
                 deferred = w
                 continue
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
@@ -345,12 +359,11 @@ def _solve(eq, model, free, z_start, scale, count, max_evaluations, tol):
             w, w_err = _polish(w, w_err, residual, jac, distance)
             if w_err <= tol:
                 break
-        for point, point_err in ((w, w_err), (tried, tried_err)):
-            if best is None or point_err < best_err:
-                best, best_err = point, point_err
+        if w_err < best_err:
+            best, best_err = w, w_err
         if best_err <= tol:
-            break
-    if best_err > tol and deferred is not None:
+            return best, best_err
+    if deferred is not None:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             sol = optimize.root(residual, deferred, jac=jac, method="lm",
                                 options={"xtol": 1e-15, "ftol": 1e-15,
@@ -358,8 +371,7 @@ def _solve(eq, model, free, z_start, scale, count, max_evaluations, tol):
             w, w_err = _polish(sol.x, distance(sol.x), residual, jac, distance)
         if w_err < best_err:
             best, best_err = w, w_err
-    floor = 0.0 if best_err <= tol else _rounding_floor(best, residual, jac)
-    return best_err, best, full, floor
+    return best, best_err
 
 
 def _rounding_floor(w, residual, jac, tries: int = 3) -> float:

@@ -74,8 +74,13 @@ class SwashCylinder(PistonWithStops):
                Port("p_a", "Pa", doc="chamber A pressure"),
                Port("p_b", "Pa", doc="chamber B pressure"),
                Port("alpha", "1", doc="normalized stroke x2 / x2max (motor displacement)"))
+    # atol of v2 (chosen): the speed error that moves a chamber pressure by its own atol
+    # (100 Pa) within the cylinder's hydraulic period, E A dv / (V w_n) with
+    # w_n = sqrt(2 E A^2 / (V m_c2)) = 5400 rad/s at the defaults: dv = 1.5e-5 m/s. The
+    # 1e-6 it had was fifteen times tighter than the pressures it drives and limited most
+    # steps of a noisy run (secondary_load_cell.yaml: 303k steps, 201k now)
     states = (State("x2", "m", atol=1e-7, doc="piston position"),
-              State("v2", "m/s", atol=1e-6, doc="piston speed"),
+              State("v2", "m/s", atol=1e-5, doc="piston speed"),
               State("p_a", "Pa", atol=1e2, doc="chamber A pressure"),
               State("p_b", "Pa", atol=1e2, doc="chamber B pressure"))
 

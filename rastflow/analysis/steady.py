@@ -132,9 +132,12 @@ def _pseudo_transient(residual, jac, z: np.ndarray, max_steps: int = 400,
     norm = float(np.linalg.norm(r))
     dt = 1e-4
     eye = np.eye(z.size)
+    jz = None           # jac(z), kept while a refused step leaves z where it was
     for _ in range(max_steps):
+        if jz is None:
+            jz = jac(z)
         try:
-            dz = np.linalg.solve(eye / dt - jac(z), r)
+            dz = np.linalg.solve(eye / dt - jz, r)
         except np.linalg.LinAlgError:
             dt *= 0.25
             continue
@@ -146,7 +149,7 @@ def _pseudo_transient(residual, jac, z: np.ndarray, max_steps: int = 400,
             # decays): the step grows by the residual's fall, and by MIN_GROWTH regardless
             least = MIN_GROWTH if settle else 1.5
             dt = min(dt * min(10.0, max(least, norm / max(norm_new, 1e-300))), 1e12)
-            z, r, norm = z_new, r_new, norm_new
+            z, r, norm, jz = z_new, r_new, norm_new, None
             if dt >= 1e12 or norm < 1e-12:
                 break
         else:

@@ -56,6 +56,9 @@ NEWTON_STEPS = 8
 #: a walk step that multiplies the residual by more than this is refused (a blow-up, not a
 #: transient)
 GROWTH_BOUND = 1e6
+#: accepted steps of a walk between two tests of whether it is at rest, once it is near
+#: (each test costs about one step: a Jacobian and a least-squares solve)
+ASK_EVERY = 8
 
 
 class SteadyStateError(RastflowError):
@@ -118,18 +121,24 @@ def _pinned_mask(model: CompiledModel, pin: Sequence[str]) -> np.ndarray:
 
 
 def _pseudo_transient(residual, jac, z: np.ndarray, max_steps: int = 400,
-                      settle: bool = False) -> np.ndarray:
+                      settle: bool = False, at_rest=None) -> np.ndarray:
     """Linearly implicit Euler steps of dz/dt = r(z) with a step that grows as the residual
     falls (switched evolution relaxation): from a poor guess this follows the model's own
     settling, stiff parts included, and ends near the rest a Newton solve then polishes.
     A step that does not lower the residual is refused and the next one quartered; with
     ``settle`` a step is refused only when it is not finite or multiplies the residual by
     more than GROWTH_BOUND, and the step grows by MIN_GROWTH at least, so the walk goes on
-    through transients where the residual rises. Returns the last accepted point."""
+    through transients where the residual rises. ``at_rest(z)``, the solve's own test of
+    a point, ends the walk where it holds: the residual of a stiff model stops falling at
+    its rounding floor, far above the walk's 1e-12 (the RA diagram's settling walk spent
+    half its steps there). It is asked once the residual has fallen a million-fold, then
+    each time it falls a thousandfold more or ASK_EVERY accepted steps later. Returns the
+    last accepted point."""
     r = residual(z)
     if not np.all(np.isfinite(r)):
         return z
     norm = float(np.linalg.norm(r))
+    ask_below, asked, since = norm * 1e-6, False, 0
     dt = 1e-4
     eye = np.eye(z.size)
     jz = None           # jac(z), kept while a refused step leaves z where it was
@@ -152,6 +161,11 @@ def _pseudo_transient(residual, jac, z: np.ndarray, max_steps: int = 400,
             z, r, norm, jz = z_new, r_new, norm_new, None
             if dt >= 1e12 or norm < 1e-12:
                 break
+            since += 1
+            if at_rest is not None and (norm < ask_below or (asked and since >= ASK_EVERY)):
+                if at_rest(z):
+                    break
+                ask_below, asked, since = norm * 1e-3, True, 0
         else:
             dt *= 0.25
             if dt < 1e-12:
@@ -321,7 +335,8 @@ def _solve(eq, model, free, z_start, scale, count, max_evaluations, tol):
         w = guess
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             if far:
-                w = _pseudo_transient(residual, jac, guess, settle=settle)
+                w = _pseudo_transient(residual, jac, guess, settle=settle,
+                                      at_rest=lambda v: distance(v) <= tol)
             tried, tried_err = _polish(w, distance(w), residual, jac, distance,
                                        steps=NEWTON_STEPS)
         if best is None or tried_err < best_err:

@@ -176,7 +176,7 @@ class LocalPool:
 
     def start(self) -> None:
         """Start the worker processes now and have each import what a run needs (numpy,
-        scipy, numba, the engine: about 1.1 s on the 2-core development VM, idle; once for
+        numba, the engine: about 0.7 s on the 2-core development VM, idle; once for
         all workers where they fork from the preloaded forkserver, see
         :mod:`rastflow.runs.preload`), so that this happens while the caller plans, not
         after its first submit."""

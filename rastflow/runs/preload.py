@@ -2,8 +2,8 @@
 
 Where the platform has the ``forkserver`` start method (Linux, macOS), the pools start one
 server process that imports this module, and fork their workers from it: a worker then
-starts in milliseconds with numpy, scipy, numba and the engine loaded, where a ``spawn``
-worker spends about 1.1 s importing them (2-core development VM, idle), once per worker. The
+starts in milliseconds with numpy, numba and the engine loaded, where a ``spawn``
+worker spends about 0.7 s importing them (2-core development VM, idle), once per worker. The
 server is a fresh interpreter that imports only this (no compiled model, no thread but those
 of the BLAS library; matplotlib or Dask's ``distributed`` only for the commands whose
 workers use them, see :func:`start_server`), so a forked worker holds no state a spawned one
@@ -38,9 +38,11 @@ PLOTS_PRELOAD = "rastflow.runs._server_plots"
 #: and for the workers of an owned Dask cluster
 DASK_PRELOAD = "distributed"
 
-MODULES = ("numpy", "scipy.linalg", "scipy.optimize", "rastflow.engine.runner",
-           "rastflow.runs.worker", "rastflow.analysis.steady", "numba",
-           "rastflow.codegen.jit")
+#: (not scipy.linalg and scipy.optimize, 0.3-0.4 s of the server's 1.0-1.4 s: a worker on
+#: the numba backend needs neither, and the others import them on first use, beside each
+#: other, where the server's import held every worker back)
+MODULES = ("numpy", "rastflow.engine.runner", "rastflow.runs.worker",
+           "rastflow.analysis.steady", "numba", "rastflow.codegen.jit")
 
 
 def warm() -> None:

@@ -62,11 +62,8 @@ class ServoValve(Block):
                Port("q_p", "m^3/s", doc="flow drawn from the supply at the P port"),
                Port("q_t", "m^3/s", doc="flow returned to tank at the T port"),
                Port("y2", "1", doc="normalized spool position, clipped to +-1"))
-    # atol of y2_dot (chosen): y2's atol over the spool's time scale, 1e-6 x omega
-    # (377 rad/s at the default 60 Hz) = 3.8e-4, rounded to 4e-4; the 1e-4 it had was four
-    # times tighter than the position it integrates to
     states = (State("y2", "1", atol=1e-6, doc="normalized spool position"),
-              State("y2_dot", "1/s", atol=4e-4, doc="normalized spool speed"))
+              State("y2_dot", "1/s", atol=1e-4, doc="normalized spool speed"))
     feedthrough = ("p_s", "p_a", "p_b")
 
     @dataclass(frozen=True)

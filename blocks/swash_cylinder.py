@@ -78,7 +78,7 @@ class SwashCylinder(PistonWithStops):
     # (100 Pa) within the cylinder's hydraulic period, E A dv / (V w_n) with
     # w_n = sqrt(2 E A^2 / (V m_c2)) = 5400 rad/s at the defaults: dv = 1.5e-5 m/s. The
     # 1e-6 it had was fifteen times tighter than the pressures it drives and limited most
-    # steps of a noisy run (secondary_load_cell.yaml: 303k steps, 201k now)
+    # steps of a noisy run (secondary_load_cell.yaml: 303k steps, 219k now)
     states = (State("x2", "m", atol=1e-7, doc="piston position"),
               State("v2", "m/s", atol=1e-5, doc="piston speed"),
               State("p_a", "Pa", atol=1e2, doc="chamber A pressure"),

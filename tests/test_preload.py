@@ -22,7 +22,8 @@ SCRIPT = textwrap.dedent("""
     import rftest_kit
     print(start_server(plots={plots}))
     names = ("matplotlib.figure", "matplotlib.backends.backend_agg", "rastflow.engine.runner",
-             "rastflow.blocks.pump", "rastflow.controllers.tension")
+             "rastflow.blocks.pump", "rastflow.controllers.tension", "scipy.optimize",
+             "scipy.linalg")
     print(run_jobs(rftest_kit.loaded_modules, [names, names], max_workers=2)[0])
 """)
 
@@ -41,6 +42,9 @@ def test_workers_of_drawing_commands_fork_with_matplotlib_loaded(plots):
     assert "rastflow.blocks.pump" in loaded and "rastflow.controllers.tension" in loaded
     assert ("matplotlib.figure" in loaded) is plots
     assert ("matplotlib.backends.backend_agg" in loaded) is plots
+    # nor scipy's solvers, which a numba-backend worker does not use (0.3-0.4 s of the
+    # server's start, that every worker waited for)
+    assert "scipy.optimize" not in loaded and "scipy.linalg" not in loaded
 
 
 def test_a_plugin_that_fails_in_the_preload_is_reported_by_the_lookup(monkeypatch):

@@ -176,6 +176,48 @@ def test_the_settling_walk_goes_on_where_the_residual_rises():
     assert np.linalg.norm(residual(downhill)) > 1e-3
 
 
+def test_a_walk_ends_where_the_solve_finds_it_at_rest():
+    # the same filter: asked after its residual has fallen, the walk stops at the first
+    # point that passes the solve's test, not when its step reaches the 1e12 s cap
+    from rastflow.analysis.steady import _pseudo_transient
+
+    omega = 6.0
+
+    def residual(z):
+        y, v = z
+        return np.array([v, omega ** 2 * (1.0 - y) - 2.0 * omega * v])
+
+    def jac(z):
+        return np.array([[0.0, 1.0], [-omega ** 2, -2.0 * omega]])
+
+    full = _pseudo_transient(residual, jac, np.zeros(2), settle=True)
+    asked = []
+
+    def at_rest(z):
+        asked.append(float(np.linalg.norm(residual(z))))
+        return asked[-1] < 1e-6
+
+    early = _pseudo_transient(residual, jac, np.zeros(2), settle=True, at_rest=at_rest)
+    assert asked[-1] < 1e-6 and all(a >= 1e-6 for a in asked[:-1])
+    assert np.linalg.norm(residual(early)) == asked[-1]          # where the test passed
+    assert np.linalg.norm(residual(full)) < 1e-12 < asked[-1]    # the whole walk goes on
+
+
+def test_minpack_finds_the_rest_where_neither_walk_nor_newton_does(monkeypatch):
+    # the last resort, forced: walks that go nowhere and no Newton step before it
+    from rastflow.analysis import steady
+
+    model = rastflow.load(SERVO)
+    monkeypatch.setattr(steady, "_pseudo_transient", lambda residual, jac, z, **kw: z)
+    monkeypatch.setattr(steady, "NEWTON_STEPS", 0)
+    called = []
+    real = steady._minpack
+    monkeypatch.setattr(steady, "_minpack", lambda *a, **k: called.append(1) or real(*a, **k))
+    point = steady_state(model)
+    assert called and point.residual < 1e-9
+    assert point["stretch.x"] == pytest.approx(3800.0 / 2e5, rel=1e-9)
+
+
 def test_a_non_smooth_friction_starts_from_the_smooth_laws_rest():
     # `steady_set: [friction=tanh, ...]`: sign friction's rest is a kink (stuck with zero
     # drive); the smooth law's rest is one of its rests, and the states carry over by name

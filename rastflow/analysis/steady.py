@@ -11,9 +11,11 @@ From a far guess the solve first walks the model's dynamics towards rest (pseudo
 continuation: linearly implicit Euler steps that grow as the residual falls), downhill in the
 residual, which also reaches an unstable rest; if Newton stalls after that walk, a second one
 follows the settling through transients where the residual rises (a loop whose command
-builds up over seconds, as in the legacy drive), which only a stable rest attracts.
-The solve proper is Newton-like (``scipy.optimize.root``, MINPACK's ``hybr``, then
-Levenberg-Marquardt if that stalls near rest) in scaled variables: each state is divided by
+builds up over seconds, as in the legacy drive), which only a stable rest attracts. Each
+walk ends as soon as its point passes the acceptance test below, and each is followed by a
+few plain Newton steps. Only when neither gets there does MINPACK take over
+(``scipy.optimize.root``: ``hybr`` from each walk's end, then Levenberg-Marquardt if that
+stalls near rest). Everything works in scaled variables: each state is divided by
 its scale (its ``atol`` x 1e3, or its magnitude, at least 1e-6), each derivative by the same
 scale per second. The point is accepted when one more Newton step would move no state by more than
 ``tol`` (1e-9) of its scale: the distance to the exact equilibrium, whatever the unit and
@@ -259,7 +261,7 @@ def generated_derivative(eq: Equivalent, model: CompiledModel):
 
 def _solve(eq, model, free, z_start, scale, count, max_evaluations, tol):
     """:func:`steady_state`'s solve in the scaling ``scale``: (distance, scaled point,
-    ``w -> z``)."""
+    ``w -> z``, rounding floor)."""
     from rastflow.model.checks import state_sparsity
     from rastflow.solvers.jacobian import color_columns
 

@@ -103,7 +103,7 @@ def children_deaf_to_ctrl_c() -> Iterator[None]:
 
 def start_server(plots: bool = False, dask: bool = False) -> bool:
     """Launch the forkserver now, if the pools will use one, and return at once: its import
-    of the engine (1.3 s on the 2-core development VM, idle) then runs beside the caller's
+    of the engine (0.7 s on the 2-core development VM, idle) then runs beside the caller's
     own imports and planning. ``plots``: the server also loads matplotlib and its font
     (:mod:`rastflow.runs._server_plots`), for commands whose workers draw figures (the
     reports, compare); ``dask``: it also imports ``distributed``, for the workers of an

@@ -915,7 +915,8 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
                    nz_ahead):
     """Adaptive Dormand-Prince 5(4) from t towards t_stop.
 
-    PI step control (Hairer: alpha = 0.7/5, beta = 0.4/5), safety 0.9, factor in [0.2, 10];
+    PI step control (alpha = 0.7/5, beta = 0.4/5, the safety 0.9 inside the exponents as
+    ``PIController``), factor in [0.2, 10];
     RMS error norm with scale atol + rtol*max(|x|, |x_new|). Log ticks come from the
     fourth-order continuous extension and events are watched after every accepted step, as
     in :func:`rosenbrock_segment` (located and applied inside with ``ev_inside``; after an
@@ -1096,7 +1097,7 @@ def dopri5_segment(fa, x, t, t_stop, h, rtol, atol, h_min, h_max, p, d, f0, have
             if err_norm == 0.0:
                 fac = 10.0
             else:
-                fac = 0.9 * err_norm ** (-0.7 / 5.0) * max(err_prev, 1e-4) ** (0.4 / 5.0)
+                fac = (0.9 / err_norm) ** (0.7 / 5.0) * (max(err_prev, 1e-4) / 0.9) ** (0.4 / 5.0)
                 fac = min(10.0, max(0.2, fac))
             h_next = hh * fac
             if landing:

@@ -186,9 +186,11 @@ def run_variable(model, solver, options, stats, log, state, progress, note) -> N
         run.log_period_ns = round(1e9 / options.log_rate)
     ev = run.ev
     atol = state_tolerances(model, options.atol)
+    # the safety outside the PI exponents for an implicit method (see PIController)
     controller = PIController(rtol=options.rtol, atol=atol if atol.size else options.atol,
                               h_min=options.min_step or 0.0,
-                              h_max=options.max_step or math.inf)
+                              h_max=options.max_step or math.inf,
+                              safety_inside=not solver.implicit)
     x0 = ev.x0.copy()
     if ev.jit is not None and solver.name in ("dopri5", "ros34pw2"):
         # a loop not yet compiled compiles in a second process while this one compiles the

@@ -84,10 +84,20 @@ class PIController:
     safety : float
         Factor applied to every proposed step.
     alpha, beta : float
-        PI exponents in units of ``1/k``: ``h_new = h * safety * err^(-alpha/k) *
-        err_prev^(beta/k)``. Defaults 0.7, 0.4: Soderlind's PI.3.4 (Gustafsson 1991;
-        Hairer & Wanner, Solving ODEs II, Sec. IV.2). ``beta = 0`` is the plain I
+        PI exponents in units of ``1/k``: ``h_new = h * (safety / err)^(alpha/k) *
+        (err_prev / safety)^(beta/k)``. Defaults 0.7, 0.4: Soderlind's PI.3.4 (Gustafsson
+        1991; Hairer & Wanner, Solving ODEs II, Sec. IV.2). ``beta = 0`` is the plain I
         controller.
+    safety_inside : bool
+        True (default): the safety inside the exponents, as above, so a steady error
+        settles at ``err = safety``. False: ``h * safety * err^(-alpha/k) *
+        err_prev^(beta/k)``, which settles at ``safety^(k / (alpha - beta))``, 0.35 for the
+        Rosenbrock-W method (k = 3) and 0.17 for Dormand-Prince (k = 5). The runs use False
+        for the implicit methods, whose rejected steps cost a Jacobian's refresh (the RA
+        diagram's Rosenbrock run took 20 % more RHS calls and 40 % more Jacobians with
+        True, its rejections 292 -> 1274), and True for the explicit ones (the winch servo
+        with Dormand-Prince at rtol 1e-6: 11,909 steps with False, 8,294 with True, 74 of
+        them rejected; scipy's RK45 takes 9,089).
     factor_min, factor_max : float
         Bounds of ``h_new / h``. After a rejection the next accepted step does not grow.
     h0 : float or None
@@ -96,7 +106,7 @@ class PIController:
         If the proposed factor of an accepted step lies in ``[hold[0], hold[1]]`` the step
         size is kept, so an implicit method can reuse its LU factors (Radau5 uses
         ``(1.0, 1.2)``). Default None: no band. With PI control a band costs steps: at a
-        steady error norm ``e`` the PI factor is ``safety * e^(-(alpha-beta)/k)``, only
+        steady error norm ``e`` the PI factor is ``(safety / e)^((alpha-beta)/k)``, only
         slightly above 1, so a band can freeze ``h`` well below what the tolerance allows;
         worth it only where an LU costs more than a few ``f`` calls.
     """
@@ -110,6 +120,7 @@ class PIController:
     beta: float = 0.4
     factor_min: float = 0.2
     factor_max: float = 5.0
+    safety_inside: bool = True
     h0: float | None = None
     hold: tuple[float, float] | None = field(default=None)
 
@@ -158,8 +169,12 @@ class PIController:
             if err_norm == 0.0:
                 factor = self.factor_max
             else:
-                factor = (self.safety * err_norm ** (-self.alpha / k)
-                          * state.err_prev ** (self.beta / k))
+                if self.safety_inside:
+                    factor = ((self.safety / err_norm) ** (self.alpha / k)
+                              * (state.err_prev / self.safety) ** (self.beta / k))
+                else:
+                    factor = (self.safety * err_norm ** (-self.alpha / k)
+                              * state.err_prev ** (self.beta / k))
                 factor = min(self.factor_max, max(self.factor_min, factor))
             if state.rejected:
                 factor = min(factor, 1.0)

@@ -57,7 +57,8 @@ def _train(files, params):
           - {{from: cable.tension, to: drum.tension}}
           - {{from: drum.v_reel, to: cable.v_reel}}
           - {{from: end.v_e, to: cable.v_e}}
-        simulation: {{t_end: 0.3 s, solver: dopri5, rtol: 1e-10, log: {{rate: 10 kHz}}}}
+        simulation: {{t_end: 0.3 s, solver: dopri5, rtol: 1e-10, atol: 1e-10,
+                      log: {{rate: 10 kHz}}}}
     """)
     result = rastflow.simulate(rastflow.load(doc.path))
     energy = (0.5 * I_M * result["motor.theta_dot"]**2 + 0.5 * I_W * result["drum.theta_dot"]**2
@@ -71,8 +72,10 @@ def test_frictionless_train_conserves_energy(files):
     assert np.all(result["cable.tension"] > 0.0)       # stays taut: no clamp involved
     assert np.ptp(result["gear.M_g"]) > 50.0             # the gear mode is well excited
     # Kinetic + elastic - work holds to the integration error. Dopri5 at rtol 1e-10 is then
-    # limited by the blocks' absolute tolerances (1e-6 on speeds and angles, 1e-10 rad of
-    # twist, 1e-8 m of stretch): about 1e-6 J per 0.1 s here, against 3 J of kinetic energy.
+    # limited by the blocks' absolute tolerances, a tenth of their declared ones with atol
+    # 1e-10 (1e-7 on speeds and angles, 1e-11 rad of twist, 1e-9 m of stretch): about 1e-6 J
+    # per 0.1 s here, against 3 J of kinetic energy (3e-5 J in all at the declared ones,
+    # since the step control holds the error at its tolerance, not at a sixth of it).
     assert np.max(np.abs(balance - balance[0])) < 1e-5
 
 

@@ -25,14 +25,28 @@ def test_error_norm_scale_uses_larger_of_old_and_new():
     np.testing.assert_allclose(scale, [1e-6 + 4e-3, 1.0 + 5e-3], rtol=1e-15)
 
 
-def test_pi_step_formula():
-    ctrl = PIController(safety=0.9, alpha=0.7, beta=0.4, factor_min=0.2, factor_max=5.0)
+@pytest.mark.parametrize("inside", [True, False])
+def test_pi_step_formula(inside):
+    ctrl = PIController(safety=0.9, alpha=0.7, beta=0.4, factor_min=0.2, factor_max=5.0,
+                        safety_inside=inside)
     k = 5  # error_order 4 (Dopri5)
     ok, h_new, state = ctrl.adapt(1e-3, 0.5, ControllerState(err_prev=0.25), 4)
     assert ok
-    expected = 0.9 * 0.5 ** (-0.7 / k) * 0.25 ** (0.4 / k)
+    expected = ((0.9 / 0.5) ** (0.7 / k) * (0.25 / 0.9) ** (0.4 / k) if inside
+                else 0.9 * 0.5 ** (-0.7 / k) * 0.25 ** (0.4 / k))
     assert h_new == pytest.approx(1e-3 * expected, rel=1e-14)
     assert state.err_prev == 0.5 and not state.rejected
+
+
+@pytest.mark.parametrize("inside", [True, False])
+def test_pi_steady_error_is_where_the_step_holds(inside):
+    # the error norm at which an accepted step keeps its size: the safety itself with the
+    # safety inside the exponents, safety^(k / (alpha - beta)) outside (0.17 at k = 5)
+    ctrl = PIController(safety=0.9, safety_inside=inside)
+    k = 5
+    steady = 0.9 if inside else 0.9 ** (k / (0.7 - 0.4))
+    ok, h_new, _ = ctrl.adapt(1e-3, steady, ControllerState(err_prev=steady), k - 1)
+    assert ok and h_new == pytest.approx(1e-3, rel=1e-12)
 
 
 def test_rejection_shrinks_and_next_accept_does_not_grow():
@@ -52,8 +66,8 @@ def test_factor_bounds_h_max_and_hold_band():
     assert h_new == 0.5
     _, h_new, _ = PIController().adapt(1.0, 1e30, ControllerState(), 4)
     assert h_new == 0.2  # factor_min
-    band = PIController(hold=(1.0, 1.2))
-    err = (1.1 / 0.9) ** (-5 / 0.7)  # gives factor 1.1 with err_prev = 1
+    band = PIController(hold=(1.0, 1.2), safety_inside=False)
+    err = (1.1 / 0.9) ** (-5 / 0.7)  # factor 1.1 with err_prev = 1, the safety outside
     _, h_new, _ = band.adapt(1.0, err, ControllerState(), 4)
     assert h_new == 1.0
 

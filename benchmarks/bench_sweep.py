@@ -20,7 +20,9 @@ wall times) / N, the time a run costs beyond itself; it is also given inside the
 alone (the executor from start to stop, without the fixed cost of planning and of the
 outputs).
 Targets (issue 12): 2 workers >= 1.8x one worker, Dask within 15 % of the local pool,
-overhead < 5 % of a run, the sweep >= 5x the shell loop.
+overhead < 5 % of a run, the sweep >= 5x the shell loop. Beside the first, the host's own
+speed-up on two copies of fixed CPU work (the pure-Python RK4 of benchmarks/peers.py, at
+the start and at the end, their mean): the bound no pool can beat on this machine.
 """
 
 from __future__ import annotations
@@ -140,6 +142,36 @@ def shell_loop(sweep_file: str, count: int) -> float:
     return mean
 
 
+def _pure_rk4(_index: int) -> float:
+    """One fixed piece of CPU work (the pure-Python RK4 of the winch servo, 10 s simulated)
+    and its wall time, in a worker process."""
+    import peers
+
+    return peers.rk4_pure(10.0, 1e-4).wall
+
+
+def host_parallelism() -> float:
+    """How much faster this host runs two copies of the same CPU-bound work at once than
+    one after the other: the bound on "2 workers vs 1" that no pool can beat (2.0 on two
+    idle cores; less where the VM's two vCPUs share a core or the host is busy). Fresh
+    spawned processes, nothing of rastflow in them."""
+    import multiprocessing
+
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        pool.map(_pure_rk4, range(2))                 # start both, warm their imports
+        alone = sum(pool.apply(_pure_rk4, (i,)) for i in range(2))
+        t0 = time.perf_counter()
+        pool.map(_pure_rk4, range(2), chunksize=1)
+        together = time.perf_counter() - t0
+    speedup = alone / together
+    print(f"host: two pure-Python RK4 runs one after the other {alone:.2f} s, at once "
+          f"{together:.2f} s: parallel speed-up {speedup:.2f} (2.00 on two free cores)",
+          flush=True)
+    return speedup
+
+
 def compare(label: str, sweep_file: str, dask_too: bool) -> dict:
     print(f"--- {label}", flush=True)
     one = timed("local pool, 1 worker", sweep_file, lambda: LocalPool(1), 1)
@@ -154,10 +186,11 @@ def compare(label: str, sweep_file: str, dask_too: bool) -> dict:
     return {"one": one, "two": two, "dask": dask}
 
 
-def ratios(label: str, r: dict, shell_per_run: float) -> None:
+def ratios(label: str, r: dict, shell_per_run: float, host: float) -> None:
     one, two, dask = r["one"], r["two"], r["dask"]
     n = len(two["table"])
-    print(f"{label}: 2 workers vs 1 {one['wall'] / two['wall']:.2f}x (target >= 1.8x); "
+    print(f"{label}: 2 workers vs 1 {one['wall'] / two['wall']:.2f}x (target >= 1.8x; the "
+          f"host's own speed-up {host:.2f}x); "
           + (f"Dask(2) vs pool(2) {dask['wall'] / two['wall']:.2f}x wall (target <= 1.15x); "
              if dask else "")
           + f"overhead {two['overhead'] / two['own']:.1%} of a run (target < 5 %; inside "
@@ -181,6 +214,7 @@ def main() -> None:
     try:
         print(f"machine: {os.cpu_count()} cores, load average "
               f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} at start", flush=True)
+        host = [host_parallelism()]
         # warm the numba cache and this process's imports
         timed("warm-up (in-process)", made[0], make_executor(jobs=1), 1)
         results = {"inside the spec": compare(
@@ -195,10 +229,11 @@ def main() -> None:
                   flush=True)
             larger = timed("local pool, 2 workers", made[1], lambda: LocalPool(2), 2)
         shell = shell_loop(made[0], args.shell)
+        host.append(host_parallelism())
         print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} at the end")
         print()
         for label, r in results.items():
-            ratios(label, r, shell)
+            ratios(label, r, shell, sum(host) / len(host))
         if larger is not None:
             n = len(larger["table"])
             print(f"{n} runs inside the spec on 2 workers: overhead "

@@ -155,13 +155,9 @@ def test_the_legacy_diagrams_start_at_rest_from_a_cold_guess(name, scenario):
     assert 0.85 * set_point < tension < set_point
 
 
-def test_the_settling_walk_goes_on_where_the_residual_rises():
-    # a critically damped set-point filter (6 rad/s) from y = 0 towards u = 1: its rate
-    # builds before it decays, so the downhill walk stops at once, the settling one arrives
-    from rastflow.analysis.steady import _pseudo_transient
-
-    omega = 6.0
-
+def _set_point_filter(omega: float = 6.0):
+    """A critically damped set-point filter from y = 0 towards u = 1, as the walks see it:
+    (residual, its Jacobian)."""
     def residual(z):
         y, v = z
         return np.array([v, omega ** 2 * (1.0 - y) - 2.0 * omega * v])
@@ -169,6 +165,15 @@ def test_the_settling_walk_goes_on_where_the_residual_rises():
     def jac(z):
         return np.array([[0.0, 1.0], [-omega ** 2, -2.0 * omega]])
 
+    return residual, jac
+
+
+def test_the_settling_walk_goes_on_where_the_residual_rises():
+    # the filter's rate builds before it decays, so the downhill walk stops at once, the
+    # settling one arrives
+    from rastflow.analysis.steady import _pseudo_transient
+
+    residual, jac = _set_point_filter()
     start = np.zeros(2)
     downhill = _pseudo_transient(residual, jac, start)
     settled = _pseudo_transient(residual, jac, start, settle=True)
@@ -177,19 +182,11 @@ def test_the_settling_walk_goes_on_where_the_residual_rises():
 
 
 def test_a_walk_ends_where_the_solve_finds_it_at_rest():
-    # the same filter: asked after its residual has fallen, the walk stops at the first
-    # point that passes the solve's test, not when its step reaches the 1e12 s cap
+    # asked after its residual has fallen, the walk stops at the first point that passes
+    # the solve's test, not when its step reaches the 1e12 s cap
     from rastflow.analysis.steady import _pseudo_transient
 
-    omega = 6.0
-
-    def residual(z):
-        y, v = z
-        return np.array([v, omega ** 2 * (1.0 - y) - 2.0 * omega * v])
-
-    def jac(z):
-        return np.array([[0.0, 1.0], [-omega ** 2, -2.0 * omega]])
-
+    residual, jac = _set_point_filter()
     full = _pseudo_transient(residual, jac, np.zeros(2), settle=True)
     asked = []
 

@@ -98,12 +98,28 @@ def steady_companion(model: CompiledModel, path: str, overrides: Sequence[str],
                      ) -> CompiledModel | None:
     """The model whose steady state ``model`` starts from when the diagram names
     ``simulation.steady_set`` (the diagram loaded with those settings added), else None
-    (``model`` itself is solved)."""
+    (``model`` itself is solved): also where every setting is already the model's own,
+    which the RA diagram's is (loading it again would make the same model)."""
     extra = tuple(model.simulation.get("steady_set") or ())
-    if not extra:
+    if not extra or _already_set(model, extra):
         return None
     return compile_model(load_diagram(path, tuple(overrides) + extra, scenario, confine_to),
                          check_units=not model.unit_check_skipped)
+
+
+def _already_set(model: CompiledModel, settings: Sequence[str]) -> bool:
+    """Whether each ``name=value`` of ``settings`` names a diagram parameter whose value,
+    after the overrides and the scenario, is written as that very text (a file name is
+    read relative to where the parameter is used, so the same text is the same file).
+    Anything else (another spelling of the value, a block's parameter, ``simulation.*``)
+    counts as a change."""
+    written = {p.name: p.value.raw for p in model.spec.parameters}
+    for item in settings:
+        name, eq, value = str(item).partition("=")
+        raw = written.get(name.strip())
+        if not eq or not isinstance(raw, str) or raw.strip() != value.strip():
+            return False
+    return True
 
 
 def start_steady(model: CompiledModel, companion: CompiledModel | None = None

@@ -225,6 +225,23 @@ def test_a_non_smooth_friction_starts_from_the_smooth_laws_rest():
     assert abs(exact.x0[state_names(exact).index("secondary/drum.theta_dot")]) < 1e-20
 
 
+def test_a_steady_set_the_diagram_already_has_loads_no_companion():
+    # the RA diagram's own steady_set (friction=tanh, the plain filter) is what it sets:
+    # its start solves the model itself, bit for bit what the companion would give
+    from rastflow.api import start_steady, steady_companion
+    from rastflow.diagram.parse import load_diagram
+    from rastflow.model.compile import compile_model
+
+    assert steady_companion(rastflow.load(RA), RA, (), None) is None
+    exact = rastflow.load(RA, overrides=["friction=sign"])
+    assert steady_companion(exact, RA, ["friction=sign"], None) is not None
+    spelled = rastflow.load(RA, overrides=["friction= tanh "])     # the same text, spaced
+    assert steady_companion(spelled, RA, ["friction= tanh "], None) is None
+    model = compile_model(load_diagram(RA))
+    twin = compile_model(load_diagram(RA, tuple(model.simulation["steady_set"])))
+    assert z_of(start_steady(model, twin)).tobytes() == z_of(start_steady(model)).tobytes()
+
+
 def test_a_diagram_can_ask_to_start_at_steady_state(files):
     text = LOADED_MSD.replace("simulation: {t_end: 1 s, solver: rk4, dt: 1 ms}",
                               "simulation: {t_end: 1 s, solver: rk4, dt: 1 ms, initial: steady}")

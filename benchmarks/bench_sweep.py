@@ -157,7 +157,9 @@ def host_parallelism() -> float:
     spawned processes, nothing of rastflow in them."""
     import multiprocessing
 
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    here = os.path.dirname(os.path.abspath(__file__))
+    if here not in sys.path:            # peers.py, for the spawned workers (which get
+        sys.path.insert(0, here)        # this sys.path); once, though called twice
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(2) as pool:
         pool.map(_pure_rk4, range(2))                 # start both, warm their imports

@@ -113,3 +113,24 @@ def test_a_failing_run_does_not_squash_the_passing_band(tmp_path):
     assert any("legacy_bare" in s and "FAIL, off scale (reaches 13,000 lbf)" in s
                for s in captured["labels"])
     assert not any("secondary" in s and "off scale" in s for s in captured["labels"])
+
+
+def test_an_override_note_is_printed_once_as_run_prints_it(tmp_path):
+    """The workers load the diagrams, so the load's note on a bare number where the diagram
+    writes lbf comes back with the rows: printed once on stderr (four runs, one note), and
+    listed with each case in the report's page."""
+    a, b = _two_diagrams(tmp_path, ripple_b="50 lbf")
+    scenario = os.path.join(os.path.dirname(a), "scenarios", "table1_850.yaml")
+    out = tmp_path / "out"
+    res = compare(a, b, "--scenario", scenario, "--scenario", "bounce", "-o", str(out),
+                  "--set", "ripple=50")
+    notes = [line for line in res.stderr.splitlines() if line.startswith("note: ")]
+    assert len(notes) == 1, res.stderr
+    assert "ripple=50" in notes[0] and "not in lbf" in notes[0]
+    rows = json.loads((out / "compare.json").read_text())
+    assert all(r["load_notes"] == [notes[0][len("note: "):]] for r in rows)
+    # 50 N, not 50 lbf: the bare number is SI, as the note says
+    assert abs(rows[0]["deviation_lbf"] - 50 / 4.4482216152605) < 1e-6
+    quiet = compare(a, "--scenario", scenario, "-o", str(tmp_path / "q"), "--set",
+                    "ripple=50", "-q")
+    assert "note:" not in quiet.stderr

@@ -125,7 +125,10 @@ def report(part, output, diagram, runs, conditions, dask, overrides, jobs, all_s
         diagram, part, output, overrides, jobs=jobs, on_progress=progress, command=command,
         all_signals=all_signals))
     study_rows = [e for v in (result.get("studies") or {}).values() for e in v]
-    for row in result["table1"] + ([result["bounce"]] if result["bounce"] else []) + study_rows:
+    rows = result["table1"] + ([result["bounce"]] if result["bounce"] else []) + study_rows
+    if not (quiet or as_json):
+        _echo_load_notes(rows)
+    for row in rows:
         if "error" in row:
             click.echo(f"{row['error']['where']}: {row['error']['kind']} error: "
                        f"{row['error']['message']}", err=True)
@@ -136,6 +139,17 @@ def report(part, output, diagram, runs, conditions, dask, overrides, jobs, all_s
     code = _REPORT_EXIT[result["status"]]
     if code:
         raise SystemExit(code)
+
+
+def _echo_load_notes(rows) -> None:
+    """The notes the cases' loads made on the overrides (as `run` prints them), each once,
+    on stderr: the workers loaded the diagrams, so they come back with the rows."""
+    seen: set[str] = set()
+    for row in rows:
+        for note in row.get("load_notes", ()):
+            if note not in seen:
+                seen.add(note)
+                click.echo(f"note: {note}", err=True)
 
 
 _LANDING_DIAGRAM = os.path.join("diagrams", "landing", "landing.yaml")
@@ -284,6 +298,8 @@ def compare(diagrams, scenarios, output, overrides, jobs, all_signals, quiet, as
     result = with_progress("compare", quiet or as_json, lambda progress: run_compare(
         diagrams, scenarios, output, overrides, jobs=jobs, on_progress=progress,
         command=command, all_signals=all_signals))
+    if not (quiet or as_json):
+        _echo_load_notes(result["rows"])
     for row in result["rows"]:
         if "error" in row:
             click.echo(f"{row['error']['where']}: {row['error']['kind']} error: "

@@ -379,8 +379,12 @@ def measure_case(case: Case, progress: Callable[[float], None] | None = None,
         row.update({"study": case.study, "variant": case.variant,
                     "overrides": list(case.overrides)})
     metric: dict[str, Any] = {}
+    load_notes: list[str] = []
     try:
         model = load(case.diagram, case.overrides, case.scenario)
+        # the load's notes on the overrides (a bare number where the diagram writes lbf):
+        # `run` prints them before it runs; a case's travel with its row to the report
+        load_notes = list(model.spec.notes)
         metric = dict(model.spec.metric)
         row.update({k: metric.get(k) for k in METRIC_KEYS[PART_KIND[case.part]]})
         plan = _plan(model, case)
@@ -412,6 +416,9 @@ def measure_case(case: Case, progress: Callable[[float], None] | None = None,
         row["error"] = {"kind": "internal", "where": case.scenario,
                         "message": f"{type(exc).__name__}: {exc}",
                         "traceback": traceback.format_exc()}
+    if load_notes:        # the CLI prints `load_notes`; the report's page lists `notes`
+        row["load_notes"] = load_notes
+        row["notes"] = load_notes + list(row.get("notes", []))
     series = row.pop("_plot", None)
     if case.keep_series and series is not None:
         row["series"] = series

@@ -118,7 +118,8 @@ def _row(case: Case, r: dict[str, Any]) -> dict[str, Any]:
     for key in ("rmse_measured_lbf", "rmse_estimate_lbf"):
         if key in r:
             out[key] = r[key]
-    out.update({"mcap": case.mcap, "wall_s": r.get("wall_s"), "notes": r.get("notes", [])})
+    out.update({"mcap": case.mcap, "wall_s": r.get("wall_s"), "notes": r.get("notes", []),
+                "load_notes": r.get("load_notes", [])})
     if "error" in r:
         out["error"] = r["error"]
     return out

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import shlex
 from typing import Any
 
 import numpy as np
@@ -114,13 +115,16 @@ def summary_markdown(spec, df, *, why: str, executor: str, figures: dict[str, st
             lines.append(f"| {r['run']} | {_written(spec, r)} | {r['outside']} |")
     if len(df):
         r = (failed if len(failed) else df).iloc[0]
-        sets = " ".join(f"--set '{a.name}={r[a.name + ' [written]']}'" for a in spec.axes)
-        base = " ".join(f"--set '{s}'" for s in spec.sets)
-        scen = f" --scenario {spec.scenario}" if spec.scenario else ""
+        # absolute paths, each word quoted for the shell: the line works from any folder
+        words = ["rastflow", "run", os.path.abspath(spec.diagram)]
+        if spec.scenario:
+            words += ["--scenario", os.path.abspath(spec.scenario)]
+        words += ["--seed", str(r["seed"])]
+        for text in [*spec.sets, *(f"{a.name}={r[a.name + ' [written]']}" for a in spec.axes)]:
+            words += ["--set", text]
         lines += ["", "## Reproduce a run", "",
                   f"Run {r['run']} alone (the same signals, bit for bit):", "", "```",
-                  f"rastflow run {spec.diagram}{scen} --seed {r['seed']} {base} {sets}"
-                  .replace("  ", " ").rstrip(), "```"]
+                  " ".join(shlex.quote(w) for w in words), "```"]
     if figures:
         lines += ["", "## Figures", ""]
         lines += [f"![{name}]({os.path.basename(path)})" for name, path in figures.items()]

@@ -374,3 +374,29 @@ def test_a_resumed_sweep_cuts_its_rows_as_an_uninterrupted_one():
     pending = [r for r in rows if r.index % 3]
     resumed = [[r.index for r in b] for b in _batches(rows, pending, 2, None)]
     assert resumed == [[i for i in b if i % 3] for b in whole if any(i % 3 for i in b)]
+
+
+def test_the_summary_reproduce_line_runs_from_any_folder(tmp_path, monkeypatch):
+    """The sweep file names its diagram relative to itself and the sweep runs from another
+    folder; the summary's `rastflow run` line, pasted in a third folder, gives the row's
+    numbers bit for bit (absolute paths, words quoted for the shell)."""
+    import shlex
+
+    (tmp_path / "models").mkdir()
+    shutil.copy(MSD, tmp_path / "models" / "msd spring.yaml")
+    (tmp_path / "sweeps").mkdir()
+    _sweep(tmp_path / "sweeps", GRID, diagram="'../models/msd spring.yaml'")
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(main, ["sweep", "sweeps/s.yaml", "-o", "out", "-q", "--jobs", "1"])
+    assert res.exit_code == 0, res.output
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    line = summary.split("## Reproduce a run")[1].split("```")[1].strip()
+    words = shlex.split(line)
+    assert words[:2] == ["rastflow", "run"] and os.path.isabs(words[2])
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    res = CliRunner().invoke(main, words[1:] + ["-o", "rep.mcap", "-q"])
+    assert res.exit_code == 0, res.output
+    df = read_table(str(tmp_path / "out"))
+    assert rastflow.read_mcap("rep.mcap")["mass.x"][-1] == df["x_final"][0]

@@ -328,3 +328,24 @@ def test_debug_shows_the_traceback_and_keeps_the_exit_code(tmp_path):
     assert "Traceback" not in plain.stderr
     assert debug.stderr.strip().splitlines()[-1] == plain.stderr.strip()
     assert not out.exists()
+
+
+def test_a_run_on_a_terminal_says_when_numba_compiles(tmp_path, monkeypatch):
+    """The first run of a diagram structure compiles it (seconds to a minute of silence on
+    a new machine): on a terminal `run` says so as numba starts; a run that finds the code
+    cached says nothing, nor does a quiet one."""
+    pytest.importorskip("numba")
+    from rastflow.cli import common
+
+    monkeypatch.setattr(common, "on_terminal", lambda: True)
+    monkeypatch.setenv("RASTFLOW_CACHE", str(tmp_path / "cache"))     # nothing cached yet
+    args = ["run", MSD, "--backend", "numba", "--t-end", "0.05", "-o", str(tmp_path / "a.mcap")]
+    first = CliRunner().invoke(main, args)
+    assert first.exit_code == 0, first.output
+    notes = [line for line in first.stderr.splitlines() if line.startswith("note: ")]
+    assert notes == [f"note: {common.COMPILE_NOTICES['model']}"], first.stderr
+    again = CliRunner().invoke(main, args)
+    assert again.exit_code == 0 and "numba is compiling" not in again.stderr
+    monkeypatch.setenv("RASTFLOW_CACHE", str(tmp_path / "cache2"))
+    quiet = CliRunner().invoke(main, [*args, "-q"])
+    assert quiet.exit_code == 0 and quiet.stderr == ""

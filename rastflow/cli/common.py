@@ -11,6 +11,7 @@ It holds no command; at top level it imports only click and the standard library
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import sys
@@ -180,10 +181,48 @@ class _Bar:
         self.bar.close()
 
 
+def on_terminal() -> bool:
+    """Whether stderr is a terminal (a person watching): progress bars and notices."""
+    return sys.stderr.isatty()
+
+
 def progress(silent: bool, t_end: float) -> _Bar | None:
-    if silent or not sys.stderr.isatty():
+    if silent or not on_terminal():
         return None
     return _Bar(t_end)
+
+
+#: what a run on a terminal says when numba starts compiling (the first run of a diagram
+#: structure, or of a solver on a new installation: seconds to a minute of silence)
+COMPILE_NOTICES = {
+    "model": "numba is compiling this diagram's functions: the first run of a diagram "
+             "structure does, once; they are cached for the next run",
+    "loops": "numba is compiling the solver's loop: the first run of this solver on an "
+             "installation does, once; it is cached for every later run",
+}
+
+
+@contextlib.contextmanager
+def compile_notices(silent: bool):
+    """For a ``with`` block on a terminal (unless ``silent``): a line on stderr as numba
+    starts compiling each part (see :data:`COMPILE_NOTICES`), once per part."""
+    if silent or not on_terminal():
+        yield
+        return
+    from rastflow.codegen.jit import on_compiling
+
+    said: set[str] = set()
+
+    def say(part: str) -> None:
+        if part not in said and part in COMPILE_NOTICES:
+            said.add(part)
+            click.echo(f"note: {COMPILE_NOTICES[part]}", err=True)
+
+    remove = on_compiling(say)
+    try:
+        yield
+    finally:
+        remove()
 
 
 def with_progress(label: str, silent: bool, job):

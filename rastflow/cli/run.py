@@ -15,6 +15,7 @@ from rastflow.cli.common import (
     EXIT_INTERRUPTED,
     EXIT_USAGE,
     common_run_options,
+    compile_notices,
     fail,
     format_error,
     handles_errors,
@@ -71,7 +72,7 @@ def run(diagram, output, t_end, solver, dt, seed, backend, overrides, scenario, 
     bar = progress(quiet or as_json, options.t_end)
     wall0 = time.perf_counter()
     try:
-        with _termination_as_interrupt():
+        with _termination_as_interrupt(), compile_notices(quiet or as_json):
             status = run_engine(model, recorder, options,
                                 progress=bar.update if bar else None)
     except RastflowError as exc:

@@ -30,6 +30,7 @@ import sys
 import threading
 import time
 import types
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -238,6 +239,7 @@ class _CompileClock:
             dispatcher = event.data.get("dispatcher")
             module = getattr(getattr(dispatcher, "py_func", None), "__module__", "")
             self._part = "loops" if module == "rastflow.codegen.segments" else "model"
+            notify_compiling(self._part)
         self._depth += 1
 
     def on_end(self, event) -> None:
@@ -260,6 +262,33 @@ def compile_seconds() -> dict[str, float]:
     part of ``"loops"`` compiled in a second process beside this one's compile of the
     model (:mod:`rastflow.codegen.aside`), when there was one."""
     return dict(_CLOCK.seconds) if _CLOCK is not None else {"model": 0.0, "loops": 0.0}
+
+
+#: callables told ``part`` ("model" or "loops") as numba starts compiling one (see
+#: :func:`on_compiling`)
+_WATCHERS: list = []
+
+
+def on_compiling(callback) -> Callable[[], None]:
+    """Call ``callback(part)`` each time numba starts compiling for this process: ``part``
+    is "model" (a diagram's functions) or "loops" (the solver loops, also when this process
+    waits for them compiling in a second process, :mod:`rastflow.codegen.aside`). A
+    command uses it to say why the first run of a diagram is slow; returns the function
+    that removes the callback. Imports nothing: a run that never uses numba never calls
+    it."""
+    _WATCHERS.append(callback)
+
+    def remove() -> None:
+        if callback in _WATCHERS:
+            _WATCHERS.remove(callback)
+
+    return remove
+
+
+def notify_compiling(part: str) -> None:
+    """Tell the :func:`on_compiling` callbacks that ``part`` starts compiling."""
+    for callback in list(_WATCHERS):
+        callback(part)
 
 
 def note_compiled_aside(seconds: float) -> None:

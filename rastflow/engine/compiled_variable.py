@@ -145,8 +145,10 @@ class _Segments:
         # (rastflow.codegen.aside) is waited for, then loaded from numba's cache
         aside = run.state.pop("loops_aside", None)
         if aside is not None:
-            from rastflow.codegen.jit import note_compiled_aside
+            from rastflow.codegen.jit import note_compiled_aside, notify_compiling
 
+            if aside.process.poll() is None:       # still compiling: this run waits
+                notify_compiling("loops")
             note_compiled_aside(aside.wait())
 
     def _log_buffers(self, run: RunContext, jit) -> None:

@@ -336,9 +336,12 @@ def test_a_run_on_a_terminal_says_when_numba_compiles(tmp_path, monkeypatch):
     cached says nothing, nor does a quiet one."""
     pytest.importorskip("numba")
     from rastflow.cli import common
+    from rastflow.codegen import jit
 
     monkeypatch.setattr(common, "on_terminal", lambda: True)
-    monkeypatch.setenv("RASTFLOW_CACHE", str(tmp_path / "cache"))     # nothing cached yet
+    # nothing cached yet, on disk or in this process (an earlier test may have loaded it)
+    monkeypatch.setenv("RASTFLOW_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(jit, "_LOADED", {})
     args = ["run", MSD, "--backend", "numba", "--t-end", "0.05", "-o", str(tmp_path / "a.mcap")]
     first = CliRunner().invoke(main, args)
     assert first.exit_code == 0, first.output
@@ -347,5 +350,6 @@ def test_a_run_on_a_terminal_says_when_numba_compiles(tmp_path, monkeypatch):
     again = CliRunner().invoke(main, args)
     assert again.exit_code == 0 and "numba is compiling" not in again.stderr
     monkeypatch.setenv("RASTFLOW_CACHE", str(tmp_path / "cache2"))
+    monkeypatch.setattr(jit, "_LOADED", {})
     quiet = CliRunner().invoke(main, [*args, "-q"])
     assert quiet.exit_code == 0 and quiet.stderr == ""

@@ -200,6 +200,42 @@ def test_a_walk_ends_where_the_solve_finds_it_at_rest():
     assert np.linalg.norm(residual(full)) < 1e-12 < asked[-1]    # the whole walk goes on
 
 
+def test_the_settling_walk_ends_where_it_wanders():
+    # a residual that falls by `factor` each step, whatever the point (factor 1: a
+    # derivative no state cancels, an integrator of a constant). The settling walk accepts
+    # every step, its step growing by MIN_GROWTH; once past STALL_DT it ends after
+    # STALL_STEPS steps with no twofold fall, not at its 400-step budget
+    from rastflow.analysis import steady
+
+    def calls(factor: float) -> int:
+        norm, count = [1.0], [0]
+
+        def residual(z):
+            count[0] += 1
+            if count[0] > 1:
+                norm[0] *= factor
+            return np.array([norm[0]])
+
+        steady._pseudo_transient(residual, lambda z: np.zeros((1, 1)), np.zeros(1),
+                                 settle=True)
+        return count[0]
+
+    dt, past = 1e-4, 0
+    while dt <= steady.STALL_DT:       # the accepted steps until the step passes STALL_DT
+        dt *= steady.MIN_GROWTH
+        past += 1
+    # one residual at the start and one per accepted step, to the STALL_STEPS-th past it
+    assert calls(1.0) == 1 + past + steady.STALL_STEPS - 1 < 1 + 400
+    # halving every 46 steps, fewer than STALL_STEPS: still settling, so the walk goes on
+    # until its step reaches the 1e12 s cap
+    assert 0.985 ** 46 < 0.5 < 0.985 ** 45 and 46 < steady.STALL_STEPS
+    to_cap = past
+    while dt < 1e12:
+        dt = min(dt * steady.MIN_GROWTH, 1e12)
+        to_cap += 1
+    assert calls(0.985) == 1 + to_cap > 1 + past + steady.STALL_STEPS
+
+
 def test_minpack_finds_the_rest_where_neither_walk_nor_newton_does(monkeypatch):
     # the last resort, forced: walks that go nowhere and no Newton step before it
     from rastflow.analysis import steady

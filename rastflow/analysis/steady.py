@@ -61,6 +61,14 @@ GROWTH_BOUND = 1e6
 #: accepted steps of a walk between two tests of whether it is at rest, once it is near
 #: (each test costs about one step: a Jacobian and a least-squares solve)
 ASK_EVERY = 8
+#: the settling walk gives up once its step exceeds STALL_DT and STALL_STEPS accepted steps
+#: in a row bring no twofold fall of its lowest residual (chosen: 1e3 s is beyond the time
+#: constants of every shipped diagram, so the walk no longer follows a transient; the
+#: Kalman model's wandered there for 350 steps, its residual between 6e2 and 2e10, before
+#: MINPACK found the rest from the downhill walk's end. 50 steps grow the step 117-fold at
+#: MIN_GROWTH, room for a slow mode that still settles to halve the residual)
+STALL_DT = 1e3
+STALL_STEPS = 50
 
 
 class SteadyStateError(RastflowError):
@@ -134,8 +142,8 @@ def _pseudo_transient(residual, jac, z: np.ndarray, max_steps: int = 400,
     a point, ends the walk where it holds: the residual of a stiff model stops falling at
     its rounding floor, far above the walk's 1e-12 (the RA diagram's settling walk spent
     half its steps there). It is asked once the residual has fallen a million-fold, then
-    each time it falls a thousandfold more or ASK_EVERY accepted steps later. Returns the
-    last accepted point."""
+    each time it falls a thousandfold more or ASK_EVERY accepted steps later. The settling
+    walk also ends where it wanders (see STALL_DT). Returns the last accepted point."""
     r = residual(z)
     if not np.all(np.isfinite(r)):
         return z
@@ -144,6 +152,7 @@ def _pseudo_transient(residual, jac, z: np.ndarray, max_steps: int = 400,
     dt = 1e-4
     eye = np.eye(z.size)
     jz = None           # jac(z), kept while a refused step leaves z where it was
+    lowest, stalled = norm, 0
     for _ in range(max_steps):
         if jz is None:
             jz = jac(z)
@@ -168,6 +177,13 @@ def _pseudo_transient(residual, jac, z: np.ndarray, max_steps: int = 400,
                 if at_rest(z):
                     break
                 ask_below, asked, since = norm * 1e-3, True, 0
+            if settle:
+                if norm < 0.5 * lowest:
+                    lowest, stalled = norm, 0
+                elif dt > STALL_DT:
+                    stalled += 1
+                    if stalled >= STALL_STEPS:
+                        break
         else:
             dt *= 0.25
             if dt < 1e-12:

@@ -12,8 +12,9 @@ continuation: linearly implicit Euler steps that grow as the residual falls), do
 residual, which also reaches an unstable rest; if Newton stalls after that walk, a second one
 follows the settling through transients where the residual rises (a loop whose command
 builds up over seconds, as in the legacy drive), which only a stable rest attracts. Each
-walk ends as soon as its point passes the acceptance test below, and each is followed by a
-few plain Newton steps. Only when neither gets there does MINPACK take over
+walk ends as soon as its point passes the acceptance test below (the settling walk also
+where it wanders, its step long past any transient), and each is followed by a few plain
+Newton steps. Only when neither gets there does MINPACK take over
 (``scipy.optimize.root``: ``hybr`` from each walk's end, then Levenberg-Marquardt if that
 stalls near rest). Everything works in scaled variables: each state is divided by
 its scale (its ``atol`` x 1e3, or its magnitude, at least 1e-6), each derivative by the same

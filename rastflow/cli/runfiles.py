@@ -13,6 +13,7 @@ import click
 from rastflow.cli.common import (
     EXIT_DIFFERENT,
     EXIT_USAGE,
+    compile_notices,
     fail,
     handles_errors,
     num,
@@ -258,9 +259,10 @@ def replay(run_file, output, quiet, as_json, trust):
     scratch = tempfile.mkdtemp(prefix="rastflow-replay-") if output is None else None
     try:
         stem = os.path.splitext(os.path.basename(run_file))[0]
-        report = read_run(replay_run, run_file,
-                          output or os.path.join(scratch, f"{stem}.replay.mcap"),
-                          progress=bar.update if bar else None, trust=trust)
+        with compile_notices(quiet or as_json):
+            report = read_run(replay_run, run_file,
+                              output or os.path.join(scratch, f"{stem}.replay.mcap"),
+                              progress=bar.update if bar else None, trust=trust)
     finally:
         if bar:
             bar.close()

@@ -17,6 +17,7 @@ from rastflow.cli.common import (
     EXIT_FAILURE,
     EXIT_INTERRUPTED,
     check_executor_options,
+    compile_notices,
     fail,
     handles_errors,
 )
@@ -114,8 +115,11 @@ def sweep(sweep_file, output, jobs, dask, backend, dry_run, quiet, as_json):
     else:
         bar_holder, progress = {}, None
     try:
-        outcome = run_sweep(sweep_file, out=output, jobs=jobs, dask=dask, backend=backend,
-                            progress=progress)
+        # this process plans with the compiled model: on a new diagram structure, numba
+        # compiles it here first
+        with compile_notices(quiet or as_json):
+            outcome = run_sweep(sweep_file, out=output, jobs=jobs, dask=dask,
+                                backend=backend, progress=progress)
     except KeyboardInterrupt:
         fail(f"interrupted: the runs done so far are in {output}; the same command resumes",
              EXIT_INTERRUPTED)

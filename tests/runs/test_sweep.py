@@ -400,3 +400,21 @@ def test_the_summary_reproduce_line_runs_from_any_folder(tmp_path, monkeypatch):
     assert res.exit_code == 0, res.output
     df = read_table(str(tmp_path / "out"))
     assert rastflow.read_mcap("rep.mcap")["mass.x"][-1] == df["x_final"][0]
+
+
+def test_a_sweep_on_a_terminal_says_when_numba_compiles_its_plan(tmp_path, monkeypatch):
+    """The sweep plans with the compiled model, in this process: on a new diagram structure
+    numba compiles it there first, and on a terminal the sweep says so (once)."""
+    pytest.importorskip("numba")
+    from rastflow.cli import common
+    from rastflow.codegen import jit
+
+    monkeypatch.setattr(common, "on_terminal", lambda: True)
+    monkeypatch.setenv("RASTFLOW_CACHE", str(tmp_path / "cache"))     # nothing cached yet
+    monkeypatch.setattr(jit, "_LOADED", {})
+    path = _sweep(tmp_path, GRID)
+    res = CliRunner().invoke(main, ["sweep", path, "-o", str(tmp_path / "out"), "--jobs", "1",
+                                    "--backend", "numba"])
+    assert res.exit_code == 0, res.output
+    notes = [line for line in res.stderr.splitlines() if line.startswith("note: ")]
+    assert notes == [f"note: {common.COMPILE_NOTICES['model']}"], res.stderr

@@ -201,19 +201,19 @@ def test_a_walk_ends_where_the_solve_finds_it_at_rest():
 
 
 def test_the_settling_walk_ends_where_it_wanders():
-    # a residual that falls by `factor` each step, whatever the point (factor 1: a
-    # derivative no state cancels, an integrator of a constant). The settling walk accepts
-    # every step, its step growing by MIN_GROWTH; once past STALL_DT it ends after
-    # STALL_STEPS steps with no twofold fall, not at its 400-step budget
+    # a residual that changes by factor(k) at the k-th step, whatever the point (factor 1:
+    # a derivative no state cancels, an integrator of a constant). The settling walk
+    # accepts every step, its step growing by MIN_GROWTH; once past STALL_DT it ends after
+    # STALL_STEPS steps with no twofold fall there, not at its 400-step budget
     from rastflow.analysis import steady
 
-    def calls(factor: float) -> int:
+    def calls(factor) -> int:
         norm, count = [1.0], [0]
 
         def residual(z):
             count[0] += 1
             if count[0] > 1:
-                norm[0] *= factor
+                norm[0] *= factor(count[0] - 1)
             return np.array([norm[0]])
 
         steady._pseudo_transient(residual, lambda z: np.zeros((1, 1)), np.zeros(1),
@@ -224,16 +224,20 @@ def test_the_settling_walk_ends_where_it_wanders():
     while dt <= steady.STALL_DT:       # the accepted steps until the step passes STALL_DT
         dt *= steady.MIN_GROWTH
         past += 1
-    # one residual at the start and one per accepted step, to the STALL_STEPS-th past it
-    assert calls(1.0) == 1 + past + steady.STALL_STEPS - 1 < 1 + 400
-    # halving every 46 steps, fewer than STALL_STEPS: still settling, so the walk goes on
-    # until its step reaches the 1e12 s cap
-    assert 0.985 ** 46 < 0.5 < 0.985 ** 45 and 46 < steady.STALL_STEPS
     to_cap = past
-    while dt < 1e12:
+    while dt < 1e12:                   # and until it reaches the walk's 1e12 s cap
         dt = min(dt * steady.MIN_GROWTH, 1e12)
         to_cap += 1
-    assert calls(0.985) == 1 + to_cap > 1 + past + steady.STALL_STEPS
+    # one residual at the start and one per accepted step: the first past STALL_DT marks
+    # the residual, STALL_STEPS more end the walk
+    assert calls(lambda k: 1.0) == 1 + past + steady.STALL_STEPS < 1 + to_cap
+    # halving every 46 steps, fewer than STALL_STEPS: still settling, so the walk goes on
+    # to the cap
+    assert 0.985 ** 46 < 0.5 < 0.985 ** 45 and 46 < steady.STALL_STEPS
+    assert calls(lambda k: 0.985) == 1 + to_cap
+    # a transient: the residual rises 9000-fold over 50 steps, then halves every 14; it
+    # never gets back under its start before STALL_DT, and still goes on to the cap
+    assert calls(lambda k: 1.2 if k <= 50 else 0.5 ** (1 / 14)) == 1 + to_cap
 
 
 def test_minpack_finds_the_rest_where_neither_walk_nor_newton_does(monkeypatch):

@@ -63,11 +63,13 @@ GROWTH_BOUND = 1e6
 #: (each test costs about one step: a Jacobian and a least-squares solve)
 ASK_EVERY = 8
 #: the settling walk gives up once its step exceeds STALL_DT and STALL_STEPS accepted steps
-#: in a row bring no twofold fall of its lowest residual (chosen: 1e3 s is beyond the time
-#: constants of every shipped diagram, so the walk no longer follows a transient; the
-#: Kalman model's wandered there for 350 steps, its residual between 6e2 and 2e10, before
-#: MINPACK found the rest from the downhill walk's end. 50 steps grow the step 117-fold at
-#: MIN_GROWTH, room for a slow mode that still settles to halve the residual)
+#: in a row there bring no twofold fall of the residual (against where the step passed
+#: STALL_DT, then where it last fell twofold; chosen: 1e3 s is beyond
+#: the time constants of every shipped diagram, so the walk no longer follows a transient;
+#: the Kalman model's, from the diagram's initial state, wandered there for 350 steps, its
+#: residual between 6e2 and 2e10, before MINPACK found the rest from the downhill walk's
+#: end. 50 steps grow the step 117-fold at MIN_GROWTH, room for a slow mode that still
+#: settles to halve the residual; a rise before STALL_DT, a transient, does not count)
 STALL_DT = 1e3
 STALL_STEPS = 50
 
@@ -153,7 +155,8 @@ def _pseudo_transient(residual, jac, z: np.ndarray, max_steps: int = 400,
     dt = 1e-4
     eye = np.eye(z.size)
     jz = None           # jac(z), kept while a refused step leaves z where it was
-    lowest, stalled = norm, 0
+    # the residual where the step first passed STALL_DT or last fell twofold there
+    mark, stalled = np.inf, 0
     for _ in range(max_steps):
         if jz is None:
             jz = jac(z)
@@ -178,10 +181,10 @@ def _pseudo_transient(residual, jac, z: np.ndarray, max_steps: int = 400,
                 if at_rest(z):
                     break
                 ask_below, asked, since = norm * 1e-3, True, 0
-            if settle:
-                if norm < 0.5 * lowest:
-                    lowest, stalled = norm, 0
-                elif dt > STALL_DT:
+            if settle and dt > STALL_DT:
+                if norm < 0.5 * mark:
+                    mark, stalled = norm, 0
+                else:
                     stalled += 1
                     if stalled >= STALL_STEPS:
                         break

@@ -125,12 +125,19 @@ def test_an_override_note_is_printed_once_as_run_prints_it(tmp_path):
     res = compare(a, b, "--scenario", scenario, "--scenario", "bounce", "-o", str(out),
                   "--set", "ripple=50")
     notes = [line for line in res.stderr.splitlines() if line.startswith("note: ")]
-    assert len(notes) == 1, res.stderr
-    assert "ripple=50" in notes[0] and "not in lbf" in notes[0]
+    # once per diagram (both write ripple in lbf), each naming its diagram
+    assert [n.split(": ")[1] for n in notes] == ["synth_a", "synth_b"], res.stderr
+    note = notes[0][len("note: synth_a: "):]
+    assert "ripple=50" in note and "not in lbf" in note and notes[1].endswith(note)
     rows = json.loads((out / "compare.json").read_text())
-    assert all(r["load_notes"] == [notes[0][len("note: "):]] for r in rows)
+    assert all(r["load_notes"] == [note] for r in rows)
     # 50 N, not 50 lbf: the bare number is SI, as the note says
     assert abs(rows[0]["deviation_lbf"] - 50 / 4.4482216152605) < 1e-6
+    md = (out / "compare.md").read_text()
+    assert f"## Notes on the overrides\n\n- synth_a: {note}\n- synth_b: {note}\n" in md
+    one = compare(a, "--scenario", scenario, "-o", str(tmp_path / "one"), "--set",
+                  "ripple=50", "--json")
+    assert one.stderr.strip() == f"note: {note}"      # one diagram: no name; --json too
     quiet = compare(a, "--scenario", scenario, "-o", str(tmp_path / "q"), "--set",
                     "ripple=50", "-q")
     assert "note:" not in quiet.stderr

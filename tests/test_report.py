@@ -257,6 +257,18 @@ def test_studies_run_and_measure_each_change(study_diagram, tmp_path):
     assert not list(out.glob("*.mcap"))  # the studies write no MCAP files
 
 
+def test_the_studies_print_an_override_note_too(study_diagram, tmp_path):
+    # the study rows are summarized before the CLI sees them: the load's note rides along
+    res = report("studies", "-o", str(tmp_path / "out"), "--diagram", study_diagram,
+                 "--jobs", "2", "--set", "bump=0", "--json")
+    assert res.exit_code == 0, res.output
+    notes = [line for line in res.stderr.splitlines() if line.startswith("note: ")]
+    assert len(notes) == 1 and "bump=0" in notes[0] and "not in lbf" in notes[0], res.stderr
+    data = json.loads(res.stdout)
+    assert all(e["load_notes"] == [notes[0][len("note: "):]]
+               for e in data["studies"]["sensitivity"])
+
+
 def test_the_default_diagram_is_found_from_any_folder(tmp_path, monkeypatch):
     """`rastflow report paper` from outside the checkout: the default diagram is the
     checkout's (a newcomer got "File 'diagrams/secondary_control.yaml' does not exist")."""

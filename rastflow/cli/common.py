@@ -195,8 +195,8 @@ def progress(silent: bool, t_end: float) -> _Bar | None:
 #: what a run on a terminal says when numba starts compiling (the first run of a diagram
 #: structure, or of a solver on a new installation: seconds to a minute of silence)
 COMPILE_NOTICES = {
-    "model": "numba is compiling this diagram's functions: the first run of a diagram "
-             "structure does, once; they are cached for the next run",
+    "model": "numba is compiling this diagram's functions (a diagram structure its cache "
+             "does not hold yet); what compiles is cached for the next run",
     "loops": "numba is compiling the solver's loop: the first run of this solver on an "
              "installation does, once; it is cached for every later run",
 }

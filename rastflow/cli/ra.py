@@ -126,7 +126,7 @@ def report(part, output, diagram, runs, conditions, dask, overrides, jobs, all_s
         all_signals=all_signals))
     study_rows = [e for v in (result.get("studies") or {}).values() for e in v]
     rows = result["table1"] + ([result["bounce"]] if result["bounce"] else []) + study_rows
-    if not (quiet or as_json):
+    if not quiet:
         _echo_load_notes(rows)
     for row in rows:
         if "error" in row:
@@ -141,15 +141,17 @@ def report(part, output, diagram, runs, conditions, dask, overrides, jobs, all_s
         raise SystemExit(code)
 
 
-def _echo_load_notes(rows) -> None:
-    """The notes the cases' loads made on the overrides (as `run` prints them), each once,
-    on stderr: the workers loaded the diagrams, so they come back with the rows."""
+def _echo_load_notes(rows, by_diagram: bool = False) -> None:
+    """The notes the cases' loads made on the overrides (as `run` prints them, also with
+    --json: stdout has the JSON), each once, on stderr: the workers loaded the diagrams,
+    so they come back with the rows. ``by_diagram``: each note names its diagram."""
     seen: set[str] = set()
     for row in rows:
         for note in row.get("load_notes", ()):
-            if note not in seen:
-                seen.add(note)
-                click.echo(f"note: {note}", err=True)
+            text = f"{row.get('diagram_name', '')}: {note}" if by_diagram else note
+            if text not in seen:
+                seen.add(text)
+                click.echo(f"note: {text}", err=True)
 
 
 _LANDING_DIAGRAM = os.path.join("diagrams", "landing", "landing.yaml")
@@ -298,8 +300,8 @@ def compare(diagrams, scenarios, output, overrides, jobs, all_signals, quiet, as
     result = with_progress("compare", quiet or as_json, lambda progress: run_compare(
         diagrams, scenarios, output, overrides, jobs=jobs, on_progress=progress,
         command=command, all_signals=all_signals))
-    if not (quiet or as_json):
-        _echo_load_notes(result["rows"])
+    if not quiet:
+        _echo_load_notes(result["rows"], by_diagram=len(set(diagrams)) > 1)
     for row in result["rows"]:
         if "error" in row:
             click.echo(f"{row['error']['where']}: {row['error']['kind']} error: "

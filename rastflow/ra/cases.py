@@ -416,8 +416,9 @@ def measure_case(case: Case, progress: Callable[[float], None] | None = None,
         row["error"] = {"kind": "internal", "where": case.scenario,
                         "message": f"{type(exc).__name__}: {exc}",
                         "traceback": traceback.format_exc()}
-    if load_notes:        # the CLI prints `load_notes`; the report's page lists `notes`
-        row["load_notes"] = load_notes
+    # the CLI prints `load_notes`; the report's page lists `notes`, which include them
+    row["load_notes"] = load_notes
+    if load_notes:
         row["notes"] = load_notes + list(row.get("notes", []))
     series = row.pop("_plot", None)
     if case.keep_series and series is not None:

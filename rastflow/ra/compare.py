@@ -294,6 +294,12 @@ def markdown(summary: dict[str, Any], out_dir: str = ".") -> str:
                          f"{fmt(r.get('rmse_measured_lbf'))} | "
                          f"{fmt(r.get('rmse_estimate_lbf'))} | {fmt(value)} |")
         lines.append("")
+    notes = list(dict.fromkeys((r["diagram_name"], n) for r in rows
+                               for n in r.get("load_notes", [])))
+    if notes:
+        lines += ["## Notes on the overrides", ""]
+        lines += [f"- {name}: {note}" for name, note in notes]
+        lines.append("")
     if summary["plots"]:
         lines += ["## Plots", ""]
         lines += [f"![{os.path.basename(p)}]({os.path.relpath(p, out_dir)})"

@@ -120,6 +120,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
                "controller": r.get("controller"), "wall_s": r.get("wall_s")}
         if "error" in r:
             out["error"] = r["error"]
+        out["load_notes"] = list(r.get("load_notes", []))
         return out
 
     out: dict[str, Any] = {"baseline": [entry(r) for r in base.values()]}

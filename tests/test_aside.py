@@ -110,10 +110,18 @@ def test_a_run_waits_for_its_loop_and_counts_it(monkeypatch):
 
     monkeypatch.setattr(aside, "start", fake_start)
     monkeypatch.setattr(segments, "dopri5_segment", traced_loop)
+    from rastflow.codegen.jit import on_compiling
+
+    told = []                          # what a command's compile notice hears
+    remove = on_compiling(told.append)
     before = compile_seconds()
-    res = rastflow.simulate(model, solver="dopri5", backend="numba")
+    try:
+        res = rastflow.simulate(model, solver="dopri5", backend="numba")
+    finally:
+        remove()
     after = compile_seconds()
     assert order[:3] == ["start dopri5", "wait", "loop"]
+    assert "loops" in told             # the run waited for the second process
     assert after["aside"] - before.get("aside", 0.0) == pytest.approx(2.5)
     assert after["loops"] - before["loops"] == pytest.approx(2.5)
     assert np.array_equal(res.values, ref.values)

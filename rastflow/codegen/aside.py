@@ -63,6 +63,11 @@ class Aside:
         self.method = method
         self.process = process
 
+    def running(self) -> bool:
+        """Whether the second process is still compiling (a run that calls :meth:`wait`
+        now waits for it)."""
+        return self.process.poll() is None
+
     def wait(self, timeout: float = TIMEOUT_S) -> float:
         """Wait for the loop to be in the cache; the seconds the second process spent
         compiling it (0.0 if it failed or timed out: this process then compiles the loop

@@ -147,7 +147,7 @@ class _Segments:
         if aside is not None:
             from rastflow.codegen.jit import note_compiled_aside, notify_compiling
 
-            if aside.process.poll() is None:       # still compiling: this run waits
+            if aside.running():                    # still compiling: this run waits
                 notify_compiling("loops")
             note_compiled_aside(aside.wait())
 

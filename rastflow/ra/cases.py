@@ -383,7 +383,7 @@ def measure_case(case: Case, progress: Callable[[float], None] | None = None,
     try:
         model = load(case.diagram, case.overrides, case.scenario)
         # the load's notes on the overrides (a bare number where the diagram writes lbf):
-        # `run` prints them before it runs; a case's travel with its row to the report
+        # `run` prints them before it runs; a case's notes travel with its row
         load_notes = list(model.spec.notes)
         metric = dict(model.spec.metric)
         row.update({k: metric.get(k) for k in METRIC_KEYS[PART_KIND[case.part]]})

@@ -37,6 +37,18 @@ def test_a_row_has_margins_at_rest_and_paying_out_at_its_peak_speed():
     assert any("servo.y2" in k for k in row["rest"]["kinks"])
 
 
+def test_a_row_carries_the_loads_note_on_a_bare_number():
+    # `report linear` prints it, as `run` would: 4000 is newtons here (899 lbf), not lbf
+    case = LinearCase("table1_850", RA, os.path.join(ROOT, "diagrams", "scenarios",
+                                                     "table1_850.yaml"),
+                      overrides=("tension_set=4000",), payout=False)
+    row = linear_row(case)
+    assert "error" not in row, row.get("error")
+    (note,) = row["load_notes"]
+    assert "tension_set=4000" in note and "not in lbf" in note
+    assert row["tension_lbf"] == pytest.approx(4000 / 4.4482216152605)
+
+
 def test_the_ka_locus_finds_where_the_cable_drum_mode_goes_unstable():
     case = LinearCase("table1_850", RA, os.path.join(ROOT, "diagrams", "scenarios",
                                                      "table1_850.yaml"))

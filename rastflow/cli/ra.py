@@ -216,6 +216,8 @@ def _linear_report(output, diagram, overrides, jobs, quiet, as_json) -> None:
     result = with_progress("report linear", quiet or as_json, lambda progress:
                            run_linear_report(diagram, output, overrides, jobs=jobs,
                                              on_progress=progress))
+    if not quiet:
+        _echo_load_notes(result["rows"])
     failed = [r for r in result["rows"] if "error" in r]
     for row in failed:
         click.echo(f"{row['error']['where']}: operating point error: "

@@ -102,6 +102,7 @@ def linear_row(case: LinearCase, progress: Callable[[float], None] | None = None
     row: dict[str, Any] = {"case": case.name, "scenario": case.scenario}
     try:
         model = load(case.diagram, case.overrides, case.scenario)
+        row["load_notes"] = list(model.spec.notes)      # printed by the CLI, as `run` does
         where = Location(case.diagram)
         tension = read_param(model, "tension_set", "N", where)
         speed = read_param(model, "v_peak", "m/s", where)

@@ -78,3 +78,28 @@ def test_the_whole_trend_study(tmp_path, compiled):
     assert max(abs(a - b) for a, b in zip(leak, base, strict=True)) < MIN_MOVE
     assert not any(e["adopted"] for e in by_key.values())
     assert (tmp_path / "trend.md").read_text().count("\n| ") >= len(CANDIDATES) + 1
+
+
+def test_report_trend_prints_the_notes_its_loop_rows_carry(tmp_path, monkeypatch):
+    # the CLI's part: the loop rows (loaded with the user's overrides alone, as in
+    # test_linear_report) carry the load's notes; each is printed once. The study itself
+    # is stood in for: it takes minutes
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+    from rastflow.ra import trend_study
+
+    note = "command line (--set tension_set=4000): read in SI units (not in lbf)"
+
+    def fake(diagram, out_dir, overrides=(), jobs=None, on_progress=None, **_):
+        assert list(overrides) == ["tension_set=4000"]
+        return {"paper_lbf": list(PAPER), "candidates": [], "wall_s": 0.0,
+                "loop": [{"case": "table1_850", "load_notes": [note]},
+                         {"case": "table1_1500", "load_notes": [note]}]}
+
+    monkeypatch.setattr(trend_study, "run_trend", fake)
+    res = CliRunner().invoke(main, ["report", "trend", "-o", str(tmp_path), "--set",
+                                    "tension_set=4000"])
+    assert res.exit_code == 0, res.output
+    assert [line for line in res.stderr.splitlines() if line.startswith("note: ")] == \
+        [f"note: {note}"]

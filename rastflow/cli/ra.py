@@ -251,6 +251,8 @@ def _trend_report(output, diagram, overrides, jobs, quiet, as_json) -> None:
     result = with_progress("report trend", quiet or as_json, lambda progress:
                            run_trend(diagram, output, overrides, jobs=jobs,
                                      on_progress=progress))
+    if not quiet:     # the loop rows are loaded with the user's overrides alone
+        _echo_load_notes(result.get("loop") or [])
     failed = [e for e in result["candidates"] if "error" in e]
     for e in failed:
         click.echo(f"{diagram}: trend candidate `{e['key']}` failed: {e['error']}", err=True)

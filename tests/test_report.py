@@ -139,14 +139,16 @@ def test_paper_report_passes_and_writes_everything(diagram, tmp_path):
 
 def test_an_override_note_is_printed_and_listed_in_the_report(diagram, tmp_path):
     """`--set ripple=50` over a value the diagram writes in lbf is 50 N, as `run` would note:
-    the report prints the note once and lists it with the case in report.md."""
+    the report prints the note once and lists it once in report.md, with the cases it
+    applies to (every case's load made it)."""
     out = tmp_path / "out"
-    res = report("table1", "-o", str(out), "--diagram", diagram, "--jobs", "1",
+    res = report("paper", "-o", str(out), "--diagram", diagram, "--jobs", "1",
                  "--set", "ripple=50")
     notes = [line for line in res.stderr.splitlines() if line.startswith("note: ")]
     assert len(notes) == 1 and "not in lbf" in notes[0], res.stderr
     md = (out / "report.md").read_text()
-    assert f"- table1_850: {notes[0][len('note: '):]}" in md
+    note = notes[0][len("note: "):]
+    assert f"- table1_850, bounce: {note}" in md and md.count(note) == 1
 
 
 def test_a_case_over_its_limit_exits_4_on_two_processes(diagram, tmp_path):

@@ -186,11 +186,16 @@ def markdown(report: dict[str, Any], out_dir: str = ".") -> str:
                   "Cases labelled `calibrated` were used to fit these parameters (their "
                   "notes say so); only the `predicted` ones test the model: "
                   + ", ".join(f"`{n}`" for n in calibrated) + ".", ""]
-    notes = [(r["case"], n) for r in rows for n in r.get("notes", [])]
+    # a note several cases share (an override's, from each case's load) is listed once,
+    # with the cases it applies to
+    notes: dict[str, list[str]] = {}
+    for r in rows:
+        for n in r.get("notes", []):
+            notes.setdefault(n, []).append(r["case"])
     if errors or notes:
         lines += ["## Errors and notes", ""]
         lines += [f"- {case}: {msg}" for case, msg in errors]
-        lines += [f"- {case}: {note}" for case, note in notes]
+        lines += [f"- {', '.join(cases)}: {note}" for note, cases in notes.items()]
         lines.append("")
     if report.get("studies"):
         lines += studies_markdown(report["studies"])

@@ -366,6 +366,18 @@ def si_base_text(unit: str) -> str:
     return f"{base:~C}" or "1"
 
 
+def factor_to_si(unit: str) -> float:
+    """Factor f with value_in_SI = f * value_in_unit (``lbf`` -> 4.448...); remembered with
+    the other answers, so pint is imported once per unit."""
+    key = f"tosi\x1f{unit}"
+    known = _ANSWERS.get(key)
+    if isinstance(known, float):
+        return known
+    factor = conversion_factor(unit, si_base_text(unit))
+    _ANSWERS.put(key, factor)
+    return factor
+
+
 def same_dimension(unit_a: str, unit_b: str) -> bool:
     """True when two unit strings measure the same physical dimension."""
     if unit_a == unit_b:

@@ -297,8 +297,8 @@ def test_a_bare_number_over_a_value_in_lbf_is_noted_on_stderr(tmp_path):
                                     "--set", "k=80"], catch_exceptions=False)
     assert res.exit_code == 0, res.output
     assert ('note: command line (--set k=80): a number without a unit is read in SI units '
-            '(not in lbf/in, as the diagram writes `k`); write "k=80 lbf/in" if lbf/in was '
-            'meant') in res.stderr
+            '(here 80 = 0.4568 lbf/in; not in lbf/in, as the diagram writes `k`); write '
+            '"k=80 lbf/in" if lbf/in was meant') in res.stderr
     quiet = CliRunner().invoke(main, ["run", str(doc), "-o", out, "--t-end", "10 ms",
                                       "--set", "k=80", "-q"], catch_exceptions=False)
     assert quiet.exit_code == 0 and quiet.output == ""

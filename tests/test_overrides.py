@@ -290,10 +290,11 @@ def test_a_bare_number_over_a_value_in_lbf_is_noted_and_read_in_si(files):
     assert model.resolved_params["spring"]["k"] == 80.0           # SI, as documented
     assert model.resolved_params["spring"]["x_rest"] == 0.004
     assert model.spec.notes == (
-        'command line (--set k=80): a number without a unit is read in SI units (not in '
-        'lbf/in, as the diagram writes `k`); write "k=80 lbf/in" if lbf/in was meant',
+        'command line (--set k=80): a number without a unit is read in SI units (here 80 = '
+        '0.4568 lbf/in; not in lbf/in, as the diagram writes `k`); write "k=80 lbf/in" if '
+        'lbf/in was meant',
         'command line (--set spring.x_rest=0.004): a number without a unit is read in SI '
-        'units (not in mm, as the diagram writes `spring.x_rest`); write '
+        'units (here 0.004 = 4 mm; not in mm, as the diagram writes `spring.x_rest`); write '
         '"spring.x_rest=0.004 mm" if mm was meant')
 
 
@@ -323,7 +324,7 @@ def test_a_bare_number_over_a_simulation_setting_in_ms_is_noted(files):
     assert model.simulation["dt"] == 0.0005
     assert model.spec.notes == (
         'command line (--set simulation.dt=0.0005): a number without a unit is read in SI '
-        'units (not in ms, as the diagram writes `simulation.dt`); write '
+        'units (here 0.0005 = 0.5 ms; not in ms, as the diagram writes `simulation.dt`); write '
         '"simulation.dt=0.0005 ms" if ms was meant',)
 
 

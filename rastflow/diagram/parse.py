@@ -28,7 +28,7 @@ from rastflow.diagram.spec import (
 from rastflow.diagram.yamlio import LocDict, LocList, load_yaml_file, load_yaml_text
 from rastflow.errors import DiagramError, Location, UnitError
 from rastflow.files import inside
-from rastflow.units import is_plain_number, non_si_unit
+from rastflow.units import factor_to_si, is_plain_number, non_si_unit
 
 _ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")   # used with fullmatch: no trailing newline
 _REF = re.compile(r"^\$([A-Za-z_][A-Za-z0-9_]*)$")
@@ -364,7 +364,11 @@ def _bare_number_note(ov: Override, old: Any) -> str | None:
     if unit is None:
         return None
     name, _, typed = ov.text.partition("=")
-    return (f"{ov.value.loc.file}: a number without a unit is read in SI units (not in "
+    try:        # what the SI number is in the diagram's unit: 850 (N) is 191.1 lbf
+        here = f"here {typed.strip()} = {float(ov.value.raw) / factor_to_si(unit):.4g} {unit}; "
+    except (UnitError, ValueError, ZeroDivisionError):
+        here = ""
+    return (f"{ov.value.loc.file}: a number without a unit is read in SI units ({here}not in "
             f"{unit}, as the diagram writes `{name.strip()}`); write \"{name.strip()}="
             f"{typed.strip()} {unit}\" if {unit} was meant")
 

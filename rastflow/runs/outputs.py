@@ -116,7 +116,7 @@ def summary_markdown(spec, df, *, why: str, executor: str, figures: dict[str, st
     if len(df):
         r = (failed if len(failed) else df).iloc[0]
         # absolute paths, each word quoted for the shell: the line works from any folder
-        words = ["rastflow", "run", os.path.abspath(spec.diagram)]
+        words = [_rastflow_command(), "run", os.path.abspath(spec.diagram)]
         if spec.scenario:
             words += ["--scenario", os.path.abspath(spec.scenario)]
         words += ["--seed", str(r["seed"])]
@@ -129,6 +129,21 @@ def summary_markdown(spec, df, *, why: str, executor: str, figures: dict[str, st
         lines += ["", "## Figures", ""]
         lines += [f"![{name}]({os.path.basename(path)})" for name, path in figures.items()]
     return "\n".join(lines) + "\n"
+
+
+def _rastflow_command() -> str:
+    """``rastflow`` where that name finds this installation's command, else the command's
+    absolute path (a venv that is not activated: the README's setup runs
+    ``.venv/bin/rastflow``)."""
+    import shutil
+    import sys
+
+    here = os.path.join(os.path.dirname(sys.executable), "rastflow")
+    found = shutil.which("rastflow")
+    if not os.path.isfile(here) or (found is not None and os.path.realpath(found) ==
+                                    os.path.realpath(here)):
+        return "rastflow"
+    return here
 
 
 def _limit_text(m, f: float) -> str:

@@ -392,7 +392,10 @@ def test_the_summary_reproduce_line_runs_from_any_folder(tmp_path, monkeypatch):
     summary = (tmp_path / "out" / "summary.md").read_text()
     line = summary.split("## Reproduce a run")[1].split("```")[1].strip()
     words = shlex.split(line)
-    assert words[:2] == ["rastflow", "run"] and os.path.isabs(words[2])
+    # `rastflow` where that finds this installation, else its command's absolute path
+    assert os.path.basename(words[0]) == "rastflow" and words[1] == "run"
+    assert words[0] == "rastflow" or os.access(words[0], os.X_OK)
+    assert os.path.isabs(words[2])
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
@@ -418,3 +421,19 @@ def test_a_sweep_on_a_terminal_says_when_numba_compiles_its_plan(tmp_path, monke
     assert res.exit_code == 0, res.output
     notes = [line for line in res.stderr.splitlines() if line.startswith("note: ")]
     assert notes == [f"note: {common.COMPILE_NOTICES['model']}"], res.stderr
+
+
+def test_the_reproduce_line_names_the_command_a_shell_finds(monkeypatch):
+    """`rastflow` where that name finds this installation, else the command's path: the
+    README's setup does not activate the venv, so `rastflow` alone is not found there."""
+    from rastflow.runs import outputs
+
+    here = os.path.join(os.path.dirname(sys.executable), "rastflow")
+    if not os.path.isfile(here):
+        pytest.skip("no rastflow command beside this interpreter")
+    monkeypatch.setattr(shutil, "which", lambda name: here)
+    assert outputs._rastflow_command() == "rastflow"
+    monkeypatch.setattr(shutil, "which", lambda name: None)            # not on PATH
+    assert outputs._rastflow_command() == here
+    monkeypatch.setattr(shutil, "which", lambda name: "/elsewhere/bin/rastflow")
+    assert outputs._rastflow_command() == here                        # another one first

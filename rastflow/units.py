@@ -357,7 +357,7 @@ def si_coherent(unit: str) -> bool:
     if unit in ("", "1", WILDCARD):
         return True
     check_unit(unit)
-    return math.isclose(conversion_factor(unit, si_base_text(unit)), 1.0, rel_tol=1e-12)
+    return math.isclose(factor_to_si(unit), 1.0, rel_tol=1e-12)
 
 
 def si_base_text(unit: str) -> str:

@@ -366,7 +366,7 @@ def _bare_number_note(ov: Override, old: Any) -> str | None:
     name, _, typed = ov.text.partition("=")
     try:        # what the SI number is in the diagram's unit: 850 (N) is 191.1 lbf
         here = f"here {typed.strip()} = {float(ov.value.raw) / factor_to_si(unit):.4g} {unit}; "
-    except Exception:  # noqa: BLE001 - pint's errors are of several types; a note never fails a load
+    except Exception:  # noqa: BLE001 - pint raises several types; a note never fails a load
         here = ""
     return (f"{ov.value.loc.file}: a number without a unit is read in SI units ({here}not in "
             f"{unit}, as the diagram writes `{name.strip()}`); write \"{name.strip()}="

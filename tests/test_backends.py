@@ -8,6 +8,7 @@ import pytest
 
 import rastflow
 from rastflow.codegen.generate import generate
+from rastflow.errors import SolverError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MSD = os.path.join(ROOT, "diagrams", "examples", "mass_spring_damper.yaml")
@@ -125,3 +126,84 @@ def test_two_sums_that_differ_only_in_signs_do_not_share_generated_code(files):
     ra = rastflow.simulate(rastflow.load(a.path), backend="python")
     rb = rastflow.simulate(rastflow.load(b.path), backend="python")
     assert ra["s.y"][-1] == -1.0 and rb["s.y"][-1] == 1.0
+
+
+needs_numba = pytest.mark.skipif(not __import__("rastflow.codegen.jit", fromlist=["x"])
+                                 .numba_available(), reason="numba not installed")
+
+
+def _ticks_pair(diagram, **kw):
+    model = rastflow.load(diagram, overrides=["simulation.t_end=0.5"])
+    return (rastflow.simulate(model, backend="python", **kw),
+            rastflow.simulate(model, backend="numba", **kw))
+
+
+@needs_numba
+@pytest.mark.parametrize("solver", ["rk4", "euler"])
+def test_the_compiled_ticks_loop_logs_what_the_python_loop_logs(solver, monkeypatch):
+    """The numba backend's fixed-step loop logs its ticks itself (the generated
+    ``<solver>_ticks``): the same times, the same step counts and the same progress records
+    as the Python loop, values to rounding (numba's libm)."""
+    from rastflow.engine import stepping
+
+    python_loop = stepping._ticks_only
+    backends = []
+
+    def only_python(run, *args):
+        backends.append(run.ev.jit is None)
+        return python_loop(run, *args)
+
+    monkeypatch.setattr(stepping, "_ticks_only", only_python)
+    ref, fast = _ticks_pair(SERVO, solver=solver, log_rate=200.0)
+    assert backends == [True]                   # the numba run never took the Python loop
+    assert np.array_equal(ref.t, fast.t)
+    assert ref.t.size == 101
+    np.testing.assert_allclose(fast.values, ref.values, rtol=1e-12, atol=1e-12)
+    assert ref.stats == fast.stats
+    assert ref.aux["/_solver"] == fast.aux["/_solver"]      # times and counts
+
+
+@needs_numba
+def test_the_compiled_ticks_loop_returns_when_its_buffer_or_its_budget_is_full(monkeypatch):
+    from rastflow.engine import stepping
+
+    _, whole = _ticks_pair(SERVO, solver="rk4", log_rate=1000.0)
+    monkeypatch.setattr(stepping, "_TICK_ROWS", 3)       # a buffer full every third tick
+    monkeypatch.setattr(stepping, "_SLICE_STEPS", 7)     # and slices of at most 7 steps
+    ref, cut = _ticks_pair(SERVO, solver="rk4", log_rate=1000.0)
+    assert np.array_equal(cut.t, whole.t) and np.array_equal(cut.values, whole.values)
+    assert cut.stats == whole.stats == ref.stats
+    # the progress records come where the slices end: the Python loop's, slice for slice
+    assert cut.aux["/_solver"] == ref.aux["/_solver"] != whole.aux["/_solver"]
+
+
+@needs_numba
+def test_the_compiled_ticks_loop_stops_at_a_non_finite_state_as_python_does(tmp_path):
+    path = tmp_path / "blowup.yaml"
+    path.write_text("""
+version: 1
+blocks:
+  - {id: a, type: gain, params: {k: 1.0e6}}
+  - {id: x, type: integrator, initial: {x: 1.0}}
+connections:
+  - {from: x.y, to: a.u}
+  - {from: a.y, to: x.u}
+simulation: {t_end: 1.0, solver: euler, dt: 0.01}
+""")
+    errors = {}
+    for backend in ("python", "numba"):
+        model = rastflow.load(str(path))
+        with pytest.raises(SolverError) as info:
+            rastflow.simulate(model, backend=backend)
+        errors[backend] = str(info.value)
+    assert errors["python"] == errors["numba"]
+    assert "became non-finite at t = " in errors["numba"]
+
+
+@needs_numba
+def test_the_compiled_ticks_loop_leaves_a_short_last_step_to_the_caller():
+    ref, fast = _ticks_pair(MSD, solver="rk4", dt=0.004, t_end=0.102, log_rate=125.0)
+    assert np.array_equal(ref.t, fast.t)
+    np.testing.assert_allclose(fast.values, ref.values, rtol=1e-12, atol=1e-12)
+    assert ref.stats == fast.stats
+    assert fast.stats["steps"] == 26            # 25 of 4 ms, then the caller's 2 ms

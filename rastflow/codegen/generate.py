@@ -625,4 +625,48 @@ def _scalar_steps(model: CompiledModel, dialect: str) -> str:
     else:
         eu.append("        pass")
     eu += store + ["    return out"]
-    return "\n".join(rk4) + "\n\n\n" + "\n".join(eu)
+    text = "\n".join(rk4) + "\n\n\n" + "\n".join(eu)
+    if dialect == "numba":
+        text += "\n\n\n" + _TICKS.format(kind="rk4") + "\n\n\n" + _TICKS.format(kind="euler")
+    return text
+
+
+# The fixed-step loop with its log ticks inside (the numba dialect): the loop of
+# rastflow.engine.stepping._ticks_only, compiled, so a run logging at 100 Hz does not go back
+# to Python 100 times a simulated second. Text because it calls this module's own fused
+# ``{kind}_steps`` and ``outputs`` (direct calls, which LLVM can inline); it is the same for
+# every diagram and kept to this one loop. It returns to Python when ``tbuf`` is full (before
+# the tick it has no room for), once ``t_ns`` reaches ``stop_ns`` (the progress bar's next
+# point), once it took ``max_steps`` steps, at a non-finite state (status 2), or where the
+# Python loop stops (status 3: the last step would be shorter than ``dt``, the caller's).
+# Its slices (calls of ``{kind}_steps``) are the Python loop's: up to the next tick, at most
+# ``max_steps`` steps; so are the times at which it returns for the progress bar.
+_TICKS = """def {kind}_ticks(x, t_ns, t_end_ns, dt_ns, next_log, period_ns, stop_ns, max_steps,
+              p, d, y, cols, ybuf, tbuf):
+    rows = 0
+    steps = 0
+    status = 0
+    while t_ns < t_end_ns:
+        if t_ns == next_log:
+            if rows == tbuf.shape[0]:
+                return x, t_ns, next_log, rows, steps, 1
+            outputs(t_ns / 1e9, x, p, d, y)
+            for j in range(cols.shape[0]):
+                ybuf[rows, j] = y[cols[j]]
+            tbuf[rows] = t_ns
+            rows += 1
+            next_log += period_ns
+        n = (min(next_log, t_end_ns) - t_ns) // dt_ns
+        if n <= 0:
+            status = 3
+            break
+        n = min(n, max_steps)
+        x = {kind}_steps(x, t_ns, dt_ns, n, p, d)
+        t_ns += n * dt_ns
+        steps += n
+        for i in range(x.shape[0]):
+            if not np.isfinite(x[i]):
+                return x, t_ns, next_log, rows, steps, 2
+        if t_ns >= stop_ns or steps >= max_steps:
+            break
+    return x, t_ns, next_log, rows, steps, status"""

@@ -43,7 +43,7 @@ from rastflow.model.compiled import CompiledModel
 
 _PRELUDE = "import numpy as np\nfrom numba import prange\n\n"
 _SERIAL = ("rhs_s", "rhs", "rhs_into", "outputs", "crossings", "rk4_steps", "euler_steps",
-           "hit", "reset_event")
+           "rk4_ticks", "euler_ticks", "hit", "reset_event")
 #: the model functions the variable-step loops call, in the order of their ``fa``
 #: (:mod:`rastflow.codegen.segments`)
 _LOOP_FUNCTIONS = ("rhs", "rhs_into", "outputs", "crossings", "reset_event", "hit")

@@ -207,6 +207,9 @@ class Evaluator:
         self.jit = None
         #: compiled or generated fixed-step loops by solver name: f(x, t0_ns, dt_ns, n, p, d)
         self.steps: dict = {}
+        #: the same loops with their log ticks inside, by solver name (numba only; see
+        #: rastflow.engine.stepping._compiled_ticks)
+        self.ticks: dict = {}
         self.p = self.d = None
         if backend in ("python", "numba"):
             from rastflow.codegen.generate import generate
@@ -236,6 +239,7 @@ class Evaluator:
             self.p = self.jit.params(self.held)
             self.d = self.jit.held(self.held)
             self.steps = {"rk4": self.jit.rk4_steps, "euler": self.jit.euler_steps}
+            self.ticks = {"rk4": self.jit.rk4_ticks, "euler": self.jit.euler_ticks}
             jit_rhs, p, d = self.jit.rhs, self.p, self.d
             interpreted = self._interpreted_rhs
 

@@ -201,6 +201,10 @@ class RunContext:
         elif last < t_ns or self.next_log == 0:
             self.log(t_ns, self.ev.major_outputs(t, x, frozenset()))
 
+    def next_progress_ns(self) -> int:
+        """The time at which :meth:`tick_progress` next reports (past ``t_end``: never)."""
+        return self._next_progress if self.progress is not None else self.t_end_ns + 1
+
     def tick_progress(self, t_ns: int) -> None:
         if self.progress is not None and t_ns >= self._next_progress:
             self._next_progress = t_ns + self._progress_step

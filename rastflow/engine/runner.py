@@ -188,9 +188,11 @@ def _media_type(name: str) -> str:
 
 
 class _LogSink:
-    """Where the drivers send logged ticks: ``sink(t_ns, env)`` one tick from an env (rows
-    are buffered and written in blocks), ``sink.rows(t_ns, values)`` a block of ticks a
-    compiled loop computed itself (``slots``: the env slots of the columns)."""
+    """Where the drivers send logged ticks: ``sink(t_ns, env)`` one tick from an env,
+    ``sink.rows(t_ns, values)`` a block of ticks a compiled loop computed itself (``slots``:
+    the env slots of the columns). Both are buffered, in order, and written to the recorder
+    in blocks of about ``_LOG_BUFFER_TICKS`` (a compiled loop hands over a few rows at each
+    return to Python, 200 times a run for the progress bar)."""
 
     def __init__(self, plan: LogPlan, recorder: Recorder):
         self.plan = plan
@@ -199,32 +201,54 @@ class _LogSink:
         # (t_ns, row) pairs: one append per tick, so a signal (the handler raises
         # KeyboardInterrupt between any two bytecodes) never leaves a time without its row
         self._ticks: list[tuple[int, Any]] = []
+        # blocks of rows before those ticks, (t_ns, values) arrays, and the rows they hold
+        self._blocks: list[tuple[np.ndarray, np.ndarray]] = []
+        self._held = 0
 
     def __call__(self, t_ns: int, env: list) -> None:
         self._ticks.append((t_ns, self.plan.row(env)))
-        if len(self._ticks) >= _LOG_BUFFER_TICKS:
+        self._held += 1
+        if self._held >= _LOG_BUFFER_TICKS:
             self.flush()
 
     def drop_last(self, t_ns: int) -> bool:
         """Take back the last buffered tick if it is at ``t_ns`` (True), else leave it."""
         if self._ticks and self._ticks[-1][0] == t_ns:
             self._ticks.pop()
+            self._held -= 1
             return True
         return False
 
     def rows(self, t_ns: np.ndarray, values: np.ndarray) -> None:
-        self.flush()
-        if t_ns.shape[0]:
-            self.recorder.write_signals(t_ns, values)
+        """Take a block of rows (arrays the caller no longer changes)."""
+        if not t_ns.shape[0]:
+            return
+        if self._ticks:
+            self._blocks.append(self._tick_block())
+        self._blocks.append((t_ns, values))
+        self._held += t_ns.shape[0]
+        if self._held >= _LOG_BUFFER_TICKS:
+            self.flush()
+
+    def _tick_block(self) -> tuple[np.ndarray, np.ndarray]:
+        ticks, self._ticks = self._ticks, []
+        t_ns = np.fromiter((t for t, _row in ticks), dtype=np.int64, count=len(ticks))
+        values = np.array([row for _t, row in ticks], dtype=np.float64).reshape(
+            len(ticks), -1)
+        return t_ns, values
 
     def flush(self) -> None:
         if self._ticks:
-            # take the block out of the buffer first: if the write raises (Ctrl-C), the
+            self._blocks.append(self._tick_block())
+        if self._blocks:
+            # take the blocks out of the buffer first: if the write raises (Ctrl-C), the
             # error path's flush must not write the same ticks again
-            ticks, self._ticks = self._ticks, []
-            t_ns = np.fromiter((t for t, _row in ticks), dtype=np.int64, count=len(ticks))
-            values = np.array([row for _t, row in ticks], dtype=np.float64).reshape(
-                len(ticks), -1)
+            blocks, self._blocks, self._held = self._blocks, [], 0
+            if len(blocks) == 1:
+                t_ns, values = blocks[0]
+            else:
+                t_ns = np.concatenate([b[0] for b in blocks])
+                values = np.concatenate([b[1] for b in blocks])
             self.recorder.write_signals(t_ns, values)
 
 

@@ -53,7 +53,9 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
         jit_steps = ev.steps[solver.name]
         evals = 4 if solver.name == "rk4" else 1
     if jit_steps is not None and g_old is None and not run.schedule:
-        x, t_ns, ok = _ticks_only(run, jit_steps, x, dt_ns, evals)
+        ticks = ev.ticks.get(solver.name)
+        done = _compiled_ticks(run, ticks, x, dt_ns, evals) if ticks is not None else None
+        x, t_ns, ok = done or _ticks_only(run, jit_steps, x, dt_ns, evals)
         if not ok:
             jit_steps = None      # the loop failed: Python steps from here, naming the block
     while True:
@@ -152,6 +154,52 @@ def _ticks_only(run, jit_steps, x, dt_ns: int, evals: int):
             return x, t_ns, False
         if not math.isfinite(x.sum()):
             raise run.nonfinite(x, t_ns / 1e9)
+        run.tick_progress(t_ns)
+    return x, t_ns, True
+
+
+#: log rows a call of a compiled ticks loop buffers before it returns to Python
+_TICK_ROWS = 1024
+
+
+def _compiled_ticks(run, ticks, x, dt_ns: int, evals: int):
+    """:func:`_ticks_only` with its loop compiled (``{kind}_ticks`` of the numba dialect,
+    :mod:`rastflow.codegen.generate`): the ticks' rows computed by the generated outputs and
+    logged in blocks, the progress bar served at the same times. None where the logged
+    signals are not all among the compiled outputs' (the Python loop's then); ``(x, t_ns,
+    False)`` from where the compiled loop raised (the caller steps on in Python)."""
+    slots = getattr(run.log, "slots", None)
+    layout = run.ev.jit.layout
+    y_index = {slot: i for i, slot in enumerate(layout.signal_slots)}
+    if slots is None or not all(s in y_index for s in slots):
+        return None
+    cols = np.array([y_index[s] for s in slots], dtype=np.int64)
+    y = np.empty(len(layout.signal_slots))
+    ybuf = np.empty((_TICK_ROWS, cols.shape[0]))
+    tbuf = np.empty(_TICK_ROWS, dtype=np.int64)
+    p, d, stats = run.ev.p, run.ev.d, run.stats
+    period, t_end = run.log_period_ns, run.t_end_ns
+    t_ns = 0
+    while t_ns < t_end:
+        with SHIELD:
+            try:
+                x_new, t_new, next_log, rows, steps, status = ticks(
+                    x, t_ns, t_end, dt_ns, run.next_log, period, run.next_progress_ns(),
+                    _SLICE_STEPS, p, d, y, cols, ybuf, tbuf)
+            except Exception as exc:
+                reraise_interrupt(exc)
+                return x, t_ns, False
+            # the rows, counts and time together, before a held signal is raised
+            x, t_ns, run.next_log = x_new, t_new, next_log
+            stats.steps += steps
+            stats.rhs_evals += evals * steps
+            run.state["t"] = t_ns / 1e9
+            if rows:
+                run.log.rows(tbuf[:rows].copy(), ybuf[:rows].copy())
+        if status == 2:
+            raise run.nonfinite(x, t_ns / 1e9)
+        if status == 3:
+            break
         run.tick_progress(t_ns)
     return x, t_ns, True
 

@@ -5,8 +5,10 @@ Run:  python benchmarks/bench_engine.py [--quick]
 Prints, measured side by side in one run:
 * the cost of one right-hand-side evaluation of a chain of N integrators (a constant driving
   N integrators in series), divided by the number of blocks, for N = 10, 100 (and 1000);
-* a full RK4 run of the winch-servo model with logging to memory only vs to an MCAP file at
-  the diagram's default log rate and at 1 kHz, and logging's share of the wall time.
+* a full RK4 run of the winch-servo model (its own 20 s at dt 1e-4, as issue 14 measured
+  it; 5 s with --quick) with one signal at 10 Hz to memory vs every signal to an MCAP file
+  at the diagram's default log rate and at 1 kHz: logging's share of the wall time, the
+  file's size and the messages written per second of wall time.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import rastflow
 from rastflow.engine.evaluator import Evaluator
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+REPEATS = 7
 ROOT = os.path.dirname(HERE)
 
 
@@ -74,35 +77,40 @@ def main() -> None:
     print()
     print("== logging share of wall time: winch-servo model, RK4 ==")
     model = rastflow.load(os.path.join(ROOT, "diagrams", "benchmarks", "winch_servo.yaml"))
-    t_end = 2.0 if args.quick else 5.0
+    t_end = 5.0 if args.quick else float(model.simulation["t_end"])
     from rastflow.codegen.jit import numba_available
     from rastflow.recording.mcap_recorder import McapRecorder
 
-    print(f"(MCAP writer: {McapRecorder('x.mcap').writer}; best of 3 after a warm-up run)")
-    print(f"{'backend':<8} {'configuration':<34} {'wall s':>8} {'messages':>9} {'share':>7}")
+    print(f"(MCAP writer: {McapRecorder('x.mcap').writer}; t_end {t_end:g} s; best of "
+          f"{REPEATS} after a warm-up run)")
+    print(f"{'backend':<8} {'configuration':<34} {'wall s':>8} {'messages':>9} {'share':>7} "
+          f"{'file MB':>8} {'msg/s':>9}")
     for backend in ("python", "numba") if numba_available() else ("python",):
         rows = []
         with tempfile.TemporaryDirectory() as tmp:
             rastflow.simulate(model, t_end=0.01, backend=backend)  # compile / load code
             default = model.simulation["log_rate"]       # the diagram's own
-            for label, rate, out in (("memory only, 1 signal @100 Hz", 100.0, None),
+            for label, rate, out in (("memory only, 1 signal @10 Hz", 10.0, None),
                                      (f"MCAP, all signals @{default:g} Hz (default)", None,
                                       "run.mcap"),
                                      ("MCAP, all signals @1 kHz", 1000.0, "run.mcap")):
                 signals = ["cable.y"] if out is None else None
                 best = float("inf")
-                for _ in range(3):
+                for _ in range(REPEATS):
                     t0 = time.perf_counter()
                     r = rastflow.simulate(model, t_end=t_end, log_rate=rate, backend=backend,
                                           log_signals=signals,
                                           out=os.path.join(tmp, out) if out else None)
                     best = min(best, time.perf_counter() - t0)
-                rows.append((label, best, len(r.t) * len(r.channels)))
+                size = os.path.getsize(os.path.join(tmp, out)) / 1e6 if out else 0.0
+                rows.append((label, best, len(r.t) * len(r.channels), size))
         base = rows[0][1]
-        for label, wall, msgs in rows:
+        for label, wall, msgs, size in rows:
             share = max(0.0, (wall - base) / wall)
-            print(f"{backend:<8} {label:<34} {wall:>8.3f} {msgs:>9} {share:>7.1%}")
-    print("share = (wall - wall without logging) / wall; target: under 30% at the default rate")
+            print(f"{backend:<8} {label:<34} {wall:>8.3f} {msgs:>9} {share:>7.1%} "
+                  f"{size:>8.2f} {msgs / wall:>9.3g}")
+    print("share = (wall - wall with one signal at 10 Hz in memory) / wall; target: under 30% "
+          "at the default rate")
 
 
 if __name__ == "__main__":

@@ -199,6 +199,9 @@ COMPILE_NOTICES = {
              "does not hold yet); what compiles is cached for the next run",
     "loops": "numba is compiling the solver's loop: the first run of this solver on an "
              "installation does, once; it is cached for every later run",
+    "workers": "numba is compiling this diagram's functions in the worker processes (a "
+               "diagram structure its cache does not hold yet): the first runs wait for "
+               "it; what compiles is cached for the next sweep",
 }
 
 
@@ -216,7 +219,12 @@ def compile_notices(silent: bool):
     def say(part: str) -> None:
         if part not in said and part in COMPILE_NOTICES:
             said.add(part)
-            click.echo(f"note: {COMPILE_NOTICES[part]}", err=True)
+            text = f"note: {COMPILE_NOTICES[part]}"
+            bars = sys.modules.get("tqdm")
+            if bars is not None:        # above a progress bar that shows, not through it
+                bars.tqdm.write(text, file=sys.stderr)
+            else:
+                click.echo(text, err=True)
 
     remove = on_compiling(say)
     try:

@@ -116,7 +116,8 @@ def sweep(sweep_file, output, jobs, dask, backend, dry_run, quiet, as_json):
         bar_holder, progress = {}, None
     try:
         # this process plans with the compiled model: on a new diagram structure, numba
-        # compiles it here first
+        # compiles (some of) it here first; and the workers say nothing, so the sweep says
+        # when they compile
         with compile_notices(quiet or as_json):
             outcome = run_sweep(sweep_file, out=output, jobs=jobs, dask=dask,
                                 backend=backend, progress=progress)

@@ -167,6 +167,26 @@ class JitModel:
 _LOADED: dict[str, JitModel] = {}
 
 
+def machine_code_cached(model: CompiledModel, names: tuple[str, ...] = ("outputs",)) -> bool:
+    """Whether a numba run of ``model`` would find its functions ``names`` compiled: in this
+    process, or in numba's cache for the current source (by default ``outputs``, which every
+    run calls: its log; ``batch_run`` for the compiled batch loop). True
+    where nothing would compile (a model numba cannot take) and where it cannot tell
+    (numba's cache internals differ): a caller then does what it did before."""
+    code = generate(model, "numba")
+    if not code.jittable:
+        return True
+    try:
+        jm = _load(code)
+        for name in names:
+            fn = getattr(jm.module, name)
+            if not fn.signatures and not fn._cache._cache_file._load_index():
+                return False
+    except Exception:  # noqa: BLE001 - numba's cache internals, see the docstring
+        return True
+    return True
+
+
 def _load(code: GeneratedCode) -> JitModel:
     cached = _LOADED.get(code.key)
     if cached is not None:
@@ -272,7 +292,8 @@ _WATCHERS: list = []
 def on_compiling(callback) -> Callable[[], None]:
     """Call ``callback(part)`` each time numba starts compiling for this process: ``part``
     is "model" (a diagram's functions) or "loops" (the solver loops, also when this process
-    waits for them compiling in a second process, :mod:`rastflow.codegen.aside`). A
+    waits for them compiling in a second process, :mod:`rastflow.codegen.aside`); a sweep
+    adds "workers" (its pool's processes compile the diagram's functions). A
     command uses it to say why the first run of a diagram is slow; returns the function
     that removes the callback. Imports nothing: a run that never uses numba never calls
     it."""

@@ -157,6 +157,8 @@ class LocalPool:
     """
 
     name = "local pool"      # with the worker count, set in __init__
+    #: the workers use this machine's numba cache (a sweep says when they compile)
+    shares_cache = True
 
     def __init__(self, workers: int):
         if workers < 1:
@@ -370,6 +372,8 @@ class DaskExecutor:
     def __init__(self, address: str, connect_timeout_s: float = 10.0):
         address = parse_dask_address(address)
         self.name = f"dask {address}"
+        #: the workers use this machine's numba cache: an owned LocalCluster's do
+        self.shares_cache = address.startswith("local:")
         self._cluster = None
         self._client = None
         if not address.startswith("local:"):

@@ -132,6 +132,20 @@ def _prefetch_outputs() -> None:
     threading.Thread(target=work, name="rastflow-prefetch", daemon=True).start()
 
 
+def _compiles(plan) -> bool:
+    """Whether a run of the plan compiles its model with numba (not in numba's cache)."""
+    from rastflow.engine.evaluator import resolve_backend
+    from rastflow.engine.runner import RunOptions, fixed_steps
+
+    options = RunOptions.from_model(plan.model, backend=plan.backend)
+    if resolve_backend(plan.model, options.backend, fixed_steps(options)) != "numba":
+        return False
+    from rastflow.codegen.jit import machine_code_cached
+
+    return not machine_code_cached(plan.model, ("outputs", "batch_run") if plan.batch
+                                   else ("outputs",))
+
+
 def run_sweep(spec_or_path, *, out: str | None = None, executor=None, jobs: int | None = None,
               dask: str | None = None, backend: str | None = None,
               batch_size: int | None = None,
@@ -209,6 +223,12 @@ def _run(spec, out, executor, backend, batch_size, progress, wall0) -> SweepOutc
         _prefetch_outputs()
     try:
         batches = _batches(rows, pending, executor.workers, batch_size)
+        if getattr(executor, "shares_cache", False) and pending and _compiles(plan):
+            # the workers compile the model first (each its own copy, at the same time: on
+            # as many cores, no later than one would); a command says so, as for its own
+            from rastflow.codegen.jit import notify_compiling
+
+            notify_compiling("workers")
         executor.run(run_batch, plan, batches, on_done)
     except BaseException:
         if store is not None:            # Ctrl-C or a failure: the partial table, valid

@@ -423,6 +423,29 @@ def test_a_sweep_on_a_terminal_says_when_numba_compiles_its_plan(tmp_path, monke
     assert notes == [f"note: {common.COMPILE_NOTICES['model']}"], res.stderr
 
 
+def test_a_pool_sweep_on_a_terminal_says_when_its_workers_compile(tmp_path, monkeypatch):
+    """A pool's workers compile silently: where numba's cache lacks the diagram's
+    functions, the sweep says so before it hands out the runs; once they are cached, not."""
+    pytest.importorskip("numba")
+    from rastflow.cli import common
+    from rastflow.codegen import jit
+
+    monkeypatch.setattr(common, "on_terminal", lambda: True)
+    monkeypatch.setenv("RASTFLOW_CACHE", str(tmp_path / "cache"))     # nothing cached yet
+    monkeypatch.setattr(jit, "_LOADED", {})
+    path = _sweep(tmp_path, GRID)
+    said = []
+    for attempt in ("cold", "warm"):
+        res = CliRunner().invoke(main, ["sweep", path, "-o", str(tmp_path / attempt),
+                                        "--jobs", "2", "--backend", "numba"])
+        assert res.exit_code == 0, res.output
+        said.append([line for line in res.stderr.splitlines()
+                     if line == f"note: {common.COMPILE_NOTICES['workers']}"])
+    assert said == [[f"note: {common.COMPILE_NOTICES['workers']}"], []], res.stderr
+    model = rastflow.load(MSD)
+    assert jit.machine_code_cached(model, ("outputs", "batch_run"))
+
+
 def test_the_reproduce_line_names_the_command_a_shell_finds(monkeypatch):
     """`rastflow` where that name finds this installation, else the command's path: the
     README's setup does not activate the venv, so `rastflow` alone is not found there."""

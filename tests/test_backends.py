@@ -138,24 +138,30 @@ def _ticks_pair(diagram, **kw):
             rastflow.simulate(model, backend="numba", **kw))
 
 
-@needs_numba
-@pytest.mark.parametrize("solver", ["rk4", "euler"])
-def test_the_compiled_ticks_loop_logs_what_the_python_loop_logs(solver, monkeypatch):
-    """The numba backend's fixed-step loop logs its ticks itself (the generated
-    ``<solver>_ticks``): the same times, the same step counts and the same progress records
-    as the Python loop, values to rounding (numba's libm)."""
+@pytest.fixture
+def python_loop_runs(monkeypatch):
+    """Which runs took the Python ticks loop (True: a python-backend run)."""
     from rastflow.engine import stepping
 
     python_loop = stepping._ticks_only
-    backends = []
+    runs = []
 
-    def only_python(run, *args):
-        backends.append(run.ev.jit is None)
+    def spy(run, *args):
+        runs.append(run.ev.jit is None)
         return python_loop(run, *args)
 
-    monkeypatch.setattr(stepping, "_ticks_only", only_python)
+    monkeypatch.setattr(stepping, "_ticks_only", spy)
+    return runs
+
+
+@needs_numba
+@pytest.mark.parametrize("solver", ["rk4", "euler"])
+def test_the_compiled_ticks_loop_logs_what_the_python_loop_logs(solver, python_loop_runs):
+    """The numba backend's fixed-step loop logs its ticks itself (the generated
+    ``<solver>_ticks``): the same times, the same step counts and the same progress records
+    as the Python loop, values to rounding (numba's libm)."""
     ref, fast = _ticks_pair(SERVO, solver=solver, log_rate=200.0)
-    assert backends == [True]                   # the numba run never took the Python loop
+    assert python_loop_runs == [True]           # the numba run never took the Python loop
     assert np.array_equal(ref.t, fast.t)
     assert ref.t.size == 101
     np.testing.assert_allclose(fast.values, ref.values, rtol=1e-12, atol=1e-12)
@@ -164,13 +170,37 @@ def test_the_compiled_ticks_loop_logs_what_the_python_loop_logs(solver, monkeypa
 
 
 @needs_numba
-def test_the_compiled_ticks_loop_returns_when_its_buffer_or_its_budget_is_full(monkeypatch):
+def test_the_compiled_ticks_loop_returns_when_its_buffer_is_full(monkeypatch,
+                                                                  python_loop_runs):
+    from rastflow.codegen import jit
+    from rastflow.engine import stepping
+
+    _, whole = _ticks_pair(SERVO, solver="rk4", log_rate=2000.0)
+    monkeypatch.setattr(stepping, "_TICK_ROWS", 3)       # a buffer full every third tick
+    statuses = []
+    model = rastflow.load(SERVO, overrides=["simulation.t_end=0.5"])
+    ticks = jit.JitModel.for_model(model).rk4_ticks
+
+    def counted(*args):
+        out = ticks(*args)
+        statuses.append(out[-1])
+        return out
+
+    monkeypatch.setattr(jit.JitModel, "rk4_ticks", staticmethod(counted), raising=False)
+    cut = rastflow.simulate(model, backend="numba", solver="rk4", log_rate=2000.0)
+    assert statuses.count(1) > 100 and python_loop_runs == [True]
+    assert np.array_equal(cut.t, whole.t) and np.array_equal(cut.values, whole.values)
+    assert cut.stats == whole.stats and cut.aux["/_solver"] == whole.aux["/_solver"]
+
+
+@needs_numba
+def test_the_compiled_ticks_loop_slices_as_the_python_loop(monkeypatch, python_loop_runs):
     from rastflow.engine import stepping
 
     _, whole = _ticks_pair(SERVO, solver="rk4", log_rate=1000.0)
-    monkeypatch.setattr(stepping, "_TICK_ROWS", 3)       # a buffer full every third tick
-    monkeypatch.setattr(stepping, "_SLICE_STEPS", 7)     # and slices of at most 7 steps
+    monkeypatch.setattr(stepping, "_SLICE_STEPS", 7)     # slices of at most 7 steps
     ref, cut = _ticks_pair(SERVO, solver="rk4", log_rate=1000.0)
+    assert python_loop_runs == [True, True]
     assert np.array_equal(cut.t, whole.t) and np.array_equal(cut.values, whole.values)
     assert cut.stats == whole.stats == ref.stats
     # the progress records come where the slices end: the Python loop's, slice for slice
@@ -178,7 +208,26 @@ def test_the_compiled_ticks_loop_returns_when_its_buffer_or_its_budget_is_full(m
 
 
 @needs_numba
-def test_the_compiled_ticks_loop_stops_at_a_non_finite_state_as_python_does(tmp_path):
+def test_both_ticks_loops_write_a_file_in_the_same_order(tmp_path):
+    """The log's blocks reach the file at the same tick counts from either loop, so the
+    signal and progress messages lie in the same order (the values to rounding)."""
+    from mcap.reader import make_reader
+
+    model = rastflow.load(SERVO, overrides=["simulation.t_end=2"])
+    order = {}
+    for backend in ("python", "numba"):
+        path = tmp_path / f"{backend}.mcap"
+        rastflow.simulate(model, backend=backend, solver="rk4", log_rate=1000.0,
+                          out=str(path))
+        with open(path, "rb") as fh:
+            order[backend] = [(ch.topic, msg.log_time) for _s, ch, msg in
+                              make_reader(fh).iter_messages(log_time_order=False)]
+    assert len(order["python"]) > 40_000 and order["python"] == order["numba"]
+
+
+@needs_numba
+def test_the_compiled_ticks_loop_stops_at_a_non_finite_state_as_python_does(
+        tmp_path, python_loop_runs):
     path = tmp_path / "blowup.yaml"
     path.write_text("""
 version: 1
@@ -196,14 +245,14 @@ simulation: {t_end: 1.0, solver: euler, dt: 0.01}
         with pytest.raises(SolverError) as info:
             rastflow.simulate(model, backend=backend)
         errors[backend] = str(info.value)
-    assert errors["python"] == errors["numba"]
+    assert errors["python"] == errors["numba"] and python_loop_runs == [True]
     assert "became non-finite at t = " in errors["numba"]
 
 
 @needs_numba
-def test_the_compiled_ticks_loop_leaves_a_short_last_step_to_the_caller():
+def test_the_compiled_ticks_loop_leaves_a_short_last_step_to_the_caller(python_loop_runs):
     ref, fast = _ticks_pair(MSD, solver="rk4", dt=0.004, t_end=0.102, log_rate=125.0)
-    assert np.array_equal(ref.t, fast.t)
+    assert np.array_equal(ref.t, fast.t) and python_loop_runs == [True]
     np.testing.assert_allclose(fast.values, ref.values, rtol=1e-12, atol=1e-12)
     assert ref.stats == fast.stats
     assert fast.stats["steps"] == 26            # 25 of 4 ms, then the caller's 2 ms

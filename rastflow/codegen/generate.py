@@ -637,10 +637,11 @@ def _scalar_steps(model: CompiledModel, dialect: str) -> str:
 # ``{kind}_steps`` and ``outputs`` (direct calls, which LLVM can inline); it is the same for
 # every diagram and kept to this one loop. It returns to Python when ``tbuf`` is full (before
 # the tick it has no room for), once ``t_ns`` reaches ``stop_ns`` (the progress bar's next
-# point), once it took ``max_steps`` steps, at a non-finite state (status 2), or where the
-# Python loop stops (status 3: the last step would be shorter than ``dt``, the caller's).
-# Its slices (calls of ``{kind}_steps``) are the Python loop's: up to the next tick, at most
-# ``max_steps`` steps; so are the times at which it returns for the progress bar.
+# point), before a slice that would take it past ``max_steps`` steps, at a non-finite state
+# (status 2), or where the Python loop stops (status 3: the last step would be shorter than
+# ``dt``, the caller's). Its slices (calls of ``{kind}_steps``) are the Python loop's: up to
+# the next tick, at most ``max_steps`` steps; so are the times at which it returns for the
+# progress bar.
 _TICKS = """def {kind}_ticks(x, t_ns, t_end_ns, dt_ns, next_log, period_ns, stop_ns, max_steps,
               p, d, y, cols, ybuf, tbuf):
     rows = 0
@@ -661,6 +662,8 @@ _TICKS = """def {kind}_ticks(x, t_ns, t_end_ns, dt_ns, next_log, period_ns, stop
             status = 3
             break
         n = min(n, max_steps)
+        if steps > 0 and steps + n > max_steps:
+            break
         x = {kind}_steps(x, t_ns, dt_ns, n, p, d)
         t_ns += n * dt_ns
         steps += n

@@ -195,6 +195,9 @@ class _LogSink:
     return to Python, 200 times a run for the progress bar)."""
 
     def __init__(self, plan: LogPlan, recorder: Recorder):
+        # blocks are written at the same tick counts (multiples of _LOG_BUFFER_TICKS) on
+        # either path, so a run's file holds its messages in the same order whichever of
+        # the two logged its ticks
         self.plan = plan
         self.recorder = recorder
         self.slots = plan.slots if plan.scalar else None
@@ -212,7 +215,8 @@ class _LogSink:
             self.flush()
 
     def drop_last(self, t_ns: int) -> bool:
-        """Take back the last buffered tick if it is at ``t_ns`` (True), else leave it."""
+        """Take back the last tick if it is at ``t_ns`` and was given alone (True), else
+        leave it (a row of a block from :meth:`rows` is not taken back)."""
         if self._ticks and self._ticks[-1][0] == t_ns:
             self._ticks.pop()
             self._held -= 1
@@ -228,7 +232,7 @@ class _LogSink:
         self._blocks.append((t_ns, values))
         self._held += t_ns.shape[0]
         if self._held >= _LOG_BUFFER_TICKS:
-            self.flush()
+            self.flush(keep=self._held % _LOG_BUFFER_TICKS)
 
     def _tick_block(self) -> tuple[np.ndarray, np.ndarray]:
         ticks, self._ticks = self._ticks, []
@@ -237,7 +241,8 @@ class _LogSink:
             len(ticks), -1)
         return t_ns, values
 
-    def flush(self) -> None:
+    def flush(self, keep: int = 0) -> None:
+        """Write what is held but the last ``keep`` rows (of blocks)."""
         if self._ticks:
             self._blocks.append(self._tick_block())
         if self._blocks:
@@ -249,6 +254,9 @@ class _LogSink:
             else:
                 t_ns = np.concatenate([b[0] for b in blocks])
                 values = np.concatenate([b[1] for b in blocks])
+            if keep:
+                self._blocks, self._held = [(t_ns[-keep:], values[-keep:])], keep
+                t_ns, values = t_ns[:-keep], values[:-keep]
             self.recorder.write_signals(t_ns, values)
 
 

@@ -83,7 +83,7 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
                     # redo this stretch step by step in Python, which names the block
                     jit_steps = None
                     continue
-                if not math.isfinite(float(np.sum(x))):
+                if not np.isfinite(x).all():
                     state["t"] = t_ns / 1e9
                     raise run.nonfinite(x, t_ns / 1e9)
                 run.tick_progress(t_ns)
@@ -98,7 +98,7 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
         cache = res.cache
         stats.steps += 1
         t_ns += h_ns
-        if not math.isfinite(float(np.sum(x))):
+        if not np.isfinite(x).all():
             state["t"] = t_ns / 1e9
             raise run.nonfinite(x, t_ns / 1e9)
         if g_old is not None:
@@ -152,7 +152,7 @@ def _ticks_only(run, jit_steps, x, dt_ns: int, evals: int):
         except Exception as exc:
             reraise_interrupt(exc)
             return x, t_ns, False
-        if not math.isfinite(x.sum()):
+        if not np.isfinite(x).all():
             raise run.nonfinite(x, t_ns / 1e9)
         run.tick_progress(t_ns)
     return x, t_ns, True

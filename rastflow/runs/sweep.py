@@ -142,8 +142,11 @@ def _compiles(plan) -> bool:
         return False
     from rastflow.codegen.jit import machine_code_cached
 
-    return not machine_code_cached(plan.model, ("outputs", "batch_run") if plan.batch
-                                   else ("outputs",))
+    # outputs: every run's log; and the loop the runs step in where it is the model's own
+    names = ("outputs", "batch_run") if plan.batch else ("outputs",)
+    if not plan.batch and options.solver in ("rk4", "euler"):
+        names += (f"{options.solver}_steps",)
+    return not machine_code_cached(plan.model, names)
 
 
 def run_sweep(spec_or_path, *, out: str | None = None, executor=None, jobs: int | None = None,

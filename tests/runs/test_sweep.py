@@ -446,6 +446,23 @@ def test_a_pool_sweep_on_a_terminal_says_when_its_workers_compile(tmp_path, monk
     assert jit.machine_code_cached(model, ("outputs", "batch_run"))
 
 
+def test_a_compile_note_goes_above_a_progress_bar(monkeypatch):
+    """With tqdm loaded (a bar may show), a note is written through ``tqdm.write``, which
+    clears the bar's line and draws it again below the note."""
+    tqdm = pytest.importorskip("tqdm")
+    from rastflow.cli import common
+    from rastflow.codegen.jit import notify_compiling
+
+    monkeypatch.setattr(common, "on_terminal", lambda: True)
+    written = []
+    monkeypatch.setattr(tqdm.tqdm, "write", classmethod(
+        lambda cls, text, file=None, **kw: written.append(text)))
+    with common.compile_notices(silent=False):
+        notify_compiling("workers")
+        notify_compiling("workers")                 # once per part
+    assert written == [f"note: {common.COMPILE_NOTICES['workers']}"]
+
+
 def test_the_reproduce_line_names_the_command_a_shell_finds(monkeypatch):
     """`rastflow` where that name finds this installation, else the command's path: the
     README's setup does not activate the venv, so `rastflow` alone is not found there."""

@@ -166,7 +166,7 @@ class BulkWriter:
         if n == 0:
             return
         cycle = len(phases)
-        raw = np.ascontiguousarray(rows, dtype="<f8").view(np.uint8).reshape(n, -1)
+        values = np.ascontiguousarray(rows, dtype="<f8").reshape(n, -1)
         times = ticks.astype(np.uint64)
         phase_of = (first_tick + np.arange(n)) % cycle
         sizes = np.array([layout[0] for layout in self._layouts(phases)],
@@ -180,7 +180,7 @@ class BulkWriter:
             base = ends[start - 1] if start else 0
             stop = int(np.searchsorted(ends, base + room, side="right"))
             stop = min(max(stop, start + 1), n)
-            self._add_span(times[start:stop], raw[start:stop], phase_of[start:stop],
+            self._add_span(times[start:stop], values[start:stop], phase_of[start:stop],
                            phases, tick_size[start:stop])
             start = stop
             if self._size >= self._chunk_size:
@@ -188,36 +188,42 @@ class BulkWriter:
         self._drain(keep=len(self._pending))   # what is compressed goes to the file now
 
     def _layouts(self, phases) -> list:
-        """Per phase ``(width, head, index, where)``: the bytes of one tick's messages
-        (``width``), their headers one after another (``head``), the byte map ``index``
-        and each channel's ``(id, offset of its message within the tick)``. A tick's bytes
-        are gathered in one indexing from a row laid out as ``[head | log time | the tick's
-        value bytes]``: ``index`` gives, for each byte of the tick's records, its column
-        there (the time twice per message: log and publish time). Built once per phase
-        table."""
+        """Per phase ``(width, template, fields, where)``: the bytes of one tick's messages
+        (``width``), those bytes with every header in place and the times and values left
+        zero (``template``), a structured dtype over a tick's bytes naming each message's
+        log time ``l<k>``, publish time ``p<k>`` and values ``v<k>`` with the row's columns
+        they come from (``fields``: the dtype and ``(k, first column, end column)``), and
+        each channel's ``(id, offset of its message within the tick)`` (``where``). Built
+        once per phase table."""
         cached = self._layout_cache.get(phases)
         if cached is not None:
             return cached
         layouts = []
         for channels in phases:
-            heads, gather, where, within = [], [], [], 0
-            n_head = 15 * len(channels)
+            template, where, within = [], [], 0
+            names, formats, offsets, columns = [], [], [], []
             for k, (cid, first, end) in enumerate(channels):
                 size = end - first
-                heads.append(struct.pack("<BQHI", Opcode.MESSAGE, 22 + size, cid, 0))
-                gather += [np.arange(15 * k, 15 * k + 15), np.arange(n_head, n_head + 8),
-                           np.arange(n_head, n_head + 8),
-                           np.arange(n_head + 8 + first, n_head + 8 + end)]
+                template.append(struct.pack("<BQHI", Opcode.MESSAGE, 22 + size, cid, 0)
+                                + bytes(16 + size))
+                names += [f"l{k}", f"p{k}"]
+                formats += ["<u8", "<u8"]
+                offsets += [within + 15, within + 23]
+                if size:
+                    names.append(f"v{k}")
+                    formats.append(("<f8", (size // 8,)))
+                    offsets.append(within + 31)
+                    columns.append((k, first // 8, end // 8))
                 where.append((cid, within))
                 within += _MESSAGE_HEADER + size
-            head = np.frombuffer(b"".join(heads), dtype=np.uint8)
-            index = (np.concatenate(gather).astype(np.intp) if gather
-                     else np.empty(0, dtype=np.intp))
-            layouts.append((within, head, index, where))
+            dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                              "itemsize": within}) if within else None
+            layouts.append((within, np.frombuffer(b"".join(template), dtype=np.uint8),
+                            (dtype, tuple(columns)), where))
         self._layout_cache[phases] = layouts
         return layouts
 
-    def _add_span(self, times, raw, phase_of, phases, tick_size) -> None:
+    def _add_span(self, times, values, phase_of, phases, tick_size) -> None:
         n = times.shape[0]
         carrying = np.flatnonzero(tick_size > 0)       # a tick may have no channel at all
         if carrying.size == 0:
@@ -228,28 +234,31 @@ class BulkWriter:
         layouts = self._layouts(phases)
         cycle_bytes = int(sum(layout[0] for layout in layouts))
         index: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
-        for p, (width, head, gather, where) in enumerate(layouts):
+        for p, (width, template, (dtype, columns), where) in enumerate(layouts):
             rows = np.arange(n) if cycle == 1 else np.flatnonzero(phase_of == p)
             if rows.size == 0 or not where:
                 continue
             t_rows = times[rows]
-            source = np.empty((rows.size, head.size + 8 + raw.shape[1]), dtype=np.uint8)
-            source[:, :head.size] = head
-            source[:, head.size:head.size + 8] = t_rows.astype("<u8").view(np.uint8).reshape(
-                rows.size, 8)
-            source[:, head.size + 8:] = raw if rows.size == n else raw[rows]
-            records = source[:, gather]
+            # the phase's ticks as rows of ``width`` bytes: the headers from the template,
+            # then each message's log and publish time and its values, through the dtype
+            if rows.size == n:
+                records = out.reshape(n, width)
+            else:
+                # a phase's ticks lie one whole cycle of bytes apart: a strided view
+                records = np.lib.stride_tricks.as_strided(
+                    out[int(offsets[rows[0]]):], shape=(rows.size, width),
+                    strides=(cycle_bytes, 1), writeable=True)
+            records[:] = template
+            fields = records.view(dtype)[:, 0]
+            vals = values if rows.size == n else values[rows]
+            for k in range(len(where)):
+                fields[f"l{k}"] = t_rows
+                fields[f"p{k}"] = t_rows
+            for k, a, b in columns:
+                fields[f"v{k}"] = vals[:, a:b]
             starts = (offsets[rows] + self._size).astype(np.uint64)
             for cid, within in where:
                 index.setdefault(cid, []).append((t_rows, starts + np.uint64(within)))
-            if rows.size == n:
-                out[:] = records.reshape(-1)
-            else:
-                # a phase's ticks lie one whole cycle of bytes apart: a strided view
-                view = np.lib.stride_tricks.as_strided(
-                    out[int(offsets[rows[0]]):], shape=(rows.size, width),
-                    strides=(cycle_bytes, 1), writeable=True)
-                view[:] = records
         merged = {cid: (np.concatenate([a for a, _ in parts]),
                         np.concatenate([b for _, b in parts])) if len(parts) > 1 else parts[0]
                   for cid, parts in index.items()}

@@ -83,6 +83,8 @@ class BulkWriter:
         self._parts: list[bytes] = []
         self._size = 0
         self._index: defaultdict[int, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
+        # and of single messages: per channel (times, offsets) lists
+        self._singles: dict[int, tuple[list[int], list[int]]] = {}
         self._t0: int | None = None
         self._t1 = 0
         self._offset = 0          # bytes written to the stream
@@ -146,12 +148,25 @@ class BulkWriter:
     # -- messages ----------------------------------------------------------------------
     def add_message(self, channel_id: int, log_time: int, data: bytes,
                     publish_time: int) -> None:
-        """One message (the auxiliary JSON channels)."""
-        head = struct.pack("<BQHIQQ", Opcode.MESSAGE, 22 + len(data), channel_id, 0,
-                           log_time, publish_time)
-        self._append(head + data, {channel_id: (np.array([log_time], dtype=np.uint64),
-                                                np.array([self._size], dtype=np.uint64))},
-                     log_time, log_time)
+        """One message (the auxiliary JSON channels; its index entry is kept as Python
+        numbers until the chunk closes: 200 progress records a run)."""
+        record = struct.pack("<BQHIQQ", Opcode.MESSAGE, 22 + len(data), channel_id, 0,
+                             log_time, publish_time) + data
+        times, offsets = self._singles.setdefault(channel_id, ([], []))
+        times.append(log_time)
+        offsets.append(self._size)
+        self._parts.append(record)
+        self._size += len(record)
+        self._counts[channel_id] += 1
+        self._t0 = log_time if self._t0 is None else min(self._t0, log_time)
+        self._t1 = max(self._t1, log_time)
+        stats = self._stats
+        if stats["message_count"] == 0:
+            stats["message_start_time"] = log_time
+        else:
+            stats["message_start_time"] = min(stats["message_start_time"], log_time)
+        stats["message_end_time"] = max(stats["message_end_time"], log_time)
+        stats["message_count"] += 1
         if self._size >= self._chunk_size:
             self._finish_chunk()
         self._drain(keep=len(self._pending))
@@ -293,6 +308,10 @@ class BulkWriter:
             return
         records = b"".join(self._parts)
         self._parts, self._size = [], 0
+        for cid, (times, offsets) in self._singles.items():
+            self._index[cid].append((np.array(times, dtype=np.uint64),
+                                     np.array(offsets, dtype=np.uint64)))
+        self._singles = {}
         pieces = []
         rel: dict[int, int] = {}
         at = 0

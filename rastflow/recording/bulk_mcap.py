@@ -158,15 +158,7 @@ class BulkWriter:
         self._parts.append(record)
         self._size += len(record)
         self._counts[channel_id] += 1
-        self._t0 = log_time if self._t0 is None else min(self._t0, log_time)
-        self._t1 = max(self._t1, log_time)
-        stats = self._stats
-        if stats["message_count"] == 0:
-            stats["message_start_time"] = log_time
-        else:
-            stats["message_start_time"] = min(stats["message_start_time"], log_time)
-        stats["message_end_time"] = max(stats["message_end_time"], log_time)
-        stats["message_count"] += 1
+        self._note_times(log_time, log_time, 1)
         if self._size >= self._chunk_size:
             self._finish_chunk()
         self._drain(keep=len(self._pending))
@@ -288,6 +280,11 @@ class BulkWriter:
             self._index[cid].append((t, at))
             self._counts[cid] += t.size
             count += t.size
+        self._note_times(t_first, t_last, count)
+
+    def _note_times(self, t_first: int, t_last: int, count: int) -> None:
+        """``count`` messages from ``t_first`` to ``t_last`` went into the chunk in
+        progress: its time span and the file's statistics."""
         self._t0 = t_first if self._t0 is None else min(self._t0, t_first)
         self._t1 = max(self._t1, t_last)
         stats = self._stats

@@ -141,3 +141,34 @@ def test_an_override_note_is_printed_once_as_run_prints_it(tmp_path):
     quiet = compare(a, "--scenario", scenario, "-o", str(tmp_path / "q"), "--set",
                     "ripple=50", "-q")
     assert "note:" not in quiet.stderr
+
+
+def test_the_overlays_drawn_on_two_workers_are_the_files_one_draws(tmp_path):
+    """The scenario overlays are drawn on the pool, one job a scenario, from the runs'
+    series thinned in this process: the same PNG bytes as drawn one after another here."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from rastflow.ra import compare
+
+    t = np.linspace(0.0, 38.0, 20_000)
+    cases, results = [], []
+    for scenario in ("table1_850.yaml", "table1_4000.yaml", "bounce.yaml"):
+        for k, name in enumerate(("secondary_control", "legacy_pump_control")):
+            part = "bounce" if scenario == "bounce.yaml" else "table1"
+            cases.append(SimpleNamespace(name=f"{name}/{scenario}", part=part,
+                                         scenario=scenario))
+            wave = np.sin(2 * np.pi * 0.16 * t + k)
+            results.append({"series": (t, 4000 + 300 * wave, 3 * wave, 200 + 5 * wave,
+                                       100 * wave, 50 * wave),
+                            "limit_lbf": 225, "tension_set_lbf": 900.0,
+                            "deviation_lbf": 60.0 + k, "pass": k == 0})
+    files = {}
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        out.mkdir()
+        paths = compare._overlays(cases, results, str(out), workers)
+        files[workers] = {os.path.basename(p): open(p, "rb").read() for p in paths}
+    assert sorted(files[1]) == ["bounce.png", "table1_4000.png", "table1_850.png"]
+    assert files[1] == files[2]

@@ -135,7 +135,7 @@ def run_compare(diagrams: Sequence[str], scenarios: Sequence[str], out_dir: str,
     cases = find_runs(diagrams, scenarios, out_dir, overrides, all_signals)
     results, workers = run_cases(cases, jobs, on_progress)
     rows = [_row(c, r) for c, r in zip(cases, results, strict=True)]
-    plots = _overlays(cases, results, out_dir)
+    plots = _overlays(cases, results, out_dir, workers)
     summary = {"rows": rows, "plots": plots, "status": overall_status(results),
                "wall_s": time.perf_counter() - wall0, "jobs": workers,
                "diagrams": list(diagrams), "command": command}
@@ -145,64 +145,79 @@ def run_compare(diagrams: Sequence[str], scenarios: Sequence[str], out_dir: str,
 
 # -- plots -------------------------------------------------------------------------------
 
-def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str) -> list[str]:
-    """One PNG per scenario: every diagram's run overlaid."""
-    from matplotlib.figure import Figure
+#: what the overlay of a run needs of its row (besides its thinned series)
+_OVERLAY_KEYS = ("limit_lbf", "tension_set_lbf", "deviation_lbf", "peak_lbf", "pass")
 
-    from rastflow.views.plot import BAND_COLOUR, envelope, save_figure
+
+def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str,
+              workers: int = 1) -> list[str]:
+    """One PNG per scenario, every diagram's run overlaid; the figures are drawn on
+    ``workers`` processes (7 figures of 5 panels: 3.8-5 s on one core of the 2-core
+    development VM, after the last run)."""
+    from rastflow.runs.pool import run_jobs
+    from rastflow.views.plot import envelope
 
     by_scenario: dict[str, list[tuple[Case, dict[str, Any]]]] = {}
     for case, r in zip(cases, results, strict=True):
         by_scenario.setdefault(case.scenario, []).append((case, r))
-    written = []
+    jobs = []
     for scenario, runs in by_scenario.items():
         runs = [(c, r) for c, r in runs if r.get("series") is not None]
-        if not runs:
-            continue
-        stem = os.path.splitext(os.path.basename(scenario))[0]
-        fig = Figure(figsize=(9.0, 10.0), layout="constrained")
-        axes = fig.subplots(5, 1, sharex=True)
-        first = runs[0][1]
-        if first.get("limit_lbf") is not None and first.get("tension_set_lbf") is not None:
-            f_set, limit = first["tension_set_lbf"], float(first["limit_lbf"])
-            if runs[0][0].part == "table1":
-                axes[0].axhspan(f_set - limit, f_set + limit, color=BAND_COLOUR, alpha=0.12,
-                                linewidth=0, label=f"MIL limit \u00b1{limit:g} lbf")
-            else:
-                axes[0].axhline(limit, color=BAND_COLOUR, linestyle="--", linewidth=1.0,
-                                label=f"MIL limit {limit:g} lbf")
-        drawn = []
-        for k, (case, r) in enumerate(runs):
-            t, tension, speed, q_pump, q_motor, p_s = envelope(*r["series"])
-            label = case.name.split("/", 1)[0]
-            metric = r.get("deviation_lbf", r.get("peak_lbf"))
-            prefix = "\u00b1" if case.part == "table1" else "peak "
-            shown = f"{label} ({prefix}{metric:.0f} lbf)" if metric is not None else label
-            colour = f"C{k}"
-            line, = axes[0].plot(t, tension / mx.LBF, color=colour, linewidth=0.8,
-                                 label=shown)
-            drawn.append((line, tension / mx.LBF, bool(r.get("pass"))))
-            axes[1].plot(t, speed / mx.FT, color=colour, linewidth=0.8)
-            axes[2].plot(t, p_s / mx.BAR, color=colour, linewidth=0.8)
-            axes[3].plot(t, q_pump / mx.L_PER_MIN, color=colour, linewidth=0.8)
-            axes[4].plot(t, q_motor / mx.L_PER_MIN, color=colour, linewidth=0.8)
-        for ax, ylabel in zip(axes, ("tension [lbf]", "cable speed [ft/s]",
-                                     "supply / loop pressure [bar]", "pump flow [L/min]",
-                                     "motor flow [L/min]"), strict=True):
-            ax.set_ylabel(ylabel)
-            ax.grid(True, linewidth=0.4, alpha=0.5)
-        band = ((f_set - limit, f_set + limit) if first.get("limit_lbf") is not None
-                and first.get("tension_set_lbf") is not None and runs[0][0].part == "table1"
-                else None)
-        _clip_to_passing(axes[0], drawn, band)
-        axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=2, fontsize=8,
-                       frameon=False, borderaxespad=0.1)
-        axes[-1].set_xlabel("t [s]")
-        fig.suptitle(f"compare: {stem}", fontsize=10)
-        path = os.path.join(out_dir, f"{_slug(stem)}.png")
-        save_figure(fig, path)
-        written.append(path)
-    return written
+        if runs:
+            # the series thinned here, as the figure draws them: a job carries 1/25 of them
+            jobs.append((os.path.splitext(os.path.basename(scenario))[0], out_dir,
+                         [(c.name.split("/", 1)[0], c.part, envelope(*r["series"]),
+                           {k: r[k] for k in _OVERLAY_KEYS if k in r}) for c, r in runs]))
+    return run_jobs(_overlay, jobs, max_workers=max(1, min(workers, len(jobs))))
+
+
+def _overlay(job, _progress=None) -> str:
+    """Draw one scenario's overlay (a pool job: ``(stem, out_dir, runs)``, each run its
+    label, part, thinned series and row values); returns the PNG's path."""
+    from matplotlib.figure import Figure
+
+    from rastflow.views.plot import BAND_COLOUR, save_figure
+
+    stem, out_dir, runs = job
+    fig = Figure(figsize=(9.0, 10.0), layout="constrained")
+    axes = fig.subplots(5, 1, sharex=True)
+    first, part0 = runs[0][3], runs[0][1]
+    if first.get("limit_lbf") is not None and first.get("tension_set_lbf") is not None:
+        f_set, limit = first["tension_set_lbf"], float(first["limit_lbf"])
+        if part0 == "table1":
+            axes[0].axhspan(f_set - limit, f_set + limit, color=BAND_COLOUR, alpha=0.12,
+                            linewidth=0, label=f"MIL limit \u00b1{limit:g} lbf")
+        else:
+            axes[0].axhline(limit, color=BAND_COLOUR, linestyle="--", linewidth=1.0,
+                            label=f"MIL limit {limit:g} lbf")
+    drawn = []
+    for k, (label, part, series, r) in enumerate(runs):
+        t, tension, speed, q_pump, q_motor, p_s = series
+        metric = r.get("deviation_lbf", r.get("peak_lbf"))
+        prefix = "\u00b1" if part == "table1" else "peak "
+        shown = f"{label} ({prefix}{metric:.0f} lbf)" if metric is not None else label
+        colour = f"C{k}"
+        line, = axes[0].plot(t, tension / mx.LBF, color=colour, linewidth=0.8, label=shown)
+        drawn.append((line, tension / mx.LBF, bool(r.get("pass"))))
+        axes[1].plot(t, speed / mx.FT, color=colour, linewidth=0.8)
+        axes[2].plot(t, p_s / mx.BAR, color=colour, linewidth=0.8)
+        axes[3].plot(t, q_pump / mx.L_PER_MIN, color=colour, linewidth=0.8)
+        axes[4].plot(t, q_motor / mx.L_PER_MIN, color=colour, linewidth=0.8)
+    for ax, ylabel in zip(axes, ("tension [lbf]", "cable speed [ft/s]",
+                                 "supply / loop pressure [bar]", "pump flow [L/min]",
+                                 "motor flow [L/min]"), strict=True):
+        ax.set_ylabel(ylabel)
+        ax.grid(True, linewidth=0.4, alpha=0.5)
+    band = ((f_set - limit, f_set + limit) if first.get("limit_lbf") is not None
+            and first.get("tension_set_lbf") is not None and part0 == "table1" else None)
+    _clip_to_passing(axes[0], drawn, band)
+    axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=2, fontsize=8,
+                   frameon=False, borderaxespad=0.1)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(f"compare: {stem}", fontsize=10)
+    path = os.path.join(out_dir, f"{_slug(stem)}.png")
+    save_figure(fig, path)
+    return path
 
 
 def _clip_to_passing(ax, drawn: list, band: tuple[float, float] | None) -> None:

@@ -144,8 +144,8 @@ def test_an_override_note_is_printed_once_as_run_prints_it(tmp_path):
 
 
 def test_the_overlays_drawn_on_two_workers_are_the_files_one_draws(tmp_path):
-    """The scenario overlays are drawn on the pool, one job a scenario, from the runs'
-    series thinned in this process: the same PNG bytes as drawn one after another here."""
+    """The scenario overlays are drawn on the pool, one job a scenario: the same PNG bytes
+    as drawn one after another here."""
     from types import SimpleNamespace
 
     import numpy as np

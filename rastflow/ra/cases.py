@@ -75,7 +75,8 @@ class Case:
     #: for the studies (rastflow.ra.studies): which study and variant this run is
     study: str = ""
     variant: str = ""
-    #: return the plotted series in ``row["series"]`` (rastflow compare overlays them)
+    #: return the plotted series in ``row["series"]``, thinned for drawing
+    #: (:func:`rastflow.views.plot.envelope`; rastflow compare overlays them)
     keep_series: bool = False
 
 def nominal_key(path: str) -> tuple[float, str]:
@@ -422,7 +423,10 @@ def measure_case(case: Case, progress: Callable[[float], None] | None = None,
         row["notes"] = load_notes + list(row.get("notes", []))
     series = row.pop("_plot", None)
     if case.keep_series and series is not None:
-        row["series"] = series
+        from rastflow.views.plot import envelope
+
+        # thinned here as a figure draws them: a fraction of the arrays goes back
+        row["series"] = envelope(*series)
     row.setdefault("pass", None)
     row["wall_s"] = time.perf_counter() - wall0
     return row

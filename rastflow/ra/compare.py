@@ -151,11 +151,11 @@ _OVERLAY_KEYS = ("limit_lbf", "tension_set_lbf", "deviation_lbf", "peak_lbf", "p
 
 def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str,
               workers: int = 1) -> list[str]:
-    """One PNG per scenario, every diagram's run overlaid; the figures are drawn on
+    """One PNG per scenario, every diagram's run overlaid (``results[i]["series"]`` as
+    drawn: thinned by :func:`rastflow.views.plot.envelope`); the figures are drawn on
     ``workers`` processes (7 figures of 5 panels: 3.8-5 s on one core of the 2-core
     development VM, after the last run)."""
     from rastflow.runs.pool import run_jobs
-    from rastflow.views.plot import envelope
 
     by_scenario: dict[str, list[tuple[Case, dict[str, Any]]]] = {}
     for case, r in zip(cases, results, strict=True):
@@ -164,9 +164,9 @@ def _overlays(cases: list[Case], results: list[dict[str, Any]], out_dir: str,
     for scenario, runs in by_scenario.items():
         runs = [(c, r) for c, r in runs if r.get("series") is not None]
         if runs:
-            # the series thinned here, as the figure draws them: a job carries 1/25 of them
+            # the series come thinned for drawing (by the worker that ran the case)
             jobs.append((os.path.splitext(os.path.basename(scenario))[0], out_dir,
-                         [(c.name.split("/", 1)[0], c.part, envelope(*r["series"]),
+                         [(c.name.split("/", 1)[0], c.part, r["series"],
                            {k: r[k] for k in _OVERLAY_KEYS if k in r}) for c, r in runs]))
     return run_jobs(_overlay, jobs, max_workers=max(1, min(workers, len(jobs))))
 

@@ -100,3 +100,15 @@ def test_rows_that_agree_are_explained_and_rows_that_differ_are_not():
     apart = markdown(dict(base, rows=[_row("a", 850, 24.0, 79.8, 0),
                                       _row("b", 4000, 18.0, 60.0, 0)]))
     assert "The rows agree" not in apart
+
+
+def test_linear_md_lists_an_override_note_once():
+    from rastflow.ra.linear_study import markdown
+
+    note = "command line (--set tension_set=4000): read in SI units (not in lbf)"
+    report = {"diagram": "secondary_control.yaml", "open_at": "u", "setpoint": "F_set",
+              "wall_s": 0.0, "jobs": 1,
+              "rows": [{"case": c, "error": {"message": "stood in for"}, "load_notes": [note]}
+                       for c in ("table1_850", "table1_1500")]}
+    text = markdown(report)
+    assert "## Notes on the overrides" in text and text.count(note) == 1

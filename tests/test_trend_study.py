@@ -103,3 +103,17 @@ def test_report_trend_prints_the_notes_its_loop_rows_carry(tmp_path, monkeypatch
     assert res.exit_code == 0, res.output
     assert [line for line in res.stderr.splitlines() if line.startswith("note: ")] == \
         [f"note: {note}"]
+
+
+def test_trend_md_lists_an_override_note_once():
+    from rastflow.ra import trend_study
+
+    note = "command line (--set tension_set=4000): read in SI units (not in lbf)"
+    report = {"rows": ["table1_850", "table1_1500"], "paper_lbf": list(PAPER[:2]),
+              "candidates": [], "wall_s": 0.0,
+              "loop": [{"case": c, "error": {"message": "stood in for"}, "load_notes": [note]}
+                       for c in ("table1_850", "table1_1500")]}
+    text = trend_study.markdown(report)
+    assert "## Notes on the overrides" in text and text.count(note) == 1
+    report["loop"] = [dict(r, load_notes=[]) for r in report["loop"]]
+    assert "Notes on the overrides" not in trend_study.markdown(report)

@@ -26,7 +26,7 @@ import numpy as np
 from rastflow.ra import metrics as mx
 from rastflow.ra.cases import Case, ReportError, nominal_key
 from rastflow.ra.report import make_output_folder, overall_status, run_cases, write_outputs
-from rastflow.ra.report_md import fmt, verdict
+from rastflow.ra.report_md import fmt, override_notes, verdict
 
 KIND_PART = {"deviation": "table1", "bounce_peak": "bounce"}
 
@@ -309,12 +309,7 @@ def markdown(summary: dict[str, Any], out_dir: str = ".") -> str:
                          f"{fmt(r.get('rmse_measured_lbf'))} | "
                          f"{fmt(r.get('rmse_estimate_lbf'))} | {fmt(value)} |")
         lines.append("")
-    notes = list(dict.fromkeys((r["diagram_name"], n) for r in rows
-                               for n in r.get("load_notes", [])))
-    if notes:
-        lines += ["## Notes on the overrides", ""]
-        lines += [f"- {name}: {note}" for name, note in notes]
-        lines.append("")
+    lines += override_notes(rows, "diagram_name")
     if summary["plots"]:
         lines += ["## Plots", ""]
         lines += [f"![{os.path.basename(p)}]({os.path.relpath(p, out_dir)})"

@@ -267,7 +267,11 @@ def markdown(report: dict[str, Any]) -> str:
                          + ", ".join(f"`{s['state']}`" for s in c["states"][:4]) + ".")
         else:
             lines.append("No crossing into the right half plane over this range of k_a.")
-    lines += ["", f"Wall time {report['wall_s']:.1f} s on {report['jobs']} process(es).", ""]
+    from rastflow.ra.report_md import override_notes
+
+    notes = override_notes(report["rows"])
+    lines += ([""] + notes[:-1] if notes else []) + [
+        "", f"Wall time {report['wall_s']:.1f} s on {report['jobs']} process(es).", ""]
     return "\n".join(lines)
 
 

@@ -276,7 +276,11 @@ def markdown(report: dict[str, Any]) -> str:
     for e in report["candidates"]:
         lines.append(f"- **{e['label']}** (`{' '.join(e['overrides']) or 'no --set'}`): "
                      f"{e['form']}. Source: {e['source']}.")
-    lines += ["", f"Wall time {report['wall_s']:.1f} s.", ""]
+    from rastflow.ra.report_md import override_notes
+
+    notes = override_notes(report.get("loop") or [])
+    lines += ([""] + notes[:-1] if notes else []) + ["", f"Wall time {report['wall_s']:.1f} s.",
+                                                    ""]
     return "\n".join(lines)
 
 

@@ -51,6 +51,29 @@ MAGIC = struct.pack("<8B", 137, 77, 67, 65, 80, 48, 13, 10)
 _MESSAGE_HEADER = 31          # opcode 1 + length 8 + channel 2 + sequence 4 + two times 16
 
 
+def _pieces(ticks: np.ndarray, run: int, whole_cycle: bool) -> list[tuple[int, int, int]]:
+    """The ticks of a run of ``run`` phases in a span (ascending), as ``(first tick,
+    cycles, ticks a cycle)`` pieces: a part-cycle at either end, the whole cycles between.
+    A run that is the whole cycle is one piece (its cycles lie back to back)."""
+    if whole_cycle:
+        return [(int(ticks[0]), 1, int(ticks.size))]
+    starts = np.concatenate(([0], np.flatnonzero(np.diff(ticks) != 1) + 1))
+    lengths = np.diff(np.concatenate((starts, [ticks.size])))
+    segments = [(int(ticks[i]), int(m)) for i, m in zip(starts, lengths, strict=True)]
+    pieces = []
+    if segments[0][1] < run:                    # the span starts inside this run
+        pieces.append((segments[0][0], 1, segments[0][1]))
+        segments = segments[1:]
+    tail = None
+    if segments and segments[-1][1] < run:      # and ends inside it
+        tail = segments.pop()
+    if segments:
+        pieces.append((segments[0][0], len(segments), run))
+    if tail is not None:
+        pieces.append((tail[0], 1, tail[1]))
+    return pieces
+
+
 def _compressor(compression: str):
     if compression == "zstd":
         import zstandard
@@ -230,8 +253,28 @@ class BulkWriter:
         self._layout_cache[phases] = layouts
         return layouts
 
+    def _groups(self, phases) -> list[tuple[int, int]]:
+        """The runs ``(a, b)`` of consecutive phases ``a..b`` of the cycle that write the
+        same channels (a two-rate log: phase 0 alone, then every other phase), so their
+        ticks lie back to back in the same layout."""
+        key = ("groups", phases)
+        cached = self._layout_cache.get(key)
+        if cached is None:
+            cached, a = [], 0
+            for p in range(1, len(phases) + 1):
+                if p == len(phases) or phases[p] != phases[a]:
+                    cached.append((a, p - 1))
+                    a = p
+            self._layout_cache[key] = cached
+        return cached
+
     def _add_span(self, times, values, phase_of, phases, tick_size) -> None:
-        n = times.shape[0]
+        """The messages of ticks ``times`` (with rows ``values``, phases ``phase_of``) as
+        one piece of chunk records. Each run of same-layout phases (:meth:`_groups`) is
+        written through views of the piece: a run's ticks in one cycle are back to back,
+        and the cycles' runs one cycle of bytes apart, so the whole cycles of a run are one
+        (cycles, ticks, bytes) view, the part-cycles at the span's ends one (ticks, bytes)
+        view each; a few numpy assignments a view, whatever the number of ticks."""
         carrying = np.flatnonzero(tick_size > 0)       # a tick may have no channel at all
         if carrying.size == 0:
             return
@@ -241,31 +284,32 @@ class BulkWriter:
         layouts = self._layouts(phases)
         cycle_bytes = int(sum(layout[0] for layout in layouts))
         index: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
-        for p, (width, template, (dtype, columns), where) in enumerate(layouts):
-            rows = np.arange(n) if cycle == 1 else np.flatnonzero(phase_of == p)
-            if rows.size == 0 or not where:
+        for a, b in self._groups(phases):
+            width, template, (dtype, columns), where = layouts[a]
+            if not where:
                 continue
-            t_rows = times[rows]
-            # the phase's ticks as rows of ``width`` bytes: the headers from the template,
-            # then each message's log and publish time and its values, through the dtype
-            if rows.size == n:
-                records = out.reshape(n, width)
-            else:
-                # a phase's ticks lie one whole cycle of bytes apart: a strided view
-                records = np.lib.stride_tricks.as_strided(
-                    out[int(offsets[rows[0]]):], shape=(rows.size, width),
-                    strides=(cycle_bytes, 1), writeable=True)
-            records[:] = template
-            fields = records.view(dtype)[:, 0]
-            vals = values if rows.size == n else values[rows]
-            for k in range(len(where)):
-                fields[f"l{k}"] = t_rows
-                fields[f"p{k}"] = t_rows
-            for k, a, b in columns:
-                fields[f"v{k}"] = vals[:, a:b]
-            starts = (offsets[rows] + self._size).astype(np.uint64)
-            for cid, within in where:
-                index.setdefault(cid, []).append((t_rows, starts + np.uint64(within)))
+            ticks = np.flatnonzero((phase_of >= a) & (phase_of <= b))
+            if ticks.size == 0:
+                continue
+            pieces = _pieces(ticks, b - a + 1, (a, b) == (0, cycle - 1))
+            for first, k_cycles, m in pieces:
+                view = np.lib.stride_tricks.as_strided(
+                    out[int(offsets[first]):], shape=(k_cycles, m, width),
+                    strides=(cycle_bytes, width, 1), writeable=True)
+                sel = first + cycle * np.arange(k_cycles)[:, None] + np.arange(m)[None, :]
+                t_sel = times[sel]
+                view[:] = template
+                fields = view.view(dtype)[..., 0]
+                for k in range(len(where)):
+                    fields[f"l{k}"] = t_sel
+                    fields[f"p{k}"] = t_sel
+                vals = values[sel]
+                for k, c0, c1 in columns:
+                    fields[f"v{k}"] = vals[..., c0:c1]
+                t_flat = t_sel.reshape(-1)
+                at = (offsets[sel].reshape(-1) + self._size).astype(np.uint64)
+                for cid, within in where:
+                    index.setdefault(cid, []).append((t_flat, at + np.uint64(within)))
         merged = {cid: (np.concatenate([a for a, _ in parts]),
                         np.concatenate([b for _, b in parts])) if len(parts) > 1 else parts[0]
                   for cid, parts in index.items()}

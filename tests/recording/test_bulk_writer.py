@@ -125,3 +125,22 @@ def test_a_killed_run_keeps_every_chunk_compressed_before_it(tmp_path, info, mak
     per_tick = 31 * len(info.channels) + 8 * info.n_fields
     assert report.ticks >= 40_000 - written // per_tick - 1
     rec.close(RunStatus("completed", t_stop=40.0))
+
+
+def test_a_span_is_cut_into_part_cycles_and_whole_ones():
+    """The ticks of a run of phases in a span: a part-cycle at each end, the whole cycles
+    between as one piece (first tick, cycles, ticks a cycle)."""
+    from rastflow.recording.bulk_mcap import _pieces
+
+    # phases 1..9 of a cycle of 10, in a span whose 37 ticks start at phase 7
+    phase = (7 + np.arange(37)) % 10
+    ticks = np.flatnonzero((phase >= 1) & (phase <= 9))
+    got = _pieces(ticks, 9, False)
+    assert got == [(0, 1, 3), (4, 3, 9), (34, 1, 3)]
+    covered = sorted(f + 10 * c + j for f, k, m in got for c in range(k) for j in range(m))
+    assert covered == ticks.tolist()
+    # phase 0 alone: one tick a cycle, every one a whole "run"
+    zero = np.flatnonzero(phase == 0)
+    assert _pieces(zero, 1, False) == [(int(zero[0]), len(zero), 1)]
+    # a run that is the whole cycle: the span's ticks back to back, one piece
+    assert _pieces(np.arange(5, 17), 10, True) == [(5, 1, 12)]

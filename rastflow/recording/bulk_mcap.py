@@ -74,11 +74,20 @@ def _pieces(ticks: np.ndarray, run: int, whole_cycle: bool) -> list[tuple[int, i
     return pieces
 
 
+#: zstd's level for the chunks. Chosen: 1, not zstd's default 3. With the messages packed
+#: in bulk, compression is most of what logging costs (the README main job: 0.31 s of CPU
+#: on the writer's thread against 0.15 s of simulation); level 1 compressed a chunk of the
+#: winch servo's log in 1.52 ms/MiB against 2.02 (ratio 4.08 against 4.35), and the main
+#: job's file is 30.7 MB against 30.6 MB, its run 283 ms against 314 ms (best of 6
+#: alternating pairs, 2-core development VM, load 0.5-0.6, 2026-12-25)
+ZSTD_LEVEL = 1
+
+
 def _compressor(compression: str):
     if compression == "zstd":
         import zstandard
 
-        return "zstd", zstandard.ZstdCompressor().compress
+        return "zstd", zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress
     if compression == "lz4":
         import lz4.frame
 

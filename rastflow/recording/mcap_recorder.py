@@ -57,7 +57,9 @@ DEFAULT_COMPRESSION = "zstd"
 """Chosen with ``benchmarks/bench_logging.py`` (10 blocks x 5 fields, 100k ticks): zstd adds
 about 6 % CPU to the write (0.44 s to compress 87 MB; the ``mcap`` writer's per-message Python
 takes ~7 s) for files 2.2x smaller than uncompressed and 1.25x smaller than lz4. Foxglove
-reads zstd and lz4 chunks alike."""
+reads zstd and lz4 chunks alike. The default bulk writer compresses at level 1 (see
+``rastflow.recording.bulk_mcap.ZSTD_LEVEL``: with its bulk packing, compression became
+most of logging's cost)."""
 
 DEFAULT_CHUNK_SIZE = 1 << 20
 """Uncompressed chunk size in bytes (the ``mcap`` default; see the benchmark)."""

@@ -309,7 +309,8 @@ def markdown(summary: dict[str, Any], out_dir: str = ".") -> str:
                          f"{fmt(r.get('rmse_measured_lbf'))} | "
                          f"{fmt(r.get('rmse_estimate_lbf'))} | {fmt(value)} |")
         lines.append("")
-    lines += override_notes(rows, "diagram_name")
+    notes = override_notes(rows, "diagram_name")
+    lines += notes + [""] if notes else []
     if summary["plots"]:
         lines += ["## Plots", ""]
         lines += [f"![{os.path.basename(p)}]({os.path.relpath(p, out_dir)})"

@@ -270,7 +270,7 @@ def markdown(report: dict[str, Any]) -> str:
     from rastflow.ra.report_md import override_notes
 
     notes = override_notes(report["rows"])
-    lines += ([""] + notes[:-1] if notes else []) + [
+    lines += ([""] + notes if notes else []) + [
         "", f"Wall time {report['wall_s']:.1f} s on {report['jobs']} process(es).", ""]
     return "\n".join(lines)
 

@@ -81,15 +81,16 @@ def plot_case(out: str, series: tuple, case: Case, row: dict[str, Any]) -> str:
 # -- report.md ---------------------------------------------------------------------------
 
 def override_notes(rows, name_key: str | None = None) -> list[str]:
-    """A page's "Notes on the overrides" section: each row's ``load_notes`` (what ``run``
-    prints for a ``--set``), each note once, led by the row's ``name_key`` value where
-    given (``compare``: the diagram); no lines without a note."""
+    """A page's "Notes on the overrides" section, without a blank line after it: each
+    row's ``load_notes`` (what ``run`` prints for a ``--set``), each note once, led by the
+    row's ``name_key`` value where given (``compare``: the diagram); no lines without a
+    note."""
     notes = list(dict.fromkeys((r.get(name_key) if name_key else None, n) for r in rows
                                for n in r.get("load_notes", [])))
     if not notes:
         return []
     return (["## Notes on the overrides", ""]
-            + [f"- {name}: {note}" if name else f"- {note}" for name, note in notes] + [""])
+            + [f"- {name}: {note}" if name else f"- {note}" for name, note in notes])
 
 
 def fmt(value: Any, spec: str = ".1f") -> str:

@@ -279,7 +279,7 @@ def markdown(report: dict[str, Any]) -> str:
     from rastflow.ra.report_md import override_notes
 
     notes = override_notes(report.get("loop") or [])
-    lines += ([""] + notes[:-1] if notes else []) + ["", f"Wall time {report['wall_s']:.1f} s.",
+    lines += ([""] + notes if notes else []) + ["", f"Wall time {report['wall_s']:.1f} s.",
                                                     ""]
     return "\n".join(lines)
 

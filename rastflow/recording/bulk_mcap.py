@@ -200,7 +200,8 @@ class BulkWriter:
         """Log ticks ``ticks`` (int64 ns, ascending) with values ``rows`` (float64, one row
         per tick): at tick number ``first_tick + i`` the channels of
         ``phases[(first_tick + i) % len(phases)]``, each ``(channel id, first byte, end
-        byte)`` of the row's bytes, get one message each, in that order."""
+        byte)`` of the row's bytes (whole float64 fields: multiples of 8), get one message
+        each, in that order."""
         n = ticks.shape[0]
         if n == 0:
             return
@@ -243,6 +244,9 @@ class BulkWriter:
             names, formats, offsets, columns = [], [], [], []
             for k, (cid, first, end) in enumerate(channels):
                 size = end - first
+                if first % 8 or size % 8 or size < 0:
+                    raise ValueError(f"channel {cid}: bytes {first}..{end} of a row are not "
+                                     f"whole float64 fields (multiples of 8)")
                 template.append(struct.pack("<BQHI", Opcode.MESSAGE, 22 + size, cid, 0)
                                 + bytes(16 + size))
                 names += [f"l{k}", f"p{k}"]

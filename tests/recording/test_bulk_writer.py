@@ -144,3 +144,14 @@ def test_a_span_is_cut_into_part_cycles_and_whole_ones():
     assert _pieces(zero, 1, False) == [(int(zero[0]), len(zero), 1)]
     # a run that is the whole cycle: the span's ticks back to back, one piece
     assert _pieces(np.arange(5, 17), 10, True) == [(5, 1, 12)]
+
+
+def test_a_channel_is_whole_float64_fields_of_the_row():
+    import io
+
+    from rastflow.recording.bulk_mcap import BulkWriter
+
+    w = BulkWriter(io.BytesIO(), "none")
+    with pytest.raises(ValueError, match="multiples of 8"):
+        w.add_ticks(np.array([0], dtype=np.int64), np.array([[1.1, 2.2]]), 0,
+                    (((1, 4, 12),),))

@@ -26,7 +26,12 @@ import numpy as np
 
 from rastflow.engine.evaluator import NOISE_AHEAD
 from rastflow.engine.interrupts import SHIELD
-from rastflow.engine.run_context import MAX_EVENTS_AT_ONE_TIME, RunContext, python_stretch
+from rastflow.engine.run_context import (
+    MAX_EVENTS_AT_ONE_TIME,
+    RunContext,
+    compiled_log_columns,
+    python_stretch,
+)
 from rastflow.errors import SolverError, reraise_interrupt
 from rastflow.model.checks import state_sparsity
 from rastflow.model.compiled import CompiledModel
@@ -153,11 +158,9 @@ class _Segments:
 
     def _log_buffers(self, run: RunContext, jit) -> None:
         """Compiled logging: the logged slots as columns of the generated outputs' y."""
-        y_index = {slot: i for i, slot in enumerate(jit.layout.signal_slots)}
-        slots = getattr(run.log, "slots", None)
-        self.inline_log = slots is not None and all(s in y_index for s in slots)
-        self.cols = np.array([y_index[s] for s in slots] if self.inline_log else [],
-                             dtype=np.int64)
+        cols = compiled_log_columns(run, jit.layout)
+        self.inline_log = cols is not None
+        self.cols = cols if cols is not None else np.array([], dtype=np.int64)
         self.y = np.empty(len(jit.layout.signal_slots))
         self.ybuf = np.empty((_LOG_ROWS, self.cols.shape[0]))
         self.tbuf = np.empty(_LOG_ROWS, dtype=np.int64)

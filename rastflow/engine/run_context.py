@@ -219,6 +219,17 @@ class RunContext:
                            t=t, step=self.stats.steps, status=Status.NONFINITE)
 
 
+def compiled_log_columns(run: RunContext, layout) -> np.ndarray | None:
+    """Where a compiled loop finds the run's logged signals: their columns in the generated
+    ``outputs``' y (``layout``: the model's :class:`rastflow.codegen.generate.Layout`), in
+    the log's order; None where one is not among them (the log is then Python's)."""
+    slots = getattr(run.log, "slots", None)
+    y_index = {slot: i for i, slot in enumerate(layout.signal_slots)}
+    if slots is None or not all(s in y_index for s in slots):
+        return None
+    return np.array([y_index[s] for s in slots], dtype=np.int64)
+
+
 def python_stretch(run: RunContext, integ, t_stop: float, g_old, events_here: int):
     """Accepted steps of ``integ`` up to ``t_stop`` with located events and dense-output
     logging (the variable-step driver's inner loop; also the compiled loops' fallback for a

@@ -22,7 +22,7 @@ import numpy as np
 
 from rastflow.engine.compiled_variable import compiled_events_ok, run_compiled_variable
 from rastflow.engine.interrupts import SHIELD
-from rastflow.engine.run_context import RunContext, python_stretch
+from rastflow.engine.run_context import RunContext, compiled_log_columns, python_stretch
 from rastflow.errors import SolverError, reraise_interrupt
 from rastflow.model.checks import check_fixed_step, state_sparsity
 from rastflow.solvers import Status
@@ -168,12 +168,10 @@ def _compiled_ticks(run, ticks, x, dt_ns: int, evals: int):
     logged in blocks, the progress bar served at the same times. None where the logged
     signals are not all among the compiled outputs' (the Python loop's then); ``(x, t_ns,
     False)`` from where the compiled loop raised (the caller steps on in Python)."""
-    slots = getattr(run.log, "slots", None)
     layout = run.ev.jit.layout
-    y_index = {slot: i for i, slot in enumerate(layout.signal_slots)}
-    if slots is None or not all(s in y_index for s in slots):
+    cols = compiled_log_columns(run, layout)
+    if cols is None:
         return None
-    cols = np.array([y_index[s] for s in slots], dtype=np.int64)
     y = np.empty(len(layout.signal_slots))
     ybuf = np.empty((_TICK_ROWS, cols.shape[0]))
     tbuf = np.empty(_TICK_ROWS, dtype=np.int64)

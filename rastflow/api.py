@@ -174,6 +174,15 @@ class _Tee:
         for r in self.recorders:
             r.write_aux(topic, t_ns, record)
 
+    def write_aux_many(self, records) -> None:
+        for r in self.recorders:
+            many = getattr(r, "write_aux_many", None)
+            if many is not None:
+                many(records)
+            else:
+                for topic, t_ns, record in records:
+                    r.write_aux(topic, t_ns, record)
+
     def close(self, status: RunStatus) -> None:
         for r in self.recorders:
             r.close(status)

@@ -47,6 +47,9 @@ SOLVER_SCHEMA = {
 }
 
 _LOG_BUFFER_TICKS = 512
+#: the most auxiliary records the sink holds before it writes them (when few ticks are
+#: logged, they would otherwise wait for the run's end)
+_AUX_BUFFER = 50
 
 
 
@@ -207,6 +210,21 @@ class _LogSink:
         # blocks of rows before those ticks, (t_ns, values) arrays, and the rows they hold
         self._blocks: list[tuple[np.ndarray, np.ndarray]] = []
         self._held = 0
+        # (topic, t_ns, record) auxiliary records, written in one call at the next flush
+        self._aux: list[tuple[str, int, dict]] = []
+        many = getattr(recorder, "write_aux_many", None)
+        self._write_aux = many if many is not None else self._aux_one_by_one
+
+    def aux(self, topic: str, t_ns: int, record: dict) -> None:
+        """Hold an auxiliary record (a progress record of ``/_solver``) for the next flush."""
+        self._aux.append((topic, t_ns, record))
+        if len(self._aux) >= _AUX_BUFFER:
+            records, self._aux = self._aux, []
+            self._write_aux(records)
+
+    def _aux_one_by_one(self, records: list[tuple[str, int, dict]]) -> None:
+        for topic, t_ns, record in records:
+            self.recorder.write_aux(topic, t_ns, record)
 
     def __call__(self, t_ns: int, env: list) -> None:
         self._ticks.append((t_ns, self.plan.row(env)))
@@ -242,7 +260,11 @@ class _LogSink:
         return t_ns, values
 
     def flush(self, keep: int = 0) -> None:
-        """Write what is held but the last ``keep`` rows (of blocks)."""
+        """Write what is held but the last ``keep`` rows (of blocks); the auxiliary records
+        first, all of them."""
+        if self._aux:
+            records, self._aux = self._aux, []
+            self._write_aux(records)
         if self._ticks:
             self._blocks.append(self._tick_block())
         if self._blocks:
@@ -303,7 +325,7 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
 
     def on_progress(fraction: float) -> None:
         # the solver statistics through the run (about 200 records), not only at its end
-        recorder.write_aux("/_solver", round(fraction * t_end_ns), stats.as_dict())
+        log.aux("/_solver", round(fraction * t_end_ns), stats.as_dict())
         if progress is not None:
             progress(fraction)
 

@@ -391,7 +391,6 @@ class McapRecorder:
         if ticks.min() < 0:
             raise ValueError("MCAP log times are unsigned; simulated time must be >= 0, "
                              f"got t_ns = {int(ticks.min())}")
-        raw = rows.tobytes()
         phases = self._phases
         cycle = len(phases)
         n = self._tick
@@ -408,6 +407,7 @@ class McapRecorder:
                     self._tick = n + ticks.shape[0]
                     t = int(ticks[-1])
                 elif isinstance(writer, _FoxgloveWriter):
+                    raw = rows.tobytes()
                     logs = writer.loggers()
                     for t in ticks.tolist():
                         for cid, first, end in phases[n % cycle]:
@@ -418,6 +418,7 @@ class McapRecorder:
                         n += 1
                         self._tick = n
                 else:
+                    raw = rows.tobytes()
                     add = writer.add_message
                     for t in ticks.tolist():
                         for cid, first, end in phases[n % cycle]:
@@ -436,21 +437,31 @@ class McapRecorder:
         Non-finite floats are written as ``null`` (JSON has no NaN); numpy scalars and arrays
         are written as numbers and lists.
         """
+        self.write_aux_many([(topic, t_ns, record)])
+
+    def write_aux_many(self, records: list[tuple[str, int, dict[str, Any]]]) -> None:
+        """:meth:`write_aux` for each ``(topic, t_ns, record)`` in turn, in one go (the
+        engine's progress records, about 200 a run)."""
         if self.failed:
             return
         writer = self._require_open()
-        cid = self._aux_ids.get(topic)
-        if cid is None:
-            near = difflib.get_close_matches(topic, self._aux_ids, n=1)
-            hint = f"; did you mean `{near[0]}`?" if near else ""
-            raise KeyError(f"no auxiliary channel `{topic}` was declared in RunInfo{hint}")
-        t = int(t_ns)
-        if t < 0:
-            raise ValueError(f"MCAP log times are unsigned; simulated time must be >= 0, got {t}")
-        data = _json_bytes(record)
+        messages = []
+        for topic, t_ns, record in records:
+            cid = self._aux_ids.get(topic)
+            if cid is None:
+                near = difflib.get_close_matches(topic, self._aux_ids, n=1)
+                hint = f"; did you mean `{near[0]}`?" if near else ""
+                raise KeyError(f"no auxiliary channel `{topic}` was declared in RunInfo{hint}")
+            t = int(t_ns)
+            if t < 0:
+                raise ValueError("MCAP log times are unsigned; simulated time must be >= 0, "
+                                 f"got {t}")
+            messages.append((cid, t, _json_bytes(record)))
+        t = None
         with _HoldSigint():
             try:
-                writer.add_message(cid, t, data, t)
+                for cid, t, data in messages:
+                    writer.add_message(cid, t, data, t)
             except OSError as exc:
                 raise self._failure(self._file.error or exc, t) from None
         if self._file.error is not None:
@@ -599,6 +610,10 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"auxiliary record value of type {type(obj).__name__} is not JSON-able")
 
 
+#: what ``json.dumps(record, allow_nan=False, default=_json_default)`` makes each call
+_ENCODER = json.JSONEncoder(allow_nan=False, default=_json_default)
+
+
 def _finite(obj: Any) -> Any:
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
@@ -613,7 +628,7 @@ def _finite(obj: Any) -> Any:
 
 def _json_bytes(record: dict[str, Any]) -> bytes:
     try:
-        text = json.dumps(record, allow_nan=False, default=_json_default)
+        text = _ENCODER.encode(record)
     except ValueError:  # a NaN or inf somewhere: the slow path, only for such records
-        text = json.dumps(_finite(record), allow_nan=False, default=_json_default)
+        text = _ENCODER.encode(_finite(record))
     return text.encode()

@@ -24,6 +24,7 @@ Schemas and channels are written in the data section before the first chunk (as
 
 from __future__ import annotations
 
+import os
 import struct
 import zlib
 from collections import OrderedDict, defaultdict
@@ -74,6 +75,24 @@ def _pieces(ticks: np.ndarray, run: int, whole_cycle: bool) -> list[tuple[int, i
     return pieces
 
 
+_EMPTY = np.empty(0, np.uint8)
+#: the process's chunk compression thread, shared by its writers, and the process it
+#: belongs to (a forked child has no such thread: it starts its own)
+_THREAD: list = [None, 0]
+
+
+def _compression_thread():
+    """The thread that compresses chunks (and computes their CRCs), started with the
+    process's first chunk: a file's run no longer waits for a thread of its own to start."""
+    pool, pid = _THREAD
+    if pool is None or pid != os.getpid():
+        from concurrent.futures import ThreadPoolExecutor
+
+        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunk")
+        _THREAD[:] = [pool, os.getpid()]
+    return pool
+
+
 #: zstd's level for the chunks. Chosen: 1, not zstd's default 3. With the messages packed
 #: in bulk, compression is most of what logging costs (the README main job: 0.31 s of CPU
 #: on the writer's thread against 0.15 s of simulation); level 1 compressed a chunk of the
@@ -111,8 +130,10 @@ class BulkWriter:
         self._chunk_indexes: list[ChunkIndex] = []
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
-        # the chunk being filled: its record bytes, and per channel (times, offsets) arrays
-        self._parts: list[bytes] = []
+        # the chunk being filled: its record bytes (``_buf[:_size]``, written in place, a
+        # new buffer for each chunk: the compression thread reads the last one), and per
+        # channel (times, offsets) arrays
+        self._buf = _EMPTY
         self._size = 0
         self._index: defaultdict[int, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
         # and of single messages: per channel (times, offsets) lists
@@ -121,7 +142,6 @@ class BulkWriter:
         self._t1 = 0
         self._offset = 0          # bytes written to the stream
         self._layout_cache: dict = {}
-        self._pool = None         # the compression thread, started with the first chunk
         self._pending: list = []  # chunks compressing: (job, size, times, index offsets, index)
 
     # -- plain records -----------------------------------------------------------------
@@ -187,8 +207,9 @@ class BulkWriter:
         times, offsets = self._singles.setdefault(channel_id, ([], []))
         times.append(log_time)
         offsets.append(self._size)
-        self._parts.append(record)
-        self._size += len(record)
+        size = len(record)
+        self._room(size)[self._size:self._size + size] = np.frombuffer(record, np.uint8)
+        self._size += size
         self._counts[channel_id] += 1
         self._note_times(log_time, log_time, 1)
         if self._size >= self._chunk_size:
@@ -292,7 +313,8 @@ class BulkWriter:
         if carrying.size == 0:
             return
         offsets = np.concatenate(([0], np.cumsum(tick_size)[:-1])).astype(np.int64)
-        out = np.empty(int(tick_size.sum()), dtype=np.uint8)
+        total = int(tick_size.sum())
+        out = self._room(total)[self._size:self._size + total]
         cycle = len(phases)
         layouts = self._layouts(phases)
         cycle_bytes = int(sum(layout[0] for layout in layouts))
@@ -326,12 +348,20 @@ class BulkWriter:
         merged = {cid: (np.concatenate([a for a, _ in parts]),
                         np.concatenate([b for _, b in parts])) if len(parts) > 1 else parts[0]
                   for cid, parts in index.items()}
-        self._append(out.tobytes(), merged, int(times[carrying[0]]),
-                     int(times[carrying[-1]]))
+        self._append(total, merged, int(times[carrying[0]]), int(times[carrying[-1]]))
 
-    def _append(self, data: bytes, index, t_first: int, t_last: int) -> None:
-        self._parts.append(data)
-        self._size += len(data)
+    def _room(self, n: int) -> np.ndarray:
+        """The chunk buffer, with room for ``n`` more bytes after ``_size``."""
+        need = self._size + n
+        if need > self._buf.shape[0]:
+            grown = np.empty(max(need, self._chunk_size + (self._chunk_size >> 3)), np.uint8)
+            grown[:self._size] = self._buf[:self._size]
+            self._buf = grown
+        return self._buf
+
+    def _append(self, nbytes: int, index, t_first: int, t_last: int) -> None:
+        """``nbytes`` of messages written at ``_size``, with their index entries."""
+        self._size += nbytes
         count = 0
         for cid, (t, at) in index.items():
             self._index[cid].append((t, at))
@@ -358,10 +388,10 @@ class BulkWriter:
         written in order as soon as they are ready (each call writing what is done, at most
         one waiting), so a killed run's partial file lacks at most the chunks being
         compressed."""
-        if not self._parts:
+        if not self._size:
             return
-        records = b"".join(self._parts)
-        self._parts, self._size = [], 0
+        records = self._buf[:self._size]
+        self._buf, self._size = _EMPTY, 0
         for cid, (times, offsets) in self._singles.items():
             self._index[cid].append((np.array(times, dtype=np.uint64),
                                      np.array(offsets, dtype=np.uint64)))
@@ -386,16 +416,12 @@ class BulkWriter:
         times = (self._t0 or 0, self._t1)
         self._index = defaultdict(list)
         self._t0, self._t1 = None, 0
-        if self._pool is None:
-            from concurrent.futures import ThreadPoolExecutor
-
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunk")
-        job = self._pool.submit(self._pack, records)
-        self._pending.append((job, len(records), times, rel, b"".join(pieces)))
+        job = _compression_thread().submit(self._pack, records)
+        self._pending.append((job, records.shape[0], times, rel, b"".join(pieces)))
         self._drain(keep=1)
 
-    def _pack(self, records: bytes) -> tuple[bytes, int]:
-        data = self._compress(records) if self._compress is not None else records
+    def _pack(self, records: np.ndarray) -> tuple[bytes, int]:
+        data = self._compress(records) if self._compress is not None else records.tobytes()
         return data, zlib.crc32(records)
 
     def _drain(self, keep: int = 0) -> None:
@@ -425,18 +451,20 @@ class BulkWriter:
         self._drain()
 
     def abandon(self) -> None:
-        """Drop the chunks not yet written (after a failed write) and stop the thread."""
-        self._pending.clear()
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+        """Drop the chunks not yet written (after a failed write): those not compressing yet
+        are cancelled, the compressing one is waited for (its result dropped)."""
+        pending, self._pending = self._pending, []
+        for job, *_rest in pending:
+            job.cancel()
+        for job, *_rest in pending:
+            if not job.cancelled():
+                job.exception()           # wait; a failed compression is the write's news
 
     # -- the end -------------------------------------------------------------------------
     def finish(self) -> None:
         """The last chunk, DataEnd, the summary (as ``mcap.writer.Writer.finish`` lays it
         out), the footer and the closing magic."""
         self._flush_chunks()
-        self.abandon()                    # nothing is left pending: stops the thread
         self._write(self._record(DataEnd(data_section_crc=0)))
         summary_start = self._offset
         builder = RecordBuilder()

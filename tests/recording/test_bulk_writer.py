@@ -155,3 +155,48 @@ def test_a_channel_is_whole_float64_fields_of_the_row():
     with pytest.raises(ValueError, match="multiples of 8"):
         w.add_ticks(np.array([0], dtype=np.int64), np.array([[1.1, 2.2]]), 0,
                     (((1, 4, 12),),))
+
+
+def test_files_share_one_compression_thread_and_a_forked_child_starts_its_own(
+        tmp_path, info, blocks):
+    """The process's writers share one compression thread (a run no longer starts one);
+    a child forked after it existed has no such thread and must not wait for it."""
+    import multiprocessing
+    import threading
+
+    from rastflow.recording import bulk_mcap
+
+    reference = tmp_path / "ref.mcap"
+    _write(reference, "bulk", info, blocks, chunk_size=700)
+    first = bulk_mcap._compression_thread()
+    threads = threading.active_count()
+    for k in range(3):
+        _write(tmp_path / f"again{k}.mcap", "bulk", info, blocks, chunk_size=700)
+        assert _read(tmp_path / f"again{k}.mcap")[0] == _read(reference)[0]
+    assert bulk_mcap._compression_thread() is first and threading.active_count() == threads
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("no fork on this platform")
+    child = multiprocessing.get_context("fork").Process(
+        target=_write, args=(tmp_path / "child.mcap", "bulk", info, blocks, 700))
+    child.start()
+    child.join(60)
+    if child.is_alive():            # waiting for the parent's thread: a hang
+        child.kill()
+        child.join()
+        pytest.fail("the forked child's write did not finish")
+    assert child.exitcode == 0
+    assert _read(tmp_path / "child.mcap")[0] == _read(reference)[0]
+
+
+def test_a_message_larger_than_a_chunk_grows_the_chunk_buffer(tmp_path, info, blocks):
+    rec = McapRecorder(tmp_path / "big.mcap", writer="bulk", chunk_size=700)
+    rec.open(info)
+    rec.write_signals(*blocks[0])
+    note = {"text": "x" * 5000}                            # one record, 7 chunks long
+    rec.write_aux("/_solver", int(blocks[0][0][-1]), note)
+    rec.write_signals(*blocks[1])
+    rec.close(RunStatus("completed", t_stop=1.0))
+    back = read_mcap(tmp_path / "big.mcap")
+    assert back.aux["/_solver"] == [(int(blocks[0][0][-1]), note)]
+    t_ns = np.concatenate([blocks[0][0], blocks[1][0]])
+    assert np.array_equal(back.t_ns, t_ns)

@@ -14,6 +14,8 @@ from rftest_kit import raises_at
 import rastflow
 from rastflow.errors import DiagramError
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
 # -- version and top-level keys ---------------------------------------------------------
 
 
@@ -444,8 +446,32 @@ def test_endpoint_without_port(files):
         connections:
           - {from: c, to: g.u}
     """)
-    with raises_at(DiagramError, doc.at("c, to"), "'c'", "block.port"):
+    with raises_at(DiagramError, doc.at("c, to"), "`c`", "block.port"):
         rastflow.load_diagram(doc.path)
+
+
+@pytest.mark.parametrize("target", ["", '""'])
+def test_an_empty_endpoint_is_named_empty(files, target):
+    doc = files.write("d.yaml", f"""
+        version: 1
+        blocks:
+          - {{id: c, type: constant}}
+        connections:
+          - {{from: c.y, to: {target}}}
+    """)
+    with pytest.raises(DiagramError) as info:
+        rastflow.load_diagram(doc.path)
+    assert str(info.value).startswith(f"{doc.path}:5:") and "the endpoint is empty" in \
+        str(info.value) and "None" not in str(info.value)
+
+
+def test_a_run_file_given_as_a_diagram_is_named(tmp_path):
+    run = tmp_path / "run.mcap"
+    rastflow.simulate(rastflow.load(os.path.join(ROOT, "diagrams", "examples",
+                                                 "mass_spring_damper.yaml")),
+                      t_end=0.01, out=str(run))
+    with raises_at(DiagramError, f"{run}: ", "MCAP run file", "rastflow inspect"):
+        rastflow.load_diagram(str(run))
 
 
 def test_connection_to_unknown_block_with_did_you_mean(files):

@@ -72,7 +72,7 @@ SWEEP = """
       f0: {values: [1 N, 2 N]}
       osc.k: {values: [100 N/m, 300 N/m]}
     metrics:
-      peak: {max: osc.x, unit: m}
+      peak: {max: osc/mass.x, unit: m}
     limits:
       peak: {max: 1 m}
 """

@@ -47,18 +47,25 @@ class _SweepBar:
 
 def _dry_run(sweep_file: str, as_json: bool) -> None:
     from rastflow.runs.design import design_rows
+    from rastflow.runs.plan import plan_sweep
     from rastflow.runs.sweep_file import load_sweep
 
     spec = load_sweep(sweep_file)
     rows = design_rows(spec)
+    # the checks a real sweep makes before its first run (every swept parameter, metric
+    # and saved signal names something in the diagram; the first rows load), so a dry run
+    # that passes is a sweep that starts
+    _rows, _plan, how = plan_sweep(spec)
     if as_json:
-        click.echo(json.dumps({"runs": len(rows), "design": spec.design,
+        click.echo(json.dumps({"runs": len(rows), "design": spec.design, "how": how,
                                "rows": [{"run": r.index, "seed": r.seed,
                                          "set": list(r.overrides())} for r in rows]},
                               indent=2))
         return
     click.echo(f"{sweep_file}: {spec.design} design, {len(rows)} runs of {spec.diagram}"
                + (f" with scenario {spec.scenario}" if spec.scenario else ""))
+    click.echo(f"  checked as a run would (its parameters, metrics and first rows load); "
+               f"runs: {how}")
     for r in rows[:10]:
         click.echo(f"  run {r.index:>4}  seed {r.seed:>10}  " + "  ".join(r.overrides()))
     if len(rows) > 10:
@@ -77,7 +84,9 @@ def _dry_run(sweep_file: str, as_json: bool) -> None:
                    "LocalCluster of N worker processes (needs rastflow[dask]).")
 @click.option("--backend", type=click.Choice(["auto", "python", "numba"]),
               help="Backend of every run (default: the diagram's, else auto).")
-@click.option("--dry-run", is_flag=True, help="Print the design (runs, first rows); run nothing.")
+@click.option("--dry-run", is_flag=True,
+              help="Check the sweep as a run would and print its design (runs, first rows); "
+                   "run nothing.")
 @click.option("-q", "--quiet", is_flag=True, help="Print only errors.")
 @click.option("--json", "as_json", is_flag=True, help="Print the outcome as JSON.")
 @handles_errors

@@ -721,8 +721,12 @@ class _Endpoints:
         self.subs = subs
 
     def _split(self, text: Any, loc: Location) -> tuple[str, str]:
+        if text is None or text == "":
+            raise DiagramError("the endpoint is empty; write block.port", loc)
         if not isinstance(text, str) or text.count(".") != 1:
-            raise DiagramError(f"endpoint {text!r} must look like block.port", loc)
+            shown = f"`{text}`" if isinstance(text, str | int | float) else \
+                f"a {type(text).__name__}"
+            raise DiagramError(f"endpoint {shown} must look like block.port", loc)
         owner, port = text.split(".")
         if owner not in self.blocks and owner not in self.subs:
             near = difflib.get_close_matches(owner, list(self.blocks) + list(self.subs), n=1)

@@ -241,6 +241,8 @@ def _parse(text: str, filename: str):
 #: hand-written one (the RA parameter set is 20 kB), so a stray binary or /dev/zero is
 #: refused at once instead of read until memory runs out
 MAX_YAML_BYTES = 1024 * 1024
+#: how an MCAP file starts (a run file given where a YAML file goes)
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
 def load_yaml_file(path: str):
@@ -251,6 +253,9 @@ def load_yaml_file(path: str):
             data = fh.read(MAX_YAML_BYTES + 1)
     except OSError as exc:
         raise DiagramError(f"cannot read file: {exc.strerror}", Location(path)) from None
+    if data.startswith(MCAP_MAGIC):
+        raise DiagramError("this is an MCAP run file, not YAML; `rastflow inspect` shows what "
+                           "it holds, `rastflow replay` runs it again", Location(path))
     if len(data) > MAX_YAML_BYTES:
         raise DiagramError(f"the file is larger than {MAX_YAML_BYTES // (1024 * 1024)} MB; "
                            f"rastflow reads YAML files up to that size", Location(path))

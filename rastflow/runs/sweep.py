@@ -33,6 +33,7 @@ from typing import Any
 
 from rastflow.runs.plan import input_hash, plan_sweep, run_key
 from rastflow.runs.table import (
+    MCAP_DIR,
     RUNS_FILE,
     STATUS_FAILED,
     STATUS_LIMIT,
@@ -154,19 +155,38 @@ def run_sweep(spec_or_path, *, out: str | None = None, executor=None, jobs: int 
               batch_size: int | None = None,
               progress: Callable[[SweepProgress], None] | None = None) -> SweepOutcome:
     """Run a sweep; see the module docstring. ``out`` None keeps the table in memory only."""
-    from rastflow.runs.executors import make_executor
     from rastflow.runs.sweep_file import load_sweep
     from rastflow.runs.sweep_spec import SweepSpec
 
     wall0 = time.perf_counter()
     spec = spec_or_path if isinstance(spec_or_path, SweepSpec) else load_sweep(spec_or_path)
+    created = out is not None and not os.path.lexists(out)
     if out is not None:
         from rastflow.runs.outputs import figure_files
 
         check_out_dir(out, figure_files(spec))
+    try:
+        return _own_executor(spec, out, executor, jobs, dask, backend, batch_size, progress,
+                             wall0)
+    except BaseException:
+        if created:                  # a sweep refused before its first run leaves nothing
+            _remove_if_empty(out)
+        raise
+
+
+def _remove_if_empty(out: str) -> None:
+    for folder in (os.path.join(out, MCAP_DIR), out):
+        try:
+            os.rmdir(folder)         # only an empty folder (a partial table stays)
+        except OSError:
+            pass
+
+
+def _own_executor(spec, out, executor, jobs, dask, backend, batch_size, progress, wall0):
     own = executor is None
     if own:
         from rastflow.runs.design import design_rows
+        from rastflow.runs.executors import make_executor
 
         if dask is None and len(design_rows(spec)) <= 1:
             jobs = 1                    # one run: no pool to start

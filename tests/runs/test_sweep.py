@@ -150,6 +150,7 @@ def test_dry_run_prints_the_design_and_runs_nothing(tmp_path):
     result = CliRunner().invoke(main, ["sweep", path, "--dry-run"])
     assert result.exit_code == 0, result.output
     assert "grid design, 6 runs" in result.output and "k=80 N/m  c=1 N*s/m" in result.output
+    assert "checked as a run would" in result.output and "set in place" in result.output
     assert not os.path.exists(os.path.splitext(path)[0] + ".out")
 
 
@@ -297,12 +298,25 @@ def test_an_edited_input_file_reruns_everything(tmp_path):
     ("design: grid\nparameters:\n  k: {values: [\"1 N/m\"]}\n"
      "save: {signals: [mass.nosuch]}\n", "s.yaml", "save.signals"),
 ])
-def test_mistakes_found_when_planning_are_invalid_sweeps_exit_3(tmp_path, body, where, message):
+@pytest.mark.parametrize("how", ["run", "dry run"])
+def test_mistakes_found_when_planning_are_invalid_sweeps_exit_3(tmp_path, body, where, message,
+                                                                how):
+    # a dry run checks what a run checks before its first run; a refused sweep leaves no
+    # output folder of its own behind
     path = _sweep(tmp_path, body)
-    result = CliRunner().invoke(main, ["sweep", path, "-o", str(tmp_path / "o"), "-q"])
+    args = ["-o", str(tmp_path / "o"), "-q"] if how == "run" else ["--dry-run"]
+    result = CliRunner().invoke(main, ["sweep", path, *args])
     assert result.exit_code == 3, result.output
     assert where in result.output.splitlines()[0] and message in result.output
     assert "Traceback" not in result.output
+    assert not os.path.exists(tmp_path / "o") and not os.path.exists(tmp_path / "s.out")
+
+
+def test_a_refused_sweep_keeps_an_output_folder_it_did_not_make(tmp_path):
+    path = _sweep(tmp_path, "design: grid\nparameters:\n  kk: {values: [\"1 N/m\"]}\n")
+    (tmp_path / "o").mkdir()
+    result = CliRunner().invoke(main, ["sweep", path, "-o", str(tmp_path / "o"), "-q"])
+    assert result.exit_code == 3 and os.path.isdir(tmp_path / "o")
 
 
 def test_a_limit_table_that_is_not_a_regular_file_is_refused(tmp_path):

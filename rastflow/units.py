@@ -282,7 +282,8 @@ def _to_si(value: str, unit: str, what: str) -> float:
     try:
         quantity = ureg.Quantity(value)
     except Exception as exc:  # pint raises several unrelated types here
-        raise UnitError(f"{what}: cannot read quantity {value!r} ({_short(exc)})") from None
+        raise UnitError(f"{what}: cannot read quantity {value!r} ({_short(exc)})"
+                        f"{_did_you_mean(exc)}") from None
     if unit == WILDCARD:
         try:
             magnitude = float(quantity.to_base_units().magnitude)
@@ -325,7 +326,8 @@ def si_quantity(value: object, *, what: str = "value") -> tuple[float, str]:
     try:
         quantity = registry().Quantity(value)
     except Exception as exc:  # noqa: BLE001 - pint raises several unrelated types here
-        raise UnitError(f"{what}: cannot read quantity {value!r} ({_short(exc)})") from None
+        raise UnitError(f"{what}: cannot read quantity {value!r} ({_short(exc)})"
+                        f"{_did_you_mean(exc)}") from None
     base = quantity.to_base_units()
     text = f"{base.units:~C}"
     written = f"{quantity.units:~C}"
@@ -433,3 +435,15 @@ def _hint(quantity) -> str:
 
 def _short(exc: Exception) -> str:
     return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
+def _did_you_mean(exc: Exception) -> str:
+    """``; did you mean `lbf`?`` for a unit pint does not know (``lbff``), from the
+    registry's names and symbols; else ""."""
+    import difflib
+
+    names = getattr(exc, "unit_names", None)
+    if not names or not isinstance(names, tuple | list):
+        return ""
+    near = difflib.get_close_matches(str(names[0]), list(registry()._units), n=1, cutoff=0.75)
+    return f"; did you mean `{near[0]}`?" if near else ""

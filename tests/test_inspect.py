@@ -252,3 +252,17 @@ def test_inspect_events_shows_a_vector_mode(files, tmp_path):
     assert [r["change"] for r in rows] == [
         "s.q 0.4 -> 0; s.last [0, 0] -> [0.4, 1]",
         "s.q 0.4 -> 0; s.last [0.4, 1] -> [0.8, 2]"]
+
+
+def test_a_variable_step_run_shows_its_tolerances_not_a_dt(tmp_path):
+    out = str(tmp_path / "ros.mcap")
+    rastflow.simulate(rastflow.load(MSD), solver="rosenbrock", t_end=0.2, out=out)
+    res = invoke("inspect", out)
+    line = next(x for x in res.output.splitlines() if x.strip().startswith("solver"))
+    assert "rosenbrock, rtol = " in line and "dt =" not in line
+    check = invoke("check", MSD, "--set", "simulation.solver=rosenbrock")
+    sim = next(x for x in check.output.splitlines() if x.startswith("simulation:"))
+    assert "t_end = 10 s" in sim and "dt = 0.001 s (fixed-step solvers only)" in sim
+    fixed = invoke("check", MSD)
+    sim = next(x for x in fixed.output.splitlines() if x.startswith("simulation:"))
+    assert "dt = 0.001 s," in sim and "fixed-step solvers only" not in sim

@@ -173,3 +173,18 @@ def test_answers_are_written_once_at_exit_and_merged(tmp_path):
     both = _fresh("import sys, rastflow.units as u; u.to_si('3 ft', 'm'); "
                   "u.to_si('2 lbf', 'N'); print('pint' in sys.modules)", tmp_path)
     assert both == "False"
+
+
+@pytest.mark.parametrize("written,unit,near", [
+    ("850 lbff", "N", "lbf"), ("2 furlongz", "m", "furlong"), ("3 rpmm", "rad/s", "rpm"),
+])
+def test_a_misspelt_unit_names_the_nearest_known_one(written, unit, near):
+    with pytest.raises(UnitError) as info:
+        to_si(written, unit)
+    assert f"did you mean `{near}`?" in str(info.value)
+
+
+def test_a_word_like_no_unit_gets_no_guess():
+    with pytest.raises(UnitError) as info:
+        to_si("1 zzzqqq", "m")
+    assert "not defined" in str(info.value) and "did you mean" not in str(info.value)

@@ -75,7 +75,7 @@ def check(diagram, overrides, scenario, as_json, show_code, backend):
                        f"{', '.join(r['blocks'])}")
     sim = info["simulation"]
     click.echo("")
-    click.echo("simulation: " + ", ".join(f"{k} = {v}" for k, v in sim.items()
+    click.echo("simulation: " + ", ".join(_setting(k, v, sim) for k, v in sim.items()
                                           if v is not None))
     if info["tolerances"]:
         groups: dict[float, list[str]] = {}
@@ -295,3 +295,18 @@ def schema(kind, output):
             fh.write(text + "\n")
     else:
         click.echo(text)
+
+
+#: the units of the simulation settings `check` prints (the engine's SI)
+_SETTING_UNITS = {"t_end": "s", "dt": "s", "log_rate": "Hz", "log_slow_rate": "Hz"}
+
+
+def _setting(key: str, value, sim: dict) -> str:
+    from rastflow.solvers.settings import FIXED_STEP
+
+    unit = _SETTING_UNITS.get(key)
+    text = f"{key} = {value:g} {unit}" if unit and isinstance(value, int | float) else \
+        f"{key} = {value}"
+    if key == "dt" and sim.get("solver") not in (None, *FIXED_STEP):
+        text += " (fixed-step solvers only)"
+    return text

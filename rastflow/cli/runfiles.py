@@ -41,15 +41,18 @@ def export(run_file, output, signals):
 
 
 def _inspect_text(info: dict[str, Any]) -> list[str]:
+    from rastflow.solvers.settings import FIXED_STEP
+
     run, status, tr = info["run"], info["status"], info["time"]
     t_stop = f" at t = {status['t_stop']:g} s" if status["t_stop"] is not None else ""
     lines = [f"{info['path']}: `{run['diagram_name'] or '?'}` {status['state']}{t_stop}"
              + (f" ({status['reason']})" if status["reason"] else "")]
     settings = run["settings"]
     solver = f"{run['solver']}"
-    if settings.get("dt") is not None:
+    fixed = settings.get("solver") in FIXED_STEP
+    if settings.get("dt") is not None and fixed:       # a variable-step run uses no dt
         solver += f", dt = {settings['dt']:g} s"
-    if settings.get("rtol") is not None and settings.get("solver") not in (None, "rk4", "euler"):
+    if settings.get("rtol") is not None and settings.get("solver") is not None and not fixed:
         solver += f", rtol = {settings['rtol']:g}, atol = {settings.get('atol', 0):g}"
     versions = ", ".join(f"{k} {v}" for k, v in run["versions"].items() if k != "platform")
     rows = [

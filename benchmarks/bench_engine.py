@@ -26,6 +26,8 @@ from rastflow.engine.evaluator import Evaluator
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPEATS = 7
+#: repeats of the compiled runs (tens of ms each: more of them, for a steadier best)
+REPEATS_COMPILED = 21
 ROOT = os.path.dirname(HERE)
 
 
@@ -82,7 +84,8 @@ def main() -> None:
     from rastflow.recording.mcap_recorder import McapRecorder
 
     print(f"(MCAP writer: {McapRecorder('x.mcap').writer}; t_end {t_end:g} s; best of "
-          f"{REPEATS} after a warm-up run)")
+          f"{REPEATS} (python) or {REPEATS_COMPILED} (numba) after a warm-up run, the three "
+          f"configurations taken in turn, so a slow spell of the machine hits each alike)")
     print(f"{'backend':<8} {'configuration':<34} {'wall s':>8} {'messages':>9} {'share':>7} "
           f"{'file MB':>8} {'msg/s':>9}")
     for backend in ("python", "numba") if numba_available() else ("python",):
@@ -90,20 +93,22 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             rastflow.simulate(model, t_end=0.01, backend=backend)  # compile / load code
             default = model.simulation["log_rate"]       # the diagram's own
-            for label, rate, out in (("memory only, 1 signal @10 Hz", 10.0, None),
-                                     (f"MCAP, all signals @{default:g} Hz (default)", None,
-                                      "run.mcap"),
-                                     ("MCAP, all signals @1 kHz", 1000.0, "run.mcap")):
-                signals = ["cable.y"] if out is None else None
-                best = float("inf")
-                for _ in range(REPEATS):
+            configs = (("memory only, 1 signal @10 Hz", 10.0, None),
+                       (f"MCAP, all signals @{default:g} Hz (default)", None, "run-default.mcap"),
+                       ("MCAP, all signals @1 kHz", 1000.0, "run-1khz.mcap"))
+            best = [float("inf")] * len(configs)
+            counts = [0] * len(configs)
+            for _ in range(REPEATS if backend == "python" else REPEATS_COMPILED):
+                for k, (_label, rate, out) in enumerate(configs):
                     t0 = time.perf_counter()
                     r = rastflow.simulate(model, t_end=t_end, log_rate=rate, backend=backend,
-                                          log_signals=signals,
+                                          log_signals=["cable.y"] if out is None else None,
                                           out=os.path.join(tmp, out) if out else None)
-                    best = min(best, time.perf_counter() - t0)
+                    best[k] = min(best[k], time.perf_counter() - t0)
+                    counts[k] = len(r.t) * len(r.channels)
+            for k, (label, _rate, out) in enumerate(configs):
                 size = os.path.getsize(os.path.join(tmp, out)) / 1e6 if out else 0.0
-                rows.append((label, best, len(r.t) * len(r.channels), size))
+                rows.append((label, best[k], counts[k], size))
         base = rows[0][1]
         for label, wall, msgs, size in rows:
             share = max(0.0, (wall - base) / wall)

@@ -98,7 +98,10 @@ def report(part, output, diagram, runs, conditions, dask, overrides, jobs, all_s
     loop's margins and bandwidth at each Table 1 row, at rest and paying out at the peak
     speed, and the root locus over k_a; no runs) or `trend` (candidate mechanisms for
     Table 1's rise with tension, each with M_w0 refitted on row 1, judged by the rule in
-    rastflow/ra/trend_study.py). Exit code 0: every case within its limit; 4: a case
+    rastflow/ra/trend_study.py) or `landing` (Figure 4: --runs landings under each
+    --conditions of diagrams/landing/scenarios, each resumable, then their touchdown
+    dispersion and Figure 4; on the local pool or --dask). Exit code 0: every case within
+    its limit; 4: a case
     exceeded its limit; 1: a run, a metric or an operating point failed; 3: a scenario is
     invalid.
     """

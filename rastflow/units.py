@@ -443,7 +443,12 @@ def _did_you_mean(exc: Exception) -> str:
     import difflib
 
     names = getattr(exc, "unit_names", None)
+    if isinstance(names, str):
+        names = (names,)
     if not names or not isinstance(names, tuple | list):
         return ""
-    near = difflib.get_close_matches(str(names[0]), list(registry()._units), n=1, cutoff=0.75)
+    known = getattr(registry(), "_units", None)      # pint's names and symbols
+    if not isinstance(known, dict):
+        return ""
+    near = difflib.get_close_matches(str(names[0]), list(known), n=1, cutoff=0.75)
     return f"; did you mean `{near[0]}`?" if near else ""

@@ -45,7 +45,7 @@ class _SweepBar:
         self.bar.close()
 
 
-def _dry_run(sweep_file: str, as_json: bool) -> None:
+def _dry_run(sweep_file: str, as_json: bool, backend: str | None) -> None:
     from rastflow.runs.design import design_rows
     from rastflow.runs.plan import plan_sweep
     from rastflow.runs.sweep_file import load_sweep
@@ -55,7 +55,7 @@ def _dry_run(sweep_file: str, as_json: bool) -> None:
     # the checks a real sweep makes before its first run (every swept parameter, metric
     # and saved signal names something in the diagram; the first rows load), so a dry run
     # that passes is a sweep that starts
-    _rows, _plan, how = plan_sweep(spec)
+    _rows, _plan, how = plan_sweep(spec, backend=backend)
     if as_json:
         click.echo(json.dumps({"runs": len(rows), "design": spec.design, "how": how,
                                "rows": [{"run": r.index, "seed": r.seed,
@@ -100,7 +100,7 @@ def sweep(sweep_file, output, jobs, dask, backend, dry_run, quiet, as_json):
     import os
 
     if dry_run:
-        _dry_run(sweep_file, as_json)
+        _dry_run(sweep_file, as_json, backend)
         return
     check_executor_options("sweep", jobs, dask)
     if (dask is None and jobs != 1) or (dask or "").strip().startswith("local:"):

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from rastflow.engine.evaluator import LogPlan, stream_seed  # noqa: F401 - re-exported
-from rastflow.engine.interrupts import hold_signals
+from rastflow.engine.interrupts import SHIELD, hold_signals
 from rastflow.engine.stepping import run_fixed, run_variable
 from rastflow.errors import RastflowError, reraise_interrupt
 from rastflow.model.compiled import CompiledModel
@@ -219,6 +219,12 @@ class _LogSink:
         """Hold an auxiliary record (a progress record of ``/_solver``) for the next flush."""
         self._aux.append((topic, t_ns, record))
         if len(self._aux) >= _AUX_BUFFER:
+            self._flush_aux()
+
+    def _flush_aux(self) -> None:
+        # a signal waits until the records are out of the buffer and written (SHIELD), so
+        # the error path's flush neither loses nor repeats them
+        with SHIELD:
             records, self._aux = self._aux, []
             self._write_aux(records)
 
@@ -263,8 +269,7 @@ class _LogSink:
         """Write what is held but the last ``keep`` rows (of blocks); the auxiliary records
         first, all of them."""
         if self._aux:
-            records, self._aux = self._aux, []
-            self._write_aux(records)
+            self._flush_aux()
         if self._ticks:
             self._blocks.append(self._tick_block())
         if self._blocks:
@@ -370,7 +375,11 @@ def run(model: CompiledModel, recorder: Recorder, options: RunOptions,
         aside = state.pop("loops_aside", None)
         if aside is not None:   # a second compile (codegen.aside) its loop never waited for
             aside.stop()
-        if status is None:  # pragma: no cover - BaseException other than Ctrl-C
+        if status is None:  # a BaseException other than Ctrl-C (SystemExit, say)
+            try:
+                log.flush()     # what is held is written, as on the other paths
+            except Exception:  # noqa: BLE001 - the exception on its way out is the news
+                pass
             status = RunStatus("failed", state["t"], "aborted", stats.as_dict(),
                                time.perf_counter() - wall0)
         t_stop_ns = round(status.t_stop * 1e9)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import os
 import struct
+import threading
 import zlib
 from collections import OrderedDict, defaultdict
 
@@ -79,18 +80,30 @@ _EMPTY = np.empty(0, np.uint8)
 #: the process's chunk compression thread, shared by its writers, and the process it
 #: belongs to (a forked child has no such thread: it starts its own)
 _THREAD: list = [None, 0]
+_THREAD_LOCK = threading.Lock()
+
+
+def _after_fork_in_child() -> None:
+    global _THREAD_LOCK
+    _THREAD_LOCK = threading.Lock()    # it may have been held by a thread the child lacks
+    _THREAD[:] = [None, 0]
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 def _compression_thread():
     """The thread that compresses chunks (and computes their CRCs), started with the
     process's first chunk: a file's run no longer waits for a thread of its own to start."""
-    pool, pid = _THREAD
-    if pool is None or pid != os.getpid():
-        from concurrent.futures import ThreadPoolExecutor
+    with _THREAD_LOCK:
+        pool, pid = _THREAD
+        if pool is None or pid != os.getpid():
+            from concurrent.futures import ThreadPoolExecutor
 
-        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunk")
-        _THREAD[:] = [pool, os.getpid()]
-    return pool
+            pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunk")
+            _THREAD[:] = [pool, os.getpid()]
+        return pool
 
 
 #: zstd's level for the chunks. Chosen: 1, not zstd's default 3. With the messages packed
@@ -354,7 +367,11 @@ class BulkWriter:
         """The chunk buffer, with room for ``n`` more bytes after ``_size``."""
         need = self._size + n
         if need > self._buf.shape[0]:
-            grown = np.empty(max(need, self._chunk_size + (self._chunk_size >> 3)), np.uint8)
+            # doubling from 64 KiB up to a chunk and an eighth (a span may pass the chunk
+            # size by one tick), so a small file or a huge chunk size holds only what it
+            # writes
+            grown = np.empty(max(need, min(self._chunk_size + (self._chunk_size >> 3),
+                                           max(1 << 16, 2 * self._buf.shape[0]))), np.uint8)
             grown[:self._size] = self._buf[:self._size]
             self._buf = grown
         return self._buf

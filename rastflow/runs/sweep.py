@@ -160,7 +160,7 @@ def run_sweep(spec_or_path, *, out: str | None = None, executor=None, jobs: int 
 
     wall0 = time.perf_counter()
     spec = spec_or_path if isinstance(spec_or_path, SweepSpec) else load_sweep(spec_or_path)
-    created = out is not None and not os.path.lexists(out)
+    made = _missing_folders(out) if out is not None else []
     if out is not None:
         from rastflow.runs.outputs import figure_files
 
@@ -169,13 +169,27 @@ def run_sweep(spec_or_path, *, out: str | None = None, executor=None, jobs: int 
         return _own_executor(spec, out, executor, jobs, dask, backend, batch_size, progress,
                              wall0)
     except BaseException:
-        if created:                  # a sweep refused before its first run leaves nothing
-            _remove_if_empty(out)
+        # a sweep refused before its first run leaves none of the folders it made
+        _remove_if_empty([os.path.join(made[0], MCAP_DIR), *made] if made else [])
         raise
 
 
-def _remove_if_empty(out: str) -> None:
-    for folder in (os.path.join(out, MCAP_DIR), out):
+def _missing_folders(out: str) -> list[str]:
+    """The folders of ``out`` (normalised, as the output check makes them) that do not
+    exist yet, deepest first."""
+    missing = []
+    folder = os.path.abspath(out)
+    while not os.path.lexists(folder):
+        missing.append(folder)
+        parent = os.path.dirname(folder)
+        if parent == folder:
+            break
+        folder = parent
+    return missing
+
+
+def _remove_if_empty(folders: list[str]) -> None:
+    for folder in folders:
         try:
             os.rmdir(folder)         # only an empty folder (a partial table stays)
         except OSError:

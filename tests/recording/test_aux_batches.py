@@ -99,3 +99,26 @@ def test_write_aux_many_checks_each_record_before_writing_any(tmp_path):
     rec.close(RunStatus("completed", t_stop=1e-9))
     back = rastflow.read_mcap(rec.path)
     assert back.aux["/_solver"] == [(3, {"steps": 3, "h": None})]   # nothing of the refused
+
+
+def test_a_run_ended_by_another_base_exception_still_writes_what_it_held(tmp_path):
+    # SystemExit from a progress callback: not Ctrl-C, not an error of the run; the records
+    # held by the sink are written before the file is closed, as on the other paths
+    model = rastflow.load(MSD)
+    whole = Batched()
+    rastflow.simulate(model, t_end=2.0, recorder=whole)
+    calls = []
+
+    def stop_at_half(fraction):
+        calls.append(fraction)
+        if fraction >= 0.5:
+            raise SystemExit(9)
+
+    cut = Batched()
+    try:
+        rastflow.simulate(model, t_end=2.0, recorder=cut, progress=stop_at_half)
+    except SystemExit:
+        pass
+    progress = cut.aux["/_solver"][:-1]
+    assert len(progress) == len(calls)            # every progress record up to the exit
+    assert progress == whole.aux["/_solver"][:len(progress)]

@@ -200,3 +200,11 @@ def test_a_message_larger_than_a_chunk_grows_the_chunk_buffer(tmp_path, info, bl
     assert back.aux["/_solver"] == [(int(blocks[0][0][-1]), note)]
     t_ns = np.concatenate([blocks[0][0], blocks[1][0]])
     assert np.array_equal(back.t_ns, t_ns)
+
+
+def test_a_huge_chunk_size_holds_only_what_is_written(tmp_path, info, blocks):
+    # the chunk buffer grows with what is written (doubling from 64 KiB), not to the chunk
+    # size at once: a 1 TiB chunk size writes a small file
+    _write(tmp_path / "huge.mcap", "bulk", info, blocks, chunk_size=1 << 40)
+    _write(tmp_path / "ref.mcap", "bulk", info, blocks)
+    assert _read(tmp_path / "huge.mcap")[0] == _read(tmp_path / "ref.mcap")[0]

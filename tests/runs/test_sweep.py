@@ -312,6 +312,26 @@ def test_mistakes_found_when_planning_are_invalid_sweeps_exit_3(tmp_path, body, 
     assert not os.path.exists(tmp_path / "o") and not os.path.exists(tmp_path / "s.out")
 
 
+def test_a_refused_sweep_removes_only_the_folders_it_made(tmp_path, monkeypatch):
+    path = _sweep(tmp_path, "design: grid\nparameters:\n  kk: {values: [\"1 N/m\"]}\n")
+    deep = tmp_path / "a" / "b" / "c"
+    result = CliRunner().invoke(main, ["sweep", path, "-o", str(deep), "-q"])
+    assert result.exit_code == 3 and not os.path.exists(tmp_path / "a")
+    # the current folder as the output (written as ""): the user's own empty mcap/ stays
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mcap").mkdir()
+    result = CliRunner().invoke(main, ["sweep", path, "-o", "", "-q"])
+    assert result.exit_code == 3 and os.path.isdir(tmp_path / "mcap")
+
+
+def test_a_dry_run_plans_for_the_backend_given(tmp_path):
+    shipped = os.path.join(ROOT, "diagrams", "sweeps", "winch_servo_k.yaml")
+    numba = CliRunner().invoke(main, ["sweep", shipped, "--dry-run", "--backend", "numba"])
+    python = CliRunner().invoke(main, ["sweep", shipped, "--dry-run", "--backend", "python"])
+    assert numba.exit_code == python.exit_code == 0, numba.output + python.output
+    assert "compiled batch loop" in numba.output and "compiled batch loop" not in python.output
+
+
 def test_a_refused_sweep_keeps_an_output_folder_it_did_not_make(tmp_path):
     path = _sweep(tmp_path, "design: grid\nparameters:\n  kk: {values: [\"1 N/m\"]}\n")
     (tmp_path / "o").mkdir()

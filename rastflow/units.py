@@ -22,6 +22,7 @@ import math
 import os
 import re
 import threading
+from collections.abc import Mapping
 
 from rastflow.errors import UnitError
 
@@ -448,7 +449,7 @@ def _did_you_mean(exc: Exception) -> str:
     if not names or not isinstance(names, tuple | list):
         return ""
     known = getattr(registry(), "_units", None)      # pint's names and symbols
-    if not isinstance(known, dict):
+    if not isinstance(known, Mapping):
         return ""
     near = difflib.get_close_matches(str(names[0]), list(known), n=1, cutoff=0.75)
     return f"; did you mean `{near[0]}`?" if near else ""

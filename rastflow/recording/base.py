@@ -86,7 +86,10 @@ class RunStatus:
 class Recorder(Protocol):
     """Where the engine sends what it logs.
 
-    Implementations: ``MemoryRecorder``, ``McapRecorder``.
+    Implementations: ``MemoryRecorder``, ``McapRecorder``. A recorder may also have
+    ``write_aux_many(records)``, ``write_aux`` for each ``(topic, t_ns, record)`` in turn:
+    the engine then hands it the solver's progress records in batches (``McapRecorder``:
+    one signal hold and one pass for about 50 records).
     """
 
     def open(self, info: RunInfo) -> None: ...

@@ -166,7 +166,7 @@ def run_sweep(spec_or_path, *, out: str | None = None, executor=None, jobs: int 
 
         check_out_dir(out, figure_files(spec))
     try:
-        return _own_executor(spec, out, executor, jobs, dask, backend, batch_size, progress,
+        return _with_executor(spec, out, executor, jobs, dask, backend, batch_size, progress,
                              wall0)
     except BaseException:
         # a sweep refused before its first run leaves none of the folders it made
@@ -196,7 +196,7 @@ def _remove_if_empty(folders: list[str]) -> None:
             pass
 
 
-def _own_executor(spec, out, executor, jobs, dask, backend, batch_size, progress, wall0):
+def _with_executor(spec, out, executor, jobs, dask, backend, batch_size, progress, wall0):
     own = executor is None
     if own:
         from rastflow.runs.design import design_rows

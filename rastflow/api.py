@@ -9,7 +9,13 @@ from rastflow.diagram import load_diagram
 from rastflow.engine.runner import RunOptions, run
 from rastflow.model.compile import compile_model
 from rastflow.model.compiled import CompiledModel
-from rastflow.recording.base import MemoryRecorder, Recorder, RunInfo, RunStatus
+from rastflow.recording.base import (
+    MemoryRecorder,
+    Recorder,
+    RunInfo,
+    RunStatus,
+    write_aux_records,
+)
 from rastflow.recording.result import Result
 
 
@@ -176,12 +182,7 @@ class _Tee:
 
     def write_aux_many(self, records) -> None:
         for r in self.recorders:
-            many = getattr(r, "write_aux_many", None)
-            if many is not None:
-                many(records)
-            else:
-                for topic, t_ns, record in records:
-                    r.write_aux(topic, t_ns, record)
+            write_aux_records(r, records)
 
     def close(self, status: RunStatus) -> None:
         for r in self.recorders:

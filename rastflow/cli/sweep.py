@@ -46,16 +46,14 @@ class _SweepBar:
 
 
 def _dry_run(sweep_file: str, as_json: bool, backend: str | None) -> None:
-    from rastflow.runs.design import design_rows
     from rastflow.runs.plan import plan_sweep
     from rastflow.runs.sweep_file import load_sweep
 
     spec = load_sweep(sweep_file)
-    rows = design_rows(spec)
-    # the checks a real sweep makes before its first run (every swept parameter, metric
-    # and saved signal names something in the diagram; the first rows load), so a dry run
-    # that passes is a sweep that starts
-    _rows, _plan, how = plan_sweep(spec, backend=backend)
+    # the design, and the checks a real sweep makes before its first run (every swept
+    # parameter, metric and saved signal names something in the diagram; the first rows
+    # load), so a dry run that passes is a sweep that starts
+    rows, _plan, how = plan_sweep(spec, backend=backend)
     if as_json:
         click.echo(json.dumps({"runs": len(rows), "design": spec.design, "how": how,
                                "rows": [{"run": r.index, "seed": r.seed,

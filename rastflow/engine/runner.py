@@ -34,7 +34,14 @@ from rastflow.engine.interrupts import SHIELD, hold_signals
 from rastflow.engine.stepping import run_fixed, run_variable
 from rastflow.errors import RastflowError, reraise_interrupt
 from rastflow.model.compiled import CompiledModel
-from rastflow.recording.base import AuxChannelSpec, ChannelSpec, Recorder, RunInfo, RunStatus
+from rastflow.recording.base import (
+    AuxChannelSpec,
+    ChannelSpec,
+    Recorder,
+    RunInfo,
+    RunStatus,
+    write_aux_records,
+)
 from rastflow.solvers import SolverStats, get_solver
 from rastflow.solvers.settings import FIXED_STEP, check_settings  # noqa: F401 - re-exported
 
@@ -212,8 +219,6 @@ class _LogSink:
         self._held = 0
         # (topic, t_ns, record) auxiliary records, written in one call at the next flush
         self._aux: list[tuple[str, int, dict]] = []
-        many = getattr(recorder, "write_aux_many", None)
-        self._write_aux = many if many is not None else self._aux_one_by_one
 
     def aux(self, topic: str, t_ns: int, record: dict) -> None:
         """Hold an auxiliary record (a progress record of ``/_solver``) for the next flush."""
@@ -226,11 +231,7 @@ class _LogSink:
         # the error path's flush neither loses nor repeats them
         with SHIELD:
             records, self._aux = self._aux, []
-            self._write_aux(records)
-
-    def _aux_one_by_one(self, records: list[tuple[str, int, dict]]) -> None:
-        for topic, t_ns, record in records:
-            self.recorder.write_aux(topic, t_ns, record)
+            write_aux_records(self.recorder, records)
 
     def __call__(self, t_ns: int, env: list) -> None:
         self._ticks.append((t_ns, self.plan.row(env)))

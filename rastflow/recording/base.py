@@ -103,6 +103,17 @@ class Recorder(Protocol):
     def close(self, status: RunStatus) -> None: ...
 
 
+def write_aux_records(recorder: Recorder, records: list[tuple[str, int, dict[str, Any]]]) -> None:
+    """Hand ``(topic, t_ns, record)`` auxiliary records to ``recorder``: in one call where it
+    has ``write_aux_many``, else one ``write_aux`` each."""
+    many = getattr(recorder, "write_aux_many", None)
+    if many is not None:
+        many(records)
+    else:
+        for topic, t_ns, record in records:
+            recorder.write_aux(topic, t_ns, record)
+
+
 class MemoryRecorder:
     """Keeps everything in numpy arrays; what tests and ``simulate(..., out=None)`` use."""
 

@@ -77,16 +77,16 @@ def _pieces(ticks: np.ndarray, run: int, whole_cycle: bool) -> list[tuple[int, i
 
 
 _EMPTY = np.empty(0, np.uint8)
-#: the process's chunk compression thread, shared by its writers, and the process it
-#: belongs to (a forked child has no such thread: it starts its own)
-_THREAD: list = [None, 0]
+#: the process's chunk compression thread (a ThreadPoolExecutor), shared by its writers;
+#: a forked child has no such thread and starts its own
+_THREAD = None
 _THREAD_LOCK = threading.Lock()
 
 
 def _after_fork_in_child() -> None:
-    global _THREAD_LOCK
+    global _THREAD, _THREAD_LOCK
     _THREAD_LOCK = threading.Lock()    # it may have been held by a thread the child lacks
-    _THREAD[:] = [None, 0]
+    _THREAD = None
 
 
 if hasattr(os, "register_at_fork"):
@@ -96,14 +96,13 @@ if hasattr(os, "register_at_fork"):
 def _compression_thread():
     """The thread that compresses chunks (and computes their CRCs), started with the
     process's first chunk: a file's run no longer waits for a thread of its own to start."""
+    global _THREAD
     with _THREAD_LOCK:
-        pool, pid = _THREAD
-        if pool is None or pid != os.getpid():
+        if _THREAD is None:
             from concurrent.futures import ThreadPoolExecutor
 
-            pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunk")
-            _THREAD[:] = [pool, os.getpid()]
-        return pool
+            _THREAD = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunk")
+        return _THREAD
 
 
 #: zstd's level for the chunks. Chosen: 1, not zstd's default 3. With the messages packed
@@ -148,6 +147,7 @@ class BulkWriter:
         # channel (times, offsets) arrays
         self._buf = _EMPTY
         self._size = 0
+        self._capacity = 1 << 16  # a new chunk's buffer: the size the last one reached
         self._index: defaultdict[int, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
         # and of single messages: per channel (times, offsets) lists
         self._singles: dict[int, tuple[list[int], list[int]]] = {}
@@ -369,9 +369,11 @@ class BulkWriter:
         if need > self._buf.shape[0]:
             # doubling from 64 KiB up to a chunk and an eighth (a span may pass the chunk
             # size by one tick), so a small file or a huge chunk size holds only what it
-            # writes
+            # writes; the next chunk starts at the size this one reached
             grown = np.empty(max(need, min(self._chunk_size + (self._chunk_size >> 3),
-                                           max(1 << 16, 2 * self._buf.shape[0]))), np.uint8)
+                                           max(self._capacity, 2 * self._buf.shape[0]))),
+                             np.uint8)
+            self._capacity = grown.shape[0]
             grown[:self._size] = self._buf[:self._size]
             self._buf = grown
         return self._buf

@@ -5,10 +5,17 @@ Values are stored in SI; here they are shown in the units the sweep file writes 
 numeric axis a line (grid, list) or a scatter (random, lhs); against two a heatmap (grid) or
 a coloured scatter, with the limit's contour drawn where the metric has one; otherwise a
 histogram. Matplotlib's Agg backend, imported here only.
+
+A figure carries a key of what it shows (the values, limits, axes and units it was drawn
+from, with the versions of this module and of matplotlib) in its PNG text; a sweep run
+again whose figure would be the same keeps the file instead of drawing it again (a finished
+sweep's rerun then imports no matplotlib). Delete a figure to have it drawn anew.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import math
 import os
 import shlex
@@ -174,13 +181,65 @@ def _limit_grid(spec, m, df) -> np.ndarray | None:
     return None if np.all(np.isnan(arr)) else arr
 
 
-def plot_metrics(spec, df, out: str) -> dict[str, str]:
-    """One PNG per metric in ``out``; returns metric name -> file."""
+#: the PNG text entry that holds a figure's key (see the module docstring)
+FIGURE_KEY = "rastflow-figure"
+
+
+@functools.cache
+def _code_key() -> bytes:
+    """This module's source and matplotlib's version: what draws a figure."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        mpl = version("matplotlib")
+    except PackageNotFoundError:
+        mpl = "-"
+    with open(__file__, "rb") as fh:
+        return hashlib.sha256(fh.read()).digest() + mpl.encode()
+
+
+def _figure_key(spec, m, numeric, values: np.ndarray, shown: str, f: float,
+                limit: np.ndarray | None) -> str:
+    """What one metric's figure is drawn from, hashed."""
+    h = hashlib.sha256(_code_key())
+    upper = m.limit_max is not None or m.limit_max_table is not None
+    h.update(repr((m.name, shown, f, spec.design, len(spec.axes), upper,
+                   [(name, unit) for name, _, unit in numeric],
+                   None if limit is None else limit.shape)).encode())
+    for arr in (values, limit, *(vals for _, vals, _ in numeric)):
+        if arr is not None:
+            h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
+    return h.hexdigest()
+
+
+def _drawn(path: str, key: str) -> bool:
+    """Whether ``path`` is a whole PNG of this module's whose key is ``key``."""
+    if os.path.islink(path) or not os.path.isfile(path):
+        return False
+    try:
+        from PIL import Image
+
+        with Image.open(path) as im:
+            if im.format != "PNG" or im.info.get(FIGURE_KEY) != key:
+                return False
+            im.verify()             # every chunk whole (checksums), without decoding
+    except Exception:  # noqa: BLE001 - unreadable, truncated, no Pillow: drawn again
+        return False
+    return True
+
+
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def plot_metrics(spec, df, out: str) -> dict[str, str]:
+    """One PNG per metric in ``out``; returns metric name -> file. A figure already there
+    with the same key is kept (see the module docstring)."""
     if not len(df):
         return {}
     units = df.attrs.get("units", {})
@@ -190,11 +249,19 @@ def plot_metrics(spec, df, out: str) -> dict[str, str]:
         if vals is not None and len(np.unique(vals)) > 1:
             numeric.append((a.name, vals, unit))
     files = {}
+    plt = None
     for m in spec.metrics:
         values, shown, f = metric_display(df, m, units)
         if not np.any(np.isfinite(values)):
             continue
         limit = _limit_grid(spec, m, df)
+        path = os.path.join(out, f"{_safe_name(m.name)}.png")
+        key = _figure_key(spec, m, numeric, values, shown, f, limit)
+        if _drawn(path, key):
+            files[m.name] = path
+            continue
+        if plt is None:
+            plt = _pyplot()
         fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=110)
         label = _label(m.name, shown)
         if len(numeric) == 1 or (len(numeric) >= 1 and len(spec.axes) == 1):
@@ -231,8 +298,8 @@ def plot_metrics(spec, df, out: str) -> dict[str, str]:
             ax.set_xlabel(label)
             ax.set_ylabel("runs")
         fig.tight_layout()
-        path = os.path.join(out, f"{_safe_name(m.name)}.png")
-        atomic_write(path, lambda tmp, fig=fig: fig.savefig(tmp, format="png"))
+        atomic_write(path, lambda tmp, fig=fig, key=key: fig.savefig(
+            tmp, format="png", metadata={FIGURE_KEY: key}))
         plt.close(fig)
         files[m.name] = path
     return files

@@ -112,19 +112,21 @@ def _batches(rows: list, pending: list, workers: int, size: int | None) -> list[
     return out
 
 
-def _prefetch_outputs() -> None:
+def _prefetch_outputs(plots: bool) -> None:
     """Import what the outputs need (pandas, pyarrow, matplotlib: 0.5-1 s on the 2-core
     development VM) on a daemon thread while the workers run, so the figures and the
     table follow the last run at once. An import that fails here fails again, reported, when
-    the outputs are written."""
+    the outputs are written. ``plots`` False (no run to do: the table is the last one, and
+    so are the figures it keeps, see :mod:`rastflow.runs.outputs`): not matplotlib."""
     import threading
 
     def work() -> None:
         try:
-            import matplotlib
+            if plots:
+                import matplotlib
 
-            matplotlib.use("Agg")
-            import matplotlib.pyplot  # noqa: F401
+                matplotlib.use("Agg")
+                import matplotlib.pyplot  # noqa: F401
             import pandas  # noqa: F401
             import pyarrow.parquet  # noqa: F401
         except Exception:  # noqa: BLE001, S110 - see the docstring
@@ -257,7 +259,7 @@ def _run(spec, out, executor, backend, batch_size, progress, wall0) -> SweepOutc
 
     t_runs = time.perf_counter()
     if out is not None:
-        _prefetch_outputs()
+        _prefetch_outputs(plots=bool(pending))
     try:
         batches = _batches(rows, pending, executor.workers, batch_size)
         if getattr(executor, "shares_cache", False) and pending and _compiles(plan):

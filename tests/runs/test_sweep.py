@@ -134,6 +134,60 @@ limits:
     assert os.path.isfile(tmp_path / "out" / "x_min.png")
 
 
+LIMITED = """
+design: grid
+set: ["simulation.t_end=0.5 s"]
+parameters:
+  c: {values: ["0.5 N*s/m", "20 N*s/m"]}
+metrics:
+  x_min: {min: mass.x, unit: mm}
+  x_max: {max: mass.x, unit: mm}
+limits:
+  x_min: {min: "-50 mm"}
+"""
+
+
+def test_a_rerun_keeps_the_figures_it_would_draw_the_same(tmp_path, monkeypatch):
+    from rastflow.runs import outputs
+
+    path = _sweep(tmp_path, LIMITED)
+    out = str(tmp_path / "out")
+    run_sweep(path, out=out, jobs=1)
+    figure, other = os.path.join(out, "x_min.png"), os.path.join(out, "x_max.png")
+    before = os.stat(figure)
+
+    def no_drawing():
+        raise AssertionError("a figure was drawn again")
+
+    # the same table: both figures kept as they are, matplotlib never needed
+    monkeypatch.setattr(outputs, "_pyplot", no_drawing)
+    again = run_sweep(path, out=out, jobs=1)
+    assert again.resumed == 2 and again.files["figure:x_min"] == figure
+    after = os.stat(figure)
+    assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
+    assert "![x_min](x_min.png)" in (tmp_path / "out" / "summary.md").read_text()
+    monkeypatch.undo()
+
+    # another limit: that metric's figure is drawn again, the other one kept
+    kept = os.stat(other)
+    (tmp_path / "s.yaml").write_text(open(path).read().replace('"-50 mm"', '"-40 mm"'))
+    run_sweep(path, out=out, jobs=1)
+    assert os.stat(figure).st_mtime_ns != before.st_mtime_ns
+    assert os.stat(other).st_mtime_ns == kept.st_mtime_ns
+
+    # a figure cut short, or one the user put there: drawn again, whole
+    whole = open(figure, "rb").read()
+    open(figure, "wb").write(whole[: len(whole) // 2])
+    open(other, "wb").write(b"\x89PNG\r\n\x1a\n not a figure")
+    run_sweep(path, out=out, jobs=1)
+    from PIL import Image
+
+    for name in (figure, other):
+        with Image.open(name) as im:
+            assert im.info.get(outputs.FIGURE_KEY)
+            im.verify()
+
+
 def test_table_files_agree_and_carry_units(tmp_path):
     path = _sweep(tmp_path, GRID)
     run_sweep(path, out=str(tmp_path / "out"), jobs=1)

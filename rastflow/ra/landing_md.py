@@ -6,6 +6,8 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from rastflow.views.figures import lay_out_tight
+
 LIMIT_M = 2.0
 CIRCLE_M = 0.5
 
@@ -58,7 +60,7 @@ def _figure(result, landings, keys, path, rows):
         ax.tick_params(labelsize=7)
     fig.suptitle("Touchdown points about the trap (probe, deck axes; dashed: 0.5 m)",
                  fontsize=9)
-    fig.tight_layout()
+    lay_out_tight(fig)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

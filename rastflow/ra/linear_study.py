@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from rastflow.errors import Location
+from rastflow.views.figures import lay_out_tight
 
 #: where the tension loop is opened: the PI controller's measured-tension input
 LOOP_PORT = "secondary/tension_pi.F_m"
@@ -306,7 +307,7 @@ def bode_overlay(report: dict[str, Any], path: str, cases: Sequence[LinearCase])
     ax_m.legend(fontsize=7)
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
+    lay_out_tight(fig)
     fig.savefig(path, dpi=110, format="png")
     plt.close(fig)
 
@@ -380,7 +381,7 @@ def _locus_png(locus: dict[str, Any], path: str) -> None:
                        f"{locus['crossing']['k_a']:.3f}")
     for ax in (ax_r, ax_f):
         ax.grid(True, alpha=0.3)
-    fig.tight_layout()
+    lay_out_tight(fig)
     fig.savefig(path, dpi=110, format="png")
     plt.close(fig)
 

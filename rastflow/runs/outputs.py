@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from rastflow.runs.table import STATUS_FAILED, STATUS_LIMIT, STATUS_OK, atomic_write, limit_bounds
+from rastflow.views.figures import lay_out_tight
 
 
 def _factor(si_unit: str, shown: str) -> float:
@@ -297,7 +298,7 @@ def plot_metrics(spec, df, out: str) -> dict[str, str]:
                 ax.legend()
             ax.set_xlabel(label)
             ax.set_ylabel("runs")
-        fig.tight_layout()
+        lay_out_tight(fig)
         atomic_write(path, lambda tmp, fig=fig, key=key: fig.savefig(
             tmp, format="png", metadata={FIGURE_KEY: key}))
         plt.close(fig)

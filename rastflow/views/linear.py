@@ -25,6 +25,7 @@ from rastflow.analysis.linear import (
     modes,
 )
 from rastflow.files import atomic_write, check_writable
+from rastflow.views.figures import lay_out_tight
 
 #: poles slower than this (rad/s) are structural: pinned angles, free pressure levels,
 #: an opened loop's integrator; they do not move with parameters and are left out of the
@@ -221,7 +222,7 @@ def bode_figure(sys, path: str, *, opened: bool) -> None:
     ax_m.legend(fontsize=7)
     ax_m.grid(True, which="both", alpha=0.3)
     ax_p.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
+    lay_out_tight(fig)
     fig.savefig(path, dpi=110, format="png")
     plt.close(fig)
 
@@ -248,7 +249,7 @@ def locus_figure(rl: dict[str, Any], path: str) -> None:
                  f"{rl['rows'][-1]['value']}, dark to light)")
     ax.set_xscale("symlog", linthresh=10.0)
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
+    lay_out_tight(fig)
     fig.savefig(path, dpi=110, format="png")
     plt.close(fig)
 

@@ -188,15 +188,21 @@ FIGURE_KEY = "rastflow-figure"
 
 @functools.cache
 def _code_key() -> bytes:
-    """This module's source and matplotlib's version: what draws a figure."""
+    """The source of this module and of :mod:`rastflow.views.figures`, and matplotlib's
+    version: what draws a figure."""
     from importlib.metadata import PackageNotFoundError, version
+
+    from rastflow.views import figures
 
     try:
         mpl = version("matplotlib")
     except PackageNotFoundError:
         mpl = "-"
-    with open(__file__, "rb") as fh:
-        return hashlib.sha256(fh.read()).digest() + mpl.encode()
+    h = hashlib.sha256(mpl.encode())
+    for source in (__file__, figures.__file__):
+        with open(source, "rb") as fh:
+            h.update(fh.read())
+    return h.digest()
 
 
 def _figure_key(spec, m, numeric, values: np.ndarray, shown: str, f: float,

@@ -97,3 +97,15 @@ def inside(path: str, folder: str) -> bool:
         return os.path.commonpath([folder, full]) == folder
     except ValueError:   # pragma: no cover - another drive on Windows
         return False
+
+
+def lay_out_tight(fig) -> None:
+    """``fig.tight_layout()`` for a matplotlib figure about to be saved, then no layout
+    engine left on it.
+
+    ``tight_layout`` leaves a placeholder engine behind, and ``savefig`` then makes one more
+    pass over every artist (text laid out, nothing drawn) for that engine, which does
+    nothing: a sixth of a sweep's heatmap time on the 2-core development VM. The pixels are
+    the same (``tests/test_figures.py``)."""
+    fig.tight_layout()
+    fig.set_layout_engine(None)

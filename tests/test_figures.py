@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from rastflow.views.figures import lay_out_tight  # noqa: E402
+from rastflow.files import lay_out_tight  # noqa: E402
 
 
 def _figure() -> Figure:

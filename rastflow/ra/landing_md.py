@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from rastflow.views.figures import lay_out_tight
+from rastflow.files import lay_out_tight
 
 LIMIT_M = 2.0
 CIRCLE_M = 0.5

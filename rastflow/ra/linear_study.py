@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from rastflow.errors import Location
-from rastflow.views.figures import lay_out_tight
+from rastflow.files import lay_out_tight
 
 #: where the tension loop is opened: the PI controller's measured-tension input
 LOOP_PORT = "secondary/tension_pi.F_m"

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from rastflow.files import lay_out_tight
 from rastflow.runs.table import STATUS_FAILED, STATUS_LIMIT, STATUS_OK, atomic_write, limit_bounds
-from rastflow.views.figures import lay_out_tight
 
 
 def _factor(si_unit: str, shown: str) -> float:
@@ -188,18 +188,18 @@ FIGURE_KEY = "rastflow-figure"
 
 @functools.cache
 def _code_key() -> bytes:
-    """The source of this module and of :mod:`rastflow.views.figures`, and matplotlib's
-    version: what draws a figure."""
+    """The source of this module and of :mod:`rastflow.files` (its ``lay_out_tight``), and
+    matplotlib's version: what draws a figure."""
     from importlib.metadata import PackageNotFoundError, version
 
-    from rastflow.views import figures
+    from rastflow import files
 
     try:
         mpl = version("matplotlib")
     except PackageNotFoundError:
         mpl = "-"
     h = hashlib.sha256(mpl.encode())
-    for source in (__file__, figures.__file__):
+    for source in (__file__, files.__file__):
         with open(source, "rb") as fh:
             h.update(fh.read())
     return h.digest()

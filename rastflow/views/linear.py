@@ -24,8 +24,7 @@ from rastflow.analysis.linear import (
     margins,
     modes,
 )
-from rastflow.files import atomic_write, check_writable
-from rastflow.views.figures import lay_out_tight
+from rastflow.files import atomic_write, check_writable, lay_out_tight
 
 #: poles slower than this (rad/s) are structural: pinned angles, free pressure levels,
 #: an opened loop's integrator; they do not move with parameters and are left out of the

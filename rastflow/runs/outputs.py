@@ -192,7 +192,7 @@ def _code_key() -> bytes:
     matplotlib's version: what draws a figure."""
     from importlib.metadata import PackageNotFoundError, version
 
-    from rastflow import files
+    import rastflow.files as files
 
     try:
         mpl = version("matplotlib")

@@ -78,7 +78,7 @@ def _fmt(x: Any) -> str:
 
 
 def summary_markdown(spec, df, *, why: str, executor: str, figures: dict[str, str],
-                     wall_s: float | None = None) -> str:
+                     wall_s: float | None = None, backend: str | None = None) -> str:
     units = df.attrs.get("units", {})
     counts = df["status"].value_counts().to_dict() if len(df) else {}
     lines = [f"# Sweep `{os.path.basename(spec.path)}`", "",
@@ -90,7 +90,8 @@ def summary_markdown(spec, df, *, why: str, executor: str, figures: dict[str, st
              "- parameters: " + ", ".join(f"`{a.name}`" for a in spec.axes),
              f"- runs: {counts.get(STATUS_OK, 0)} ok, {counts.get(STATUS_LIMIT, 0)} outside "
              f"limits, {counts.get(STATUS_FAILED, 0)} failed",
-             f"- how: {why}; executor: {executor}"]
+             f"- how: {why}; executor: {executor}"
+             + (f"; backend `{backend}` (`--backend`)" if backend else "")]
     if wall_s is not None:
         lines.append(f"- wall time: {wall_s:.1f} s until the table was written (the figures "
                      f"and this file come after; the command's own summary counts them)")
@@ -128,6 +129,8 @@ def summary_markdown(spec, df, *, why: str, executor: str, figures: dict[str, st
         if spec.scenario:
             words += ["--scenario", os.path.abspath(spec.scenario)]
         words += ["--seed", str(r["seed"])]
+        if backend:
+            words += ["--backend", backend]
         for text in [*spec.sets, *(f"{a.name}={r[a.name + ' [written]']}" for a in spec.axes)]:
             words += ["--set", text]
         lines += ["", "## Reproduce a run", "",
@@ -387,11 +390,11 @@ def _safe_name(name: str) -> str:
 
 
 def write_outputs(spec, df, out: str, *, why: str, executor: str,
-                  wall_s: float | None = None) -> dict[str, str]:
+                  wall_s: float | None = None, backend: str | None = None) -> dict[str, str]:
     """``summary.md`` and the figures in ``out``; returns what was written."""
     figures = plot_metrics(spec, df, out)
     text = summary_markdown(spec, df, why=why, executor=executor, figures=figures,
-                            wall_s=wall_s)
+                            wall_s=wall_s, backend=backend)
     path = os.path.join(out, "summary.md")
 
     def write(tmp: str) -> None:

@@ -48,8 +48,10 @@ def _file_hash(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def input_hash(spec, model) -> str:
-    """One hash over every input file of the sweep: the diagram's and the sweep file."""
+def input_hash(spec, model, backend: str | None = None) -> str:
+    """One hash over every input file of the sweep (the diagram's and the sweep file), the
+    rastflow version and the backend asked for (``--backend``; none asked: as before, so
+    such a sweep's earlier runs still count)."""
     import rastflow
 
     h = hashlib.sha256()
@@ -62,6 +64,10 @@ def input_hash(spec, model) -> str:
         rel = os.path.relpath(name, here)
         h.update(rel.encode() + b"\0" + _file_hash(data).encode() + b"\0")
     h.update(b"\0rastflow " + rastflow.__version__.encode())
+    if backend is not None:
+        # the backends agree to rounding, not bit for bit (and not at all where a run is
+        # chaotic: the envelope's far corner): a row made on one is not the other's
+        h.update(b"\0backend " + backend.encode())
     return h.hexdigest()
 
 

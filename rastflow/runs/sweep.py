@@ -224,7 +224,7 @@ def _run(spec, out, executor, backend, batch_size, progress, wall0) -> SweepOutc
     done: dict[int, dict[str, Any]] = {}
 
     def finished(model, rows) -> set[int]:
-        inputs = input_hash(spec, model)
+        inputs = input_hash(spec, model, backend)
         keys.update({row.index: run_key(inputs, row.index) for row in rows})
         if out is not None:
             done.update(read_done(os.path.join(out, RUNS_FILE),
@@ -286,7 +286,7 @@ def _run(spec, out, executor, backend, batch_size, progress, wall0) -> SweepOutc
         from rastflow.runs.outputs import write_outputs
 
         files.update(dict(zip(("parquet", "csv"), write_table(df, out), strict=True)))
-        files.update(write_outputs(spec, df, out, why=why, executor=executor.name,
+        files.update(write_outputs(spec, df, out, why=why, executor=executor.name, backend=backend,
                                    wall_s=time.perf_counter() - wall0))
     end = time.perf_counter()
     return SweepOutcome(

@@ -565,3 +565,22 @@ def test_the_reproduce_line_names_the_command_a_shell_finds(monkeypatch):
     assert outputs._rastflow_command() == here
     monkeypatch.setattr(shutil, "which", lambda name: "/elsewhere/bin/rastflow")
     assert outputs._rastflow_command() == here                        # another one first
+
+
+def test_a_sweep_on_a_backend_resumes_on_it_only_and_its_reproduce_line_names_it(tmp_path):
+    # the backends agree to rounding, not bit for bit: a row made on one is not the other's
+    path = _sweep(tmp_path, GRID)
+    out = str(tmp_path / "out")
+    first = run_sweep(path, out=out, jobs=1, backend="python")
+    assert first.ran == 6
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "backend `python`" in summary
+    line = next(s for s in summary.splitlines() if " run " in s and "--seed" in s)
+    assert "--backend python" in line
+    assert run_sweep(path, out=out, jobs=1, backend="python").resumed == 6
+    # the same sweep asking for no backend reruns its rows, and its line names none
+    other = run_sweep(path, out=out, jobs=1)
+    assert other.resumed == 0 and other.ran == 6
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "--backend" not in summary and "backend `" not in summary
+    assert run_sweep(path, out=out, jobs=1).resumed == 6

@@ -253,6 +253,7 @@ def _signals(spec, model) -> tuple[str, ...]:
                 raise
             raise DiagramError(exc.message, exc.loc or m.loc or Location(spec.path)) from None
         names += [s for s in wanted if s not in names]
+        _check_display_unit(m, model, spec)
     for name in spec.save.signals:
         try:
             model.signal(name)
@@ -262,6 +263,28 @@ def _signals(spec, model) -> tuple[str, ...]:
         if name not in names:
             names.append(name)
     return tuple(names)
+
+
+def _check_display_unit(m, model, spec) -> None:
+    """A metric's ``unit:`` must measure what the metric does (its SI unit, from the
+    signal's port or the registered definition); one that does not would mislabel every
+    value (a length shown as lbf). A metric of a port that declares no unit is not checked."""
+    from rastflow.runs.metrics import metric_unit
+    from rastflow.units import same_dimension
+
+    si = metric_unit(m, model)
+    if not m.unit or not si:
+        return
+    try:
+        same = same_dimension(si, m.unit)
+    except Exception:  # noqa: BLE001 - an SI unit pint cannot read: shown as SI (outputs)
+        return
+    if not same:
+        what = f"`{m.signal}`" if m.signal else f"`{m.metric}`"
+        raise DiagramError(f"metric `{m.name}`: unit `{m.unit}` does not measure what "
+                           f"{what} does ({si}); write a unit of that dimension, or leave "
+                           f"`unit` out for {si}",
+                           m.unit_loc or m.loc or Location(spec.path))
 
 
 def plan_sweep(spec, *, backend: str | None = None, out: str | None = None,

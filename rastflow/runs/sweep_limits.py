@@ -110,11 +110,12 @@ def _metric(name: str, raw: Any, loc: Location) -> MetricSpec:
             "a signal (an alias or block.port)"
         raise DiagramError(f"{what}: `{kind}` must name {noun}", target_loc, key=name)
     unit = _display_unit(raw, what)
+    unit_loc = raw.loc_of(METRIC_UNIT_KEY) if METRIC_UNIT_KEY in raw else None
     if kind == REGISTERED_KEY:
         options = tuple(sorted((str(k), _option(v, raw.loc_of(k), what))
                                for k, v in raw.items() if k not in (kind, METRIC_UNIT_KEY)))
         return MetricSpec(name, "registered", metric=target, unit=unit, options=options,
-                          loc=target_loc)
+                          loc=target_loc, unit_loc=unit_loc)
     check_keys(raw, (kind, *WINDOW_KEYS, METRIC_UNIT_KEY), what)
     window = {}
     for key in WINDOW_KEYS:
@@ -130,7 +131,7 @@ def _metric(name: str, raw: Any, loc: Location) -> MetricSpec:
         raise DiagramError(f"{what}: `from` ({raw['from']!r}) must be before `to` "
                            f"({raw['to']!r})", raw.loc_of("from"), key=name)
     return MetricSpec(name, kind, signal=target, t_from=window.get("from"),
-                      t_to=window.get("to"), unit=unit, loc=target_loc)
+                      t_to=window.get("to"), unit=unit, loc=target_loc, unit_loc=unit_loc)
 
 
 def _display_unit(raw: LocDict, what: str) -> str:

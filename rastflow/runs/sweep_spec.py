@@ -86,7 +86,7 @@ class MetricSpec:
     metric's other keys, sorted, values as written (lists as tuples). ``limit_min`` and
     ``limit_max`` are fixed limits in SI; ``limit_min_table``/``limit_max_table`` limits
     from a table (one side has a fixed or a table limit, not both). ``loc`` is where the
-    signal or registered metric is named.
+    signal or registered metric is named, ``unit_loc`` where ``unit`` is written.
     """
 
     name: str
@@ -102,6 +102,7 @@ class MetricSpec:
     limit_min_table: LimitTable | None = None
     limit_max_table: LimitTable | None = None
     loc: Location | None = None
+    unit_loc: Location | None = None
 
     def __post_init__(self):
         for side in LIMIT_KEYS:

@@ -351,6 +351,9 @@ def test_an_edited_input_file_reruns_everything(tmp_path):
      "metrics:\n  status: {max: mass.x}\n", "s.yaml:7:", "column of the results table"),
     ("design: grid\nparameters:\n  k: {values: [\"1 N/m\"]}\n"
      "save: {signals: [mass.nosuch]}\n", "s.yaml", "save.signals"),
+    # a display unit of another dimension would label a length as a force
+    ("design: grid\nparameters:\n  k: {values: [\"1 N/m\"]}\n"
+     "metrics:\n  x: {max: mass.x, unit: lbf}\n", "s.yaml:7:", "does not measure what `mass.x`"),
 ])
 @pytest.mark.parametrize("how", ["run", "dry run"])
 def test_mistakes_found_when_planning_are_invalid_sweeps_exit_3(tmp_path, body, where, message,

@@ -287,6 +287,18 @@ def _check_display_unit(m, model, spec) -> None:
                            m.unit_loc or m.loc or Location(spec.path))
 
 
+def _in_sweep_file(spec, exc: DiagramError) -> DiagramError:
+    """``exc`` located at the sweep file's ``set:`` entry it is about, where it names one
+    as an override from the command line (the loader's place for every override)."""
+    from rastflow.diagram.parse import COMMAND_LINE
+
+    where = str(exc.loc.file) if exc.loc is not None else ""
+    for text, loc in zip(spec.sets, spec.set_locs, strict=False):
+        if where == f"{COMMAND_LINE} (--set {text})":
+            return DiagramError(f"`set` entry `{text}`: {exc.message}", loc)
+    return exc
+
+
 def plan_sweep(spec, *, backend: str | None = None, out: str | None = None,
                finished: Callable[[Any, list], set[int]] | None = None):
     """(rows, plan, why) for a loaded sweep spec: the design and how runs are made.
@@ -296,7 +308,10 @@ def plan_sweep(spec, *, backend: str | None = None, out: str | None = None,
     from rastflow.runs.design import design_rows
 
     rows = design_rows(spec)
-    model, companion = _compiled(spec.diagram, spec.sets, spec.scenario)
+    try:
+        model, companion = _compiled(spec.diagram, spec.sets, spec.scenario)
+    except DiagramError as exc:
+        raise _in_sweep_file(spec, exc) from None
     steady = model.simulation.get("initial") == "steady"
     if finished is not None and len(finished(model, rows)) == len(rows):
         fast, why = False, "every run was already done"

@@ -73,7 +73,7 @@ def load_sweep(path: str | os.PathLike) -> SweepSpec:
     base_dir = os.path.dirname(path)
     diagram = _file(doc, "diagram", base_dir, top, required=True)
     scenario = _file(doc, "scenario", base_dir, top, required=False)
-    sets, set_targets = _sets(doc)
+    sets, set_targets, set_locs = _sets(doc)
     seed = _seed(doc)
     design = _design(doc, top)
     samples = _samples(doc, design)
@@ -82,7 +82,7 @@ def load_sweep(path: str | os.PathLike) -> SweepSpec:
     _check_column_names(axes, metrics)
     return SweepSpec(path=path, text=text, diagram=diagram, scenario=scenario, sets=sets,
                      seed=seed, design=design, samples=samples, axes=axes, metrics=metrics,
-                     save=_save(doc), files=files)
+                     save=_save(doc), files=files, set_locs=set_locs)
 
 
 # -- top-level keys ---------------------------------------------------------------------
@@ -117,10 +117,10 @@ def _file(doc: LocDict, key: str, base_dir: str, top: Location, required: bool) 
     return resolved
 
 
-def _sets(doc: LocDict) -> tuple[tuple[str, ...], dict[tuple[str, ...], str]]:
+def _sets(doc: LocDict) -> tuple[tuple[str, ...], dict[tuple[str, ...], str], tuple]:
     raw = doc.get("set")
     if raw is None:
-        return (), {}
+        return (), {}, ()
     if not isinstance(raw, LocList):
         raise DiagramError("`set` must be a list of NAME=value strings, as for --set",
                            doc.loc_of("set"), key="set")
@@ -135,7 +135,7 @@ def _sets(doc: LocDict) -> tuple[tuple[str, ...], dict[tuple[str, ...], str]]:
         except DiagramError as exc:
             raise DiagramError(exc.message, loc, key="set") from None
         targets[override.target] = text
-    return tuple(raw), targets
+    return tuple(raw), targets, tuple(raw.loc_of(i) for i in range(len(raw)))
 
 
 def _seed(doc: LocDict) -> int:

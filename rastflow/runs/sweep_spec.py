@@ -126,6 +126,7 @@ class SweepSpec:
 
     ``files`` maps every other file the sweep reads (its limit tables), by resolved path,
     to its bytes, so that a resume key can hash them; it takes no part in ``hash(spec)``.
+    ``set_locs``: where each of ``sets`` is written (an error in one names that line).
     """
 
     path: str
@@ -140,6 +141,7 @@ class SweepSpec:
     metrics: tuple[MetricSpec, ...]
     save: SaveSpec
     files: dict[str, bytes] = field(default_factory=dict, hash=False)
+    set_locs: tuple[Location, ...] = field(default=(), hash=False, compare=False)
 
 
 # -- the rules the loader's parts share -------------------------------------------------

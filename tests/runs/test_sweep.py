@@ -587,3 +587,15 @@ def test_a_sweep_on_a_backend_resumes_on_it_only_and_its_reproduce_line_names_it
     summary = (tmp_path / "out" / "summary.md").read_text()
     assert "--backend" not in summary and "backend `" not in summary
     assert run_sweep(path, out=out, jobs=1).resumed == 6
+
+
+@pytest.mark.parametrize("entry,message", [("sprng.k=3", "did you mean `spring`"),
+                                           ("simulation.dt=1 kHz", "expected [time]")])
+def test_a_bad_set_entry_is_located_in_the_sweep_file(tmp_path, entry, message):
+    path = _sweep(tmp_path, f'design: grid\nset:\n  - "simulation.t_end=0.2 s"\n'
+                            f'  - "{entry}"\nparameters:\n  c: {{values: ["1 N*s/m"]}}\n')
+    result = CliRunner().invoke(main, ["sweep", path, "--dry-run"])
+    assert result.exit_code == 3, result.output
+    first = result.output.splitlines()[0]
+    assert first.startswith(f"{path}:6:") and message in first
+    assert "command line" not in result.output

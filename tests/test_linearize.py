@@ -230,10 +230,13 @@ def test_the_command_writes_json_summary_and_figures(tmp_path):
 
 
 def test_the_command_rejects_bad_names_and_sweeps_in_one_line():
+    # a name given on the command line that names nothing: a usage error, exit 2
     res = _cli(MSD, "--in", "mass.forse", "--out", "mass.x")
-    assert res.exit_code == 1
+    assert res.exit_code == 2
     assert res.output.strip() == "error: no block input port `mass.forse`; did you mean " \
                                  "`mass.force`?"
+    res = _cli(MSD, "--in", "mass.force", "--out", "mass.xx")
+    assert res.exit_code == 2 and "did you mean `mass.x`" in res.output
     res = _cli(MSD, "--in", "mass.force", "--sweep", "c=1:2")
     assert res.exit_code == 2 and "PARAM=A:B:N" in res.output
     assert len(res.output.strip().splitlines()) == 1

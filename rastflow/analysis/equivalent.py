@@ -42,6 +42,13 @@ class AnalysisError(RastflowError):
     """A port, signal or state named for analysis does not exist, or cannot be used."""
 
 
+class AnalysisNameError(AnalysisError):
+    """A port or signal the caller named (``--in``, ``--out``, ``--open-at``) that does not
+    exist, or cannot be used: a usage error, exit 2."""
+
+    exit_code = 2
+
+
 @dataclass(frozen=True)
 class PortInput:
     """A perturbation summed into (or, ``opened``, replacing) block input ``path.port``."""
@@ -130,7 +137,7 @@ def find_port(model: CompiledModel, name: str) -> tuple[int, str]:
     ports = [f"{b.path}.{p.name}" for b in model.blocks for p in b.block.inputs]
     near = difflib.get_close_matches(key, ports, n=1)
     hint = f"; did you mean `{near[0]}`?" if near else ""
-    raise AnalysisError(f"no block input port `{name}`{hint}")
+    raise AnalysisNameError(f"no block input port `{name}`{hint}")
 
 
 class Equivalent:
@@ -156,10 +163,10 @@ class Equivalent:
             k = [p.name for p in blk.block.inputs].index(port)
             spec = blk.block.inputs[k]
             if spec.shape:
-                raise AnalysisError(f"input port `{name}` carries a {spec.shape} array; "
+                raise AnalysisNameError(f"input port `{name}` carries a {spec.shape} array; "
                                     f"linearization takes scalar ports")
             if port in by_block.get(bi, {}):
-                raise AnalysisError(f"port `{name}` is named twice")
+                raise AnalysisNameError(f"port `{name}` is named twice")
             by_block.setdefault(bi, {})[port] = extra
             self.inputs.append(PortInput(f"{blk.path}.{port}", bi, port, blk.input_slots[k],
                                          extra, is_open, spec.unit))
@@ -171,7 +178,7 @@ class Equivalent:
             try:
                 self.outputs.append(model.signal(name))
             except KeyError as exc:
-                raise AnalysisError(str(exc.args[0])) from None
+                raise AnalysisNameError(str(exc.args[0])) from None
         # per block: its kernels with the perturbed ports' slots replaced
         feeds: dict[int, list[int]] = {}
         for k, inp in enumerate(self.inputs):

@@ -21,8 +21,8 @@ from collections.abc import Callable
 from typing import Any
 
 from rastflow.errors import RastflowError
+from rastflow.files import OutputRefused, check_writable
 from rastflow.files import atomic_write as _atomic_write
-from rastflow.files import check_writable
 
 RUNS_FILE = "runs.jsonl"
 TABLE_CSV = "results.csv"
@@ -38,13 +38,18 @@ class SweepError(RastflowError):
     """A sweep that cannot start (output folder unusable, diagram unusable for the design)."""
 
 
+class SweepOutputRefused(SweepError, OutputRefused):
+    """The output folder cannot be written, found before any run: a usage error, exit 2, as
+    for every command's output."""
+
+
 
 
 def check_out_dir(out: str, extra_files: tuple[str, ...] = ()) -> None:
     """Make ``out`` (a folder) and check that every file rastflow will write there
     (``extra_files``: the figures) is a regular file or absent, never a link."""
     check_writable(out, (RUNS_FILE, TABLE_CSV, TABLE_PARQUET, "summary.md", *extra_files),
-                   SweepError, folders=(MCAP_DIR,))
+                   SweepOutputRefused, folders=(MCAP_DIR,))
 
 
 def read_done(path: str, keys: dict[str, int]) -> dict[int, dict[str, Any]]:

@@ -229,11 +229,12 @@ def test_the_output_folder_is_never_written_through_a_link_or_over_a_folder(tmp_
     (tmp_path / "out").mkdir()
     os.symlink(target, tmp_path / "out" / "results.csv")
     result = CliRunner().invoke(main, ["sweep", path, "-o", str(tmp_path / "out"), "-q"])
-    assert result.exit_code != 0 and "symbolic link" in result.output
+    # found before any run: a usage error, as for every command's output
+    assert result.exit_code == 2 and "symbolic link" in result.output
     assert target.read_text() == "keep me\n"
     (tmp_path / "file").write_text("x")
     result = CliRunner().invoke(main, ["sweep", path, "-o", str(tmp_path / "file"), "-q"])
-    assert result.exit_code != 0 and "not a folder" in result.output
+    assert result.exit_code == 2 and "not a folder" in result.output
 
 
 def test_save_failed_keeps_the_failing_runs_mcap(tmp_path):
@@ -410,7 +411,8 @@ def test_a_trailing_slash_does_not_lead_through_a_linked_output_folder(tmp_path)
     os.symlink(tmp_path / "real", tmp_path / "link")
     result = CliRunner().invoke(main, ["sweep", path, "-o", str(tmp_path / "link") + "/",
                                        "-q"])
-    assert result.exit_code != 0 and "symbolic link" in result.output
+    # found before any run: a usage error, as for every command's output
+    assert result.exit_code == 2 and "symbolic link" in result.output
     assert os.listdir(tmp_path / "real") == []
 
 

@@ -360,10 +360,23 @@ def _heatmap(fig, ax, m, x, y, values, limit, f: float, label: str, upper: bool)
                              vmin=lo, vmax=hi if hi > lo else lo + 1.0)
         fig.colorbar(mesh, ax=ax, label=label, extend="both")
     if grid.size <= 144:
+        shade = mesh.to_rgba(mesh.get_array().reshape(grid.shape))
         for i, yv in enumerate(ys):
             for j, xv in enumerate(xs):
-                text = "failed" if not np.isfinite(grid[i, j]) else f"{grid[i, j]:.3g}"
-                ax.text(xv, yv, text, ha="center", va="center", fontsize=6.5)
+                text = "failed" if not np.isfinite(grid[i, j]) else _cell_text(grid[i, j])
+                # white on a dark cell (its luminance, ITU-R BT.601 weights), else black
+                r, g, b = shade[i, j, :3]
+                dark = np.isfinite(grid[i, j]) and 0.299 * r + 0.587 * g + 0.114 * b < 0.45
+                ax.text(xv, yv, text, ha="center", va="center", fontsize=6.5,
+                        color="white" if dark else "black")
+
+
+def _cell_text(value: float) -> str:
+    """A heatmap cell's value: three significant digits, whole numbers from 1000 to 1e6
+    (958 beside 1410, not 1.41e+03)."""
+    if 1e3 <= abs(value) < 1e6:
+        return f"{value:.0f}"
+    return f"{value:.3g}"
 
 
 def _label(name: str, unit: str) -> str:

@@ -601,3 +601,10 @@ def test_a_bad_set_entry_is_located_in_the_sweep_file(tmp_path, entry, message):
     first = result.output.splitlines()[0]
     assert first.startswith(f"{path}:6:") and message in first
     assert "command line" not in result.output
+
+
+def test_heatmap_cells_read_as_whole_numbers_from_a_thousand():
+    from rastflow.runs.outputs import _cell_text
+
+    assert [_cell_text(v) for v in (94.93, 958.2, 1410.4, -2935.5, 0.01234, 2.5e6)] == \
+        ["94.9", "958", "1410", "-2936", "0.0123", "2.5e+06"]

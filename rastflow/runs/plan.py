@@ -49,26 +49,43 @@ def _file_hash(data: bytes) -> str:
 
 
 def input_hash(spec, model, backend: str | None = None) -> str:
-    """One hash over every input file of the sweep (the diagram's and the sweep file), the
-    rastflow version and the backend asked for (``--backend``; none asked: as before, so
-    such a sweep's earlier runs still count)."""
+    """One hash over what a run's numbers come from: every input file of the diagram, the
+    sweep file's content but its ``limits`` (what the table marks, from the runs' values:
+    new limits mark finished runs again without running them; its limit tables likewise),
+    the rastflow version and the backend asked for (``--backend``; none asked: nothing
+    added)."""
     import rastflow
 
     h = hashlib.sha256()
     for name in sorted(model.input_files):
         h.update(name.encode() + b"\0" + _file_hash(model.input_files[name]).encode() + b"\0")
-    h.update(b"sweep\0" + spec.text.encode())
-    here = os.path.dirname(spec.path) or "."
-    for name, data in sorted(getattr(spec, "files", {}).items()):   # limit tables
-        # named relative to the sweep file: the same sweep run from elsewhere resumes
-        rel = os.path.relpath(name, here)
-        h.update(rel.encode() + b"\0" + _file_hash(data).encode() + b"\0")
+    h.update(b"sweep\0" + _runs_part(spec.text).encode())
     h.update(b"\0rastflow " + rastflow.__version__.encode())
     if backend is not None:
         # the backends agree to rounding, not bit for bit (and not at all where a run is
         # chaotic: the envelope's far corner): a row made on one is not the other's
         h.update(b"\0backend " + backend.encode())
     return h.hexdigest()
+
+
+def _runs_part(text: str) -> str:
+    """The sweep file's document without ``limits``, in one canonical form (keys sorted;
+    comments, layout and quoting left out), as text."""
+    import yaml
+
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+    doc = yaml.load(text, Loader=loader)  # noqa: S506 - a safe loader (C or Python)
+
+    def canon(value):
+        if isinstance(value, dict):
+            return tuple(sorted((str(k), canon(v)) for k, v in value.items()))
+        if isinstance(value, list):
+            return tuple(canon(v) for v in value)
+        return value
+
+    if isinstance(doc, dict):
+        doc = {k: v for k, v in doc.items() if k != "limits"}
+    return repr(canon(doc))
 
 
 def run_key(inputs: str, index: int) -> str:

@@ -608,3 +608,21 @@ def test_heatmap_cells_read_as_whole_numbers_from_a_thousand():
 
     assert [_cell_text(v) for v in (94.93, 958.2, 1410.4, -2935.5, 0.01234, 2.5e6)] == \
         ["94.9", "958", "1410", "-2936", "0.0123", "2.5e+06"]
+
+
+def test_new_limits_mark_a_finished_sweep_again_without_running_it(tmp_path):
+    path = _sweep(tmp_path, LIMITED)
+    out = str(tmp_path / "out")
+    first = run_sweep(path, out=out, jobs=1)
+    assert list(first.table["status"]) == ["outside limits", "ok"]
+    text = (tmp_path / "s.yaml").read_text()
+    # limits (and a comment) changed: the same runs, marked against the new limit
+    (tmp_path / "s.yaml").write_text("# looser\n" + text.replace('"-50 mm"', '"-101 mm"'))
+    looser = run_sweep(path, out=out, jobs=1)
+    assert looser.resumed == 2 and looser.ran == 0
+    assert list(looser.table["status"]) == ["ok", "ok"]
+    pd.testing.assert_frame_equal(looser.table.drop(columns=["status", "outside"]),
+                                  first.table.drop(columns=["status", "outside"]))
+    # a metric changed: its values come from the runs, which run again
+    (tmp_path / "s.yaml").write_text(text.replace("unit: mm}\n  x_max", "unit: cm}\n  x_max"))
+    assert run_sweep(path, out=out, jobs=1).ran == 2

@@ -45,7 +45,7 @@ class _SweepBar:
         self.bar.close()
 
 
-def _dry_run(sweep_file: str, as_json: bool, backend: str | None) -> None:
+def _dry_run(sweep_file: str, as_json: bool, backend: str | None, quiet: bool) -> None:
     from rastflow.runs.plan import plan_sweep
     from rastflow.runs.sweep_file import load_sweep
 
@@ -59,6 +59,8 @@ def _dry_run(sweep_file: str, as_json: bool, backend: str | None) -> None:
                                "rows": [{"run": r.index, "seed": r.seed,
                                          "set": list(r.overrides())} for r in rows]},
                               indent=2))
+        return
+    if quiet:            # the checks passed (exit 0); errors alone are printed
         return
     click.echo(f"{sweep_file}: {spec.design} design, {len(rows)} runs of {spec.diagram}"
                + (f" with scenario {spec.scenario}" if spec.scenario else ""))
@@ -98,7 +100,7 @@ def sweep(sweep_file, output, jobs, dask, backend, dry_run, quiet, as_json):
     import os
 
     if dry_run:
-        _dry_run(sweep_file, as_json, backend)
+        _dry_run(sweep_file, as_json, backend, quiet)
         return
     check_executor_options("sweep", jobs, dask)
     if (dask is None and jobs != 1) or (dask or "").strip().startswith("local:"):
@@ -139,6 +141,7 @@ def sweep(sweep_file, output, jobs, dask, backend, dry_run, quiet, as_json):
     if as_json:
         click.echo(json.dumps({
             "runs": outcome.runs, "ran": outcome.ran, "resumed": outcome.resumed,
+            "ok": outcome.runs - outcome.failed - outcome.outside,
             "failed": outcome.failed, "outside_limits": outcome.outside,
             "wall_s": round(outcome.wall_s, 3), "executor": outcome.executor,
             "how": outcome.how, "files": outcome.files,
@@ -149,8 +152,8 @@ def sweep(sweep_file, output, jobs, dask, backend, dry_run, quiet, as_json):
         resumed = f" ({outcome.resumed} already done, resumed)" if outcome.resumed else ""
         click.echo(
             f"{outcome.runs} runs{resumed}: {ok} ok, {outcome.outside} outside limits, "
-            f"{outcome.failed} failed, in {outcome.wall_s:.1f} s on {outcome.executor} "
-            f"({outcome.how}). Table: {outcome.files.get('parquet')} and "
+            f"{outcome.failed} failed, in {outcome.wall_s:.1f} s ({outcome.executor}; "
+            f"{outcome.how}). Table: {outcome.files.get('parquet')} and "
             f"{outcome.files.get('csv')}; summary: {outcome.files.get('summary')}.")
     if code:
         raise SystemExit(code)

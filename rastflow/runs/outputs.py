@@ -123,7 +123,8 @@ def summary_markdown(spec, df, *, why: str, executor: str, figures: dict[str, st
         for _, r in outside.head(50).iterrows():
             lines.append(f"| {r['run']} | {_written(spec, r)} | {r['outside']} |")
     if len(df):
-        r = (failed if len(failed) else df).iloc[0]
+        # the run a reader most wants to look at: a failed one, else one outside its limits
+        r = (failed if len(failed) else outside if len(outside) else df).iloc[0]
         # absolute paths, each word quoted for the shell: the line works from any folder
         words = [_rastflow_command(), "run", os.path.abspath(spec.diagram)]
         if spec.scenario:

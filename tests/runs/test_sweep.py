@@ -626,3 +626,17 @@ def test_new_limits_mark_a_finished_sweep_again_without_running_it(tmp_path):
     # a metric changed: its values come from the runs, which run again
     (tmp_path / "s.yaml").write_text(text.replace("unit: mm}\n  x_max", "unit: cm}\n  x_max"))
     assert run_sweep(path, out=out, jobs=1).ran == 2
+
+
+def test_the_summary_reproduces_a_run_outside_its_limits_and_json_counts_the_ok(tmp_path):
+    path = _sweep(tmp_path, LIMITED.replace('["0.5 N*s/m", "20 N*s/m"]',
+                                            '["20 N*s/m", "0.5 N*s/m"]'))
+    result = CliRunner().invoke(main, ["sweep", path, "-o", str(tmp_path / "out"), "--jobs",
+                                       "1", "--json"])
+    assert result.exit_code == 4, result.output
+    report = json.loads(result.output)
+    assert (report["ok"], report["outside_limits"], report["failed"]) == (1, 1, 0)
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "Run 1 alone" in summary and "--set 'c=0.5 N*s/m'" in summary
+    quiet = CliRunner().invoke(main, ["sweep", path, "--dry-run", "-q"])
+    assert quiet.exit_code == 0 and quiet.output == ""

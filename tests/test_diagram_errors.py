@@ -52,6 +52,19 @@ def test_unknown_top_level_key_lists_allowed_keys(files):
         rastflow.load_diagram(doc.path)
 
 
+def test_a_sweep_file_given_as_a_diagram_says_so(files):
+    doc = files.write("s.yaml", "version: 1\ndiagram: d.yaml\ndesign: grid\n"
+                                "parameters:\n  k: {values: [1]}\n")
+    with raises_at(DiagramError, doc.at("d.yaml"), "sweep file", "rastflow sweep"):
+        rastflow.load_diagram(doc.path)
+
+
+def test_a_scenario_file_given_as_a_diagram_says_so(files):
+    doc = files.write("c.yaml", "version: 1\nname: c\nset:\n  k: 2 N/m\n")
+    with raises_at(DiagramError, doc.at("k: 2"), "scenario file", "--scenario"):
+        rastflow.load_diagram(doc.path)
+
+
 # -- block entries ----------------------------------------------------------------------
 
 

@@ -116,6 +116,20 @@ def parse_override(text: str, source: str = COMMAND_LINE) -> Override:
     return Override(parts, Value(value, loc), text)
 
 
+def _not_another_kind(doc: LocDict) -> None:
+    """A sweep or scenario file given where a diagram goes: say which it is (its keys would
+    otherwise be refused one by one as unknown diagram keys)."""
+    if not isinstance(doc, LocDict) or "blocks" in doc or "variant_of" in doc:
+        return
+    if "diagram" in doc and any(k in doc for k in ("design", "parameters", "metrics")):
+        raise DiagramError("this is a sweep file (it names the `diagram` it sweeps), not a "
+                           "diagram; run it with `rastflow sweep FILE`", doc.loc_of("diagram"))
+    if "set" in doc:
+        raise DiagramError("this looks like a scenario file (a `set` of overrides and no "
+                           "`blocks`), not a diagram; give it as `--scenario FILE` beside "
+                           "the diagram it sets", doc.loc_of("set"))
+
+
 def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
                  scenario: str | None = None, confine_to: str | None = None) -> DiagramSpec:
     """Read ``path`` (and what it includes), apply ``scenario`` and ``--set`` ``overrides``.
@@ -129,6 +143,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
     ctx = _Context(files=files, root_dir=root_dir,
                    confine_to=os.path.realpath(confine_to) if confine_to else None)
     doc = ctx.read(path, kind="diagram")
+    _not_another_kind(doc)
     ovs: list[Override] = []
     metric: dict[str, Any] = {}
     variant: LocDict | None = None

@@ -45,6 +45,18 @@ class _SweepBar:
         self.bar.close()
 
 
+def _print_notes(sweep_file: str, spec=None, rows=None) -> None:
+    """The notes on the sweep's own values (a bare number where the diagram writes lbf), on
+    stderr, as ``run`` prints those on ``--set``; after the runs, as ``compare`` does."""
+    from rastflow.runs.design import design_rows
+    from rastflow.runs.plan import sweep_notes
+    from rastflow.runs.sweep_file import load_sweep
+
+    spec = spec if spec is not None else load_sweep(sweep_file)
+    for note in sweep_notes(spec, rows if rows is not None else design_rows(spec)):
+        click.echo(f"note: {note}", err=True)
+
+
 def _dry_run(sweep_file: str, as_json: bool, backend: str | None, quiet: bool) -> None:
     from rastflow.runs.plan import plan_sweep
     from rastflow.runs.sweep_file import load_sweep
@@ -54,6 +66,8 @@ def _dry_run(sweep_file: str, as_json: bool, backend: str | None, quiet: bool) -
     # parameter, metric and saved signal names something in the diagram; the first rows
     # load), so a dry run that passes is a sweep that starts
     rows, _plan, how = plan_sweep(spec, backend=backend)
+    if not as_json and not quiet:
+        _print_notes(sweep_file, spec, rows)
     if as_json:
         click.echo(json.dumps({"runs": len(rows), "design": spec.design, "how": how,
                                "rows": [{"run": r.index, "seed": r.seed,
@@ -138,6 +152,8 @@ def sweep(sweep_file, output, jobs, dask, backend, dry_run, quiet, as_json):
         if bar is not None:
             bar.close()
     code = EXIT_FAILURE if outcome.failed else EXIT_DIFFERENT if outcome.outside else 0
+    if not quiet and not as_json:
+        _print_notes(sweep_file)
     if as_json:
         click.echo(json.dumps({
             "runs": outcome.runs, "ran": outcome.ran, "resumed": outcome.resumed,

@@ -304,6 +304,40 @@ def _check_display_unit(m, model, spec) -> None:
                            m.unit_loc or m.loc or Location(spec.path))
 
 
+def sweep_notes(spec, rows) -> tuple[str, ...]:
+    """What the user may want to know about the sweep's own values, each at its line of the
+    sweep file: a bare number (a ``set:`` entry, an axis's first value) where the diagram
+    writes the value in a unit other than SI (``850`` read as 850 N where the diagram says
+    ``850 lbf``), as ``rastflow run --set`` notes it."""
+    from rastflow.diagram import load_diagram
+    from rastflow.diagram.parse import COMMAND_LINE
+
+    first = rows[0].overrides() if rows else ()
+    try:
+        notes = load_diagram(spec.diagram, tuple(spec.sets) + tuple(first), spec.scenario).notes
+    except RastflowError:
+        return ()         # the plan reports the error itself
+    places = {f"{COMMAND_LINE} (--set {text}):": (str(loc), None)
+              for text, loc in zip(spec.sets, spec.set_locs, strict=False)}
+    axes = {ax.name: ax for ax in spec.axes}
+    for text in first:
+        name = text.partition("=")[0]
+        if name in axes:
+            places[f"{COMMAND_LINE} (--set {text}):"] = (
+                str(axes[name].loc or Location(spec.path)), name)
+    out = []
+    for note in notes:
+        for prefix, (where, axis) in places.items():
+            if note.startswith(prefix):
+                body = note[len(prefix):]
+                if axis is not None:
+                    body = (f" parameter `{axis}`, its first value:"
+                            + body.replace(f'write "{axis}=', 'write "'))
+                out.append(where + ":" + body)
+                break
+    return tuple(out)
+
+
 def _in_sweep_file(spec, exc: DiagramError) -> DiagramError:
     """``exc`` located at the sweep file's ``set:`` entry it is about, where it names one
     as an override from the command line (the loader's place for every override)."""

@@ -640,3 +640,19 @@ def test_the_summary_reproduces_a_run_outside_its_limits_and_json_counts_the_ok(
     assert "Run 1 alone" in summary and "--set 'c=0.5 N*s/m'" in summary
     quiet = CliRunner().invoke(main, ["sweep", path, "--dry-run", "-q"])
     assert quiet.exit_code == 0 and quiet.output == ""
+
+
+def test_bare_numbers_over_values_the_diagram_writes_in_other_units_are_noted(tmp_path):
+    diagram = tmp_path / "msd.yaml"
+    diagram.write_text(open(MSD).read().replace('x0: {value: "0.1 m"', 'x0: {value: "100 mm"')
+                       .replace('m: {value: "1 kg"', 'm: {value: "1000 g"'))
+    path = _sweep(tmp_path, 'design: list\nset: ["m=1"]\nparameters:\n'
+                            '  c: {values: ["1 N*s/m", "2 N*s/m"]}\n  x0: {values: [0.1, 0.2]}\n'
+                            'metrics:\n  x: {max: mass.x}\n', diagram=str(diagram))
+    result = CliRunner().invoke(main, ["sweep", path, "--dry-run"])
+    assert result.exit_code == 0, result.output
+    notes = [line for line in result.stderr.splitlines() if line.startswith("note:")]
+    assert len(notes) == 2, result.stderr
+    assert notes[0].startswith(f"note: {path}:4:") and "not in g" in notes[0]
+    assert notes[1].startswith(f"note: {path}:7:") and "parameter `x0`" in notes[1] \
+        and 'write "0.1 mm"' in notes[1]

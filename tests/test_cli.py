@@ -263,6 +263,11 @@ def test_params_lists_every_name_set_takes_with_its_value_unit_note_and_uses():
         if isinstance(value, float):
             rastflow.load(MSD, [f"{row['name']}={value}"])
     assert by_name["simulation.log.rate"]["written"] is None
+    # a run setting as the file writes it, in SI with its unit; one not written is a default
+    assert (by_name["simulation.dt"]["written"], by_name["simulation.dt"]["si"],
+            by_name["simulation.dt"]["unit"]) == ("1 ms", 0.001, "s")
+    assert by_name["simulation.atol"]["note"] == "default"
+    assert "10 s" in lines["simulation.t_end"] and "default" in lines["simulation.atol"]
 
 
 def test_params_of_an_expression_lists_its_constants(files):

@@ -297,14 +297,10 @@ def schema(kind, output):
         click.echo(text)
 
 
-#: the units of the simulation settings `check` prints (the engine's SI)
-_SETTING_UNITS = {"t_end": "s", "dt": "s", "log_rate": "Hz", "log_slow_rate": "Hz"}
-
-
 def _setting(key: str, value, sim: dict) -> str:
-    from rastflow.solvers.settings import FIXED_STEP
+    from rastflow.solvers.settings import FIXED_STEP, SETTING_UNITS
 
-    unit = _SETTING_UNITS.get(key)
+    unit = SETTING_UNITS.get(key)
     text = f"{key} = {value:g} {unit}" if unit and isinstance(value, int | float) else \
         f"{key} = {value}"
     if key == "dt" and sim.get("solver") not in (None, *FIXED_STEP):

@@ -192,7 +192,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
     other = [o for o in ovs if o.target[0] != "simulation"]
     flattener = _Flattener(ctx)
     flat = flattener.flatten(doc, base_path, prefix="", overrides=other, stack=(base_path,))
-    simulation, sim_locs = _simulation(doc, sim_overrides, flattener.notes)
+    simulation, sim_locs, sim_written = _simulation(doc, sim_overrides, flattener.notes)
     top_params = tuple(ParameterSpec(name, value, value.note)
                        for name, value in flat.parameters.items())
     named = variant if variant is not None else doc
@@ -209,6 +209,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
         connections=tuple(flat.connections),
         simulation=simulation,
         simulation_locs=sim_locs,
+        simulation_written=sim_written,
         parameters=top_params,
         aliases=flat.aliases,
         exposed=tuple(flat.exposed),
@@ -792,9 +793,10 @@ def _deep_loc(mapping: LocDict, key: tuple[str, ...]) -> Location:
 
 
 def _simulation(doc: LocDict, overrides: list[Override], notes: list[str] | None = None
-                ) -> tuple[dict[str, Any], dict[str, Location]]:
-    """The settings (SI) and where each was written; ``notes`` gets a note for a bare
-    number typed over a setting the diagram writes in another unit (``dt: 1 ms``)."""
+                ) -> tuple[dict[str, Any], dict[str, Location], dict[str, Any]]:
+    """The settings (SI), where each was written and how (``"2 kHz"``); ``notes`` gets a
+    note for a bare number typed over a setting the diagram writes in another unit
+    (``dt: 1 ms``)."""
     from rastflow.units import to_si
 
     sim = _need_mapping(doc.get("simulation"), doc.loc_of("simulation"), "`simulation`")
@@ -830,6 +832,7 @@ def _simulation(doc: LocDict, overrides: list[Override], notes: list[str] | None
 
     out = dict(SIMULATION_DEFAULTS)
     locs: dict[str, Location] = {}
+    written: dict[str, Any] = {}
     for key, raw, loc in entries:
         if key[0] == "log":
             kind, unit = LOG_KEYS[key[1]]
@@ -867,4 +870,5 @@ def _simulation(doc: LocDict, overrides: list[Override], notes: list[str] | None
             raise DiagramError(exc.message, loc, key=name) from None
         out[name] = value
         locs[name] = loc
-    return out, locs
+        written[name] = raw
+    return out, locs, written

@@ -100,3 +100,6 @@ class DiagramSpec:
     #: notes on the overrides (a bare number over a value written in lbf), one line each,
     #: which the command line prints
     notes: tuple[str, ...] = ()
+    #: each setting of ``simulation`` that is written (the file, a scenario, ``--set``) as
+    #: it is written (``"2 kHz"``); the others are defaults
+    simulation_written: dict[str, Any] = field(default_factory=dict)

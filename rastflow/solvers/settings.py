@@ -38,6 +38,11 @@ MAX_T_END = 1e9
 MAX_LOG_TICKS = 1e8
 #: without ``log.rate``, runs log every fixed step up to this rate (1 kHz); variable-step
 #: runs log at 1 kHz.
+#: the SI units of the simulation settings that have one (the rest are names, counts or
+#: lists), for the commands that show them (``check``, ``params``)
+SETTING_UNITS = {"t_end": "s", "dt": "s", "max_step": "s", "min_step": "s",
+                 "log_rate": "Hz", "log_slow_rate": "Hz"}
+
 DEFAULT_LOG_PERIOD_NS = 1_000_000
 
 

@@ -93,13 +93,18 @@ def parameter_rows(model: CompiledModel) -> list[dict[str, Any]]:
                 ("float", "array") else "", "note": value.note if value is not None else "",
                 "at": str(value.used_at or value.loc) if value is not None else "(default)",
                 "used_by": [], "via": value.via if value is not None else ""})
-    locs = spec.simulation_locs
+    from rastflow.solvers.settings import SETTING_UNITS
+
+    locs, written = spec.simulation_locs, getattr(spec, "simulation_written", {})
     for key, value in model.simulation.items():
         # the flat keys of `simulation.log: {...}` are set as simulation.log.<key>
         shown = "log." + key[4:] if key.startswith("log_") else key
-        rows.append({"name": f"simulation.{shown}", "kind": "run setting", "written": value,
-                     "si": value, "unit": "", "note": "",
-                     "at": str(locs[key]) if key in locs else "(default)", "used_by": []})
+        given = key in locs
+        rows.append({"name": f"simulation.{shown}", "kind": "run setting",
+                     "written": written.get(key, value) if given else None,
+                     "si": value, "unit": SETTING_UNITS.get(key, ""),
+                     "note": "" if given else "default",
+                     "at": str(locs[key]) if given else "(default)", "used_by": []})
     return rows
 
 
@@ -129,8 +134,9 @@ def parameter_text(model: CompiledModel, rows: list[dict[str, Any]],
         if not chosen:
             continue
         out += ["", f"{title}:"]
-        table = [[r["name"], _cell(r["written"]), _cell(r["si"]) if r["si"] != r["written"]
-                  else "", r["unit"] if r["unit"] not in ("", "1", "?") else "",
+        table = [[r["name"], _cell(r["written"]),
+                  _cell(r["si"]) if _cell(r["si"]) != _cell(r["written"]) else "",
+                  r["unit"] if r["unit"] not in ("", "1", "?") else "",
                   "; ".join(part for part in (
                       r["note"] or "",
                       (f"used by {', '.join(r['used_by'][:6])}"

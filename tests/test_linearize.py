@@ -143,6 +143,18 @@ def test_modes_name_the_states_that_take_part():
     assert {s["state"] for s in mode["states"]} == {"mass:x", "mass:v"}
 
 
+def test_a_pole_at_the_eigensolvers_noise_is_zero_not_unstable():
+    from types import SimpleNamespace
+
+    # +4e-14 beside -5000 is zero to double precision (as a pinned level's pole comes out)
+    a = np.diag([4e-14, -1.0, -5000.0])
+    rows = modes(SimpleNamespace(A=a, state_labels=["z:a", "z:b", "z:c"]))
+    zero = next(r for r in rows if r["states"][0]["state"] == "z:a")
+    assert zero["pole"] == [0.0, 0.0] and zero["damping"] == 1.0 and not zero["stable"]
+    slow = np.diag([-1e-6, -5000.0])      # a slow pole well above the noise stays itself
+    assert modes(SimpleNamespace(A=slow, state_labels=["s", "f"]))[0]["pole"][0] == -1e-6
+
+
 def test_opening_a_loop_returns_its_driver_and_loop_gain_closes_it():
     # opened at the mass's force input, the loop is the mass, spring and damper in a ring:
     # L = -G = (c s + k) / (m s^2), so 1 / (1 + L) has the closed loop's poles

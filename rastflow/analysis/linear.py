@@ -238,6 +238,11 @@ def modes(sys) -> list[dict[str, Any]]:
     left = np.linalg.inv(right).T
     names = list(sys.state_labels)
     out = []
+    # a pole this much smaller than the largest is zero to the eigensolver's accuracy (a
+    # pinned or pressure-level integrator comes out as +-4e-14 beside poles of 5000 1/s):
+    # shown as 0, not as an unstable pole of damping -1
+    floor = 1e-12 * float(np.max(np.abs(eig)))
+    eig = np.where(np.abs(eig) <= floor, 0.0, eig)
     order = np.lexsort((np.abs(eig.imag), -eig.real))
     for k in order:
         lam = eig[k]

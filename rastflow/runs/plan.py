@@ -78,7 +78,9 @@ def _runs_part(text: str) -> str:
 
     def canon(value):
         if isinstance(value, dict):
-            return tuple(sorted((str(k), canon(v)) for k, v in value.items()))
+            # a key's type kept (1 and "1" differ), sorted by its text
+            return tuple(sorted(((type(k).__name__, str(k)), canon(v))
+                                for k, v in value.items()))
         if isinstance(value, list):
             return tuple(canon(v) for v in value)
         return value

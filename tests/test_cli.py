@@ -270,6 +270,15 @@ def test_params_lists_every_name_set_takes_with_its_value_unit_note_and_uses():
     assert "10 s" in lines["simulation.t_end"] and "default" in lines["simulation.atol"]
 
 
+def test_the_setting_units_shown_are_the_ones_the_loader_converts_to():
+    from rastflow.diagram.parse import LOG_KEYS, SIMULATION_KEYS
+    from rastflow.solvers.settings import SETTING_UNITS
+
+    loaded = {k: u for k, (kind, u) in SIMULATION_KEYS.items() if kind in ("time", "rate")}
+    loaded.update({f"log_{k}": u for k, (kind, u) in LOG_KEYS.items() if kind == "rate"})
+    assert SETTING_UNITS == loaded
+
+
 def test_params_of_an_expression_lists_its_constants(files):
     doc = files.write("e.yaml", """
         version: 1

@@ -124,7 +124,7 @@ def _not_another_kind(doc: LocDict) -> None:
     if "diagram" in doc and any(k in doc for k in ("design", "parameters", "metrics")):
         raise DiagramError("this is a sweep file (it names the `diagram` it sweeps), not a "
                            "diagram; run it with `rastflow sweep FILE`", doc.loc_of("diagram"))
-    if "set" in doc:
+    if "set" in doc and set(doc) <= SCENARIO_KEYS:       # (a variant's keys would not be)
         raise DiagramError("this looks like a scenario file (a `set` of overrides and no "
                            "`blocks`), not a diagram; give it as `--scenario FILE` beside "
                            "the diagram it sets", doc.loc_of("set"))

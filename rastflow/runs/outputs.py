@@ -228,15 +228,24 @@ def _drawn(path: str, key: str) -> bool:
     if os.path.islink(path) or not os.path.isfile(path):
         return False
     try:
+        import warnings
+
         from PIL import Image
 
-        with Image.open(path) as im:
-            if im.format != "PNG" or im.info.get(FIGURE_KEY) != key:
-                return False
-            im.verify()             # every chunk whole (checksums), without decoding
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")       # a huge header: not ours, drawn again
+            with Image.open(path) as im:
+                if im.format != "PNG" or im.info.get(FIGURE_KEY) != key \
+                        or im.size[0] * im.size[1] > _MAX_FIGURE_PIXELS:
+                    return False
+                im.verify()             # every chunk whole (checksums), without decoding
     except Exception:  # noqa: BLE001 - unreadable, truncated, no Pillow: drawn again
         return False
     return True
+
+
+#: more pixels than any figure of this module has (704 x 484): a file that is not ours
+_MAX_FIGURE_PIXELS = 4000 * 4000
 
 
 def _pyplot():
@@ -366,8 +375,9 @@ def _heatmap(fig, ax, m, x, y, values, limit, f: float, label: str, upper: bool)
             for j, xv in enumerate(xs):
                 text = "failed" if not np.isfinite(grid[i, j]) else _cell_text(grid[i, j])
                 # white on a dark cell (its luminance, ITU-R BT.601 weights), else black
-                r, g, b = shade[i, j, :3]
-                dark = np.isfinite(grid[i, j]) and 0.299 * r + 0.587 * g + 0.114 * b < 0.45
+                # (a cell without a colour, a ratio to a zero limit, has alpha 0: black)
+                r, g, b, a = shade[i, j]
+                dark = a > 0 and 0.299 * r + 0.587 * g + 0.114 * b < 0.45
                 ax.text(xv, yv, text, ha="center", va="center", fontsize=6.5,
                         color="white" if dark else "black")
 
@@ -375,7 +385,7 @@ def _heatmap(fig, ax, m, x, y, values, limit, f: float, label: str, upper: bool)
 def _cell_text(value: float) -> str:
     """A heatmap cell's value: three significant digits, whole numbers from 1000 to 1e6
     (958 beside 1410, not 1.41e+03)."""
-    if 1e3 <= abs(value) < 1e6:
+    if 1e3 <= abs(float(f"{value:.3g}")) < 1e6:       # 999.7 rounds to 1000: 1000
         return f"{value:.0f}"
     return f"{value:.3g}"
 

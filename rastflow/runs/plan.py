@@ -48,18 +48,28 @@ def _file_hash(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def run_backend(model, backend: str | None) -> str:
+    """The backend a run of ``model`` takes, asked for ``backend`` (None: the diagram's,
+    else auto, resolved as a run resolves it: installed numba, ``RASTFLOW_BACKEND``, the
+    run's size)."""
+    from rastflow.engine.evaluator import resolve_backend
+    from rastflow.engine.runner import RunOptions, fixed_steps
+
+    options = RunOptions.from_model(model, backend=backend)
+    return resolve_backend(model, options.backend, fixed_steps(options))
+
+
 def input_hash(spec, model, backend: str | None = None) -> str:
     """One hash over what a run's numbers come from: every input file of the diagram, the
     sweep file's content but its ``limits`` (what the table marks, from the runs' values:
     new limits mark finished runs again without running them; its limit tables likewise),
-    the rastflow version and the backend asked for (``--backend``; none asked: nothing
-    added)."""
+    the rastflow version and ``backend``, the one the runs take (:func:`run_backend`)."""
     import rastflow
 
     h = hashlib.sha256()
     for name in sorted(model.input_files):
         h.update(name.encode() + b"\0" + _file_hash(model.input_files[name]).encode() + b"\0")
-    h.update(b"sweep\0" + _runs_part(spec.text).encode())
+    h.update(b"sweep\0" + _runs_part(spec).encode())
     h.update(b"\0rastflow " + rastflow.__version__.encode())
     if backend is not None:
         # the backends agree to rounding, not bit for bit (and not at all where a run is
@@ -68,26 +78,32 @@ def input_hash(spec, model, backend: str | None = None) -> str:
     return h.hexdigest()
 
 
-def _runs_part(text: str) -> str:
-    """The sweep file's document without ``limits``, in one canonical form (keys sorted;
-    comments, layout and quoting left out), as text."""
-    import yaml
+def _runs_part(spec) -> str:
+    """A digest of the sweep file's document without ``limits``, as rastflow reads it (its
+    own YAML 1.2 loader: ``010`` is 10, ``on`` a string), in document order (the order of
+    ``parameters`` decides what each run index is), with each value's type (1, 1.0 and
+    "1" differ); comments and layout leave it alone. A node reached twice (an alias) is
+    digested once."""
+    from rastflow.diagram.yamlio import load_yaml_text
 
-    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-    doc = yaml.load(text, Loader=loader)  # noqa: S506 - a safe loader (C or Python)
-
-    def canon(value):
-        if isinstance(value, dict):
-            # a key's type kept (1 and "1" differ), sorted by its text
-            return tuple(sorted(((type(k).__name__, str(k)), canon(v))
-                                for k, v in value.items()))
-        if isinstance(value, list):
-            return tuple(canon(v) for v in value)
-        return value
-
+    doc = load_yaml_text(spec.text, spec.path)
     if isinstance(doc, dict):
         doc = {k: v for k, v in doc.items() if k != "limits"}
-    return repr(canon(doc))
+    memo: dict[int, bytes] = {}
+
+    def digest(value) -> bytes:
+        if isinstance(value, dict | list):
+            if id(value) in memo:
+                return memo[id(value)]
+            h = hashlib.sha256(b"{" if isinstance(value, dict) else b"[")
+            for item in (value.items() if isinstance(value, dict) else value):
+                for part in (item if isinstance(value, dict) else (item,)):
+                    h.update(digest(part))
+            memo[id(value)] = h.digest()
+            return memo[id(value)]
+        return hashlib.sha256(repr((type(value).__name__, value)).encode()).digest()
+
+    return digest(doc).hex()
 
 
 def run_key(inputs: str, index: int) -> str:
@@ -319,8 +335,9 @@ def sweep_notes(spec, rows) -> tuple[str, ...]:
         notes = load_diagram(spec.diagram, tuple(spec.sets) + tuple(first), spec.scenario).notes
     except RastflowError:
         return ()         # the plan reports the error itself
-    places = {f"{COMMAND_LINE} (--set {text}):": (str(loc), None)
-              for text, loc in zip(spec.sets, spec.set_locs, strict=False)}
+    places: dict[str, tuple[str, str | None]] = {}
+    for text, loc in zip(spec.sets, spec.set_locs, strict=False):      # the first of a text
+        places.setdefault(f"{COMMAND_LINE} (--set {text}):", (str(loc), None))
     axes = {ax.name: ax for ax in spec.axes}
     for text in first:
         name = text.partition("=")[0]
@@ -347,8 +364,11 @@ def _in_sweep_file(spec, exc: DiagramError) -> DiagramError:
 
     where = str(exc.loc.file) if exc.loc is not None else ""
     for text, loc in zip(spec.sets, spec.set_locs, strict=False):
-        if where == f"{COMMAND_LINE} (--set {text})":
-            return DiagramError(f"`set` entry `{text}`: {exc.message}", loc)
+        if where == f"{COMMAND_LINE} (--set {text})":        # the first entry of that text
+            # the same error (its type, key and exit code), at the sweep file's line
+            exc.message, exc.loc = f"`set` entry `{text}`: {exc.message}", loc
+            exc.args = (exc.message,)
+            return exc
     return exc
 
 

@@ -31,7 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from rastflow.runs.plan import input_hash, plan_sweep, run_key
+from rastflow.runs.plan import input_hash, plan_sweep, run_backend, run_key
 from rastflow.runs.table import (
     MCAP_DIR,
     RUNS_FILE,
@@ -137,11 +137,10 @@ def _prefetch_outputs(plots: bool) -> None:
 
 def _compiles(plan) -> bool:
     """Whether a run of the plan compiles its model with numba (not in numba's cache)."""
-    from rastflow.engine.evaluator import resolve_backend
-    from rastflow.engine.runner import RunOptions, fixed_steps
+    from rastflow.engine.runner import RunOptions
 
     options = RunOptions.from_model(plan.model, backend=plan.backend)
-    if resolve_backend(plan.model, options.backend, fixed_steps(options)) != "numba":
+    if run_backend(plan.model, plan.backend) != "numba":
         return False
     from rastflow.codegen.jit import machine_code_cached
 
@@ -224,7 +223,7 @@ def _run(spec, out, executor, backend, batch_size, progress, wall0) -> SweepOutc
     done: dict[int, dict[str, Any]] = {}
 
     def finished(model, rows) -> set[int]:
-        inputs = input_hash(spec, model, backend)
+        inputs = input_hash(spec, model, run_backend(model, backend))
         keys.update({row.index: run_key(inputs, row.index) for row in rows})
         if out is not None:
             done.update(read_done(os.path.join(out, RUNS_FILE),

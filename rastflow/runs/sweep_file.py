@@ -28,8 +28,8 @@ What the loader converts and what it does not:
   unit as written. A limit is a quantity or a table over one swept parameter
   (``{max: {table: limits.csv, x: tension_set, column: deviation_limit}}``), read into
   a :class:`~rastflow.runs.sweep_spec.LimitTable` of SI values; the bytes of every table
-  read are kept in :attr:`SweepSpec.files <rastflow.runs.sweep_spec.SweepSpec.files>` (the
-  resume key hashes them).
+  read are kept in :attr:`SweepSpec.files <rastflow.runs.sweep_spec.SweepSpec.files>`
+  (limits take no part in the resume key: new ones mark the finished runs again).
 
 Paths (``diagram``, ``scenario``, limit tables) are relative to the sweep file's folder:
 joined with :func:`os.path.join` and normalised with :func:`os.path.normpath`

@@ -9,7 +9,8 @@ reader of limit tables:
   (``{max: {table: limits.csv, x: tension_set, column: deviation_limit}}``), read here into
   a :class:`~rastflow.runs.sweep_spec.LimitTable` of SI values. :func:`parse_limits`
   returns the bytes of every table read with the metrics, for
-  :attr:`~rastflow.runs.sweep_spec.SweepSpec.files` (the resume key hashes them).
+  :attr:`~rastflow.runs.sweep_spec.SweepSpec.files` (not in the resume key: limits mark
+  runs, they do not make them).
 
 Errors in the sweep file point into it; errors in a table's text point at the CSV file's
 line and column. :func:`parse_metrics` and :func:`parse_limits` are called by

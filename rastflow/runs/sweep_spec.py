@@ -125,7 +125,8 @@ class SweepSpec:
     """A checked sweep file; ``diagram``/``scenario`` are resolved against its folder.
 
     ``files`` maps every other file the sweep reads (its limit tables), by resolved path,
-    to its bytes, so that a resume key can hash them; it takes no part in ``hash(spec)``.
+    to its bytes (what the sweep read, whatever the disk holds later); it takes no part in
+    ``hash(spec)``, nor in the resume key (limits mark runs, they do not make them).
     ``set_locs``: where each of ``sets`` is written (an error in one names that line).
     """
 

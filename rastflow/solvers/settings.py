@@ -36,13 +36,12 @@ FIXED_STEP = ("euler", "rk4", "heun", "backward_euler", "trbdf2")
 MAX_T_END = 1e9
 #: the most log ticks one run may write (10^8 ticks of a few signals is gigabytes already)
 MAX_LOG_TICKS = 1e8
-#: without ``log.rate``, runs log every fixed step up to this rate (1 kHz); variable-step
-#: runs log at 1 kHz.
 #: the SI units of the simulation settings that have one (the rest are names, counts or
 #: lists), for the commands that show them (``check``, ``params``)
 SETTING_UNITS = {"t_end": "s", "dt": "s", "max_step": "s", "min_step": "s",
                  "log_rate": "Hz", "log_slow_rate": "Hz"}
-
+#: without ``log.rate``, runs log every fixed step up to this rate (1 kHz); variable-step
+#: runs log at 1 kHz.
 DEFAULT_LOG_PERIOD_NS = 1_000_000
 
 

@@ -147,6 +147,15 @@ limits:
 """
 
 
+def _figure_key_of(path: str) -> str:
+    from PIL import Image
+
+    from rastflow.runs.outputs import FIGURE_KEY
+
+    with Image.open(path) as im:
+        return im.info[FIGURE_KEY]
+
+
 def test_a_rerun_keeps_the_figures_it_would_draw_the_same(tmp_path, monkeypatch):
     from rastflow.runs import outputs
 
@@ -154,7 +163,7 @@ def test_a_rerun_keeps_the_figures_it_would_draw_the_same(tmp_path, monkeypatch)
     out = str(tmp_path / "out")
     run_sweep(path, out=out, jobs=1)
     figure, other = os.path.join(out, "x_min.png"), os.path.join(out, "x_max.png")
-    before = os.stat(figure)
+    before, key_before = os.stat(figure), _figure_key_of(figure)
 
     def no_drawing():
         raise AssertionError("a figure was drawn again")
@@ -172,8 +181,11 @@ def test_a_rerun_keeps_the_figures_it_would_draw_the_same(tmp_path, monkeypatch)
     kept = os.stat(other)
     (tmp_path / "s.yaml").write_text(open(path).read().replace('"-50 mm"', '"-40 mm"'))
     run_sweep(path, out=out, jobs=1)
-    assert os.stat(figure).st_mtime_ns != before.st_mtime_ns
-    assert os.stat(other).st_mtime_ns == kept.st_mtime_ns
+    # a new file (written beside, renamed over: another inode) under another key
+    assert os.stat(figure).st_ino != before.st_ino
+    assert _figure_key_of(figure) != key_before
+    assert (os.stat(other).st_ino, os.stat(other).st_mtime_ns) == (kept.st_ino,
+                                                                    kept.st_mtime_ns)
 
     # a figure cut short, or one the user put there: drawn again, whole
     whole = open(figure, "rb").read()
@@ -572,7 +584,8 @@ def test_the_reproduce_line_names_the_command_a_shell_finds(monkeypatch):
     assert outputs._rastflow_command() == here                        # another one first
 
 
-def test_a_sweep_on_a_backend_resumes_on_it_only_and_its_reproduce_line_names_it(tmp_path):
+def test_a_sweep_resumes_on_the_backend_its_runs_took_and_its_line_names_one_asked_for(
+        tmp_path, monkeypatch):
     # the backends agree to rounding, not bit for bit: a row made on one is not the other's
     path = _sweep(tmp_path, GRID)
     out = str(tmp_path / "out")
@@ -582,13 +595,15 @@ def test_a_sweep_on_a_backend_resumes_on_it_only_and_its_reproduce_line_names_it
     assert "backend `python`" in summary
     line = next(s for s in summary.splitlines() if " run " in s and "--seed" in s)
     assert "--backend python" in line
-    assert run_sweep(path, out=out, jobs=1, backend="python").resumed == 6
-    # the same sweep asking for no backend reruns its rows, and its line names none
-    other = run_sweep(path, out=out, jobs=1)
-    assert other.resumed == 0 and other.ran == 6
+    # none asked, resolved to the same (the suite pins auto to python): the same rows
+    again = run_sweep(path, out=out, jobs=1)
+    assert again.resumed == 6
     summary = (tmp_path / "out" / "summary.md").read_text()
     assert "--backend" not in summary and "backend `" not in summary
-    assert run_sweep(path, out=out, jobs=1).resumed == 6
+    # none asked, but auto now resolves to another backend: the rows run again
+    monkeypatch.setenv("RASTFLOW_BACKEND", "interpreted")
+    other = run_sweep(path, out=out, jobs=1)
+    assert other.resumed == 0 and other.ran == 6
 
 
 @pytest.mark.parametrize("entry,message", [("sprng.k=3", "did you mean `spring`"),
@@ -606,8 +621,8 @@ def test_a_bad_set_entry_is_located_in_the_sweep_file(tmp_path, entry, message):
 def test_heatmap_cells_read_as_whole_numbers_from_a_thousand():
     from rastflow.runs.outputs import _cell_text
 
-    assert [_cell_text(v) for v in (94.93, 958.2, 1410.4, -2935.5, 0.01234, 2.5e6)] == \
-        ["94.9", "958", "1410", "-2936", "0.0123", "2.5e+06"]
+    assert [_cell_text(v) for v in (94.93, 958.2, 999.7, 1410.4, -2935.5, 0.01234, 2.5e6)] \
+        == ["94.9", "958", "1000", "1410", "-2936", "0.0123", "2.5e+06"]
 
 
 def test_new_limits_mark_a_finished_sweep_again_without_running_it(tmp_path):
@@ -656,3 +671,22 @@ def test_bare_numbers_over_values_the_diagram_writes_in_other_units_are_noted(tm
     assert notes[0].startswith(f"note: {path}:4:") and "not in g" in notes[0]
     assert notes[1].startswith(f"note: {path}:7:") and "parameter `x0`" in notes[1] \
         and 'write "0.1 mm"' in notes[1]
+
+
+def test_the_resume_key_reads_the_sweep_file_as_rastflow_does_in_its_order(tmp_path):
+    body = ('design: grid\nset: ["simulation.t_end=0.2 s"]\nparameters:\n'
+            '  k: {values: [010, 100]}\n  c: {values: ["1 N*s/m", "3 N*s/m"]}\n'
+            'metrics:\n  x: {final: mass.x}\n')
+    path = _sweep(tmp_path, body)
+    out = str(tmp_path / "out")
+    first = run_sweep(path, out=out, jobs=1)
+    assert first.ran == 4 and first.table["k"][0] == 10.0       # YAML 1.2: 010 is ten
+    # 8 is what YAML 1.1 would read 010 as: another sweep to rastflow, run again
+    (tmp_path / "s.yaml").write_text(open(path).read().replace("[010, 100]", "[8, 100]"))
+    assert run_sweep(path, out=out, jobs=1).ran == 4
+    # the axes swapped: each run index is another pair of values, so every row runs again
+    swapped = body.replace("[010, 100]", "[8, 100]").split("\n")
+    swapped[3], swapped[4] = swapped[4], swapped[3]
+    (tmp_path / "s.yaml").write_text(f"version: 1\ndiagram: {MSD}\n" + "\n".join(swapped))
+    again = run_sweep(path, out=out, jobs=1)
+    assert again.ran == 4 and list(again.table["c [written]"][:2]) == ["1 N*s/m"] * 2

@@ -111,17 +111,21 @@ metrics:
     assert "## Failed runs (1)" in summary and "must be positive" in summary
 
 
-def test_limits_mark_runs_and_set_exit_code_4(tmp_path):
-    path = _sweep(tmp_path, """
+LIMITED = """
 design: grid
 set: ["simulation.t_end=0.5 s"]
 parameters:
   c: {values: ["0.5 N*s/m", "20 N*s/m"]}
 metrics:
   x_min: {min: mass.x, unit: mm}
+  x_max: {max: mass.x, unit: mm}
 limits:
   x_min: {min: "-50 mm"}
-""")
+"""
+
+
+def test_limits_mark_runs_and_set_exit_code_4(tmp_path):
+    path = _sweep(tmp_path, LIMITED)
     result = CliRunner().invoke(main, ["sweep", path, "-o", str(tmp_path / "out"), "--jobs",
                                        "1", "--json"])
     assert result.exit_code == 4, result.output
@@ -134,17 +138,6 @@ limits:
     assert os.path.isfile(tmp_path / "out" / "x_min.png")
 
 
-LIMITED = """
-design: grid
-set: ["simulation.t_end=0.5 s"]
-parameters:
-  c: {values: ["0.5 N*s/m", "20 N*s/m"]}
-metrics:
-  x_min: {min: mass.x, unit: mm}
-  x_max: {max: mass.x, unit: mm}
-limits:
-  x_min: {min: "-50 mm"}
-"""
 
 
 def _figure_key_of(path: str) -> str:

@@ -220,3 +220,73 @@ def test_a_block_that_raises_in_the_fixed_step_loop_is_named_where_it_raised(fil
     result = rastflow.read_mcap(out)
     assert result.status.state == "failed"
     assert 0.5 - 0.021 < result.t[-1] <= 0.5 and 0.499 <= result.status.t_stop <= 0.5
+
+
+LAG = '''
+from dataclasses import dataclass
+
+from rastflow import Block, Port, param
+from rastflow.block import Params, State
+
+
+class Lag(Block):
+    type_name = "lag_user"
+    inputs = (Port("u", "1"),)
+    outputs = (Port("y", "1"),)
+    states = (State("y", "1"),)
+
+    @dataclass(frozen=True)
+    class Params(Params):
+        tau: float = param("s", "time constant", 0.1)
+
+    @staticmethod
+    def derivative(u, y, tau):
+        return (u - y) / tau
+
+    @staticmethod
+    def output(y):
+        return y
+
+
+class TwoDerivatives(Lag):
+    type_name = "lag_two_derivatives"
+
+    @staticmethod
+    def derivative(u, y, tau):
+        return (u - y) / tau, 0.0
+
+
+class TwoOutputs(Lag):
+    type_name = "lag_two_outputs"
+
+    @staticmethod
+    def output(y):
+        return y, y
+'''
+
+
+@pytest.mark.parametrize("cls,message", [
+    ("TwoDerivatives", "its derivative kernel returns 2 values, but the block has 1 state (y)"),
+    ("TwoOutputs", "its output kernel returns 2 values, but the block has 1 output (y)"),
+])
+@pytest.mark.parametrize("backend", ["python", "interpreted"])
+def test_a_kernel_returning_more_values_than_its_block_declares_is_named(files, cls, message,
+                                                                         backend):
+    # the tuple used to travel on as one value and the error name the block downstream
+    with open(os.path.join(files.root, "lag.py"), "w", encoding="utf-8") as fh:
+        fh.write(LAG)
+    doc = files.write("d.yaml", f"""
+        version: 1
+        blocks:
+          - {{id: one, type: constant, params: {{value: 1, unit: "1"}}}}
+          - {{id: lag, type: "lag.py:{cls}"}}
+          - {{id: f, type: sum, params: {{signs: "++", unit: "1"}}}}
+        connections:
+          - {{from: one.y, to: lag.u}}
+          - {{from: lag.y, to: f.in1}}
+          - {{from: one.y, to: f.in2}}
+        simulation: {{solver: rk4, dt: 1 ms, t_end: 0.1 s}}
+    """)
+    with pytest.raises(rastflow.RastflowError) as info:
+        rastflow.simulate(rastflow.load(doc.path), backend=backend)
+    assert str(info.value) == f"block `lag` (lag.py:{cls}): {message}"

@@ -211,6 +211,7 @@ class Evaluator:
         #: rastflow.engine.stepping._compiled_ticks)
         self.ticks: dict = {}
         self.p = self.d = None
+        self.check_kernel_returns()       # before any generated or compiled code runs
         if backend in ("python", "numba"):
             from rastflow.codegen.generate import generate
 
@@ -494,6 +495,53 @@ class Evaluator:
 
     def xd(self) -> np.ndarray:
         return _flat([self.held[s.slot] for s in self.model.dstates])
+
+    def check_kernel_returns(self) -> None:
+        """One pass of the output and derivative kernels at t = 0 from the initial state,
+        checking that each returns as many values as its block declares (a tuple for one
+        scalar output would otherwise travel on as a value, and the error name the block
+        downstream; two derivatives for one state make the state vector a list). A kernel
+        that raises here is left to the run, which reports it as before."""
+        env = self.held.copy()
+        env[0] = 0.0
+        self._load_states(env, self.x0)
+        slot_port = {}
+        for blk in self.model.blocks:
+            slot_port.update(zip(blk.output_slots, blk.block.outputs, strict=False))
+        try:
+            for bi, fn, get, outs, form in self.all_out:
+                value = fn(*get(env))
+                ports = [slot_port.get(s) for s in outs]
+                self._check_count(bi, "output", value, [p.name if p else "?" for p in ports],
+                                  "output", any(p is not None and p.shape for p in ports))
+                if form == 1:
+                    env[outs[0]] = value
+                else:
+                    for slot, v in zip(outs, value, strict=True):
+                        env[slot] = v
+            for bi, fn, get, _single in self.derivs:
+                blk = self.model.blocks[bi]
+                states = [s for s in blk.block.states]
+                self._check_count(bi, "derivative", fn(*get(env)), [s.name for s in states],
+                                  "state", any(s.shape for s in states))
+        except BlockError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the run meets it again and names it
+            reraise_interrupt(exc)
+
+    def _check_count(self, bi: int, kernel: str, value, names: list[str], what: str,
+                     arrays: bool) -> None:
+        if arrays:
+            return           # an array port or state: its kernel may return a list
+        n = len(names)
+        many = isinstance(value, tuple | list | np.ndarray)
+        got = (len(value) if np.ndim(value) else 1) if many else 1
+        if got != n:
+            blk = self.model.blocks[bi]
+            raise BlockError(f"block `{blk.path}` ({blk.type_name}): its {kernel} kernel "
+                             f"returns {got} value{'s' if got != 1 else ''}, but the block "
+                             f"has {n} {what}{'s' if n != 1 else ''} "
+                             f"({', '.join(names)})", block=blk.path, kernel=kernel, t=0.0)
 
     def _block_error(self, bi: int, kernel: str, env: list, exc: Exception) -> BlockError:
         reraise_interrupt(exc)  # a Ctrl-C during a compiled kernel is not the block's fault

@@ -290,3 +290,47 @@ def test_a_kernel_returning_more_values_than_its_block_declares_is_named(files, 
     with pytest.raises(rastflow.RastflowError) as info:
         rastflow.simulate(rastflow.load(doc.path), backend=backend)
     assert str(info.value) == f"block `lag` (lag.py:{cls}): {message}"
+
+
+UNCOMPILABLE = LAG + '''
+
+import statistics
+
+
+class Fmean(Lag):
+    type_name = "lag_fmean"
+
+    @staticmethod
+    def derivative(u, y, tau):
+        return (statistics.fmean([u, u]) - y) / tau
+'''
+
+
+@pytest.mark.parametrize("solver", ["rk4", "dopri5"])
+def test_a_kernel_numba_cannot_compile_ends_a_numba_run_in_one_line(files, solver):
+    # it used to run the whole model interpreted (ten times slower, compiling again at
+    # every call) while the summary said numba; on dopri5 the error was kilobytes long
+    pytest.importorskip("numba")
+    from rastflow.codegen.jit import compile_failure
+
+    with open(os.path.join(files.root, "lag.py"), "w", encoding="utf-8") as fh:
+        fh.write(UNCOMPILABLE)
+    doc = files.write("d.yaml", f"""
+        version: 1
+        blocks:
+          - {{id: one, type: constant, params: {{value: 1, unit: "1"}}}}
+          - {{id: lag, type: "lag.py:Fmean"}}
+        connections:
+          - {{from: one.y, to: lag.u}}
+        simulation: {{solver: {solver}, dt: 1 ms, t_end: 0.1 s}}
+    """)
+    model = rastflow.load(doc.path)
+    with pytest.raises(rastflow.RastflowError) as info:
+        rastflow.simulate(model, backend="numba")
+    text = str(info.value)
+    line = UNCOMPILABLE.splitlines().index("        return (statistics.fmean([u, u]) - y) / tau")
+    assert text.startswith(f"numba cannot compile `Fmean.derivative` (lag.py:{line + 1}): "
+                           f"Unknown attribute 'fmean'"), text
+    assert "--backend python" in text and "\n" not in text and len(text) < 300
+    assert rastflow.simulate(model, backend="python")["lag.y"][-1] > 0.6
+    assert compile_failure(ZeroDivisionError("a kernel raising as it runs")) is None

@@ -58,6 +58,32 @@ def numba_available() -> bool:
     return True
 
 
+def compile_failure(exc: BaseException) -> str | None:
+    """One line for numba failing to compile a model function (``exc`` a numba typing or
+    lowering error): what numba could not do, in which kernel, at which line of the file
+    that holds it; None for any other exception (a kernel raising as it runs)."""
+    try:
+        from numba.core.errors import NumbaError
+    except ImportError:
+        return None
+    if not isinstance(exc, NumbaError):
+        return None
+    import re
+
+    text = str(exc)
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    reason = next((line for line in lines if not line.startswith("Failed in")),
+                  type(exc).__name__)
+    reason = re.sub(r"<module '([^']+)' from '[^']+'>", r"\1", reason)
+    places = [(os.path.basename(f.split(" @")[0]), n)
+              for f, n in re.findall(r'File "([^"]+)", line (\d+)', text)]
+    mine = [p for p in places if not p[0].startswith("rastflow_gen_")]
+    where = f" ({mine[0][0]}:{mine[0][1]})" if mine else ""
+    kernel = re.search(r"function ([\w.]+?)(?:__inner)? at 0x", text)
+    what = f"`{kernel.group(1)}`" if kernel else "a model function"
+    return f"numba cannot compile {what}{where}: {reason}"
+
+
 def cache_dir() -> str:
     """Where generated modules and numba's machine code live (``RASTFLOW_CACHE`` or
     ``~/.cache/rastflow``)."""

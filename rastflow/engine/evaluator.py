@@ -249,6 +249,7 @@ class Evaluator:
                     return jit_rhs(t, x, p, d)
                 except Exception as exc:
                     reraise_interrupt(exc)
+                    _raise_if_uncompilable(exc)
                     return interpreted(t, x)
 
             self.rhs = rhs_jit
@@ -554,6 +555,18 @@ class Evaluator:
         return BlockError(f"block `{blk.path}` ({blk.type_name}): {kernel} kernel raised "
                           f"{type(exc).__name__}: {exc} at t = {t:.9g} s with inputs {u} and "
                           f"states {x}", block=blk.path, kernel=kernel, t=t, x=x, u=u)
+
+
+def _raise_if_uncompilable(exc: BaseException) -> None:
+    """A model function numba cannot compile is the run's end, in one line: falling back
+    to the reference path would run the whole model interpreted (ten times slower, every
+    call compiling again) while the summary says numba."""
+    from rastflow.codegen.jit import compile_failure
+
+    why = compile_failure(exc)
+    if why is not None:
+        raise SolverError(f"{why}; run it with --backend python (or make the kernel one "
+                          f"numba compiles)") from None
 
 
 class LogPlan:

@@ -169,6 +169,9 @@ def test_check_names_the_loop_the_diagrams_solver_runs():
     line = next(x for x in msd.splitlines() if x.startswith("execution:"))
     assert "fixed-step rk4 loop" in line and "rosenbrock" not in line
     assert "discrete" not in line
+    # what a run of it picks (the suite pins auto to python), then what numba would compile
+    assert line.startswith("execution: backend auto -> python (RASTFLOW_BACKEND pins it); "
+                           "with --backend numba: ")
     sec = os.path.join(ROOT, "diagrams", "secondary_control.yaml")
     out = CliRunner().invoke(main, ["check", sec, "--set", "controller_period=0.5 ms"]).output
     line = next(x for x in out.splitlines() if x.startswith("execution:"))

@@ -4,6 +4,7 @@ description it prints), ``params``, ``graph``, ``blocks`` and ``schema``."""
 from __future__ import annotations
 
 import json
+import os
 from typing import Any
 
 import click
@@ -66,7 +67,9 @@ def check(diagram, overrides, scenario, as_json, show_code, backend):
                    f"{shown}")
     where = info["execution"]
     click.echo("")
-    click.echo(f"execution: backend auto -> {where['backend']}; " + where["summary"])
+    click.echo(f"execution: backend {where['asked']} -> " + (
+        where["summary"] if where["summary"].startswith(where["backend"] + " (") else
+        f"{where['backend']}; {where['summary']}"))
     if model.rates:
         click.echo("")
         click.echo("rates:")
@@ -161,7 +164,21 @@ def _execution(model) -> dict[str, Any]:
     else:
         why = "numba is not installed" if not numba_available() else "; ".join(code.reasons)
         summary = (f"generated Python code for all {len(model.blocks)} blocks ({why})")
-    return {"backend": backend, "compiled": continuous if backend == "numba" else [],
+    # what a run picks: auto may keep a run this small on python (or RASTFLOW_BACKEND may
+    # pin it); the text above is then what --backend numba compiles
+    from rastflow.engine.evaluator import resolve_backend
+    from rastflow.engine.runner import RunOptions, fixed_steps
+
+    options = RunOptions.from_model(model)
+    picked = resolve_backend(model, options.backend, fixed_steps(options))
+    asked = options.backend
+    if picked != backend and backend == "numba":
+        why = ("RASTFLOW_BACKEND pins it" if os.environ.get("RASTFLOW_BACKEND") == picked
+               else "too small a run to gain from compiling")
+        summary = f"{picked} ({why}); with --backend numba: {summary}"
+    backend = picked
+    return {"backend": backend, "asked": asked,
+            "compiled": continuous if backend == "numba" else [],
             "python": discrete if backend == "numba" else [b.path for b in model.blocks],
             "summary": summary}
 

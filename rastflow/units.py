@@ -350,7 +350,8 @@ def check_unit(unit: str) -> None:
     try:
         registry().Unit(unit)
     except Exception as exc:
-        raise UnitError(f"unknown unit {unit!r} ({_short(exc)})") from None
+        raise UnitError(f"unknown unit {unit!r}"
+                        + (f" ({_short(exc)})" if str(exc).strip() else "")) from None
     _ANSWERS.put(f"unit\x1f{unit}", True)
 
 

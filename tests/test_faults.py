@@ -575,6 +575,21 @@ def test_a_killed_run_is_recovered_message_for_message(tmp_path, backend):
     assert replayed.returncode == 0, replayed.stdout + replayed.stderr
 
 
+def test_recover_says_where_a_cut_file_ends(tmp_path):
+    import rastflow
+    from rastflow.recording.recover import recover
+
+    whole = tmp_path / "run.mcap"
+    rastflow.simulate(rastflow.load(MSD), t_end=2.0, out=str(whole))
+    data = whole.read_bytes()
+    cut = tmp_path / "cut.mcap.partial"
+    cut.write_bytes(data[: len(data) * 2 // 3])          # inside a chunk record
+    report = recover(str(cut), str(tmp_path / "cut.mcap"))
+    # mcap's EndOfFile (no message) or struct's "unpack requires ..." read as what they mean
+    assert report.stopped_because == "the file ends inside a record"
+    assert report.lost_bytes > 0 and report.ticks > 0
+
+
 def test_recover_refuses_what_it_cannot_use(tmp_path):
     foreign = tmp_path / "x.mcap.partial"
     foreign.write_bytes(b"not an mcap at all")

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 from dataclasses import dataclass
 
 from rastflow.errors import RastflowError
@@ -56,8 +57,16 @@ def _records(fh, size: int):
             yield rec, fh.tell()
     except Exception as exc:  # noqa: BLE001 - any unreadable record ends the readable part
         text = str(exc)
-        yield None, ("an unfinished chunk" if "18446744073709551615" in text else
-                     f"{type(exc).__name__}: {text}".splitlines()[0][:200])
+        if "18446744073709551615" in text:
+            why = "an unfinished chunk"
+        elif type(exc).__name__ == "EndOfFile" or isinstance(exc, struct.error) \
+                or not text.strip():
+            # mcap's EndOfFile says nothing more; struct's "unpack requires a buffer of 8
+            # bytes" is the same cut, met inside a record's fields
+            why = "the file ends inside a record"
+        else:
+            why = f"{type(exc).__name__}: {text}".splitlines()[0][:200]
+        yield None, why
         return
     yield None, "the end of the file"
 

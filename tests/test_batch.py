@@ -66,6 +66,17 @@ def test_batch_sequential_matches_single_runs():
         assert batch.summary[i] == pytest.approx(float(np.max(single["mass.x"])))
 
 
+def test_a_batch_reads_the_diagrams_aliases(files):
+    text = open(MSD).read().replace("connections:", "aliases:\n  pos: mass.x\n\nconnections:")
+    model = rastflow.load(files.write("a.yaml", text).path, overrides=["simulation.t_end=0.2"])
+    batch = rastflow.simulate_batch(model, {"k": [80.0, 120.0]}, backend="python",
+                                    summarize=lambda r: float(r["pos"][-1]))
+    assert np.array_equal(batch["pos"], batch["mass.x"])
+    assert batch.summary == [float(batch["mass.x"][0][-1]), float(batch["mass.x"][1][-1])]
+    with pytest.raises(KeyError, match="did you mean `pos`"):
+        batch["pso"]
+
+
 @pytest.mark.skipif(not numba_available(), reason="numba is not installed")
 def test_compiled_batch_matches_single_runs():
     model = rastflow.load(MSD, overrides=["simulation.t_end=1"])

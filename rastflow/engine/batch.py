@@ -205,7 +205,8 @@ def parameter_units(model: CompiledModel) -> dict[str, str]:
 @dataclass
 class BatchResult:
     """Signals of N variants on a common time base: ``values[i, k, j]`` is variant i at
-    ``t[k]`` for field ``names[j]``; ``summary`` holds what ``summarize`` returned."""
+    ``t[k]`` for field ``names[j]``; ``summary`` holds what ``summarize`` returned;
+    ``aliases`` the diagram's, so ``batch["tension"]`` reads as ``simulate``'s result does."""
 
     t: np.ndarray
     values: np.ndarray
@@ -214,15 +215,16 @@ class BatchResult:
     summary: list[Any] = field(default_factory=list)
     wall_s: float = 0.0
     mode: str = ""
+    aliases: dict[str, str] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(self.values.shape[0])
 
     def __getitem__(self, name: str) -> np.ndarray:
-        """All variants of one signal, shape (N, n_ticks)."""
-        key = normalize_signal_name(name)
+        """All variants of one signal (``block.port`` or an alias), shape (N, n_ticks)."""
+        key = normalize_signal_name(self.aliases.get(name, name))
         if key not in self.names:
-            near = difflib.get_close_matches(key, self.names, n=1)
+            near = difflib.get_close_matches(key, [*self.names, *self.aliases], n=1)
             hint = f"; did you mean `{near[0]}`?" if near else ""
             raise KeyError(f"no logged signal `{name}`{hint}")
         return self.values[:, :, self.names.index(key)]
@@ -272,6 +274,7 @@ def simulate_batch(model: CompiledModel,
     else:
         result = _run_sequential(variants, options)
     result.params = cols
+    result.aliases = dict(model.aliases)
     result.mode = "compiled batch" if fast is None else f"sequential ({fast})"
     if summarize is not None:
         for i in range(len(result)):
@@ -367,6 +370,9 @@ def variant_result(batch: BatchResult, model: CompiledModel, i: int) -> Result:
             units = tuple(u for f, u in zip(ch.fields, ch.units, strict=True) if f in fields)
             channels.append(dataclasses.replace(ch, fields=fields, units=units))
     order = [batch.names.index(f"{c.topic.lstrip('/')}.{f}") for c in channels for f in c.fields]
+    import json
+
     return Result(t_ns=np.round(batch.t * 1e9).astype(np.int64),
                   values=np.ascontiguousarray(batch.values[i][:, order]),
-                  channels=tuple(channels))
+                  channels=tuple(channels),
+                  metadata={"aliases": json.dumps(dict(model.aliases))})

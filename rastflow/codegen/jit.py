@@ -61,7 +61,8 @@ def numba_available() -> bool:
 def compile_failure(exc: BaseException) -> str | None:
     """One line for numba failing to compile a model function (``exc`` a numba typing or
     lowering error): what numba could not do, in which kernel, at which line of the file
-    that holds it; None for any other exception (a kernel raising as it runs)."""
+    that holds it, and what to do; None for any other exception (a kernel raising as it
+    runs)."""
     try:
         from numba.core.errors import NumbaError
     except ImportError:
@@ -81,7 +82,8 @@ def compile_failure(exc: BaseException) -> str | None:
     where = f" ({mine[0][0]}:{mine[0][1]})" if mine else ""
     kernel = re.search(r"function ([\w.]+?)(?:__inner)? at 0x", text)
     what = f"`{kernel.group(1)}`" if kernel else "a model function"
-    return f"numba cannot compile {what}{where}: {reason}"
+    return (f"numba cannot compile {what}{where}: {reason}; run it with --backend python (or "
+            f"make the kernel one numba compiles)")
 
 
 def cache_dir() -> str:

@@ -360,6 +360,8 @@ def _run_compiled_batch(model: CompiledModel, variants: list[CompiledModel], opt
 
 def variant_result(batch: BatchResult, model: CompiledModel, i: int) -> Result:
     """Variant ``i`` of a batch as a :class:`Result` (signals by name, aliases resolved)."""
+    import json
+
     from rastflow.engine.evaluator import LogPlan
 
     plan = LogPlan(model, None)
@@ -370,8 +372,6 @@ def variant_result(batch: BatchResult, model: CompiledModel, i: int) -> Result:
             units = tuple(u for f, u in zip(ch.fields, ch.units, strict=True) if f in fields)
             channels.append(dataclasses.replace(ch, fields=fields, units=units))
     order = [batch.names.index(f"{c.topic.lstrip('/')}.{f}") for c in channels for f in c.fields]
-    import json
-
     return Result(t_ns=np.round(batch.t * 1e9).astype(np.int64),
                   values=np.ascontiguousarray(batch.values[i][:, order]),
                   channels=tuple(channels),

@@ -139,8 +139,7 @@ class _Segments:
 
             why = compile_failure(exc)
             if why is not None:       # a block's kernel numba cannot type: say which, briefly
-                raise SolverError(f"{why}; run it with --backend python (or make the "
-                                  f"kernel one numba compiles)", t=0.0, step=0) from None
+                raise SolverError(why, t=0.0, step=0) from None
             raise SolverError(f"the compiled {self.method} loop cannot call the model's "
                               f"functions ({type(exc).__name__}: {exc}); run with backend: "
                               f"python to see which block", t=0.0, step=0) from exc
@@ -243,8 +242,7 @@ class _Segments:
 
             why = compile_failure(exc)
             if why is not None:
-                raise SolverError(f"{why}; run it with --backend python (or make the "
-                                  f"kernel one numba compiles)", t=t, step=stats.steps) from None
+                raise SolverError(why, t=t, step=stats.steps) from None
             raise SolverError(f"the compiled {self.method} loop failed between t = "
                               f"{t:.9g} s and {t_stop:.9g} s ({type(exc).__name__}: "
                               f"{exc}); run with backend: python to see which block",

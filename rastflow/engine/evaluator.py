@@ -522,7 +522,7 @@ class Evaluator:
                         env[slot] = v
             for bi, fn, get, _single in self.derivs:
                 blk = self.model.blocks[bi]
-                states = [s for s in blk.block.states]
+                states = list(blk.block.states)
                 self._check_count(bi, "derivative", fn(*get(env)), [s.name for s in states],
                                   "state", any(s.shape for s in states))
         except BlockError:
@@ -565,8 +565,7 @@ def _raise_if_uncompilable(exc: BaseException) -> None:
 
     why = compile_failure(exc)
     if why is not None:
-        raise SolverError(f"{why}; run it with --backend python (or make the kernel one "
-                          f"numba compiles)") from None
+        raise SolverError(why) from None
 
 
 class LogPlan:

@@ -184,10 +184,18 @@ def test_inputs_outside_the_diagram_folder_are_laid_out_again(tmp_path, monkeypa
     assert invoke("run", diagram, "-o", out, "-q").exit_code == 0  # absolute diagram path
     report = replay(out, tmp_path / "r.mcap")
     assert report.identical and report.hash_matches and report.notes == ()
-    # a relative diagram path is taken relative to the current folder, as when it ran
+    # a relative diagram path: the run records the diagram's folder, so the replay lays the
+    # files out alike from any folder
     monkeypatch.chdir(tmp_path)
     assert invoke("run", "main/noisy.yaml", "-o", "rel.mcap", "-q").exit_code == 0
-    report = replay("rel.mcap", "rel.replay.mcap")
+    monkeypatch.chdir(tmp_path / "shared")
+    report = replay(tmp_path / "rel.mcap", tmp_path / "rel.replay.mcap")
+    assert report.identical and report.notes == ()
+    # a file from before the folder was recorded: relative to the current folder, noted
+    old = tmp_path / "old.mcap"
+    rewrite(tmp_path / "rel.mcap", old, metadata={"diagram_folder": ""})
+    monkeypatch.chdir(tmp_path)
+    report = replay(old, tmp_path / "old.replay.mcap")
     assert report.identical and "current folder" in report.notes[0]
 
 

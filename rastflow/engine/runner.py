@@ -145,6 +145,9 @@ def run_info(model: CompiledModel, options: RunOptions, channels: tuple[ChannelS
 
     meta = {
         "diagram": model.path,
+        # where the diagram was (a replay lays out files from outside it, `../blocks.py`,
+        # against this, from any folder)
+        "diagram_folder": os.path.dirname(os.path.abspath(model.path)),
         "diagram_name": model.name,
         "diagram_hash": model.diagram_hash,
         "overrides": json.dumps(list(model.spec.overrides)),

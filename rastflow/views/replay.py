@@ -141,10 +141,11 @@ def _extract(source: str, attachments: dict[str, bytes], meta: dict[str, str],
     if outside:
         # Files outside the diagram's folder were recorded by absolute path: rebuild the
         # layout from their common ancestor so the diagram's `../x.yaml` still resolves.
-        # A relative diagram path was relative to the folder `rastflow run` ran in, which
-        # is not recorded: assume it is the current one (if not, the references fail to
-        # resolve and the load error names the attachment).
-        root_abs = os.path.dirname(os.path.abspath(diagram))
+        # The run recorded the diagram's folder; a file from before it did names the
+        # diagram as given, relative to the folder `rastflow run` ran in: that is then
+        # assumed to be the current one (if not, the references fail to resolve and the
+        # load error names the attachment).
+        root_abs = meta.get("diagram_folder") or os.path.dirname(os.path.abspath(diagram))
         common = os.path.commonpath([root_abs, *outside])
         root = _safe_join(base, os.path.relpath(root_abs, common), source)
     else:
@@ -167,7 +168,8 @@ def _extract(source: str, attachments: dict[str, bytes], meta: dict[str, str],
         scenario_path = (_safe_join(base, os.path.relpath(scenario, common), source)
                          if os.path.isabs(scenario) else os.path.join(root, scenario))
     return _Inputs(os.path.join(root, main_key), scenario_path, root, keys, base=base,
-                   guessed_root=bool(outside) and not os.path.isabs(diagram))
+                   guessed_root=bool(outside) and not os.path.isabs(diagram)
+                   and not meta.get("diagram_folder"))
 
 
 def inputs_hash(attachments: dict[str, bytes], overrides: list[str]) -> str:

@@ -301,7 +301,8 @@ def test_check_runs_the_estimator_in_python_and_the_plant_compiled(files):
     line = next(t for t in res.output.splitlines() if t.startswith("execution:"))
     # rk4 runs its sample hits from Python (filterpy is not numba code anyway); the
     # continuous cable's right-hand side stays compiled
-    assert "backend auto -> numba" in line, line
+    # (what a run picks first: the suite pins auto to python; then what numba compiles)
+    assert "with --backend numba: " in line, line
     assert "2 discrete blocks run in Python at their sample hits: load_cell, est" in line, line
     assert "right-hand side compiled" in line, line
 

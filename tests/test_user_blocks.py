@@ -265,17 +265,12 @@ class TwoOutputs(Lag):
 '''
 
 
-@pytest.mark.parametrize("cls,message", [
-    ("TwoDerivatives", "its derivative kernel returns 2 values, but the block has 1 state (y)"),
-    ("TwoOutputs", "its output kernel returns 2 values, but the block has 1 output (y)"),
-])
-@pytest.mark.parametrize("backend", ["python", "interpreted"])
-def test_a_kernel_returning_more_values_than_its_block_declares_is_named(files, cls, message,
-                                                                         backend):
-    # the tuple used to travel on as one value and the error name the block downstream
+def _lag_diagram(files, source: str, cls: str, solver: str = "rk4"):
+    """``source`` as lag.py beside a diagram: a constant into its block ``cls``, whose
+    output feeds a sum."""
     with open(os.path.join(files.root, "lag.py"), "w", encoding="utf-8") as fh:
-        fh.write(LAG)
-    doc = files.write("d.yaml", f"""
+        fh.write(source)
+    return files.write("d.yaml", f"""
         version: 1
         blocks:
           - {{id: one, type: constant, params: {{value: 1, unit: "1"}}}}
@@ -285,8 +280,19 @@ def test_a_kernel_returning_more_values_than_its_block_declares_is_named(files, 
           - {{from: one.y, to: lag.u}}
           - {{from: lag.y, to: f.in1}}
           - {{from: one.y, to: f.in2}}
-        simulation: {{solver: rk4, dt: 1 ms, t_end: 0.1 s}}
+        simulation: {{solver: {solver}, dt: 1 ms, t_end: 0.1 s}}
     """)
+
+
+@pytest.mark.parametrize("cls,message", [
+    ("TwoDerivatives", "its derivative kernel returns 2 values, but the block has 1 state (y)"),
+    ("TwoOutputs", "its output kernel returns 2 values, but the block has 1 output (y)"),
+])
+@pytest.mark.parametrize("backend", ["python", "interpreted"])
+def test_a_kernel_returning_more_values_than_its_block_declares_is_named(files, cls, message,
+                                                                         backend):
+    # the tuple used to travel on as one value and the error name the block downstream
+    doc = _lag_diagram(files, LAG, cls)
     with pytest.raises(rastflow.RastflowError) as info:
         rastflow.simulate(rastflow.load(doc.path), backend=backend)
     assert str(info.value) == f"block `lag` (lag.py:{cls}): {message}"
@@ -313,18 +319,7 @@ def test_a_kernel_numba_cannot_compile_ends_a_numba_run_in_one_line(files, solve
     pytest.importorskip("numba")
     from rastflow.codegen.jit import compile_failure
 
-    with open(os.path.join(files.root, "lag.py"), "w", encoding="utf-8") as fh:
-        fh.write(UNCOMPILABLE)
-    doc = files.write("d.yaml", f"""
-        version: 1
-        blocks:
-          - {{id: one, type: constant, params: {{value: 1, unit: "1"}}}}
-          - {{id: lag, type: "lag.py:Fmean"}}
-        connections:
-          - {{from: one.y, to: lag.u}}
-        simulation: {{solver: {solver}, dt: 1 ms, t_end: 0.1 s}}
-    """)
-    model = rastflow.load(doc.path)
+    model = rastflow.load(_lag_diagram(files, UNCOMPILABLE, "Fmean", solver).path)
     with pytest.raises(rastflow.RastflowError) as info:
         rastflow.simulate(model, backend="numba")
     text = str(info.value)

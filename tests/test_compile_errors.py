@@ -529,3 +529,56 @@ def test_kernel_error_carries_block_time_and_cause(files):
     assert err.t == pytest.approx(5e-3, abs=1e-12)
     assert isinstance(err.__cause__, ZeroDivisionError)
     assert "`boom`" in str(err) and "\n" not in str(err)
+
+
+def test_the_call_order_is_networkx_lexicographic_topological_sort():
+    # the compile's own sort (graphlib and a heap) gives the order networkx's would, on
+    # random DAGs with random unique ranks; and it refuses a cycle
+    import graphlib
+    import random
+
+    import networkx as nx
+
+    from rastflow.model.compile import lexicographic_order
+
+    rnd = random.Random(7)
+    for _ in range(200):
+        n = rnd.randint(1, 30)
+        perm = list(range(n))
+        rnd.shuffle(perm)              # a hidden order the edges follow: acyclic
+        edges = {(perm[i], perm[j]) for i in range(n) for j in range(i + 1, n)
+                 if rnd.random() < 0.15}
+        rank = dict(zip(range(n), rnd.sample(range(1000), n), strict=True))
+        g = nx.DiGraph()
+        g.add_nodes_from(range(n))
+        g.add_edges_from(edges)
+        preds = {v: {u for u, w in edges if w == v} for v in range(n)}
+        assert lexicographic_order(preds, rank) == \
+            list(nx.lexicographical_topological_sort(g, key=rank.__getitem__))
+    with pytest.raises(graphlib.CycleError):
+        lexicographic_order({0: {1}, 1: {0}}, {0: 0, 1: 1})
+
+
+def test_the_model_graph_is_a_networkx_graph_of_its_ports(files):
+    doc = files.write("d.yaml", """
+        version: 1
+        blocks:
+          - {id: ref, type: constant, params: {value: 1}}
+          - {id: g, type: gain, params: {k: 2}}
+        connections:
+          - {from: ref.y, to: g.u}
+    """)
+    import pickle
+
+    import networkx as nx
+
+    model = rastflow.load(doc.path)
+    graph = model.graph
+    assert isinstance(graph, nx.DiGraph) and model.graph is graph      # built once
+    assert graph.edges[("out", "ref", "y"), ("in", "g", "u")]["kind"] == "wire"
+    assert graph.edges[("in", "g", "u"), ("out", "g", "y")]["kind"] == "feedthrough"
+    assert graph.nodes[("block", "g")]["type"] == "gain"
+    assert model.ports.successors(("out", "ref", "y")) == (("in", "g", "u"),)
+    again = pickle.loads(pickle.dumps(model))
+    assert "_graph" not in again.__dict__                # not shipped; rebuilt the same
+    assert sorted(again.graph.edges(data="kind")) == sorted(graph.edges(data="kind"))

@@ -37,13 +37,14 @@ def test_a_fixed_step_solver_loads_no_scipy(tmp_path):
 
 
 def test_a_small_run_imports_neither_numba_nor_matplotlib_nor_scipy_solvers(tmp_path):
+    # nor networkx (0.18-0.22 s): the compile orders the blocks with graphlib
     code = ("import sys\nfrom rastflow.cli import main\n"
             f"sys.argv = ['rastflow', 'run', {MSD!r}, '-o', 'msd.mcap', '-q']\n"
             "try:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code\n")
     mods = _modules_after(code, tmp_path)
     assert (tmp_path / "msd.mcap").stat().st_size > 0
-    assert not {"numba", "matplotlib", "scipy.integrate", "scipy.linalg", "scipy.optimize"} \
-        & mods
+    assert not {"numba", "matplotlib", "scipy.integrate", "scipy.linalg", "scipy.optimize",
+                "networkx"} & mods
 
 
 def test_auto_keeps_a_small_fixed_step_run_on_python(monkeypatch):

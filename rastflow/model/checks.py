@@ -95,7 +95,7 @@ def state_sparsity(model: CompiledModel) -> np.ndarray:
     """
     n = model.n_states
     pattern = np.zeros((n, n), dtype=bool)
-    graph = model.graph
+    graph = model.ports
     discrete = {b.path for b in model.blocks if b.discrete}
     ranges = {b.path: b.x_slice for b in model.blocks if b.x_slice[1] > b.x_slice[0]}
     for src, (a0, a1) in ranges.items():

@@ -1,9 +1,13 @@
 """DiagramSpec + block registry -> immutable, picklable :class:`CompiledModel`.
 
 Compilation instantiates blocks (parameters converted to SI against each field's declared
-unit), builds a port-level ``networkx.DiGraph``, checks it (unknown ports, unconnected or
-doubly driven inputs, unit and shape mismatches, algebraic loops) and orders blocks by a
-topological sort of the direct-feedthrough subgraph; this module owns those steps. The slot
+unit), builds the port-level graph (:class:`~rastflow.model.compiled.PortGraph`, a
+``networkx.DiGraph`` on demand), checks it (unknown ports, unconnected or doubly driven
+inputs, unit and shape mismatches, algebraic loops) and orders blocks by a topological sort
+of the direct-feedthrough subgraph; this module owns those steps. The sort and the loop
+check use the standard library's ``graphlib``, so that compiling a diagram does not import
+networkx (0.18-0.22 s, a third of a small run's whole process); an algebraic loop is
+described from networkx's ``find_cycle``. The slot
 layout, kernel binding and rate table are :mod:`rastflow.model.layout`; the data types are
 :mod:`rastflow.model.compiled`; checks on the result are :mod:`rastflow.model.checks`. It
 knows nothing about YAML text or MCAP.
@@ -13,13 +17,14 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import graphlib
+import heapq
 import math
 import os
 import re
 from dataclasses import dataclass
 from typing import Any
 
-import networkx as nx
 import numpy as np
 
 from rastflow.block import Block, Port, group_reads, output_groups, output_reads, param_meta
@@ -34,7 +39,7 @@ from rastflow.errors import (
     UnitError,
 )
 from rastflow.files import inside
-from rastflow.model.compiled import CompiledModel
+from rastflow.model.compiled import CompiledModel, PortGraph
 from rastflow.model.layout import layout_model
 from rastflow.model.unitflow import infer_units
 from rastflow.registry import lookup
@@ -410,50 +415,63 @@ class _Compiler:
                             f"`{conn.dst}` expects {dst.unit}; ports carry SI values",
                             conn.loc)
 
-    def _graph(self, insts: list[_Inst], drivers) -> nx.DiGraph:
-        g = nx.DiGraph(name=self.spec.name)
+    def _graph(self, insts: list[_Inst], drivers) -> PortGraph:
+        nodes: list[tuple[tuple, dict[str, Any]]] = []
+        edges: list[tuple[tuple, tuple, dict[str, Any]]] = []
         for inst in insts:
             path = inst.spec.path
-            g.add_node(("block", path), type=inst.spec.type,
-                       discrete=inst.block.sample_time() is not None)
+            nodes.append((("block", path), {"type": inst.spec.type,
+                                             "discrete": inst.block.sample_time() is not None}))
             for p in inst.block.outputs:
-                g.add_node(("out", path, p.name), unit=p.unit, shape=p.shape)
+                nodes.append((("out", path, p.name), {"unit": p.unit, "shape": p.shape}))
             for p in inst.block.inputs:
-                g.add_node(("in", path, p.name), unit=p.unit, shape=p.shape)
+                nodes.append((("in", path, p.name), {"unit": p.unit, "shape": p.shape}))
             for q in inst.block.outputs:
                 for name in inst.reads[q.name]:
-                    g.add_edge(("in", path, name), ("out", path, q.name),
-                               kind="feedthrough")
+                    edges.append((("in", path, name), ("out", path, q.name),
+                                  {"kind": "feedthrough"}))
         for (dpath, dport), (spath, sport, conn) in drivers.items():
-            g.add_edge(("out", spath, sport), ("in", dpath, dport), kind="wire", loc=conn.loc)
-        return g
+            edges.append((("out", spath, sport), ("in", dpath, dport),
+                          {"kind": "wire", "loc": conn.loc}))
+        return PortGraph(self.spec.name, tuple(nodes), tuple(edges))
 
-    def _order(self, insts: list[_Inst], drivers, graph: nx.DiGraph,
+    def _order(self, insts: list[_Inst], drivers, graph: PortGraph,
                ) -> tuple[list[_Inst], list[tuple[int, int]]]:
-        port_graph = graph.subgraph(n for n in graph if n[0] != "block")
+        preds: dict[tuple, list[tuple]] = {}
+        for u, v, _data in graph.edges:
+            preds.setdefault(v, []).append(u)
         try:
-            cycle = nx.find_cycle(port_graph)
-        except nx.NetworkXNoCycle:
-            cycle = None
-        if cycle:
-            names: list[str] = []
-            closers: list[str] = []
-            loc = None
-            for u, v in cycle:
-                data = port_graph.edges[u, v]
-                if data["kind"] == "wire":
-                    names.append(f"{u[1]}.{u[2]} -> {v[1]}.{v[2]}")
-                    loc = loc or data["loc"]
-                else:
-                    closers.append(f"`{u[1]}` ({u[2]} -> {v[2]})")
-            blocks = sorted({u[1] for u, _ in cycle})
-            raise AlgebraicLoopError(
-                f"algebraic loop through blocks {', '.join(f'`{b}`' for b in blocks)}: "
-                f"{'; '.join(names)}; closed by the direct feedthrough of "
-                f"{', '.join(closers)}; break it with a block without feedthrough "
-                f"(an integrator, a state or a delay)", loc,
-                cycle=tuple(f"{u[1]}.{u[2]}" for u, _ in cycle))
+            graphlib.TopologicalSorter(preds).prepare()
+        except graphlib.CycleError:
+            raise self._loop_error(graph) from None
         return _call_order(insts, drivers)
+
+    @staticmethod
+    def _loop_error(graph: PortGraph) -> AlgebraicLoopError:
+        """The error for a port graph with a cycle, described from networkx's ``find_cycle``
+        (imported on this path only)."""
+        import networkx as nx
+
+        full = graph.to_networkx()
+        port_graph = full.subgraph(n for n in full if n[0] != "block")
+        cycle = nx.find_cycle(port_graph)
+        names: list[str] = []
+        closers: list[str] = []
+        loc = None
+        for u, v in cycle:
+            data = port_graph.edges[u, v]
+            if data["kind"] == "wire":
+                names.append(f"{u[1]}.{u[2]} -> {v[1]}.{v[2]}")
+                loc = loc or data["loc"]
+            else:
+                closers.append(f"`{u[1]}` ({u[2]} -> {v[2]})")
+        blocks = sorted({u[1] for u, _ in cycle})
+        return AlgebraicLoopError(
+            f"algebraic loop through blocks {', '.join(f'`{b}`' for b in blocks)}: "
+            f"{'; '.join(names)}; closed by the direct feedthrough of "
+            f"{', '.join(closers)}; break it with a block without feedthrough "
+            f"(an integrator, a state or a delay)", loc,
+            cycle=tuple(f"{u[1]}.{u[2]}" for u, _ in cycle))
 
 
 def _call_order(insts: list[_Inst], drivers: Drivers,
@@ -483,16 +501,15 @@ def _call_order(insts: list[_Inst], drivers: Drivers,
                                  if not isinstance(inst.block.feedthrough, dict)))
             for out in computes:
                 producer[(path, out)] = node
-    cg = nx.DiGraph()
-    cg.add_nodes_from(nodes)
+    preds: dict[tuple[str, int], set[tuple[str, int]]] = {node: set() for node in nodes}
     for node, names in needs.items():
         for name in names:
             spath, sport, _conn = drivers[(node[0], name)]
             src = producer[(spath, sport)]
             if src != node:
-                cg.add_edge(src, node)
+                preds[node].add(src)
     rank = {node: (index[node[0]], node[1] if node[1] >= 0 else 1 << 30) for node in nodes}
-    calls = list(nx.lexicographical_topological_sort(cg, key=lambda n: rank[n]))
+    calls = lexicographic_order(preds, rank)
     paths = list(dict.fromkeys(p for p, _ in calls))
     where = {p: i for i, p in enumerate(paths)}
     by_path = {inst.spec.path: inst for inst in insts}
@@ -500,6 +517,27 @@ def _call_order(insts: list[_Inst], drivers: Drivers,
     order = [by_path[p] for p in paths]
     out = [(where[p], part) for p, part in calls if groups_of[p]]
     return order, out
+
+
+def lexicographic_order(preds: dict[Any, Any], rank: dict[Any, Any]) -> list[Any]:
+    """A topological order of the graph ``preds`` (node -> the nodes it comes after) that
+    takes, whenever several nodes could come next, the one of least ``rank`` (unique per
+    node): the order networkx's ``lexicographical_topological_sort`` gives with that key
+    (the same algorithm: Kahn's, its ready nodes in a heap), on the standard library's
+    ``graphlib``. Raises ``graphlib.CycleError`` on a cycle."""
+    sorter = graphlib.TopologicalSorter(preds)
+    sorter.prepare()
+    ready = [(rank[n], i, n) for i, n in enumerate(sorter.get_ready())]
+    heapq.heapify(ready)
+    order, count = [], len(ready)
+    while ready:
+        _rank, _i, node = heapq.heappop(ready)
+        order.append(node)
+        sorter.done(node)
+        for n in sorter.get_ready():
+            heapq.heappush(ready, (rank[n], count, n))
+            count += 1
+    return order
 
 
 def _backticked(text: str) -> str | None:

@@ -3,8 +3,9 @@
 Immutable, picklable data types only: :class:`CompiledModel` (blocks in execution order, the
 flat initial state vectors, the evaluation-slot template, the rate table, the port-level graph)
 and its parts :class:`CompiledBlock`, :class:`CompiledKernel`, :class:`SignalInfo`,
-:class:`StateInfo` and :class:`Rate`. Built by :mod:`rastflow.model.compile` (with
-:mod:`rastflow.model.layout`); read by the engine, code generation, views and analysis.
+:class:`StateInfo`, :class:`Rate` and :class:`PortGraph`. Built by
+:mod:`rastflow.model.compile` (with :mod:`rastflow.model.layout`); read by the engine, code
+generation, views and analysis.
 
 Evaluation slots ("env"): one flat list per evaluation,
 ``[t | continuous states | discrete states | output ports | numeric params | noise]``,
@@ -18,7 +19,6 @@ import difflib
 from dataclasses import dataclass, field
 from typing import Any
 
-import networkx as nx
 import numpy as np
 
 from rastflow.block import Block, KernelSpec
@@ -118,12 +118,52 @@ class Rate:
 
 
 @dataclass(frozen=True)
+class PortGraph:
+    """The port-level graph as plain data: ``nodes`` ``(node, attributes)`` and ``edges``
+    ``(u, v, attributes)``, nodes ``("block", path)``, ``("out"|"in", path, port)``; edges
+    ``kind`` "wire" (with the connection's ``loc``) or "feedthrough" (a block's input to an
+    output it reads). :meth:`to_networkx` gives it as a ``networkx.DiGraph``; the engine
+    itself walks it without networkx, whose import (0.18-0.22 s on the 2-core development
+    VM) a run need not pay."""
+
+    name: str
+    nodes: tuple[tuple[tuple, dict[str, Any]], ...]
+    edges: tuple[tuple[tuple, tuple, dict[str, Any]], ...]
+
+    def successors(self, node: tuple) -> tuple[tuple, ...]:
+        """The nodes ``node`` has an edge to, in the order the edges were added."""
+        adjacency = self.__dict__.get("_adjacency")
+        if adjacency is None:
+            adjacency = {}
+            for u, v, _data in self.edges:
+                adjacency.setdefault(u, []).append(v)
+            adjacency = {u: tuple(vs) for u, vs in adjacency.items()}
+            object.__setattr__(self, "_adjacency", adjacency)
+        return adjacency.get(node, ())
+
+    def to_networkx(self):
+        """A new ``networkx.DiGraph`` of the same nodes, edges and attributes."""
+        import networkx as nx
+
+        g = nx.DiGraph(name=self.name)
+        g.add_nodes_from((node, dict(data)) for node, data in self.nodes)
+        g.add_edges_from((u, v, dict(data)) for u, v, data in self.edges)
+        return g
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state.pop("_adjacency", None)
+        return state
+
+
+@dataclass(frozen=True)
 class CompiledModel:
     """Everything a run needs, immutable and picklable.
 
     ``blocks`` are in execution order. ``x0``/``xd0`` are the flat initial continuous and
     discrete state vectors. ``env_template`` holds constants (parameters) and initial values
-    for every slot. ``graph`` is the port-level graph (nodes ``("out"|"in", path, port)``).
+    for every slot. ``ports`` is the port-level graph (nodes ``("out"|"in", path, port)``),
+    ``graph`` the same as a ``networkx.DiGraph`` (built on first use).
     """
 
     name: str
@@ -139,7 +179,7 @@ class CompiledModel:
     x_slots: tuple[int, int]
     xd_slots: tuple[int, int]
     rates: tuple[Rate, ...]
-    graph: nx.DiGraph
+    ports: PortGraph
     simulation: dict[str, Any]
     aliases: dict[str, str]
     resolved_params: dict[str, dict[str, Any]]
@@ -156,6 +196,16 @@ class CompiledModel:
     unresolved_units: tuple[str, ...] = ()
     #: the unit-inference error a compile with ``check_units=False`` went past ("": none)
     unit_check_skipped: str = ""
+
+    @property
+    def graph(self):
+        """The port-level graph as a ``networkx.DiGraph`` (:meth:`PortGraph.to_networkx`),
+        built the first time it is asked for and kept."""
+        graph = self.__dict__.get("_graph")
+        if graph is None:
+            graph = self.ports.to_networkx()
+            object.__setattr__(self, "_graph", graph)
+        return graph
 
     @property
     def n_states(self) -> int:
@@ -178,6 +228,7 @@ class CompiledModel:
         # generated code memoized on the instance is rebuilt on demand, not shipped
         state = dict(self.__dict__)
         state.pop("_generated", None)
+        state.pop("_graph", None)         # rebuilt from ``ports`` on demand
         return state
 
     def signal(self, name: str) -> SignalInfo:

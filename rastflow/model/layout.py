@@ -15,7 +15,6 @@ import difflib
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-import networkx as nx
 import numpy as np
 
 from rastflow.block import KernelSpec, SampleTime, State, bind_kernel
@@ -26,6 +25,7 @@ from rastflow.model.compiled import (
     CompiledBlock,
     CompiledKernel,
     CompiledModel,
+    PortGraph,
     Rate,
     SignalInfo,
     StateInfo,
@@ -49,7 +49,7 @@ class _StateSlots:
 
 
 def layout_model(spec: DiagramSpec, order: list[_Inst], drivers: Drivers,
-                 graph: nx.DiGraph, calls: list[tuple[int, int]] | None = None,
+                 graph: PortGraph, calls: list[tuple[int, int]] | None = None,
                  units: Inference | None = None) -> CompiledModel:
     """Lay out the slots of ``order`` (instances in execution order) and build the model;
     ``calls``: the output calls in execution order (see ``CompiledModel.output_order``),
@@ -87,7 +87,7 @@ def layout_model(spec: DiagramSpec, order: list[_Inst], drivers: Drivers,
         signals=tuple(signals), states=tuple(cont.infos), dstates=tuple(disc.infos),
         x0=x0, xd0=xd0, env_template=tuple(slots), n_slots=len(slots),
         x_slots=(cont.first, cont.last), xd_slots=(disc.first, disc.last), rates=rates,
-        graph=graph, simulation=dict(sim), aliases=aliases, resolved_params=resolved_params,
+        ports=graph, simulation=dict(sim), aliases=aliases, resolved_params=resolved_params,
         spec=spec, diagram_hash="", breakpoints=tuple(sorted(breakpoints)),
         # kept only where a block has per-output kernels: else block order says it all
         output_order=(tuple(calls) if calls and any(b.output_parts for b in compiled)

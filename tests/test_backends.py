@@ -140,18 +140,74 @@ def _ticks_pair(diagram, **kw):
 
 @pytest.fixture
 def python_loop_runs(monkeypatch):
-    """Which runs took the Python ticks loop (True: a python-backend run)."""
+    """Which runs took a Python ticks loop (True: a python-backend run): the python
+    backend's :func:`~rastflow.engine.stepping.python_ticks`, or the bookkeeping loop
+    ``_ticks_only`` where that is not taken."""
     from rastflow.engine import stepping
 
-    python_loop = stepping._ticks_only
+    python_loop, python_ticks = stepping._ticks_only, stepping.python_ticks
     runs = []
 
     def spy(run, *args):
         runs.append(run.ev.jit is None)
         return python_loop(run, *args)
 
+    def spy_ticks(steps, env_at):
+        runs.append(True)
+        return python_ticks(steps, env_at)
+
     monkeypatch.setattr(stepping, "_ticks_only", spy)
+    monkeypatch.setattr(stepping, "python_ticks", spy_ticks)
     return runs
+
+
+@pytest.mark.parametrize("log_rate", [None, 200.0])
+@pytest.mark.parametrize("diagram", [SERVO, MSD])
+def test_the_python_ticks_loop_logs_bit_for_bit_what_the_bookkeeping_loop_logs(
+        monkeypatch, diagram, log_rate):
+    """The python backend's fixed-step ticks loop (python_ticks) against the loop it
+    replaces (``_ticks_only``, taken where python_ticks is refused): the same rows, bit for
+    bit, the same counts and progress records; also when it returns often (a buffer of 3
+    rows)."""
+    from rastflow.engine import stepping
+
+    model = rastflow.load(diagram, overrides=["simulation.t_end=0.5"])
+    kw = {"log_rate": log_rate} if log_rate else {}
+    fast = rastflow.simulate(model, backend="python", **kw)
+    monkeypatch.setattr(stepping, "_TICK_ROWS", 3)
+    often = rastflow.simulate(model, backend="python", **kw)
+    taken = []
+    monkeypatch.setattr(stepping, "_compiled_ticks", lambda *a: taken.append(1))
+    ref = rastflow.simulate(model, backend="python", **kw)
+    assert taken == [1]                          # the reference took the other loop
+    for run in (fast, often):
+        assert np.array_equal(run.t_ns, ref.t_ns) and run.t.size > 50
+        assert np.array_equal(run.values, ref.values)
+        assert run.stats == ref.stats
+        assert run.aux["/_solver"] == ref.aux["/_solver"]
+
+
+def test_the_python_ticks_loop_stops_at_a_non_finite_state(files, monkeypatch):
+    doc = files.write("d.yaml", """
+        version: 1
+        blocks:
+          - {id: x, type: integrator, initial: {x: 1.0}}
+          - {id: g, type: gain, params: {k: 800}}
+        connections:
+          - {from: x.y, to: g.u}
+          - {from: g.y, to: x.u}
+        simulation: {solver: rk4, dt: 0.1, t_end: 10}
+    """)
+    from rastflow.engine import stepping
+
+    model = rastflow.load(doc.path)
+    with pytest.raises(SolverError, match="non-finite") as fast:
+        rastflow.simulate(model, backend="python")
+    assert "state `x.x` became non-finite at t = " in str(fast.value)
+    monkeypatch.setattr(stepping, "_compiled_ticks", lambda *a: None)   # the other loop
+    with pytest.raises(SolverError, match="non-finite") as ref:
+        rastflow.simulate(model, backend="python")
+    assert str(fast.value) == str(ref.value)
 
 
 @needs_numba

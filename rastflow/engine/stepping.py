@@ -54,6 +54,8 @@ def run_fixed(model, solver, options, stats, log, state, progress, note) -> None
         evals = 4 if solver.name == "rk4" else 1
     if jit_steps is not None and g_old is None and not run.schedule:
         ticks = ev.ticks.get(solver.name)
+        if ticks is None and ev.jit is None:
+            ticks = python_ticks(jit_steps, ev.continuous_env)
         done = _compiled_ticks(run, ticks, x, dt_ns, evals) if ticks is not None else None
         x, t_ns, ok = done or _ticks_only(run, jit_steps, x, dt_ns, evals)
         if not ok:
@@ -132,7 +134,8 @@ def _slice(run, jit_steps, x, t_ns: int, dt_ns: int, n: int, evals: int):
 
 def _ticks_only(run, jit_steps, x, dt_ns: int, evals: int):
     """What the loop of :func:`run_fixed` does where only log ticks stop the stepping loop
-    (no discrete block, no event function), from t = 0, without its per-tick bookkeeping: a
+    (no discrete block, no event function), from t = 0, where neither ticks loop serves
+    (:func:`_compiled_ticks`: a logged signal of array shape), without the per-tick bookkeeping: a
     tick's outputs logged, then the loop to the next tick, as far as ``t_end`` (the tick
     there is the caller's, at its major time). The same calls with the same step counts, so the same
     numbers. Returns ``(x, t_ns, ok)``; not ``ok`` where the loop raised (the caller steps
@@ -162,17 +165,72 @@ def _ticks_only(run, jit_steps, x, dt_ns: int, evals: int):
 _TICK_ROWS = 1024
 
 
+def python_ticks(steps, env_at):
+    """The loop of the numba dialect's ``{kind}_ticks`` (:mod:`rastflow.codegen.generate`:
+    the same arguments, returns and slices) for the python backend: ``steps`` the generated
+    ``{kind}_steps`` (``steps(x, t_ns, dt_ns, n, p, d)``), ``env_at(t, x)`` the env with the
+    continuous outputs computed (:meth:`Evaluator.continuous_env`); ``cols`` are env slots.
+    The same calls, with the same arguments, as :func:`_ticks_only` makes, so the same
+    numbers; what it saves is the per-tick bookkeeping of that loop (the signal shield, the
+    counts, the finite check in numpy, the log's one append per tick): about half of a
+    mass-spring-damper run's simulation, logged at every step."""
+
+    def ticks(x, t_ns, t_end_ns, dt_ns, next_log, period_ns, stop_ns, max_steps,
+              p, d, y, cols, ybuf, tbuf):
+        rows = 0
+        steps_done = 0
+        status = 0
+        take = cols.tolist()
+        room = tbuf.shape[0]
+        while t_ns < t_end_ns:
+            if t_ns == next_log:
+                if rows == room:
+                    return x, t_ns, next_log, rows, steps_done, 1
+                env = env_at(t_ns / 1e9, x)
+                ybuf[rows] = [env[c] for c in take]
+                tbuf[rows] = t_ns
+                rows += 1
+                next_log += period_ns
+            n = (min(next_log, t_end_ns) - t_ns) // dt_ns
+            if n <= 0:
+                status = 3
+                break
+            n = min(n, max_steps)
+            if steps_done > 0 and steps_done + n > max_steps:
+                break
+            x = steps(x, t_ns, dt_ns, n, p, d)
+            t_ns += n * dt_ns
+            steps_done += n
+            total = sum(x.tolist())        # inf or nan where a state is (or on overflow)
+            if total - total != 0.0 and not np.isfinite(x).all():
+                return x, t_ns, next_log, rows, steps_done, 2
+            if t_ns >= stop_ns or steps_done >= max_steps:
+                break
+        return x, t_ns, next_log, rows, steps_done, status
+
+    return ticks
+
+
 def _compiled_ticks(run, ticks, x, dt_ns: int, evals: int):
     """:func:`_ticks_only` with its loop compiled (``{kind}_ticks`` of the numba dialect,
-    :mod:`rastflow.codegen.generate`): the ticks' rows computed by the generated outputs and
-    logged in blocks, the progress bar served at the same times. None where the logged
-    signals are not all among the compiled outputs' (the Python loop's then); ``(x, t_ns,
-    False)`` from where the compiled loop raised (the caller steps on in Python)."""
-    layout = run.ev.jit.layout
-    cols = compiled_log_columns(run, layout)
-    if cols is None:
-        return None
-    y = np.empty(len(layout.signal_slots))
+    :mod:`rastflow.codegen.generate`), or on the python backend written once in Python
+    (:func:`python_ticks`): the ticks' rows computed by the generated outputs and logged in
+    blocks, the progress bar served at the same times. None where the logged signals are not
+    all among the compiled outputs' (the Python loop's then); ``(x, t_ns, False)`` from where
+    the loop raised (the caller steps on in Python)."""
+    if run.ev.jit is None:
+        # python_ticks: the columns are env slots, read from the env it computes
+        slots = getattr(run.log, "slots", None)
+        if slots is None:
+            return None
+        cols = np.array(slots, dtype=np.int64)
+        y = None
+    else:
+        layout = run.ev.jit.layout
+        cols = compiled_log_columns(run, layout)
+        if cols is None:
+            return None
+        y = np.empty(len(layout.signal_slots))
     ybuf = np.empty((_TICK_ROWS, cols.shape[0]))
     tbuf = np.empty(_TICK_ROWS, dtype=np.int64)
     p, d, stats = run.ev.p, run.ev.d, run.stats

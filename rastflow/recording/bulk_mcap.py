@@ -229,6 +229,30 @@ class BulkWriter:
             self._finish_chunk()
         self._drain(keep=len(self._pending))
 
+    def add_messages(self, messages: list[tuple[int, int, bytes]]) -> None:
+        """:meth:`add_message` for each ``(channel id, log time, data)`` in turn (publish
+        time = log time), their records copied into the chunk in one go where they all fit
+        in the chunk in progress; the same bytes as one call each."""
+        records = [struct.pack("<BQHIQQ", Opcode.MESSAGE, 22 + len(data), cid, 0, t, t) + data
+                   for cid, t, data in messages]
+        total = sum(len(r) for r in records)
+        if not records or self._size + total >= self._chunk_size:
+            for cid, t, data in messages:
+                self.add_message(cid, t, data, t)
+            return
+        at = self._size
+        for (cid, t, _data), record in zip(messages, records, strict=True):
+            times, offsets = self._singles.setdefault(cid, ([], []))
+            times.append(t)
+            offsets.append(at)
+            at += len(record)
+            self._counts[cid] += 1
+        self._room(total)[self._size:at] = np.frombuffer(b"".join(records), np.uint8)
+        self._size = at
+        times = [t for _cid, t, _data in messages]
+        self._note_times(min(times), max(times), len(messages))
+        self._drain(keep=len(self._pending))
+
     def add_ticks(self, ticks: np.ndarray, rows: np.ndarray, first_tick: int,
                   phases: tuple[tuple[tuple[int, int, int], ...], ...]) -> None:
         """Log ticks ``ticks`` (int64 ns, ascending) with values ``rows`` (float64, one row

@@ -457,11 +457,15 @@ class McapRecorder:
                 raise ValueError("MCAP log times are unsigned; simulated time must be >= 0, "
                                  f"got {t}")
             messages.append((cid, t, _json_bytes(record)))
-        t = None
+        t = messages[-1][1] if messages else None
         with _HoldSigint():
             try:
-                for cid, t, data in messages:
-                    writer.add_message(cid, t, data, t)
+                many = getattr(writer, "add_messages", None)
+                if many is not None:
+                    many(messages)
+                else:
+                    for cid, t, data in messages:
+                        writer.add_message(cid, t, data, t)
             except OSError as exc:
                 raise self._failure(self._file.error or exc, t) from None
         if self._file.error is not None:

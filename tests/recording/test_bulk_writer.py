@@ -208,3 +208,34 @@ def test_a_huge_chunk_size_holds_only_what_is_written(tmp_path, info, blocks):
     _write(tmp_path / "huge.mcap", "bulk", info, blocks, chunk_size=1 << 40)
     _write(tmp_path / "ref.mcap", "bulk", info, blocks)
     assert _read(tmp_path / "huge.mcap")[0] == _read(tmp_path / "ref.mcap")[0]
+
+
+@pytest.mark.parametrize("chunk_size", [1 << 20, 300])     # all in a chunk; overflowing
+def test_messages_added_in_one_go_are_the_bytes_of_one_call_each(tmp_path, chunk_size):
+    import io
+
+    from rastflow.recording.bulk_mcap import BulkWriter
+
+    def write(many: bool) -> bytes:
+        buf = io.BytesIO()
+        w = BulkWriter(buf, chunk_size=chunk_size)
+        w.start("rastflow", "test")
+        sid = w.register_schema("s", "jsonschema", b"{}")
+        a, b = (w.register_channel(t, "json", sid) for t in ("/a", "/b"))
+        batches = [[(a, 10 * i + k, b'{"k": %d}' % k) for k in range(3)] + [(b, 10 * i, b"{}")]
+                   for i in range(12)]
+        for batch in batches:
+            if many:
+                w.add_messages(batch)
+            else:
+                for cid, t, data in batch:
+                    w.add_message(cid, t, data, t)
+        w.add_messages([])
+        w.finish()
+        return buf.getvalue()
+
+    one, bulk = write(False), write(True)
+    assert bulk == one
+    reader = make_reader(io.BytesIO(bulk), validate_crcs=True)
+    assert reader.get_summary().statistics.message_count == 48
+    assert (reader.get_summary().statistics.chunk_count > 3) == (chunk_size < 1000)

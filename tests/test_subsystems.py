@@ -334,3 +334,57 @@ def test_unknown_port_key_in_subsystem_file(files):
     doc = files.write("d.yaml", "version: 1\nsubsystems:\n  - {id: s, file: s.yaml}\n")
     with raises_at(DiagramError, sub.at("inputz"), "`inputz`", "did you mean `inputs`?"):
         rastflow.load(doc.path)
+
+
+# -- a subsystem's own parameters as names: params, with_params, batches, sweeps ------------
+
+
+def test_params_lists_a_subsystems_parameters_with_their_uses(parent):
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    out = CliRunner().invoke(main, ["params", parent.path, "--set", "osc.c=3 N*s/m"])
+    assert out.exit_code == 0, out.output
+    section = out.output.split("subsystem parameters:")[1].split("block parameters:")[0]
+    rows = {line.split()[0]: line for line in section.splitlines()[2:] if line.strip()}
+    assert "200 N/m" in rows["osc.k"] and "used by osc.spring.k" in rows["osc.k"]
+    assert "overridden at" in rows["osc.k"]                      # the parent's entry
+    assert "3 N*s/m" in rows["osc.c"] and "command line" in rows["osc.c"]
+    # the parent sets mass.m itself, so nothing reads the subsystem's `m`: not shown
+    assert "osc.m" not in rows and "(1 more: " in section
+
+
+def test_a_parameter_passed_down_is_listed_under_the_one_it_comes_from(files):
+    files.write("parts/osc.yaml", _OSC)
+    doc = files.write("d.yaml", """
+        version: 1
+        parameters: {stiff: 300 N/m}
+        blocks:
+          - {id: push, type: constant, params: {value: 1, unit: N}}
+        subsystems:
+          - {id: osc, file: parts/osc.yaml, parameters: {k: $stiff}}
+        connections:
+          - {from: push.y, to: osc.force}
+    """)
+    from rastflow.views.params import parameter_rows, parameter_text
+
+    model = rastflow.load(doc.path)
+    rows = {r["name"]: r for r in parameter_rows(model)}
+    assert rows["osc.k"]["from"] == ["stiff"] and rows["stiff"]["used_by"] == ["osc.spring.k"]
+    text = parameter_text(model, list(rows.values()))
+    assert "osc.k " not in text and "(1 more: passed down from another parameter" in text
+
+
+def test_with_params_and_batches_take_a_subsystems_parameter_as_a_reload_does(parent):
+    model = rastflow.load(parent.path)
+    reload = rastflow.simulate(rastflow.load(parent.path, overrides=["osc.k=300 N/m"]))
+    variant = rastflow.with_params(model, {"osc.k": "300 N/m"})
+    assert variant.resolved_params["osc/spring"]["k"] == 300.0
+    assert {p.name: p.value.raw for p in variant.spec.subsystem_parameters}["osc.k"] == \
+        "300 N/m"
+    assert np.array_equal(rastflow.simulate(variant).values, reload.values)
+    batch = rastflow.simulate_batch(model, {"osc.k": ["300 N/m", "200 N/m"]})
+    assert np.array_equal(batch["osc/mass.x"][0], reload["osc/mass.x"])
+    with pytest.raises(rastflow.RastflowError, match="did you mean `osc.k`"):
+        rastflow.with_params(model, {"osc.kk": 1})

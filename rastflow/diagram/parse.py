@@ -220,6 +220,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
         description=str(named.get("description") or doc.get("description") or ""),
         confine_to=ctx.confine_to,
         notes=tuple(dict.fromkeys(flattener.notes)),
+        subsystem_parameters=tuple(flattener.scoped),
     )
 
 
@@ -396,6 +397,8 @@ class _Flattener:
         self.notes: list[str] = []
         #: (block path, param) -> the block overrides, for the notes
         self._block_sets = _LastTyped()
+        #: every subsystem's diagram parameters, as --set names them (``sub.name``)
+        self.scoped: list[ParameterSpec] = []
 
     def flatten(self, doc: LocDict, path: str, prefix: str, overrides: list[Override],
                 stack: tuple[str, ...]) -> _Flat:
@@ -478,7 +481,16 @@ class _Flattener:
             # the top level's parameters are the names --set and with_params take
             parameters = {name: dataclasses.replace(value, origins=(name,))
                           for name, value in parameters.items()}
+        else:
+            # and a subsystem's as `sub.name`, beside the top-level ones passed down to it
+            dotted = prefix.rstrip("/").replace("/", ".")
+            parameters = {name: dataclasses.replace(
+                value, origins=value.origins + (f"{dotted}.{name}",))
+                for name, value in parameters.items()}
         parameters = self._resolve_parameters(parameters)
+        if prefix:
+            self.scoped.extend(ParameterSpec(f"{dotted}.{name}", value, value.note)
+                               for name, value in parameters.items())
 
         flat = _Flat([], [], parameters, {}, {}, {}, [])
         for bid, entry in block_entries.items():

@@ -103,3 +103,7 @@ class DiagramSpec:
     #: each setting of ``simulation`` that is written (the file, a scenario, ``--set``) as
     #: it is written (``"2 kHz"``); the others are defaults
     simulation_written: dict[str, Any] = field(default_factory=dict)
+    #: the diagram parameters of the subsystems, named as ``--set`` takes them
+    #: (``sub.name``, ``sub.inner.name``), with the values they got (a default, the
+    #: including diagram's ``parameters:``, a ``--set``)
+    subsystem_parameters: tuple[ParameterSpec, ...] = ()

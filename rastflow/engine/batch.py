@@ -37,20 +37,26 @@ def parameter_slots(model: CompiledModel) -> dict[str, int]:
     return out
 
 
+def _subsystem_parameters(model: CompiledModel) -> set[str]:
+    return {p.name for p in getattr(model.spec, "subsystem_parameters", ())}
+
+
 def parameter_targets(model: CompiledModel, name: str, slots: dict[str, int]) -> list[str]:
-    """A name is a diagram parameter (every block parameter written as ``$name``) or a
-    ``block.param`` / ``sub.block.param``."""
+    """A name is a diagram parameter (every block parameter written as ``$name``), a
+    subsystem's (``sub.name``: the same within that subsystem) or a ``block.param`` /
+    ``sub.block.param``."""
     if "." in name:
         key = normalize_signal_name(name)
         if key in slots:
             return [key]
-    else:
+    if "." not in name or name in _subsystem_parameters(model):
         uses = [f"{b.path}.{pname}" for b in model.spec.blocks
                 for pname, value in b.params.items() if name in value.origins]
         uses = [u for u in uses if u in slots]
         if uses or initial_targets(model, name):
             return uses
-    known = sorted(slots) + [p.name for p in model.spec.parameters]
+    known = (sorted(slots) + [p.name for p in model.spec.parameters]
+             + sorted(_subsystem_parameters(model)))
     near = difflib.get_close_matches(name, known, n=1)
     hint = f"; did you mean `{near[0]}`?" if near else ""
     raise RastflowError(f"`{name}` is not a numeric block parameter or a diagram parameter "
@@ -95,7 +101,7 @@ def _set_own(resolved: dict, path: str, pname: str, value: float) -> None:
 def initial_targets(model: CompiledModel, name: str) -> list[tuple[str, Any]]:
     """(``block/path.state``, its Value) for every scalar initial state written as diagram
     parameter ``name`` (directly or through subsystem parameters)."""
-    if "." in name:
+    if "." in name and name not in _subsystem_parameters(model):
         return []
     return [(f"{b.path}.{sname}", value) for b in model.spec.blocks
             for sname, value in b.initial.items()
@@ -157,13 +163,15 @@ def with_params(model: CompiledModel, values: Mapping[str, Any]) -> CompiledMode
     _validate(model, changes)
     # a diagram parameter's declared value changes with its uses, so what reads the
     # parameters of a model (a report's or a sweep's metrics) sees the value it runs with
-    declared = {p.name for p in model.spec.parameters}
-    changed = {name: raw for name, raw in values.items() if "." not in name and name in declared}
     spec = model.spec
-    if changed:
-        spec = dataclasses.replace(spec, parameters=tuple(
-            dataclasses.replace(p, value=dataclasses.replace(p.value, raw=changed[p.name]))
-            if p.name in changed else p for p in spec.parameters))
+    for field_name in ("parameters", "subsystem_parameters"):
+        declared = getattr(spec, field_name, ())
+        changed = {name: raw for name, raw in values.items()
+                   if name in {p.name for p in declared}}
+        if changed:
+            spec = dataclasses.replace(spec, **{field_name: tuple(
+                dataclasses.replace(p, value=dataclasses.replace(p.value, raw=changed[p.name]))
+                if p.name in changed else p for p in declared)})
     started = _set_initial(model, values, template)
     return dataclasses.replace(model, env_template=tuple(template), resolved_params=resolved,
                                spec=spec, **started)

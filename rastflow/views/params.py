@@ -1,7 +1,8 @@
 """``rastflow params``: every name a diagram lets ``--set`` (and a sweep) change.
 
-One row per settable name: the diagram's parameters (``NAME``), every block parameter
-(``block.param``, ``sub.block.param``) and the run settings (``simulation.key``), each with
+One row per settable name: the diagram's parameters (``NAME``), its subsystems' parameters
+(``sub.NAME``), every block parameter (``block.param``, ``sub.block.param``) and the run
+settings (``simulation.key``), each with
 its value as written, in SI, its unit, its note (``source:``/``chosen:``/``calibrated:``),
 where it was written, and, for a diagram parameter, the block parameters and initial states
 that read it.
@@ -64,6 +65,7 @@ def parameter_rows(model: CompiledModel) -> list[dict[str, Any]]:
         rows.append({"name": p.name, "kind": "diagram parameter", "written": p.value.raw,
                      "si": si, "unit": unit, "note": p.value.note or p.doc,
                      "at": str(p.value.loc), "used_by": uses.get(p.name, [])})
+    rows += _subsystem_rows(spec, units)      # (units: with the initial states')
     by_path = {b.path: b for b in spec.blocks}
     for blk in model.blocks:
         bspec = by_path.get(blk.path)
@@ -108,6 +110,36 @@ def parameter_rows(model: CompiledModel) -> list[dict[str, Any]]:
     return rows
 
 
+def _subsystem_rows(spec, units: dict[str, str]) -> list[dict[str, Any]]:
+    """A row per subsystem parameter (``sub.NAME``): what it was given, the block parameters
+    and initial states that read it (``$NAME`` in its subsystem, or passed further down),
+    and the parameters it is passed down from."""
+    rows = []
+    scoped = getattr(spec, "subsystem_parameters", ())
+    for p in scoped:
+        used: list[str] = []
+        unit_of: list[str] = []
+        for b in spec.blocks:
+            for pname, value in b.params.items():
+                if p.name in value.origins:
+                    used.append(f"{_dotted(b.path)}.{pname}")
+                    unit_of.append(units.get(f"{b.path}.{pname}", ""))
+            for sname, value in b.initial.items():
+                if p.name in value.origins:
+                    used.append(f"{_dotted(b.path)}.{sname} (initial)")
+                    unit_of.append(units.get(f"{b.path}.{sname}", ""))
+        si, unit = _si(p.value.raw)
+        declared = [u for u in unit_of if u and u not in ("?", "1")]
+        if si is not None and declared and unit != "1":
+            unit = declared[0]
+        rows.append({"name": p.name, "kind": "subsystem parameter", "written": p.value.raw,
+                     "si": si, "unit": unit, "note": p.value.note or p.doc,
+                     "at": str(p.value.loc), "used_by": used,
+                     # the parameters it is passed down from (``$NAME`` of the includer)
+                     "from": [o for o in p.value.origins if o != p.name]})
+    return rows
+
+
 def _cell(value: Any) -> str:
     if value is None:
         return "-"
@@ -125,6 +157,7 @@ def parameter_text(model: CompiledModel, rows: list[dict[str, Any]],
     out = [f"{model.path}: the names `--set` takes ({len(rows)}; `--json` for every "
            f"field)"]
     sections = (("diagram parameters", lambda r: r["kind"] == "diagram parameter"),
+                ("subsystem parameters", _shown_subsystem_row),
                 ("block parameters" + (" (as written in the files)" if written_only else ""),
                  lambda r: r["kind"].endswith(")") and (not written_only
                                                        or r["written"] is not None)),
@@ -152,4 +185,15 @@ def parameter_text(model: CompiledModel, rows: list[dict[str, Any]],
             out.append("  " + "  ".join(c.ljust(w) for c, w in zip(row, widths,
                                                                      strict=False))
                        + "  " + row[4])
+        hidden = sum(1 for r in rows if r["kind"] == "subsystem parameter"
+                     and not _shown_subsystem_row(r))
+        if title == "subsystem parameters" and hidden:
+            out.append(f"  ({hidden} more: passed down from another parameter (set that one), "
+                       f"or read by nothing; `--json` lists them)")
     return "\n".join(line.rstrip() for line in out)
+
+
+def _shown_subsystem_row(row: dict[str, Any]) -> bool:
+    """A subsystem parameter the table shows: one that a block reads and no other parameter
+    is passed down to (those are that parameter's, in its ``used by``)."""
+    return row["kind"] == "subsystem parameter" and bool(row["used_by"]) and not row["from"]

@@ -129,6 +129,24 @@ def preload() -> bool:
 _MODULE_CLASS = re.compile(r"[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*:[A-Za-z_]\w*")
 
 
+#: ``type: "myblocks.py:Product"``: a block class from a Python file (named relative to the
+#: file where the type is written; for ``rastflow blocks``, to the current folder)
+FILE_TYPE = re.compile(r"([^:\s][^:]*\.py):([A-Za-z_]\w*)")
+
+
+def lookup_in_folder(type_name: str, folder: str) -> type[Block]:
+    """:func:`lookup`, where a ``file.py:Class`` type reads the file relative to ``folder``."""
+    match = FILE_TYPE.fullmatch(type_name)
+    if match is None:
+        return lookup(type_name)
+    full = os.path.abspath(os.path.join(folder, match.group(1)))
+    if not os.path.isfile(full):
+        raise RegistryError(f"block file `{match.group(1)}` not found (looked for {full})")
+    with open(full, "rb") as fh:
+        data = fh.read()
+    return lookup_file(full, data, match.group(2))
+
+
 def lookup_file(path: str, data: bytes, attr: str) -> type[Block]:
     """The block class ``attr`` of the Python file at absolute ``path`` (its bytes
     ``data``): ``type: "myblocks.py:Product"``, see :mod:`rastflow._user`."""

@@ -329,3 +329,25 @@ def test_a_kernel_numba_cannot_compile_ends_a_numba_run_in_one_line(files, solve
     assert "--backend python" in text and "\n" not in text and len(text) < 300
     assert rastflow.simulate(model, backend="python")["lag.y"][-1] > 0.6
     assert compile_failure(ZeroDivisionError("a kernel raising as it runs")) is None
+
+
+def test_blocks_describes_a_class_from_a_block_file(user_diagram, files, monkeypatch):
+    import json
+
+    from click.testing import CliRunner
+
+    from rastflow.cli import main
+
+    monkeypatch.chdir(files.root)
+    out = CliRunner().invoke(main, ["blocks", "lib/myblocks.py:Twice"])
+    assert out.exit_code == 0, out.output
+    assert out.output.startswith("lib/myblocks.py:Twice: y = 2 * gain * u.")
+    assert f"class Twice in {os.path.join(files.root, 'lib', 'myblocks.py')}" in out.output
+    assert "gain" in out.output
+    data = json.loads(CliRunner().invoke(main, ["blocks", "lib/myblocks.py:Twice",
+                                                "--json"]).output)
+    assert [p["name"] for p in data["inputs"]] == ["u"]
+    for typed, message in (("lib/nope.py:Twice", "block file `lib/nope.py` not found"),
+                           ("lib/myblocks.py:Twce", "did you mean `Twice`?")):
+        bad = CliRunner().invoke(main, ["blocks", typed])
+        assert bad.exit_code == 2 and message in bad.output and "Traceback" not in bad.output

@@ -270,7 +270,11 @@ def graph(diagram, output, overrides, scenario, quiet, as_json):
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 @handles_errors
 def blocks(type_name, as_json):
-    """The block catalogue, or the full description of one block TYPE."""
+    """The block catalogue, or the full description of one block TYPE.
+
+    TYPE is a registered name, package.module:Class, or file.py:Class (a block file, read
+    relative to the current folder).
+    """
     from rastflow.model import catalogue
 
     if type_name is None:

@@ -21,11 +21,12 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import math
+import os
 from typing import Any
 
 from rastflow.block import NUMERIC_KINDS, Block, Port, State, output_reads, param_meta
 from rastflow.errors import RastflowError
-from rastflow.registry import block_types, lookup
+from rastflow.registry import block_types, lookup_in_folder
 from rastflow.units import WILDCARD
 
 #: ``describe_block(...)["ports_from"]`` values.
@@ -50,7 +51,7 @@ def unit_text(unit: str) -> str:
     return unit or "1"
 
 
-def describe_block(type_name: str) -> dict[str, Any]:
+def describe_block(type_name: str, folder: str | None = None) -> dict[str, Any]:
     """Everything a block type declares, as plain JSON-friendly data.
 
     ``type_name`` is a registered name (``"mass"``) or ``"module:Class"``; an unknown name
@@ -65,7 +66,7 @@ def describe_block(type_name: str) -> dict[str, Any]:
     ``__init__``, so ports and states may change with structural parameters) and ``note``
     (why the class attributes were used, else ``""``).
     """
-    cls = lookup(type_name)
+    cls = lookup_in_folder(type_name, folder or os.getcwd())
     fields = dataclasses.fields(cls.Params)
     params = [_describe_param(fld) for fld in fields]
     source: Block | type[Block] = cls
@@ -85,7 +86,7 @@ def describe_block(type_name: str) -> dict[str, Any]:
     summary, body = _split_doc(cls)
     return {
         "type": cls.type_name if ":" not in type_name else type_name,
-        "class": f"{cls.__module__}.{cls.__qualname__}",
+        "class": _class_name(cls),
         "summary": summary,
         "doc": body,
         "inputs": [_describe_port(p) for p in source.inputs],
@@ -103,9 +104,23 @@ def describe_block(type_name: str) -> dict[str, Any]:
     }
 
 
-def format_block(type_name: str) -> str:
+def _class_name(cls: type) -> str:
+    """``module.Class``; for a class from a block file, ``Class in /path/file.py`` (its
+    module's name is rastflow's own encoding of the file)."""
+    import sys
+
+    from rastflow._user import PREFIX
+
+    if cls.__module__.startswith(PREFIX):
+        where = getattr(sys.modules.get(cls.__module__), "__file__", None)
+        if where:
+            return f"{cls.__qualname__} in {where}"
+    return f"{cls.__module__}.{cls.__qualname__}"
+
+
+def format_block(type_name: str, folder: str | None = None) -> str:
     """Plain text for ``rastflow blocks TYPE``: docstring, ports, states, parameters."""
-    d = describe_block(type_name)
+    d = describe_block(type_name, folder)
     lines = [f"{d['type']}: {_plain(d['summary'])}", f"class {d['class']}"]
     if d["doc"]:
         lines += [""] + ["  " + _plain(line) if line else "" for line in d["doc"].splitlines()]

@@ -42,11 +42,11 @@ from rastflow.files import inside
 from rastflow.model.compiled import CompiledModel, PortGraph
 from rastflow.model.layout import layout_model
 from rastflow.model.unitflow import infer_units
-from rastflow.registry import lookup
+from rastflow.registry import FILE_TYPE, lookup
 from rastflow.units import check_unit, conversion_factor, same_dimension, to_si
 
 #: ``type: "myblocks.py:Product"``: a block class from a Python file beside the diagram
-_FILE_TYPE = re.compile(r"([^:\s][^:]*\.py):([A-Za-z_]\w*)")
+_FILE_TYPE = FILE_TYPE
 
 __all__ = ["compile_model"]
 

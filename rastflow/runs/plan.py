@@ -289,6 +289,7 @@ def _signals(spec, model) -> tuple[str, ...]:
             raise DiagramError(exc.message, exc.loc or m.loc or Location(spec.path)) from None
         names += [s for s in wanted if s not in names]
         _check_display_unit(m, model, spec)
+        _check_window(m, model, spec)
     for name in spec.save.signals:
         try:
             model.signal(name)
@@ -298,6 +299,18 @@ def _signals(spec, model) -> tuple[str, ...]:
         if name not in names:
             names.append(name)
     return tuple(names)
+
+
+def _check_window(m, model, spec) -> None:
+    """A metric's window must start before the run ends: one from after ``t_end`` would make
+    every run a failed row (unless the sweep changes ``simulation.t_end`` itself)."""
+    if m.t_from is None or any(a.name == "simulation.t_end" for a in spec.axes):
+        return
+    t_end = float(model.simulation["t_end"])
+    if m.t_from > t_end:
+        raise DiagramError(f"metric `{m.name}`: its window starts at {m.t_from:g} s, after the "
+                           f"runs end (t_end = {t_end:g} s); no run would log a sample in it",
+                           m.loc or Location(spec.path))
 
 
 def _check_display_unit(m, model, spec) -> None:

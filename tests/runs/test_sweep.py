@@ -360,6 +360,9 @@ def test_an_edited_input_file_reruns_everything(tmp_path):
     # a display unit of another dimension would label a length as a force
     ("design: grid\nparameters:\n  k: {values: [\"1 N/m\"]}\n"
      "metrics:\n  x: {max: mass.x, unit: lbf}\n", "s.yaml:7:", "does not measure what `mass.x`"),
+    # a window after the runs' end (the mass-spring-damper's 10 s) would fail every run
+    ("design: grid\nparameters:\n  k: {values: [\"1 N/m\"]}\n"
+     "metrics:\n  x: {max: mass.x, from: 12 s}\n", "s.yaml:7:", "after the runs end"),
 ])
 @pytest.mark.parametrize("how", ["run", "dry run"])
 def test_mistakes_found_when_planning_are_invalid_sweeps_exit_3(tmp_path, body, where, message,

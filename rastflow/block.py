@@ -192,6 +192,31 @@ def param_meta(field: dataclasses.Field) -> dict[str, Any]:
     return meta
 
 
+def numeric_param_units(params_type: type, values: dict[str, Any]) -> dict[str, str]:
+    """The SI unit of each numeric parameter of the ``Params`` dataclass ``params_type``
+    whose resolved value is in ``values`` (``""`` for a dimensionless one); a unit another
+    parameter chooses (``@unit``, ``@unit/s``) is that parameter's value, left out where it
+    is not a unit (``?``, not a string)."""
+    fields = {f.name: f for f in dataclasses.fields(params_type)}
+    out: dict[str, str] = {}
+    for name in values:
+        if name not in fields:
+            continue
+        meta = param_meta(fields[name])
+        if meta["kind"] not in ("float", "array"):
+            continue
+        unit = str(meta["unit"])
+        if unit.startswith("@"):  # unit chosen by another parameter (`unit: N`)
+            ref, _, suffix = unit[1:].partition("/")
+            base = values.get(ref)
+            if not isinstance(base, str) or base == "?":
+                continue
+            unit = (f"({base})/{suffix}" if base != "1" else f"1/{suffix}") if suffix \
+                else base
+        out[name] = "" if unit == "1" else unit
+    return out
+
+
 @dataclass(frozen=True)
 class Params:
     """Base of every block's parameter dataclass; validates declared constraints.

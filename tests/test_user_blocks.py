@@ -4,6 +4,7 @@ worker processes, refused by an untrusted replay and replayed bit for bit with -
 
 from __future__ import annotations
 
+import json
 import os
 
 import pytest
@@ -351,3 +352,17 @@ def test_blocks_describes_a_class_from_a_block_file(user_diagram, files, monkeyp
                            ("lib/myblocks.py:Twce", "did you mean `Twice`?")):
         bad = CliRunner().invoke(main, ["blocks", typed])
         assert bad.exit_code == 2 and message in bad.output and "Traceback" not in bad.output
+
+
+def test_inspect_shows_a_user_blocks_parameter_units_from_the_run_file(files, tmp_path):
+    from rastflow.recording.mcap_reader import read_attachments
+    from rastflow.views.inspect import describe_run
+
+    doc = _lag_diagram(files, LAG, "Lag")
+    out = str(tmp_path / "lag.mcap")
+    rastflow.simulate(rastflow.load(doc.path), out=out)
+    attached = read_attachments(out)
+    assert json.loads(attached["param_units.json"])["lag"] == {"tau": "s"}
+    info = describe_run(out)               # reads the file only: the block is not imported
+    assert info["parameter_units"]["lag"] == {"tau": "s"}
+    assert "signs" not in info["parameter_units"].get("f", {})

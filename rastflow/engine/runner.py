@@ -172,6 +172,8 @@ def run_info(model: CompiledModel, options: RunOptions, channels: tuple[ChannelS
     attachments.append(Attachment("resolved_params.json", "application/json",
                                   json.dumps(model.resolved_params, indent=1,
                                              sort_keys=True).encode()))
+    attachments.append(Attachment("param_units.json", "application/json",
+                                  json.dumps(_param_units(model), sort_keys=True).encode()))
     attachments.append(Attachment("overrides.json", "application/json",
                                   json.dumps(list(model.spec.overrides)).encode()))
     from rastflow.recording import FOXGLOVE_LOG_SCHEMA, FOXGLOVE_LOG_SCHEMA_NAME
@@ -190,6 +192,20 @@ def _version(package: str) -> str:
         return version(package)
     except PackageNotFoundError:
         return ""
+
+
+def _param_units(model) -> dict[str, dict[str, str]]:
+    """Each block's numeric parameters' SI units (``resolved_params.json``'s), so that a
+    reader of the run file shows them without importing the block's code."""
+    from rastflow.block import numeric_param_units
+
+    out = {}
+    for blk in model.blocks:
+        units = numeric_param_units(type(blk.block.params),
+                                    model.resolved_params.get(blk.path, {}))
+        if units:
+            out[blk.path] = units
+    return out
 
 
 def _media_type(name: str) -> str:

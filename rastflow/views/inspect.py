@@ -87,13 +87,22 @@ def signal_stats(values: np.ndarray) -> dict[str, Any]:
     return out
 
 
-def _param_units(types: dict[str, str], params: dict[str, dict[str, Any]]
-                 ) -> dict[str, dict[str, str]]:
-    """The declared SI unit of each resolved parameter, for block types that are installed."""
-    import dataclasses
-
+def _param_units(types: dict[str, str], params: dict[str, dict[str, Any]],
+                 attachments: dict[str, bytes]) -> dict[str, dict[str, str]]:
+    """The declared SI unit of each resolved parameter: as the run recorded them
+    (``param_units.json``, every block's, user blocks' too), else, for a file from before
+    that, from the block types that are installed."""
+    recorded = attachments.get("param_units.json")
+    if recorded is not None:
+        try:
+            units = json.loads(recorded)
+        except ValueError:
+            units = None
+        if isinstance(units, dict):
+            return {str(p): {str(k): str(v) for k, v in u.items()}
+                    for p, u in units.items() if isinstance(u, dict)}
     try:
-        from rastflow.block import param_meta
+        from rastflow.block import numeric_param_units
         from rastflow.registry import lookup
     except ImportError:  # pragma: no cover - rastflow itself is broken
         return {}
@@ -103,25 +112,9 @@ def _param_units(types: dict[str, str], params: dict[str, dict[str, Any]]
         if not type_name or ":" in type_name:
             continue    # a run file is data: `module:Class` types would import code
         try:
-            fields = {f.name: f for f in dataclasses.fields(lookup(type_name).Params)}
+            block_units = numeric_param_units(lookup(type_name).Params, values)
         except Exception:  # an uninstalled plugin type: units stay unknown
             continue
-        block_units: dict[str, str] = {}
-        for name in values:
-            if name not in fields:
-                continue
-            meta = param_meta(fields[name])
-            if meta["kind"] not in ("float", "array"):
-                continue
-            unit = str(meta["unit"])
-            if unit.startswith("@"):  # unit chosen by another parameter (`unit: N`)
-                ref, _, suffix = unit[1:].partition("/")
-                base = values.get(ref)
-                if not isinstance(base, str) or base == "?":
-                    continue
-                unit = (f"({base})/{suffix}" if base != "1" else f"1/{suffix}") if suffix \
-                    else base
-            block_units[name] = "" if unit == "1" else unit
         if block_units:
             units[path] = block_units
     return units
@@ -223,7 +216,7 @@ def describe_run(path: str | os.PathLike[str]) -> dict[str, Any]:
         "time": time_range,
         "run": run,
         "parameters": params,
-        "parameter_units": _param_units(types, params),
+        "parameter_units": _param_units(types, params, attachments),
         "status": status_info,
         "solver": {"name": sim.get("solver"), "records": len(solver_records),
                    "stats": solver_stats},

@@ -134,12 +134,13 @@ _MODULE_CLASS = re.compile(r"[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*:[A-Za-z_]\w*")
 FILE_TYPE = re.compile(r"([^:\s][^:]*\.py):([A-Za-z_]\w*)")
 
 
-def lookup_in_folder(type_name: str, folder: str) -> type[Block]:
-    """:func:`lookup`, where a ``file.py:Class`` type reads the file relative to ``folder``."""
+def lookup_in_folder(type_name: str, folder: str | None = None) -> type[Block]:
+    """:func:`lookup`, where a ``file.py:Class`` type reads the file relative to ``folder``
+    (default: the current folder)."""
     match = FILE_TYPE.fullmatch(type_name)
     if match is None:
         return lookup(type_name)
-    full = os.path.abspath(os.path.join(folder, match.group(1)))
+    full = os.path.abspath(os.path.join(folder or os.getcwd(), match.group(1)))
     if not os.path.isfile(full):
         raise RegistryError(f"block file `{match.group(1)}` not found (looked for {full})")
     with open(full, "rb") as fh:

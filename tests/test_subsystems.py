@@ -388,3 +388,74 @@ def test_with_params_and_batches_take_a_subsystems_parameter_as_a_reload_does(pa
     assert np.array_equal(batch["osc/mass.x"][0], reload["osc/mass.x"])
     with pytest.raises(rastflow.RastflowError, match="did you mean `osc.k`"):
         rastflow.with_params(model, {"osc.kk": 1})
+
+
+def _passing(files):
+    """osc.yaml inside outer.yaml inside d.yaml, `stiff` passed down as osc's `k`, and
+    outer's own `kk` as the inner oscillator's `k`."""
+    files.write("parts/osc.yaml", _OSC)
+    files.write("parts/outer.yaml", """
+        version: 1
+        parameters: {kk: 150 N/m}
+        subsystems:
+          - {id: osc, file: osc.yaml, parameters: {k: $kk}}
+        ports:
+          inputs: {force: osc.force}
+    """)
+    return files.write("d.yaml", """
+        version: 1
+        parameters: {stiff: 300 N/m}
+        blocks:
+          - {id: push, type: constant, params: {value: 1, unit: N}}
+        subsystems:
+          - {id: a, file: parts/osc.yaml, parameters: {k: $stiff}}
+          - {id: o, file: parts/outer.yaml}
+        connections:
+          - {from: push.y, to: [a.force, o.force]}
+        simulation: {t_end: 0.2 s, dt: 1 ms}
+    """)
+
+
+def test_the_more_specific_name_wins_in_either_order_as_on_a_reload(files):
+    doc = _passing(files)
+    model = rastflow.load(doc.path)
+    reload = rastflow.load(doc.path, overrides=["stiff=111 N/m", "a.k=222 N/m",
+                                                "o.osc.k=333 N/m", "o.kk=444 N/m"])
+    given = {"a.k": "222 N/m", "stiff": "111 N/m", "o.osc.k": "333 N/m", "o.kk": "444 N/m"}
+    for values in (given, dict(reversed(list(given.items())))):
+        variant = rastflow.with_params(model, values)
+        assert all(np.array_equal(a, b) for a, b in zip(variant.env_template,
+                                                        reload.env_template, strict=True))
+        assert variant.resolved_params["a/spring"]["k"] == 222.0
+        assert variant.resolved_params["o/osc/spring"]["k"] == 333.0
+        assert {p.name: p.value.raw for p in variant.spec.subsystem_parameters} == \
+            {p.name: p.value.raw for p in reload.spec.subsystem_parameters}
+    # block.param beats both; and what a set parameter is passed down to follows it
+    v = rastflow.with_params(model, {"a.spring.k": "5 N/m", "a.k": "6 N/m"})
+    assert v.resolved_params["a/spring"]["k"] == 5.0
+    v = rastflow.with_params(model, {"o.kk": "444 N/m"})
+    assert {p.name: p.value.raw for p in v.spec.subsystem_parameters}["o.osc.k"] == "444 N/m"
+    batch = rastflow.simulate_batch(model, [{"stiff": "111 N/m", "a.k": "222 N/m"}])
+    assert np.array_equal(batch["a/mass.x"][0], rastflow.simulate(reload)["a/mass.x"])
+
+
+def test_a_parameter_that_nothing_reads_is_said_so(files):
+    # the block parameter set itself, the subsystem's `m` reaches nothing (no "did you
+    # mean `a.m`?" for `a.m`)
+    model = rastflow.load(_passing(files).path, overrides=["a.mass.m=2 kg"])
+    with pytest.raises(rastflow.RastflowError) as info:
+        rastflow.with_params(model, {"a.m": "3 kg"})
+    assert "`a.m` is a parameter that no numeric block parameter or initial state reads" \
+        in str(info.value) and "did you mean" not in str(info.value)
+
+
+def test_params_says_where_every_subsystem_parameter_went(files):
+    from rastflow.views.params import parameter_rows, parameter_text
+
+    doc = _passing(files)
+    model = rastflow.load(doc.path, overrides=["o.osc.c=4 N*s/m"])
+    text = parameter_text(model, parameter_rows(model))
+    section = text.split("subsystem parameters:")[1].split("block parameters:")[0]
+    assert "o.kk " in section and "used by o.osc.spring.k" in section
+    assert "o.osc.c " in section and "command line" in section
+    assert "a.k " not in section and " more: passed down from another parameter" in section

@@ -24,8 +24,9 @@ class Value:
     used_at: Location | None = None
     note: str = ""
     via: str = ""
-    # the top-level diagram parameters this value comes from, through ``$name`` references
-    # and subsystem ``parameters:`` (what ``with_params`` of such a name changes)
+    # the diagram parameters this value comes from, through ``$name`` references and
+    # subsystem ``parameters:``: top-level names, and a subsystem's as ``sub.name`` (what
+    # ``with_params`` of such a name changes)
     origins: tuple[str, ...] = ()
 
     @property

@@ -57,6 +57,9 @@ def parameter_targets(model: CompiledModel, name: str, slots: dict[str, int]) ->
             return uses
     known = (sorted(slots) + [p.name for p in model.spec.parameters]
              + sorted(_subsystem_parameters(model)))
+    if name in known:
+        raise RastflowError(f"`{name}` is a parameter that no numeric block parameter or "
+                            f"initial state reads; setting it would change nothing")
     near = difflib.get_close_matches(name, known, n=1)
     hint = f"; did you mean `{near[0]}`?" if near else ""
     raise RastflowError(f"`{name}` is not a numeric block parameter or a diagram parameter "
@@ -135,12 +138,16 @@ def with_params(model: CompiledModel, values: Mapping[str, Any]) -> CompiledMode
     """A copy of ``model`` with numeric parameters replaced (SI numbers or unit strings).
 
     ``values`` maps ``"k"`` (a diagram parameter: every use, initial states written as
-    ``$k`` included) or ``"cable.k"`` to a value.
+    ``$k`` included), ``"sub.k"`` (a subsystem's parameter: its uses in that subsystem) or
+    ``"cable.k"`` to a value. Where two names reach the same parameter, the more specific
+    wins, as on a reload with ``--set``: a subsystem's ``k`` over the parameter its
+    including diagram passes to it, ``block.param`` over both, whatever their order here.
     Parameters that shape the diagram (ports, kernels, derived tables) cannot change here;
     reload the diagram with overrides for those.
     """
     from rastflow.units import to_si
 
+    values = _in_precedence(model, values)
     slots = parameter_slots(model)
     template = list(model.env_template)
     resolved = {k: dict(v) for k, v in model.resolved_params.items()}
@@ -163,11 +170,15 @@ def with_params(model: CompiledModel, values: Mapping[str, Any]) -> CompiledMode
     _validate(model, changes)
     # a diagram parameter's declared value changes with its uses, so what reads the
     # parameters of a model (a report's or a sweep's metrics) sees the value it runs with
+    # (and so does every parameter a changed one is passed down to, as on a reload)
     spec = model.spec
     for field_name in ("parameters", "subsystem_parameters"):
         declared = getattr(spec, field_name, ())
-        changed = {name: raw for name, raw in values.items()
-                   if name in {p.name for p in declared}}
+        changed = {}
+        for p in declared:
+            reaching = [n for n in values if n == p.name or n in p.value.origins]
+            if reaching:
+                changed[p.name] = values[reaching[-1]]      # the last applied: the winner
         if changed:
             spec = dataclasses.replace(spec, **{field_name: tuple(
                 dataclasses.replace(p, value=dataclasses.replace(p.value, raw=changed[p.name]))
@@ -175,6 +186,22 @@ def with_params(model: CompiledModel, values: Mapping[str, Any]) -> CompiledMode
     started = _set_initial(model, values, template)
     return dataclasses.replace(model, env_template=tuple(template), resolved_params=resolved,
                                spec=spec, **started)
+
+
+def _in_precedence(model: CompiledModel, values: Mapping[str, Any]) -> dict[str, Any]:
+    """``values`` in the order to apply them so the most specific name wins where two reach
+    the same parameter (the last applied wins): a parameter after those passed down to it
+    (its ``origins``), ``block.param`` names last; otherwise as given."""
+    spec = model.spec
+    origins = {p.name: set(p.value.origins) - {p.name}
+               for p in tuple(spec.parameters) + tuple(getattr(spec, "subsystem_parameters", ()))}
+
+    def rank(name: str) -> tuple[int, int]:
+        if name not in origins:                     # block.param (or unknown: refused later)
+            return (1, 0)
+        return (0, sum(1 for other in values if other in origins[name]))
+
+    return {name: values[name] for name in sorted(values, key=rank)}
 
 
 def _validate(model: CompiledModel, changes: dict[str, dict[str, tuple[float, str]]]) -> None:
@@ -261,7 +288,8 @@ def simulate_batch(model: CompiledModel,
                    log_signals: Sequence[str] | None = None, backend: str | None = None,
                    summarize: Callable[[Result], Any] | None = None) -> BatchResult:
     """Run one variant of ``model`` per row of ``params`` (a table of columns, or a list of
-    rows, naming diagram parameters or ``block.param``), on one time base.
+    rows, naming diagram parameters, a subsystem's ``sub.name`` or ``block.param``, as
+    :func:`with_params` takes them), on one time base.
 
     ``summarize(result)`` is called per variant (with a :class:`Result` view of its
     signals) and its return values are collected in ``BatchResult.summary``.

@@ -134,8 +134,9 @@ def _slice(run, jit_steps, x, t_ns: int, dt_ns: int, n: int, evals: int):
 
 def _ticks_only(run, jit_steps, x, dt_ns: int, evals: int):
     """What the loop of :func:`run_fixed` does where only log ticks stop the stepping loop
-    (no discrete block, no event function), from t = 0, where neither ticks loop serves
-    (:func:`_compiled_ticks`: a logged signal of array shape), without the per-tick bookkeeping: a
+    (no discrete block, no event function), from t = 0, where no ticks loop serves
+    (:func:`_compiled_ticks` refuses a log that is not all among the generated outputs, a
+    logged signal of array shape), without the per-tick bookkeeping: a
     tick's outputs logged, then the loop to the next tick, as far as ``t_end`` (the tick
     there is the caller's, at its major time). The same calls with the same step counts, so the same
     numbers. Returns ``(x, t_ns, ok)``; not ``ok`` where the loop raised (the caller steps

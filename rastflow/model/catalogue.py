@@ -21,12 +21,11 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import math
-import os
 from typing import Any
 
 from rastflow.block import NUMERIC_KINDS, Block, Port, State, output_reads, param_meta
 from rastflow.errors import RastflowError
-from rastflow.registry import block_types, lookup_in_folder
+from rastflow.registry import FILE_TYPE, block_types, lookup, lookup_in_folder
 from rastflow.units import WILDCARD
 
 #: ``describe_block(...)["ports_from"]`` values.
@@ -54,19 +53,22 @@ def unit_text(unit: str) -> str:
 def describe_block(type_name: str, folder: str | None = None) -> dict[str, Any]:
     """Everything a block type declares, as plain JSON-friendly data.
 
-    ``type_name`` is a registered name (``"mass"``) or ``"module:Class"``; an unknown name
-    raises :class:`~rastflow.errors.RegistryError` with a suggestion. Keys: ``type``,
-    ``class``, ``summary`` and ``doc`` (the class docstring's first paragraph and the rest),
-    ``inputs``/``outputs`` (name, unit, shape, doc), ``states``/``discrete_states`` (name,
-    unit, shape, atol, doc), ``feedthrough``, ``sample_time`` (``kind`` ``"discrete"`` with
-    ``period``/``offset`` in s, or ``"continuous"``), ``noise``, ``params`` (per parameter:
-    name, unit, unit_text, kind, required, default, shape, choices, minimum, maximum and
-    exclusive_minimum in SI, bounds as text, doc), ``ports_from`` (:data:`FROM_DEFAULTS` or
-    :data:`FROM_CLASS`), ``depends_on_params`` (the class sets its declarations in
-    ``__init__``, so ports and states may change with structural parameters) and ``note``
-    (why the class attributes were used, else ``""``).
+    ``type_name`` is a registered name (``"mass"``), ``"module:Class"`` or
+    ``"file.py:Class"`` (a block file, relative to ``folder``, default the current folder);
+    an unknown name raises :class:`~rastflow.errors.RegistryError` with a suggestion. Keys:
+    ``type``, ``class`` (``module.Class``, or ``Class in /path/file.py``), ``summary`` and
+    ``doc`` (the class docstring's first paragraph and the rest), ``inputs``/``outputs``
+    (name, unit, shape, doc), ``states``/``discrete_states`` (name, unit, shape, atol, doc),
+    ``feedthrough``, ``sample_time`` (``kind`` ``"discrete"`` with ``period``/``offset`` in
+    s, or ``"continuous"``), ``noise``, ``params`` (per parameter: name, unit, unit_text,
+    kind, required, default, shape, choices, minimum, maximum and exclusive_minimum in SI,
+    bounds as text, doc), ``ports_from`` (:data:`FROM_DEFAULTS` or :data:`FROM_CLASS`),
+    ``depends_on_params`` (the class sets its declarations in ``__init__``, so ports and
+    states may change with structural parameters) and ``note`` (why the class attributes
+    were used, else ``""``).
     """
-    cls = lookup_in_folder(type_name, folder or os.getcwd())
+    cls = lookup_in_folder(type_name, folder) if FILE_TYPE.fullmatch(type_name) else \
+        lookup(type_name)
     fields = dataclasses.fields(cls.Params)
     params = [_describe_param(fld) for fld in fields]
     source: Block | type[Block] = cls

@@ -45,9 +45,6 @@ from rastflow.model.unitflow import infer_units
 from rastflow.registry import FILE_TYPE, lookup
 from rastflow.units import check_unit, conversion_factor, same_dimension, to_si
 
-#: ``type: "myblocks.py:Product"``: a block class from a Python file beside the diagram
-_FILE_TYPE = FILE_TYPE
-
 __all__ = ["compile_model"]
 
 WILDCARD = "?"
@@ -132,7 +129,7 @@ class _Compiler:
                                f"the installed block registry unless told to "
                                f"(rastflow replay --trust)", bspec.type_loc, key="type")
         try:
-            file_type = _FILE_TYPE.fullmatch(bspec.type)
+            file_type = FILE_TYPE.fullmatch(bspec.type)
             cls = self._file_type(bspec, *file_type.groups()) if file_type else \
                 lookup(bspec.type)
         except RegistryError as exc:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -304,8 +305,9 @@ def _signals(spec, model) -> tuple[str, ...]:
 def _check_window(m, model, spec) -> None:
     """A metric's window must start before the run ends: one from after ``t_end`` would make
     every run a failed row (unless the sweep changes ``simulation.t_end`` itself)."""
-    if m.t_from is None or any(a.name == "simulation.t_end" for a in spec.axes):
-        return
+    if m.t_from is None or any(tuple(p for p in re.split(r"[./]", a.name) if p)
+                               == ("simulation", "t_end") for a in spec.axes):
+        return                    # (axis names are --set paths: `simulation/t_end` too)
     t_end = float(model.simulation["t_end"])
     if m.t_from > t_end:
         raise DiagramError(f"metric `{m.name}`: its window starts at {m.t_from:g} s, after the "

@@ -162,9 +162,13 @@ def parameter_text(model: CompiledModel, rows: list[dict[str, Any]],
                  lambda r: r["kind"].endswith(")") and (not written_only
                                                        or r["written"] is not None)),
                 ("run settings", lambda r: r["kind"] == "run setting"))
+    hidden = sum(1 for r in rows if r["kind"] == "subsystem parameter"
+                 and not _shown_subsystem_row(r))
     for title, keep in sections:
         chosen = [r for r in rows if keep(r)]
         if not chosen:
+            if title == "subsystem parameters" and hidden:
+                out += ["", f"{title}:", _hidden_note(hidden, shown=False)]
             continue
         out += ["", f"{title}:"]
         table = [[r["name"], _cell(r["written"]),
@@ -185,12 +189,15 @@ def parameter_text(model: CompiledModel, rows: list[dict[str, Any]],
             out.append("  " + "  ".join(c.ljust(w) for c, w in zip(row, widths,
                                                                      strict=False))
                        + "  " + row[4])
-        hidden = sum(1 for r in rows if r["kind"] == "subsystem parameter"
-                     and not _shown_subsystem_row(r))
         if title == "subsystem parameters" and hidden:
-            out.append(f"  ({hidden} more: passed down from another parameter (set that one), "
-                       f"or read by nothing; `--json` lists them)")
+            out.append(_hidden_note(hidden, shown=True))
     return "\n".join(line.rstrip() for line in out)
+
+
+def _hidden_note(hidden: int, shown: bool) -> str:
+    """The line for the subsystem parameters the table leaves out."""
+    return (f"  ({hidden}{' more' if shown else ''}: passed down from another parameter (set "
+            f"that one), or read by nothing; `--json` lists them)")
 
 
 def _shown_subsystem_row(row: dict[str, Any]) -> bool:

@@ -378,6 +378,14 @@ def test_mistakes_found_when_planning_are_invalid_sweeps_exit_3(tmp_path, body, 
     assert not os.path.exists(tmp_path / "o") and not os.path.exists(tmp_path / "s.out")
 
 
+@pytest.mark.parametrize("axis", ["simulation.t_end", "simulation/t_end"])
+def test_a_late_window_is_fine_where_the_sweep_sets_t_end(tmp_path, axis):
+    path = _sweep(tmp_path, f"design: grid\nparameters:\n  {axis}: {{values: [12 s, 13 s]}}\n"
+                            f"metrics:\n  x: {{max: mass.x, from: 11 s}}\n")
+    result = CliRunner().invoke(main, ["sweep", path, "--dry-run"])
+    assert result.exit_code == 0, result.output
+
+
 def test_a_refused_sweep_removes_only_the_folders_it_made(tmp_path, monkeypatch):
     path = _sweep(tmp_path, "design: grid\nparameters:\n  kk: {values: [\"1 N/m\"]}\n")
     deep = tmp_path / "a" / "b" / "c"

@@ -168,7 +168,7 @@ def test_the_python_ticks_loop_logs_bit_for_bit_what_the_bookkeeping_loop_logs(
     """The python backend's fixed-step ticks loop (python_ticks) against the loop it
     replaces (``_ticks_only``, taken where python_ticks is refused): the same rows, bit for
     bit, the same counts and progress records; also when it returns often (a buffer of 3
-    rows)."""
+    rows; at every tick, as after its time budget)."""
     from rastflow.engine import stepping
 
     model = rastflow.load(diagram, overrides=["simulation.t_end=0.5"])
@@ -176,11 +176,14 @@ def test_the_python_ticks_loop_logs_bit_for_bit_what_the_bookkeeping_loop_logs(
     fast = rastflow.simulate(model, backend="python", **kw)
     monkeypatch.setattr(stepping, "_TICK_ROWS", 3)
     often = rastflow.simulate(model, backend="python", **kw)
+    monkeypatch.setattr(stepping, "_TICK_ROWS", 1024)
+    monkeypatch.setattr(stepping, "_PY_TICKS_S", 0.0)     # back to Python at every tick
+    timed = rastflow.simulate(model, backend="python", **kw)
     taken = []
     monkeypatch.setattr(stepping, "_compiled_ticks", lambda *a: taken.append(1))
     ref = rastflow.simulate(model, backend="python", **kw)
     assert taken == [1]                          # the reference took the other loop
-    for run in (fast, often):
+    for run in (fast, often, timed):
         assert np.array_equal(run.t_ns, ref.t_ns) and run.t.size > 50
         assert np.array_equal(run.values, ref.values)
         assert run.stats == ref.stats

@@ -17,6 +17,7 @@ located to within ``dt``). The block's ``reset`` kernel then sets new states and
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -164,6 +165,8 @@ def _ticks_only(run, jit_steps, x, dt_ns: int, evals: int):
 
 #: log rows a call of a compiled ticks loop buffers before it returns to Python
 _TICK_ROWS = 1024
+#: and the wall time after which a call of :func:`python_ticks` returns at its next tick
+_PY_TICKS_S = 0.05
 
 
 def python_ticks(steps, env_at):
@@ -183,9 +186,12 @@ def python_ticks(steps, env_at):
         status = 0
         take = cols.tolist()
         room = tbuf.shape[0]
+        deadline = time.perf_counter() + _PY_TICKS_S
         while t_ns < t_end_ns:
             if t_ns == next_log:
-                if rows == room:
+                # back to Python (a Ctrl-C, held during the call) at a tick, where the loop
+                # of _ticks_only returns too, so the records do not move
+                if rows == room or (rows and time.perf_counter() > deadline):
                     return x, t_ns, next_log, rows, steps_done, 1
                 env = env_at(t_ns / 1e9, x)
                 ybuf[rows] = [env[c] for c in take]

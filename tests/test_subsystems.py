@@ -356,24 +356,15 @@ def test_params_lists_a_subsystems_parameters_with_their_uses(parent):
 
 
 def test_a_parameter_passed_down_is_listed_under_the_one_it_comes_from(files):
-    files.write("parts/osc.yaml", _OSC)
-    doc = files.write("d.yaml", """
-        version: 1
-        parameters: {stiff: 300 N/m}
-        blocks:
-          - {id: push, type: constant, params: {value: 1, unit: N}}
-        subsystems:
-          - {id: osc, file: parts/osc.yaml, parameters: {k: $stiff}}
-        connections:
-          - {from: push.y, to: osc.force}
-    """)
     from rastflow.views.params import parameter_rows, parameter_text
 
-    model = rastflow.load(doc.path)
+    model = rastflow.load(_passing(files).path)
     rows = {r["name"]: r for r in parameter_rows(model)}
-    assert rows["osc.k"]["from"] == ["stiff"] and rows["stiff"]["used_by"] == ["osc.spring.k"]
+    assert rows["a.k"]["from"] == ["stiff"] and rows["stiff"]["used_by"] == ["a.spring.k"]
+    assert rows["o.osc.k"]["from"] == ["o.kk"]
     text = parameter_text(model, list(rows.values()))
-    assert "osc.k " not in text and "(1 more: passed down from another parameter" in text
+    assert "a.k " not in text and "o.osc.k " not in text
+    assert " more: passed down from another parameter" in text
 
 
 def test_with_params_and_batches_take_a_subsystems_parameter_as_a_reload_does(parent):

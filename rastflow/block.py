@@ -21,8 +21,9 @@ Their arguments are bound **by name** once, at compile time: ``t``, state names,
 state names, input names, numeric parameter names, ``noise`` names (discrete blocks) and a final
 ``*args`` meaning "every remaining input, in port order". They return the outputs (resp.
 state derivatives, new discrete states) in declaration order: a tuple, or a bare value when
-there is exactly one. Kernels hold no objects, dicts or mutation, so generated flat code can
-call them and numba can compile them unchanged. The engine owns every state.
+there is exactly one (a one-element tuple is refused at the start of a run, naming the
+block). Kernels hold no objects, dicts or mutation, so generated flat code can call them and
+numba can compile them unchanged. The engine owns every state.
 
 A kernel's helper that calls a library numba cannot compile (filterpy, say) names the
 compiled backend's stand-in with :func:`compiled_as`: the generated Python calls the helper,

@@ -263,6 +263,22 @@ class TwoOutputs(Lag):
     @staticmethod
     def output(y):
         return y, y
+
+
+class OneTupleOutput(Lag):
+    type_name = "lag_one_tuple_output"
+
+    @staticmethod
+    def output(y):
+        return (y,)
+
+
+class OneTupleDerivative(Lag):
+    type_name = "lag_one_tuple_derivative"
+
+    @staticmethod
+    def derivative(u, y, tau):
+        return ((u - y) / tau,)
 '''
 
 
@@ -288,6 +304,11 @@ def _lag_diagram(files, source: str, cls: str, solver: str = "rk4"):
 @pytest.mark.parametrize("cls,message", [
     ("TwoDerivatives", "its derivative kernel returns 2 values, but the block has 1 state (y)"),
     ("TwoOutputs", "its output kernel returns 2 values, but the block has 1 output (y)"),
+    # a one-element tuple for one output (state) used to fail downstream, naming `f`
+    ("OneTupleOutput", "its output kernel returns a one-element tuple for its one output (y); "
+                       "return the bare value (`return v`, not `return (v,)`)"),
+    ("OneTupleDerivative", "its derivative kernel returns a one-element tuple for its one "
+                           "state (y); return the bare value (`return v`, not `return (v,)`)"),
 ])
 @pytest.mark.parametrize("backend", ["python", "interpreted"])
 def test_a_kernel_returning_more_values_than_its_block_declares_is_named(files, cls, message,

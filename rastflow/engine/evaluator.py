@@ -537,6 +537,12 @@ class Evaluator:
         n = len(names)
         many = isinstance(value, tuple | list | np.ndarray)
         got = (len(value) if np.ndim(value) else 1) if many else 1
+        if n == 1 and isinstance(value, tuple | list) and len(value) == 1:
+            blk = self.model.blocks[bi]
+            raise BlockError(f"block `{blk.path}` ({blk.type_name}): its {kernel} kernel "
+                             f"returns a one-element {type(value).__name__} for its one "
+                             f"{what} ({names[0]}); return the bare value (`return v`, not "
+                             f"`return (v,)`)", block=blk.path, kernel=kernel, t=0.0)
         if got != n:
             blk = self.model.blocks[bi]
             raise BlockError(f"block `{blk.path}` ({blk.type_name}): its {kernel} kernel "

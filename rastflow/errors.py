@@ -18,6 +18,7 @@ come from a place in a file carry a :class:`Location`; the CLI prints them as
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 
@@ -151,3 +152,16 @@ def reraise_interrupt(exc: BaseException) -> None:
     found = interrupt_in(exc)
     if found is not None:
         raise found.with_traceback(None) from None
+
+
+def closest(name: str, candidates: Iterable[str]) -> str | None:
+    """The candidate a "did you mean" names for ``name``: one that differs only in case,
+    else difflib's closest (``None``: nothing near)."""
+    import difflib
+
+    options = [str(c) for c in candidates]
+    folded = [c for c in options if c.lower() == name.lower()]
+    if folded:
+        return folded[0]
+    near = difflib.get_close_matches(name, options, n=1)
+    return near[0] if near else None

@@ -162,8 +162,12 @@ def lookup_file(path: str, data: bytes, attr: str) -> type[Block]:
             if tb.tb_frame.f_code.co_filename.startswith(path + " @"):
                 where = f" (line {tb.tb_lineno})"
             tb = tb.tb_next
+        text = str(exc)
+        if isinstance(exc, SyntaxError) and exc.lineno is not None:
+            # str() names rastflow's internal copy of the file ("f.py @digest")
+            text, where = exc.msg, f" (line {exc.lineno})"
         raise RegistryError(f"block file `{os.path.basename(path)}` does not import: "
-                            f"{type(exc).__name__}: {exc}{where}") from None
+                            f"{type(exc).__name__}: {text}{where}") from None
     cls = getattr(module, attr, None)
     if not (isinstance(cls, type) and issubclass(cls, Block)):
         near = difflib.get_close_matches(attr, [n for n, v in vars(module).items()
@@ -213,6 +217,8 @@ def lookup(type_name: str) -> type[Block]:
         elif described:
             hint = (f"; did you mean {by_doc} (by description)? `rastflow blocks` lists "
                     f"the types")
+        elif type_name.endswith(".py"):
+            hint = (f"; a class from a block file is written `{type_name}:ClassName`")
         else:
             hint = "; `rastflow blocks` lists the types"
         raise RegistryError(f"unknown block type `{type_name}`{hint}") from None

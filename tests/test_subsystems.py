@@ -450,3 +450,15 @@ def test_params_says_where_every_subsystem_parameter_went(files):
     assert "o.kk " in section and "used by o.osc.spring.k" in section
     assert "o.osc.c " in section and "command line" in section
     assert "a.k " not in section and " more: passed down from another parameter" in section
+
+
+def test_a_case_slip_in_a_subsystem_parameter_is_named(files):
+    doc = _passing(files)
+    model = rastflow.load(doc.path)
+    with pytest.raises(rastflow.RastflowError, match="did you mean `a.k`"):
+        rastflow.with_params(model, {"a.K": 1.0})
+    with pytest.raises(DiagramError, match="did you mean `k`"):
+        rastflow.load(doc.path, overrides=["a.K=1"])
+    batch = rastflow.simulate_batch(model, {"a.k": ["100 N/m"]})
+    with pytest.raises(TypeError, match="indexed by signal name"):
+        batch[0]

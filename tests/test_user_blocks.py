@@ -387,3 +387,20 @@ def test_inspect_shows_a_user_blocks_parameter_units_from_the_run_file(files, tm
     info = describe_run(out)               # reads the file only: the block is not imported
     assert info["parameter_units"]["lag"] == {"tau": "s"}
     assert "signs" not in info["parameter_units"].get("f", {})
+
+
+def test_a_block_file_with_a_syntax_error_names_its_own_line(files):
+    with open(os.path.join(files.root, "bad.py"), "w", encoding="utf-8") as fh:
+        fh.write("from rastflow import Block\n\nclass X(Block:\n    pass\n")
+    doc = files.write("d.yaml", 'version: 1\nblocks:\n  - {id: x, type: "bad.py:X"}\n')
+    with pytest.raises(rastflow.RastflowError) as info:
+        rastflow.load(doc.path)
+    text = str(info.value)
+    assert "block file `bad.py` does not import: SyntaxError: " in text and "(line 3)" in text
+    assert " @" not in text                  # not rastflow's internal name of the copy
+
+
+def test_a_block_file_named_without_its_class_says_how_to_write_it(files):
+    doc = files.write("d.yaml", 'version: 1\nblocks:\n  - {id: x, type: "lib.py"}\n')
+    with pytest.raises(rastflow.RastflowError, match="written `lib.py:ClassName`"):
+        rastflow.load(doc.path)

@@ -26,7 +26,7 @@ from rastflow.diagram.spec import (
     Value,
 )
 from rastflow.diagram.yamlio import LocDict, LocList, load_yaml_file, load_yaml_text
-from rastflow.errors import DiagramError, Location, UnitError
+from rastflow.errors import DiagramError, Location, UnitError, closest
 from rastflow.files import inside
 from rastflow.units import factor_to_si, is_plain_number, non_si_unit
 
@@ -436,8 +436,8 @@ class _Flattener:
             head = ov.target[0]
             if len(ov.target) == 1:
                 if head not in parameters:
-                    near = difflib.get_close_matches(head, parameters, n=1)
-                    hint = f"; did you mean `{near[0]}`?" if near else ""
+                    near = closest(head, parameters)
+                    hint = f"; did you mean `{near}`?" if near else ""
                     scope = f" of subsystem `{prefix.rstrip('/')}`" if prefix else ""
                     raise DiagramError(f"unknown diagram parameter `{head}`{scope} in override "
                                        f"`{ov.text}`{hint}", ov.value.loc, key=head)

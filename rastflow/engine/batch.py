@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from rastflow.engine.interrupts import SHIELD, hold_signals
-from rastflow.errors import RastflowError
+from rastflow.errors import RastflowError, closest
 from rastflow.model.compiled import CompiledModel
 from rastflow.recording.result import Result, normalize_signal_name
 
@@ -60,8 +60,8 @@ def parameter_targets(model: CompiledModel, name: str, slots: dict[str, int]) ->
     if name in known:
         raise RastflowError(f"`{name}` is a parameter that no numeric block parameter or "
                             f"initial state reads; setting it would change nothing")
-    near = difflib.get_close_matches(name, known, n=1)
-    hint = f"; did you mean `{near[0]}`?" if near else ""
+    near = closest(name, known)
+    hint = f"; did you mean `{near}`?" if near else ""
     raise RastflowError(f"`{name}` is not a numeric block parameter or a diagram parameter "
                         f"used by one{hint}")
 
@@ -257,6 +257,9 @@ class BatchResult:
 
     def __getitem__(self, name: str) -> np.ndarray:
         """All variants of one signal (``block.port`` or an alias), shape (N, n_ticks)."""
+        if not isinstance(name, str):
+            raise TypeError(f"a batch result is indexed by signal name, not {name!r}: "
+                            f"batch[\"mass.x\"][i] is variant i's mass.x")
         key = normalize_signal_name(self.aliases.get(name, name))
         if key not in self.names:
             near = difflib.get_close_matches(key, [*self.names, *self.aliases], n=1)

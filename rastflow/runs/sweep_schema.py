@@ -40,7 +40,7 @@ _TOP_MEANINGS = {
     "design": "how rows are made: grid (every combination), list (values zipped), random "
               "(independent draws) or lhs (Latin hypercube)",
     "samples": "number of runs drawn by a random or lhs design (not allowed for grid, list)",
-    "parameters": "the swept --set paths (NAME, block.param, sub.block.param, "
+    "parameters": "the swept --set paths (NAME, sub.NAME, block.param, sub.block.param, "
                   "simulation.key), in order, each with its values or distribution; a "
                   "random design may leave them out: a Monte Carlo over seeds alone",
     "metrics": "the columns computed from each run: column name -> a generic statistic of "

@@ -170,10 +170,12 @@ def lookup_file(path: str, data: bytes, attr: str) -> type[Block]:
                             f"{type(exc).__name__}: {text}{where}") from None
     cls = getattr(module, attr, None)
     if not (isinstance(cls, type) and issubclass(cls, Block)):
-        near = difflib.get_close_matches(attr, [n for n, v in vars(module).items()
-                                                if isinstance(v, type)
-                                                and issubclass(v, Block)], n=1)
-        hint = f"; did you mean `{near[0]}`?" if near else ""
+        classes = [n for n, v in vars(module).items()
+                   if isinstance(v, type) and issubclass(v, Block) and v is not Block]
+        near = difflib.get_close_matches(attr, classes, n=1)
+        hint = (f"; did you mean `{near[0]}`?" if near else
+                f"; its block classes: {', '.join(f'`{c}`' for c in classes)}" if classes else
+                "; it defines no rastflow Block class")
         what = "has no class" if cls is None else "has a name that is not a rastflow Block class:"
         raise RegistryError(f"`{os.path.basename(path)}` {what} `{attr}`{hint}")
     check_block_class(cls)

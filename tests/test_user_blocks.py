@@ -370,7 +370,8 @@ def test_blocks_describes_a_class_from_a_block_file(user_diagram, files, monkeyp
                                                 "--json"]).output)
     assert [p["name"] for p in data["inputs"]] == ["u"]
     for typed, message in (("lib/nope.py:Twice", "block file `lib/nope.py` not found"),
-                           ("lib/myblocks.py:Twce", "did you mean `Twice`?")):
+                           ("lib/myblocks.py:Twce", "did you mean `Twice`?"),
+                           ("lib/myblocks.py:Other", "its block classes: `Twice`")):
         bad = CliRunner().invoke(main, ["blocks", typed])
         assert bad.exit_code == 2 and message in bad.output and "Traceback" not in bad.output
 

@@ -264,10 +264,11 @@ def test_the_studies_print_an_override_note_too(study_diagram, tmp_path):
     res = report("studies", "-o", str(tmp_path / "out"), "--diagram", study_diagram,
                  "--jobs", "2", "--set", "bump=0", "--json")
     assert res.exit_code == 0, res.output
-    notes = [line for line in res.stderr.splitlines() if line.startswith("note: ")]
+    notes = [line for line in res.stderr.splitlines() if line.startswith("note: ")
+             and "no block reads" not in line]    # (the study's parameters this one lacks)
     assert len(notes) == 1 and "bump=0" in notes[0] and "not in lbf" in notes[0], res.stderr
     data = json.loads(res.stdout)
-    assert all(e["load_notes"] == [notes[0][len("note: "):]]
+    assert all(notes[0][len("note: "):] in e["load_notes"]
                for e in data["studies"]["sensitivity"])
 
 

@@ -462,3 +462,25 @@ def test_a_case_slip_in_a_subsystem_parameter_is_named(files):
     batch = rastflow.simulate_batch(model, {"a.k": ["100 N/m"]})
     with pytest.raises(TypeError, match="indexed by signal name"):
         batch[0]
+
+
+def test_a_set_parameter_that_no_block_reads_is_noted(files):
+    doc = _passing(files)
+    spec = rastflow.load_diagram(doc.path, ["a.mass.m=2 kg", "a.m=3 kg", "stiff=200 N/m"])
+    unread = [n for n in spec.notes if "no block reads" in n]
+    assert unread == ["command line (--set a.m=3 kg): no block reads `a.m` (nothing uses `$m` "
+                      "there); the run is as without it"]
+    # a parameter that chooses a subsystem's file is read, by the choice
+    files.write("parts/osc2.yaml", _OSC)
+    picked = files.write("p.yaml", """
+        version: 1
+        parameters: {which: parts/osc.yaml}
+        blocks:
+          - {id: push, type: constant, params: {value: 1, unit: N}}
+        subsystems:
+          - {id: s, file: $which}
+        connections:
+          - {from: push.y, to: s.force}
+    """)
+    spec = rastflow.load_diagram(picked.path, ["which=parts/osc2.yaml"])
+    assert not [n for n in spec.notes if "no block reads" in n]

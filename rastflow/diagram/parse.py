@@ -195,6 +195,7 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
     simulation, sim_locs, sim_written = _simulation(doc, sim_overrides, flattener.notes)
     top_params = tuple(ParameterSpec(name, value, value.note)
                        for name, value in flat.parameters.items())
+    flattener.notes.extend(_unread_notes(cli, top_params, flat.blocks, flattener))
     named = variant if variant is not None else doc
     name = named.get("name")
     # the name is the default output file (NAME.mcap): a plain file name, never a path
@@ -222,6 +223,24 @@ def load_diagram(path: str, overrides: tuple[str, ...] | list[str] = (),
         notes=tuple(dict.fromkeys(flattener.notes)),
         subsystem_parameters=tuple(flattener.scoped),
     )
+
+
+def _unread_notes(cli: list[Override], top_params, blocks, flattener: _Flattener) -> list[str]:
+    """A note for each ``--set`` of a diagram (or subsystem) parameter that no block value,
+    initial state or subsystem file choice reads (passed down or not): the run is as
+    without it."""
+    names = {p.name for p in top_params} | {p.name for p in flattener.scoped}
+    read = set(flattener.read)
+    for b in blocks:
+        for value in (*b.params.values(), *b.initial.values()):
+            read.update(value.origins)
+    notes = []
+    for ov in cli:
+        name = ".".join(ov.target)
+        if name in names and name not in read:
+            notes.append(f"{ov.value.loc.file}: no block reads `{name}` (nothing uses "
+                         f"`${ov.target[-1]}` there); the run is as without it")
+    return notes
 
 
 def diagram_hash(spec: DiagramSpec) -> str:
@@ -399,6 +418,8 @@ class _Flattener:
         self._block_sets = _LastTyped()
         #: every subsystem's diagram parameters, as --set names them (``sub.name``)
         self.scoped: list[ParameterSpec] = []
+        #: the parameters that choose a subsystem's file (``file: $name``), by their origins
+        self.read: set[str] = set()
 
     def flatten(self, doc: LocDict, path: str, prefix: str, overrides: list[Override],
                 stack: tuple[str, ...]) -> _Flat:
@@ -707,6 +728,7 @@ class _Flattener:
             # `file: $name`: a diagram parameter picks the subsystem (one edit or one --set
             # swaps, e.g., the tension sensing); the name must be a string parameter
             chosen = self._value(fname, entry.loc_of("file"), parameters)
+            self.read.update(chosen.origins)
             if not isinstance(chosen.raw, str):
                 raise DiagramError(f"subsystem `{sid}`: `file: {fname}` must name a file, "
                                    f"not {chosen.raw!r}", chosen.loc, key="file")
